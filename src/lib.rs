@@ -1,0 +1,12 @@
+//! recoil: data-driven synthesis of reactions to pushes, after Hu et al. 2013
+//! ("Data-driven human motion synthesis based on angular momentum analysis").
+//!
+//! The module map, pure core first, I/O at the edges:
+//! - [`mocap`]: BVH reader/writer, skeleton, clip, forward kinematics, joint roles.
+//! - [`labels`]: motion types, exertion joints, strength levels, direction bins.
+#![allow(clippy::needless_range_loop, clippy::type_complexity)]
+
+pub mod cli;
+pub mod labels;
+pub mod mocap;
+pub mod physics;

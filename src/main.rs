@@ -1,0 +1,15 @@
+//! The `recoil` binary: parse the command line, set up tracing, hand over to the library.
+
+use clap::Parser;
+
+fn main() -> std::process::ExitCode {
+    let cli = recoil::cli::Cli::parse();
+    recoil::cli::init_tracing(cli.verbose);
+    match recoil::cli::run(cli) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

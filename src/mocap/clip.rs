@@ -1,0 +1,239 @@
+//! A clip: a skeleton and its frames, stored as struct-of-arrays.
+
+use std::sync::Arc;
+
+use glam::{Quat, Vec3};
+use serde::{Deserialize, Serialize};
+
+use super::skeleton::Skeleton;
+
+/// How to convert a file's length unit to metres.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Scale {
+    /// Estimate from the poses (see [`estimate_scale`]).
+    #[default]
+    Auto,
+    /// Multiply every length by this factor (0.01 for centimetres).
+    Fixed(f32),
+}
+
+/// Options applied when a parsed file becomes a [`Clip`].
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct LoadOptions {
+    /// Unit conversion to metres.
+    #[serde(default)]
+    pub scale: Scale,
+    /// Frame rate (Hz) to use instead of the file's `Frame Time` (files that state it wrongly).
+    #[serde(default)]
+    pub fps: Option<f32>,
+    /// Number of leading frames to drop (1 for files that start with an added T-pose).
+    #[serde(default)]
+    pub skip_frames: usize,
+}
+
+/// A motion: skeleton plus frames. Lengths in metres once scaled, times in seconds.
+///
+/// Frames are stored struct-of-arrays: `root_translation[f]` and
+/// `rotations[f * joints + j]` (local rotation of joint `j` relative to its parent).
+/// `translations`, when present, holds every joint's local translation per frame (files that
+/// give position channels to non-root joints); otherwise a joint sits at its rest offset.
+#[derive(Clone, Debug)]
+pub struct Clip {
+    pub skeleton: Arc<Skeleton>,
+    /// Seconds between frames.
+    pub frame_time: f32,
+    pub root_translation: Vec<Vec3>,
+    pub rotations: Vec<Quat>,
+    pub translations: Option<Vec<Vec3>>,
+}
+
+impl Clip {
+    /// Number of frames.
+    pub fn frames(&self) -> usize {
+        self.root_translation.len()
+    }
+
+    /// Number of joints.
+    pub fn joints(&self) -> usize {
+        self.skeleton.len()
+    }
+
+    /// Frames per second.
+    pub fn fps(&self) -> f32 {
+        1.0 / self.frame_time
+    }
+
+    /// Duration in seconds (time of the last frame).
+    pub fn duration(&self) -> f32 {
+        self.frames().saturating_sub(1) as f32 * self.frame_time
+    }
+
+    /// Local rotations of one frame.
+    pub fn frame_rotations(&self, f: usize) -> &[Quat] {
+        let j = self.joints();
+        &self.rotations[f * j..(f + 1) * j]
+    }
+
+    /// Local translation of joint `j` at frame `f` (root: the root translation).
+    pub fn local_translation(&self, f: usize, j: usize) -> Vec3 {
+        if j == 0 {
+            return self.root_translation[f];
+        }
+        match &self.translations {
+            Some(t) => t[f * self.joints() + j],
+            None => self.skeleton.offsets[j],
+        }
+    }
+
+    /// Converts lengths by a factor (skeleton offsets, root and joint translations).
+    pub fn scale(&mut self, s: f32) {
+        Arc::make_mut(&mut self.skeleton).scale(s);
+        self.root_translation.iter_mut().for_each(|t| *t *= s);
+        if let Some(t) = &mut self.translations {
+            t.iter_mut().for_each(|v| *v *= s);
+        }
+    }
+
+    /// Drops the first `n` frames.
+    pub fn skip_frames(&mut self, n: usize) {
+        let n = n.min(self.frames());
+        let j = self.joints();
+        self.root_translation.drain(..n);
+        self.rotations.drain(..n * j);
+        if let Some(t) = &mut self.translations {
+            t.drain(..n * j);
+        }
+    }
+
+    /// A copy holding frames `[start, end)`.
+    pub fn slice(&self, start: usize, end: usize) -> Clip {
+        let end = end.min(self.frames());
+        let start = start.min(end);
+        let j = self.joints();
+        Clip {
+            skeleton: self.skeleton.clone(),
+            frame_time: self.frame_time,
+            root_translation: self.root_translation[start..end].to_vec(),
+            rotations: self.rotations[start * j..end * j].to_vec(),
+            translations: self
+                .translations
+                .as_ref()
+                .map(|t| t[start * j..end * j].to_vec()),
+        }
+    }
+
+    /// Applies load options: frame rate, skipped frames, then the unit scale. Returns the
+    /// scale factor used.
+    pub fn apply(&mut self, opts: &LoadOptions) -> f32 {
+        if let Some(fps) = opts.fps.filter(|f| f.is_finite() && *f > 0.0) {
+            self.frame_time = 1.0 / fps;
+        }
+        if opts.skip_frames > 0 && opts.skip_frames < self.frames() {
+            self.skip_frames(opts.skip_frames);
+        }
+        let s = match opts.scale {
+            Scale::Fixed(s) => s,
+            Scale::Auto => estimate_scale(self).factor,
+        };
+        self.scale(s);
+        s
+    }
+
+    /// True when frame 0 looks like an added rest pose: every non-root joint's rotation is
+    /// (almost) identity while the next frame is not. CMU's Daz-style conversions start so.
+    pub fn starts_with_rest_pose(&self) -> bool {
+        if self.frames() < 2 {
+            return false;
+        }
+        let near_identity = |f: usize| {
+            self.frame_rotations(f)
+                .iter()
+                .skip(1)
+                .all(|q| q.w.abs() > 0.99999)
+        };
+        near_identity(0) && !near_identity(1)
+    }
+}
+
+/// Known length units and their factor to metres: metres, centimetres, millimetres, inches,
+/// and CMU's ASF unit (lengths in the ASF files are inches × 0.45, so one unit is
+/// 0.0254 / 0.45 m).
+pub const KNOWN_UNITS: [(&str, f32); 5] = [
+    ("m", 1.0),
+    ("cm", 0.01),
+    ("mm", 0.001),
+    ("in", 0.0254),
+    ("cmu-asf", 0.0254 / 0.45),
+];
+
+/// A unit estimate: the factor to metres, the unit's name (or "fitted") and the body height the
+/// factor gives.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ScaleEstimate {
+    pub factor: f32,
+    pub unit: &'static str,
+    pub height_m: f32,
+}
+
+/// Typical span, in metres, from the lowest to the highest joint of an upright adult in motion
+/// (toe to head joint, so a little less than the body height).
+const TYPICAL_SPAN_M: f32 = 1.6;
+
+/// Estimates the factor from file units to metres.
+///
+/// The rest pose cannot be trusted (some exporters lay every bone along one axis), so the
+/// estimate uses the poses themselves: the vertical span of the joints (highest minus lowest)
+/// per frame, at the 90th percentile over the clip so crouches and jumps do not pull it down.
+/// For an adult of 1.5–2.0 m that span is about 1.35–1.85 m. Of the [`KNOWN_UNITS`], the one
+/// whose span lands nearest to [`TYPICAL_SPAN_M`] (in ratio) is taken if it gives a span
+/// within 1.1–2.2 m; otherwise the factor is fitted to give exactly the typical span.
+pub fn estimate_scale(clip: &Clip) -> ScaleEstimate {
+    let span = vertical_span_p90(clip);
+    if !(span.is_finite() && span > 0.0) {
+        return ScaleEstimate {
+            factor: 1.0,
+            unit: "m",
+            height_m: span,
+        };
+    }
+    let best = KNOWN_UNITS
+        .iter()
+        .map(|&(u, f)| (u, f, (span * f / TYPICAL_SPAN_M).ln().abs()))
+        .min_by(|a, b| a.2.total_cmp(&b.2))
+        .expect("non-empty unit table");
+    let (unit, factor) = if (1.1..=2.2).contains(&(span * best.1)) {
+        (best.0, best.1)
+    } else {
+        ("fitted", TYPICAL_SPAN_M / span)
+    };
+    ScaleEstimate {
+        factor,
+        unit,
+        height_m: span * factor / TYPICAL_SPAN_M * 1.75,
+    }
+}
+
+fn vertical_span_p90(clip: &Clip) -> f32 {
+    let n = clip.frames();
+    if n == 0 {
+        return 0.0;
+    }
+    let step = (n / 200).max(1);
+    let mut spans: Vec<f32> = (0..n)
+        .step_by(step)
+        .map(|f| {
+            let p = super::kinematics::frame_positions(clip, f);
+            let (lo, hi) = p.iter().fold((f32::MAX, f32::MIN), |(lo, hi), v| {
+                (lo.min(v.y), hi.max(v.y))
+            });
+            hi - lo
+        })
+        .filter(|s| s.is_finite())
+        .collect();
+    if spans.is_empty() {
+        return 0.0;
+    }
+    spans.sort_by(f32::total_cmp);
+    spans[(spans.len() * 9 / 10).min(spans.len() - 1)]
+}

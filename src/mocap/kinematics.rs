@@ -1,0 +1,291 @@
+//! Forward kinematics, velocities and the heading frame.
+//!
+//! One forward pass per frame: joints are depth-first, so every parent is done before its
+//! children. Positions are in metres (world frame, Y up) once the clip is scaled.
+
+use glam::{Quat, Vec3};
+
+use super::clip::Clip;
+use super::names::{self, Role, Side};
+use super::skeleton::Skeleton;
+
+/// Global positions and orientations of every joint of every frame, struct-of-arrays:
+/// `positions[f * joints + j]`.
+#[derive(Clone, Debug, Default)]
+pub struct GlobalPoses {
+    pub joints: usize,
+    pub positions: Vec<Vec3>,
+    pub orientations: Vec<Quat>,
+}
+
+impl GlobalPoses {
+    /// Number of frames.
+    pub fn frames(&self) -> usize {
+        self.positions.len().checked_div(self.joints).unwrap_or(0)
+    }
+    /// Positions of one frame.
+    pub fn frame_positions(&self, f: usize) -> &[Vec3] {
+        &self.positions[f * self.joints..(f + 1) * self.joints]
+    }
+    /// Orientations of one frame.
+    pub fn frame_orientations(&self, f: usize) -> &[Quat] {
+        &self.orientations[f * self.joints..(f + 1) * self.joints]
+    }
+    /// Position of joint `j` at frame `f`.
+    pub fn position(&self, f: usize, j: usize) -> Vec3 {
+        self.positions[f * self.joints + j]
+    }
+    /// Orientation of joint `j` at frame `f`.
+    pub fn orientation(&self, f: usize, j: usize) -> Quat {
+        self.orientations[f * self.joints + j]
+    }
+}
+
+/// One frame of FK from raw arrays: local rotations, a root translation and (optionally) the
+/// local translations of every joint. Writes global positions and orientations into `pos`, `rot`.
+pub fn pose_into(
+    skel: &Skeleton,
+    root: Vec3,
+    local_rot: &[Quat],
+    local_trans: Option<&[Vec3]>,
+    pos: &mut [Vec3],
+    rot: &mut [Quat],
+) {
+    let n = skel.len();
+    for j in 0..n {
+        match skel.parents[j] {
+            None => {
+                pos[j] = root;
+                rot[j] = local_rot[j];
+            }
+            Some(p) => {
+                let t = local_trans.map_or(skel.offsets[j], |t| t[j]);
+                pos[j] = pos[p] + rot[p] * t;
+                rot[j] = rot[p] * local_rot[j];
+            }
+        }
+    }
+}
+
+/// Global positions of frame `f`.
+pub fn frame_positions(clip: &Clip, f: usize) -> Vec<Vec3> {
+    let n = clip.joints();
+    let mut pos = vec![Vec3::ZERO; n];
+    let mut rot = vec![Quat::IDENTITY; n];
+    let trans = clip.translations.as_ref().map(|t| &t[f * n..(f + 1) * n]);
+    pose_into(
+        &clip.skeleton,
+        clip.root_translation[f],
+        clip.frame_rotations(f),
+        trans,
+        &mut pos,
+        &mut rot,
+    );
+    pos
+}
+
+/// Global poses of every frame of a clip.
+pub fn forward_kinematics(clip: &Clip) -> GlobalPoses {
+    let n = clip.joints();
+    let frames = clip.frames();
+    let mut out = GlobalPoses {
+        joints: n,
+        positions: vec![Vec3::ZERO; n * frames],
+        orientations: vec![Quat::IDENTITY; n * frames],
+    };
+    for (f, (pos, rot)) in out
+        .positions
+        .chunks_exact_mut(n)
+        .zip(out.orientations.chunks_exact_mut(n))
+        .enumerate()
+    {
+        let trans = clip.translations.as_ref().map(|t| &t[f * n..(f + 1) * n]);
+        pose_into(
+            &clip.skeleton,
+            clip.root_translation[f],
+            clip.frame_rotations(f),
+            trans,
+            pos,
+            rot,
+        );
+    }
+    out
+}
+
+/// Central-difference derivative of a per-frame, per-joint series of vectors (one-sided at the
+/// ends). `values[f * joints + j]`, result in units per second.
+pub fn differentiate(values: &[Vec3], joints: usize, dt: f32) -> Vec<Vec3> {
+    let frames = values.len().checked_div(joints).unwrap_or(0);
+    let mut out = vec![Vec3::ZERO; values.len()];
+    if frames < 2 {
+        return out;
+    }
+    for f in 0..frames {
+        let (a, b) = (f.saturating_sub(1), (f + 1).min(frames - 1));
+        let h = (b - a) as f32 * dt;
+        for j in 0..joints {
+            out[f * joints + j] = (values[b * joints + j] - values[a * joints + j]) / h;
+        }
+    }
+    out
+}
+
+/// Angular velocity (rad/s, world frame) that takes orientation `a` to `b` in `dt` seconds:
+/// ω = 2·log(b·a⁻¹)/dt, taking the shorter way round.
+pub fn angular_velocity(a: Quat, b: Quat, dt: f32) -> Vec3 {
+    let mut d = b * a.conjugate();
+    if d.w < 0.0 {
+        d = -d;
+    }
+    let (axis, angle) = d.to_axis_angle();
+    if !angle.is_finite() || angle.abs() < 1e-9 {
+        // Small-angle limit: log(q) ≈ q.xyz
+        return Vec3::new(d.x, d.y, d.z) * (2.0 / dt);
+    }
+    axis * (angle / dt)
+}
+
+/// Angular velocities of every joint of every frame (world frame), by central differences of
+/// the global orientations.
+pub fn angular_velocities(orientations: &[Quat], joints: usize, dt: f32) -> Vec<Vec3> {
+    let frames = orientations.len().checked_div(joints).unwrap_or(0);
+    let mut out = vec![Vec3::ZERO; orientations.len()];
+    if frames < 2 {
+        return out;
+    }
+    for f in 0..frames {
+        let (a, b) = (f.saturating_sub(1), (f + 1).min(frames - 1));
+        let h = (b - a) as f32 * dt;
+        for j in 0..joints {
+            out[f * joints + j] = angular_velocity(
+                orientations[a * joints + j],
+                orientations[b * joints + j],
+                h,
+            );
+        }
+    }
+    out
+}
+
+/// The angle (rad) between two orientations, accurate for small angles (unlike an acos of the
+/// dot product in f32) and blind to the quaternion sign.
+pub fn quat_angle(a: Quat, b: Quat) -> f32 {
+    let d = b * a.conjugate();
+    2.0 * Vec3::new(d.x, d.y, d.z).length().atan2(d.w.abs())
+}
+
+/// Which joints define the facing direction of a skeleton.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum HeadingRule {
+    /// Facing is perpendicular to the line from the right to the left joint (hips or shoulders).
+    LeftRight { left: usize, right: usize },
+    /// No left/right pair known: the root's local +Z axis, projected on the ground.
+    RootZ,
+}
+
+impl HeadingRule {
+    /// Picks the rule for a skeleton from its joint names: thighs first, then shoulders.
+    pub fn for_skeleton(skel: &Skeleton) -> Self {
+        let roles = names::roles(skel);
+        for role in [Role::Thigh, Role::UpperArm] {
+            let find = |side| (0..skel.len()).find(|&j| roles[j] == (role, side));
+            if let (Some(left), Some(right)) = (find(Side::Left), find(Side::Right)) {
+                return Self::LeftRight { left, right };
+            }
+        }
+        Self::RootZ
+    }
+
+    /// Heading angle (rad, about +Y; 0 faces +Z) of one frame's global pose.
+    pub fn yaw(&self, positions: &[Vec3], orientations: &[Quat]) -> f32 {
+        let fwd = match *self {
+            Self::LeftRight { left, right } => (positions[left] - positions[right]).cross(Vec3::Y),
+            Self::RootZ => orientations[0] * Vec3::Z,
+        };
+        if fwd.x.abs() + fwd.z.abs() < 1e-9 {
+            return 0.0;
+        }
+        fwd.x.atan2(fwd.z)
+    }
+}
+
+/// The heading frame of a pose: rotation about +Y by the facing angle, origin under the root.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Heading {
+    pub yaw: f32,
+    /// Root position projected on the ground (y = 0).
+    pub origin: Vec3,
+}
+
+impl Heading {
+    /// The heading of one frame.
+    pub fn of(rule: &HeadingRule, positions: &[Vec3], orientations: &[Quat]) -> Self {
+        let r = positions[0];
+        Self {
+            yaw: rule.yaw(positions, orientations),
+            origin: Vec3::new(r.x, 0.0, r.z),
+        }
+    }
+    /// Rotation from heading frame to world.
+    pub fn rotation(&self) -> Quat {
+        Quat::from_rotation_y(self.yaw)
+    }
+    /// A world direction (velocity, momentum, force) expressed in the heading frame.
+    pub fn to_local_dir(&self, v: Vec3) -> Vec3 {
+        self.rotation().conjugate() * v
+    }
+    /// A heading-frame direction expressed in the world.
+    pub fn to_world_dir(&self, v: Vec3) -> Vec3 {
+        self.rotation() * v
+    }
+    /// A world point expressed in the heading frame.
+    pub fn to_local_point(&self, p: Vec3) -> Vec3 {
+        self.to_local_dir(p - self.origin)
+    }
+}
+
+/// Heading of every frame.
+pub fn headings(skel: &Skeleton, poses: &GlobalPoses) -> Vec<Heading> {
+    let rule = HeadingRule::for_skeleton(skel);
+    (0..poses.frames())
+        .map(|f| Heading::of(&rule, poses.frame_positions(f), poses.frame_orientations(f)))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f32::consts::FRAC_PI_2;
+
+    #[test]
+    fn angular_velocity_recovers_constant_spin() {
+        let w = Vec3::new(0.3, -1.2, 2.0);
+        let dt = 1.0 / 120.0;
+        let a = Quat::from_rotation_x(0.4);
+        let b = Quat::from_scaled_axis(w * dt) * a;
+        let got = angular_velocity(a, b, dt);
+        assert!((got - w).length() < 1e-3, "{got:?} vs {w:?}");
+        // Quaternion sign must not matter.
+        let got = angular_velocity(a, -b, dt);
+        assert!((got - w).length() < 1e-3, "{got:?} vs {w:?}");
+    }
+
+    #[test]
+    fn heading_to_local_undoes_yaw() {
+        let h = Heading {
+            yaw: FRAC_PI_2,
+            origin: Vec3::new(1.0, 0.0, 2.0),
+        };
+        // Facing +X: the world +X direction is "forward" (+Z) in the heading frame.
+        let v = h.to_local_dir(Vec3::X);
+        assert!((v - Vec3::Z).length() < 1e-6, "{v:?}");
+        assert!((h.to_world_dir(v) - Vec3::X).length() < 1e-6);
+    }
+
+    #[test]
+    fn differentiate_is_exact_on_lines() {
+        let v: Vec<Vec3> = (0..5).map(|f| Vec3::splat(f as f32 * 2.0)).collect();
+        let d = differentiate(&v, 1, 0.5);
+        assert!(d.iter().all(|x| (*x - Vec3::splat(4.0)).length() < 1e-6));
+    }
+}

@@ -1,0 +1,271 @@
+//! The manifest: a TOML file that labels clips and says how to load them.
+//!
+//! One format for every producer and consumer: `recoil simulate-pushes` writes one for the
+//! clips it makes, `recoil ingest --manifest` reads it, and `config/mocap-sample.toml` describes
+//! the shared captures (their frame-rate and T-pose traps, their motion types).
+//!
+//! ```toml
+//! [defaults]            # optional; applies to every clip that does not say otherwise
+//! subject_mass = 70.0   # kg
+//! subject_height = 1.78 # m
+//!
+//! [[clip]]
+//! path = "cmu/jump/16_01.bvh"  # relative to the manifest's folder (or `root`)
+//! motion = "jump"              # walk | run | jump
+//! fps = 120.0                  # overrides the file's Frame Time
+//! skip_frames = 0              # leading frames to drop (1 for an added T-pose)
+//! scale = 0.05644              # metres per file unit; absent = estimated
+//! source = "cmu/jump/13_11.bvh" # the base capture this clip was made from (simulated clips)
+//!
+//! [[clip.perturbation]]
+//! frame = 120                  # frame of the clip (after skip_frames) where the push lands
+//! exertion = "back"            # back | waist | left_shoulder | right_shoulder
+//! strength = "b"               # a | b | c
+//! direction = "front"          # front | back | left | right (where the force comes from)
+//! force = [0.0, 0.0, -200.0]   # N, heading frame (+Z forward, +X left, Y up)
+//! duration = 0.1               # s
+//! impulse = 20.0               # N·s (|force| × duration)
+//! seed = 7                     # the simulation seed, when simulated
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::clip::{LoadOptions, Scale};
+use crate::labels::{Direction, Exertion, MotionType, Strength};
+
+/// Defaults shared by every clip of a manifest.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Defaults {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub subject_mass: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub subject_height: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fps: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub skip_frames: Option<usize>,
+}
+
+/// A labelled push in a clip.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PerturbationLabel {
+    pub frame: usize,
+    pub exertion: Exertion,
+    pub strength: Strength,
+    pub direction: Direction,
+    /// Force in newtons, heading frame.
+    pub force: [f32; 3],
+    /// Seconds the force lasts.
+    pub duration: f32,
+    /// N·s.
+    pub impulse: f32,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+}
+
+/// One clip of a manifest.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClipEntry {
+    pub path: PathBuf,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub motion: Option<MotionType>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fps: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub skip_frames: Option<usize>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scale: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub subject_mass: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub subject_height: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub source: Option<PathBuf>,
+    #[serde(
+        default,
+        rename = "perturbation",
+        skip_serializing_if = "Vec::is_empty"
+    )]
+    pub perturbations: Vec<PerturbationLabel>,
+}
+
+/// A whole manifest.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Manifest {
+    /// Folder the clip paths are relative to; absent = the manifest's own folder.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub root: Option<PathBuf>,
+    #[serde(default)]
+    pub defaults: Defaults,
+    #[serde(default, rename = "clip")]
+    pub clips: Vec<ClipEntry>,
+}
+
+/// A manifest that could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum ManifestError {
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: {message}")]
+    Parse { path: PathBuf, message: String },
+    #[error("{path}: clip {index} ({clip}): {message}")]
+    Invalid {
+        path: PathBuf,
+        index: usize,
+        clip: PathBuf,
+        message: String,
+    },
+}
+
+impl Manifest {
+    /// Reads and checks a manifest file. Relative clip paths are resolved later with
+    /// [`Manifest::resolve`].
+    pub fn load(path: &Path) -> Result<Manifest, ManifestError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ManifestError::Io {
+            path: path.into(),
+            source,
+        })?;
+        let mut m: Manifest = toml::from_str(&text).map_err(|e| ManifestError::Parse {
+            path: path.into(),
+            message: e.to_string(),
+        })?;
+        if m.root.is_none() {
+            m.root = path.parent().map(Path::to_path_buf);
+        } else if let (Some(r), Some(dir)) = (&m.root, path.parent())
+            && r.is_relative() {
+                m.root = Some(dir.join(r));
+            }
+        m.validate(path)?;
+        Ok(m)
+    }
+
+    /// Parses manifest text (paths stay as written).
+    pub fn from_toml(text: &str) -> Result<Manifest, String> {
+        toml::from_str(text).map_err(|e| e.to_string())
+    }
+
+    /// Serialises to TOML.
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("manifest serialises")
+    }
+
+    fn validate(&self, path: &Path) -> Result<(), ManifestError> {
+        for (index, c) in self.clips.iter().enumerate() {
+            let bad = |message: String| ManifestError::Invalid {
+                path: path.into(),
+                index,
+                clip: c.path.clone(),
+                message,
+            };
+            if let Some(f) = c.fps.or(self.defaults.fps)
+                && !(f.is_finite() && f > 0.0 && f <= 10_000.0) {
+                    return Err(bad(format!("fps {f} is not a usable frame rate")));
+                }
+            if let Some(s) = c.scale
+                && !(s.is_finite() && s > 0.0) {
+                    return Err(bad(format!("scale {s} must be positive")));
+                }
+            for p in &c.perturbations {
+                if !(p.force.iter().all(|v| v.is_finite())
+                    && p.duration.is_finite()
+                    && p.duration > 0.0
+                    && p.impulse.is_finite())
+                {
+                    return Err(bad(format!(
+                        "perturbation at frame {}: force, duration and impulse must be finite, duration > 0",
+                        p.frame
+                    )));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The absolute (or root-relative) path of a clip entry.
+    pub fn resolve(&self, entry: &ClipEntry) -> PathBuf {
+        match &self.root {
+            Some(r) if entry.path.is_relative() => r.join(&entry.path),
+            _ => entry.path.clone(),
+        }
+    }
+
+    /// Load options for a clip entry, defaults applied.
+    pub fn load_options(&self, entry: &ClipEntry) -> LoadOptions {
+        LoadOptions {
+            scale: entry.scale.map_or(Scale::Auto, Scale::Fixed),
+            fps: entry.fps.or(self.defaults.fps),
+            skip_frames: entry.skip_frames.or(self.defaults.skip_frames).unwrap_or(0),
+        }
+    }
+
+    /// Subject mass (kg) and height (m) of a clip: its own, the manifest's, else 70 kg / 1.78 m.
+    pub fn subject(&self, entry: &ClipEntry) -> (f32, f32) {
+        (
+            entry
+                .subject_mass
+                .or(self.defaults.subject_mass)
+                .unwrap_or(crate::physics::body::DEFAULT_MASS),
+            entry
+                .subject_height
+                .or(self.defaults.subject_height)
+                .unwrap_or(crate::physics::body::DEFAULT_HEIGHT),
+        )
+    }
+
+    /// The entry for a file, matched by resolved path (or by file name as a fallback).
+    pub fn entry_for(&self, file: &Path) -> Option<&ClipEntry> {
+        let canon = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
+        let want = canon(file);
+        self.clips
+            .iter()
+            .find(|c| canon(&self.resolve(c)) == want)
+            .or_else(|| {
+                self.clips
+                    .iter()
+                    .find(|c| c.path.file_name() == file.file_name())
+            })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_the_documented_example() {
+        let doc = include_str!("manifest.rs");
+        let example: String = doc
+            .lines()
+            .skip_while(|l| !l.starts_with("//! ```toml"))
+            .skip(1)
+            .take_while(|l| !l.starts_with("//! ```"))
+            .map(|l| l.trim_start_matches("//!").trim_start_matches(' '))
+            .collect::<Vec<_>>()
+            .join("\n");
+        let m = Manifest::from_toml(&example).unwrap();
+        assert_eq!(m.clips.len(), 1);
+        let p = &m.clips[0].perturbations[0];
+        assert_eq!(
+            (p.exertion, p.strength, p.direction),
+            (Exertion::Back, Strength::B, Direction::Front)
+        );
+        let back = Manifest::from_toml(&m.to_toml()).unwrap();
+        assert_eq!(back, m);
+    }
+
+    #[test]
+    fn unknown_labels_are_rejected_with_a_reason() {
+        let e =
+            Manifest::from_toml("[[clip]]\npath = \"a.bvh\"\nmotion = \"crawl\"\n").unwrap_err();
+        assert!(e.contains("crawl") || e.contains("unknown variant"), "{e}");
+    }
+}
