@@ -7,6 +7,7 @@
 #![allow(clippy::needless_range_loop, clippy::type_complexity)]
 
 pub mod cli;
+pub mod engine;
 pub mod labels;
 pub mod mocap;
 pub mod physics;

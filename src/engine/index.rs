@@ -1,0 +1,154 @@
+//! The in-memory index: every perturbation event's momentum samples packed in flat arrays per
+//! subset, ready for a scan; and the clips they come from, for blending.
+//!
+//! The store fills it ([`crate::store`] loads clips and events from SQLite); the engine only
+//! reads it. [`IndexHandle`] swaps a freshly loaded index in atomically while readers go on
+//! reading the old one.
+
+use std::collections::{BTreeMap, HashMap};
+use std::sync::Arc;
+
+use arc_swap::ArcSwap;
+use glam::Vec3;
+
+use crate::labels::{MotionType, SubsetKey};
+use crate::mocap::{Clip, Skeleton};
+use crate::physics::momentum::SAMPLES_PER_MATCH;
+
+/// A clip of the database, in memory (metres, seconds).
+#[derive(Clone, Debug)]
+pub struct ClipRecord {
+    /// Database id.
+    pub id: i64,
+    pub name: String,
+    /// Topology id of the skeleton ([`Skeleton::topology_id`]).
+    pub topology: String,
+    pub motion: MotionType,
+    pub clip: Arc<Clip>,
+    /// Subject mass (kg) and height (m).
+    pub mass: f32,
+    pub height: f32,
+}
+
+/// A perturbation event of a clip.
+#[derive(Clone, Debug)]
+pub struct EventRecord {
+    /// Database id.
+    pub id: i64,
+    /// Position of its clip in [`Index::clips`].
+    pub clip: usize,
+    /// Frame of the clip where the push lands.
+    pub frame: usize,
+    pub key: SubsetKey,
+    /// Force (N) in the heading frame at the push, and its impulse (N·s).
+    pub force_heading: Vec3,
+    pub impulse: f32,
+    /// True when the labels came from a manifest, false when detected.
+    pub labelled: bool,
+    /// Events with the same group come from one base capture and push time (simulated variants
+    /// of one push); leave-one-out evaluation excludes the whole group of a query.
+    pub group: String,
+    /// Per-joint angular momentum (heading frame, kg·m²/s): [`SAMPLES_PER_MATCH`] samples every
+    /// 1/6 s from the push frame, `momenta[s * joints + j]`. Fewer samples when the clip ends.
+    pub momenta: Vec<Vec3>,
+}
+
+/// The events of one subset, their momenta packed for a linear scan.
+#[derive(Clone, Debug, Default)]
+pub struct Subset {
+    /// Positions in [`Index::events`].
+    pub events: Vec<usize>,
+    pub joints: usize,
+    /// `SAMPLES_PER_MATCH × joints` unit vectors per event (zero where the momentum is ~0 or the
+    /// clip ended), in event order.
+    pub directions: Vec<Vec3>,
+    /// The matching magnitudes (kg·m²/s).
+    pub magnitudes: Vec<f32>,
+}
+
+impl Subset {
+    /// Floats held per event.
+    pub fn stride(&self) -> usize {
+        SAMPLES_PER_MATCH * self.joints
+    }
+}
+
+/// Everything the engine retrieves from.
+#[derive(Clone, Debug, Default)]
+pub struct Index {
+    pub clips: Vec<ClipRecord>,
+    pub events: Vec<EventRecord>,
+    /// Subsets keyed by (topology, subset key).
+    pub subsets: BTreeMap<(String, SubsetKey), Subset>,
+    /// Skeletons by topology id (the first clip's bone lengths).
+    pub skeletons: HashMap<String, Arc<Skeleton>>,
+}
+
+/// Momenta below this (kg·m²/s) count as zero: their direction is noise.
+pub const MIN_MOMENTUM: f32 = 1e-4;
+
+impl Index {
+    /// Builds the index from clips and events (events point into `clips`).
+    pub fn build(clips: Vec<ClipRecord>, events: Vec<EventRecord>) -> Index {
+        let mut skeletons = HashMap::new();
+        for c in &clips {
+            skeletons.entry(c.topology.clone()).or_insert_with(|| c.clip.skeleton.clone());
+        }
+        let mut subsets: BTreeMap<(String, SubsetKey), Subset> = BTreeMap::new();
+        for (i, e) in events.iter().enumerate() {
+            let c = &clips[e.clip];
+            let joints = c.clip.joints();
+            let s = subsets.entry((c.topology.clone(), e.key)).or_insert_with(|| Subset { joints, ..Default::default() });
+            s.events.push(i);
+            for k in 0..SAMPLES_PER_MATCH * joints {
+                let v = e.momenta.get(k).copied().unwrap_or(Vec3::ZERO);
+                let m = v.length();
+                s.directions.push(if m > MIN_MOMENTUM { v / m } else { Vec3::ZERO });
+                s.magnitudes.push(m);
+            }
+        }
+        Index { clips, events, subsets, skeletons }
+    }
+
+    /// Subsets of one topology.
+    pub fn subsets_of<'a>(&'a self, topology: &'a str) -> impl Iterator<Item = (&'a SubsetKey, &'a Subset)> + 'a {
+        self.subsets.iter().filter(move |((t, _), _)| t == topology).map(|((_, k), s)| (k, s))
+    }
+
+    /// Bytes of packed momentum data per event (directions + magnitudes), for a skeleton of
+    /// `joints` joints.
+    pub fn bytes_per_event(joints: usize) -> usize {
+        SAMPLES_PER_MATCH * joints * (std::mem::size_of::<Vec3>() + std::mem::size_of::<f32>())
+    }
+
+    /// Rough total of the index's heap bytes: packed subsets, event momenta, clip frames.
+    pub fn heap_bytes(&self) -> usize {
+        let subsets: usize = self.subsets.values().map(|s| s.directions.len() * 12 + s.magnitudes.len() * 4 + s.events.len() * 8).sum();
+        let events: usize = self.events.iter().map(|e| e.momenta.len() * 12 + std::mem::size_of::<EventRecord>()).sum();
+        let clips: usize = self
+            .clips
+            .iter()
+            .map(|c| c.clip.rotations.len() * 16 + c.clip.root_translation.len() * 12 + c.clip.translations.as_ref().map_or(0, |t| t.len() * 12))
+            .sum();
+        subsets + events + clips
+    }
+}
+
+/// A shared, atomically replaceable index: readers take a snapshot ([`IndexHandle::load`]) and
+/// keep it for their whole query; [`IndexHandle::store`] swaps in a new one without blocking them.
+#[derive(Debug)]
+pub struct IndexHandle(ArcSwap<Index>);
+
+impl IndexHandle {
+    pub fn new(index: Index) -> Self {
+        Self(ArcSwap::from_pointee(index))
+    }
+    /// A snapshot of the current index.
+    pub fn load(&self) -> Arc<Index> {
+        self.0.load_full()
+    }
+    /// Replaces the index; snapshots already taken stay valid.
+    pub fn store(&self, index: Index) {
+        self.0.store(Arc::new(index));
+    }
+}
