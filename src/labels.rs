@@ -148,7 +148,8 @@ impl Exertion {
         let roles = names::roles(skel);
         match self {
             Exertion::Waist => Some(0),
-            Exertion::Back => (0..skel.len()).rfind(|&j| roles[j].0 == Role::UpperSpine)
+            Exertion::Back => (0..skel.len())
+                .rfind(|&j| roles[j].0 == Role::UpperSpine)
                 .or_else(|| (0..skel.len()).rfind(|&j| roles[j].0 == Role::LowerSpine)),
             Exertion::LeftShoulder => names::find(skel, Role::UpperArm, Side::Left),
             Exertion::RightShoulder => names::find(skel, Role::UpperArm, Side::Right),

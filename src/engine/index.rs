@@ -92,27 +92,46 @@ impl Index {
     pub fn build(clips: Vec<ClipRecord>, events: Vec<EventRecord>) -> Index {
         let mut skeletons = HashMap::new();
         for c in &clips {
-            skeletons.entry(c.topology.clone()).or_insert_with(|| c.clip.skeleton.clone());
+            skeletons
+                .entry(c.topology.clone())
+                .or_insert_with(|| c.clip.skeleton.clone());
         }
         let mut subsets: BTreeMap<(String, SubsetKey), Subset> = BTreeMap::new();
         for (i, e) in events.iter().enumerate() {
             let c = &clips[e.clip];
             let joints = c.clip.joints();
-            let s = subsets.entry((c.topology.clone(), e.key)).or_insert_with(|| Subset { joints, ..Default::default() });
+            let s = subsets
+                .entry((c.topology.clone(), e.key))
+                .or_insert_with(|| Subset {
+                    joints,
+                    ..Default::default()
+                });
             s.events.push(i);
             for k in 0..SAMPLES_PER_MATCH * joints {
                 let v = e.momenta.get(k).copied().unwrap_or(Vec3::ZERO);
                 let m = v.length();
-                s.directions.push(if m > MIN_MOMENTUM { v / m } else { Vec3::ZERO });
+                s.directions
+                    .push(if m > MIN_MOMENTUM { v / m } else { Vec3::ZERO });
                 s.magnitudes.push(m);
             }
         }
-        Index { clips, events, subsets, skeletons }
+        Index {
+            clips,
+            events,
+            subsets,
+            skeletons,
+        }
     }
 
     /// Subsets of one topology.
-    pub fn subsets_of<'a>(&'a self, topology: &'a str) -> impl Iterator<Item = (&'a SubsetKey, &'a Subset)> + 'a {
-        self.subsets.iter().filter(move |((t, _), _)| t == topology).map(|((_, k), s)| (k, s))
+    pub fn subsets_of<'a>(
+        &'a self,
+        topology: &'a str,
+    ) -> impl Iterator<Item = (&'a SubsetKey, &'a Subset)> + 'a {
+        self.subsets
+            .iter()
+            .filter(move |((t, _), _)| t == topology)
+            .map(|((_, k), s)| (k, s))
     }
 
     /// Bytes of packed momentum data per event (directions + magnitudes), for a skeleton of
@@ -123,12 +142,24 @@ impl Index {
 
     /// Rough total of the index's heap bytes: packed subsets, event momenta, clip frames.
     pub fn heap_bytes(&self) -> usize {
-        let subsets: usize = self.subsets.values().map(|s| s.directions.len() * 12 + s.magnitudes.len() * 4 + s.events.len() * 8).sum();
-        let events: usize = self.events.iter().map(|e| e.momenta.len() * 12 + std::mem::size_of::<EventRecord>()).sum();
+        let subsets: usize = self
+            .subsets
+            .values()
+            .map(|s| s.directions.len() * 12 + s.magnitudes.len() * 4 + s.events.len() * 8)
+            .sum();
+        let events: usize = self
+            .events
+            .iter()
+            .map(|e| e.momenta.len() * 12 + std::mem::size_of::<EventRecord>())
+            .sum();
         let clips: usize = self
             .clips
             .iter()
-            .map(|c| c.clip.rotations.len() * 16 + c.clip.root_translation.len() * 12 + c.clip.translations.as_ref().map_or(0, |t| t.len() * 12))
+            .map(|c| {
+                c.clip.rotations.len() * 16
+                    + c.clip.root_translation.len() * 12
+                    + c.clip.translations.as_ref().map_or(0, |t| t.len() * 12)
+            })
             .sum();
         subsets + events + clips
     }

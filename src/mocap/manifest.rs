@@ -141,9 +141,10 @@ impl Manifest {
         if m.root.is_none() {
             m.root = path.parent().map(Path::to_path_buf);
         } else if let (Some(r), Some(dir)) = (&m.root, path.parent())
-            && r.is_relative() {
-                m.root = Some(dir.join(r));
-            }
+            && r.is_relative()
+        {
+            m.root = Some(dir.join(r));
+        }
         m.validate(path)?;
         Ok(m)
     }
@@ -167,13 +168,15 @@ impl Manifest {
                 message,
             };
             if let Some(f) = c.fps.or(self.defaults.fps)
-                && !(f.is_finite() && f > 0.0 && f <= 10_000.0) {
-                    return Err(bad(format!("fps {f} is not a usable frame rate")));
-                }
+                && !(f.is_finite() && f > 0.0 && f <= 10_000.0)
+            {
+                return Err(bad(format!("fps {f} is not a usable frame rate")));
+            }
             if let Some(s) = c.scale
-                && !(s.is_finite() && s > 0.0) {
-                    return Err(bad(format!("scale {s} must be positive")));
-                }
+                && !(s.is_finite() && s > 0.0)
+            {
+                return Err(bad(format!("scale {s} must be positive")));
+            }
             for p in &c.perturbations {
                 if !(p.force.iter().all(|v| v.is_finite())
                     && p.duration.is_finite()

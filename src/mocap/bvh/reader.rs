@@ -306,10 +306,7 @@ fn parse_motion(
         let line = &text[start..end];
         let before = values.len();
         let mut found = 0usize;
-        for field in line
-            .split([' ', '\t', '\r'])
-            .filter(|f| !f.is_empty())
-        {
+        for field in line.split([' ', '\t', '\r']).filter(|f| !f.is_empty()) {
             found += 1;
             if found > channels {
                 continue;
