@@ -3,3 +3,4 @@
 
 pub mod body;
 pub mod momentum;
+pub mod sim;

@@ -1,0 +1,240 @@
+//! Physically simulated pushes on real captures (Zordan & Hodgins 2002, "Motion capture-driven
+//! simulations that hit and react"), on rapier3d.
+//!
+//! The body: one rapier rigid body per massive segment of [`BodyModel`] (capsule collider,
+//! mass, COM and inertia from the segment table), spherical joints with implicit PD motors
+//! that track the capture's local rotations (with the capture's joint rates as velocity
+//! targets), and a root spring: a world-aligned, force-limited spring-damper from a kinematic
+//! anchor on the captured root to the pelvis, plus an angular spring to the captured pelvis
+//! orientation. A feed-forward force m (a_com − g) and torque dL/dt, read from the capture,
+//! act on the pelvis so the whole body follows the captured COM without the spring having to
+//! lag behind (the "hand of god" carries the weight; the ground plane with friction catches
+//! feet that the push drives into it). A push is an impulse J = F·Δt spread over its duration
+//! at the exertion joint's body; for a short reaction delay after it the horizontal and angular
+//! root gains drop (a person does not resist before reacting), then ramp back, so the body is
+//! moved by the push and recovers toward the capture.
+//!
+//! Everything is pure: clips in, clips out, deterministic (rapier is deterministic for the
+//! same inputs on one machine; nothing here is random).
+
+pub mod metrics;
+mod reference;
+mod rig;
+mod run;
+
+use glam::{Quat, Vec3};
+
+use crate::labels::{Direction, Exertion, Strength};
+use crate::mocap::Clip;
+use crate::physics::body::BodyModel;
+
+pub use reference::GRAVITY;
+
+/// A push to simulate.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PushSpec {
+    /// Frame of the base clip where the force starts.
+    pub frame: usize,
+    pub exertion: Exertion,
+    /// Impulse magnitude |F|·Δt (N·s). 0 simulates the capture without a push.
+    pub impulse: f32,
+    /// Direction of the force in the heading frame at `frame` (+Z forward, +X left, Y up);
+    /// normalised inside.
+    pub direction: Vec3,
+    /// Seconds the force lasts (constant force).
+    pub duration: f32,
+}
+
+impl PushSpec {
+    /// The direction bin of the force.
+    pub fn direction_bin(&self) -> Direction {
+        Direction::of_force(self.direction)
+    }
+    /// The strength level of the impulse for a body of `mass` kg.
+    pub fn strength(&self, mass: f32) -> Strength {
+        Strength::of_impulse(self.impulse, mass)
+    }
+}
+
+/// Gains of the joint motors.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JointGains {
+    /// Natural frequency (rad/s) of the joint PD: stiffness I ω², damping 2ζω I, with I the
+    /// inertia of everything the joint carries about the joint (implicit, force-based motors).
+    pub omega: f32,
+    pub zeta: f32,
+    /// Scale of the per-joint torque limits (1 = adult strength, see `rig::torque_limit`).
+    pub torque_scale: f32,
+}
+
+impl JointGains {
+    /// (stiffness, damping) per unit of carried inertia.
+    pub fn joint_pd(&self) -> (f32, f32) {
+        (self.omega * self.omega, 2.0 * self.zeta * self.omega)
+    }
+}
+
+/// The root spring (SI units, force-based).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RootSpring {
+    /// Horizontal stiffness (N/m) and damping (N·s/m).
+    pub lin_stiffness: f32,
+    pub lin_damping: f32,
+    /// Vertical stiffness and damping.
+    pub vert_stiffness: f32,
+    pub vert_damping: f32,
+    /// Angular stiffness (N·m/rad) and damping (N·m·s/rad).
+    pub ang_stiffness: f32,
+    pub ang_damping: f32,
+    /// Force limit per axis (N) and torque limit per axis (N·m).
+    pub max_force: f32,
+    pub max_torque: f32,
+}
+
+/// Simulation settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SimConfig {
+    /// Physics rate (Hz); the actual step divides the clip's frame time evenly, at least this.
+    pub rate_hz: f32,
+    pub solver_iterations: usize,
+    /// Seconds of history kept before the push in the window (less if the clip is shorter).
+    pub history: f32,
+    /// Seconds recorded after the push (the window needs all of it).
+    pub after: f32,
+    /// Ground friction coefficient.
+    pub friction: f32,
+    pub gains: JointGains,
+    pub root: RootSpring,
+    /// Seconds after the push starts during which the root spring is weakened.
+    pub reaction_delay: f32,
+    /// Seconds over which it then ramps back to full strength.
+    pub reaction_ramp: f32,
+    /// Root spring (horizontal, angular) gain factor during the reaction delay.
+    pub reaction_gain: f32,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        SimConfig {
+            rate_hz: 240.0,
+            solver_iterations: 8,
+            history: 1.0,
+            after: 1.6,
+            friction: 0.9,
+            gains: JointGains {
+                omega: 120.0,
+                zeta: 1.0,
+                torque_scale: 1.0,
+            },
+            root: RootSpring {
+                lin_stiffness: 1500.0,
+                lin_damping: 600.0,
+                vert_stiffness: 20000.0,
+                vert_damping: 1500.0,
+                ang_stiffness: 800.0,
+                ang_damping: 120.0,
+                max_force: 1500.0,
+                max_torque: 400.0,
+            },
+            reaction_delay: 0.15,
+            reaction_ramp: 0.35,
+            reaction_gain: 0.1,
+        }
+    }
+}
+
+/// A simulated window.
+#[derive(Clone, Debug)]
+pub struct SimResult {
+    /// The simulated frames (the window), same skeleton and rate as the base clip.
+    pub clip: Clip,
+    /// First frame of the window in the base clip.
+    pub window_start: usize,
+    /// Frame of the window where the push starts.
+    pub push_frame_in_window: usize,
+    /// The force (N) in the heading frame at the push frame, and in the world.
+    pub force_heading: Vec3,
+    pub force_world: Vec3,
+    /// The joint the push acted on.
+    pub joint: usize,
+    /// Whole-body COM velocity (m/s) of the simulated body at every window frame, from the
+    /// rigid bodies' own velocities (exact, not differenced).
+    pub com_velocity: Vec<Vec3>,
+    /// Whole-body COM (m) of the simulated body at every window frame.
+    pub com: Vec<Vec3>,
+    /// Height of the ground plane (m).
+    pub ground_y: f32,
+    /// Deepest any capsule went below the ground over the window (m, ≥ 0).
+    pub max_sink: f32,
+    /// Physics steps taken and the step (s).
+    pub steps: usize,
+    pub dt: f32,
+}
+
+/// Why a push could not be simulated.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum SimError {
+    #[error("push frame {frame} is outside the clip ({frames} frames)")]
+    PushOutOfRange { frame: usize, frames: usize },
+    #[error("clip too short: {need} frames needed after the push, {have} available")]
+    TooShort { need: usize, have: usize },
+    #[error("the skeleton has no joint for exertion {0}")]
+    NoExertionJoint(Exertion),
+    #[error("push parameters must be finite, impulse ≥ 0 and duration > 0")]
+    BadPush,
+    #[error("the simulation diverged at window frame {frame}")]
+    Diverged { frame: usize },
+}
+
+/// Simulates a push on a clip (metres, scaled) and records the window around it: up to
+/// `cfg.history` seconds before the push and `cfg.after` seconds after it.
+pub fn simulate_push(
+    clip: &Clip,
+    body: &BodyModel,
+    push: &PushSpec,
+    cfg: &SimConfig,
+) -> Result<SimResult, SimError> {
+    let frames = clip.frames();
+    if push.frame >= frames {
+        return Err(SimError::PushOutOfRange {
+            frame: push.frame,
+            frames,
+        });
+    }
+    if !(push.impulse.is_finite()
+        && push.impulse >= 0.0
+        && push.duration.is_finite()
+        && push.duration > 0.0
+        && push.direction.is_finite())
+    {
+        return Err(SimError::BadPush);
+    }
+    let after = (cfg.after / clip.frame_time).ceil() as usize;
+    if push.frame + after >= frames {
+        return Err(SimError::TooShort {
+            need: after,
+            have: frames - 1 - push.frame,
+        });
+    }
+    let joint = push
+        .exertion
+        .joint(&clip.skeleton)
+        .ok_or(SimError::NoExertionJoint(push.exertion))?;
+    let history = (cfg.history / clip.frame_time).round() as usize;
+    let start = push.frame.saturating_sub(history);
+    run::simulate_window(clip, body, start, push.frame + after + 1, push, joint, cfg)
+}
+
+/// Rotation helpers between glam 0.34 (ours) and rapier's glam (0.33, via glamx).
+pub(crate) fn rv(v: Vec3) -> rapier3d::math::Vector {
+    rapier3d::math::Vector::new(v.x, v.y, v.z)
+}
+pub(crate) fn gv(v: rapier3d::math::Vector) -> Vec3 {
+    Vec3::new(v.x, v.y, v.z)
+}
+pub(crate) fn rq(q: Quat) -> rapier3d::math::Rotation {
+    rapier3d::math::Rotation::from_xyzw(q.x, q.y, q.z, q.w)
+}
+pub(crate) fn gq(q: rapier3d::math::Rotation) -> Quat {
+    Quat::from_xyzw(q.x, q.y, q.z, q.w)
+}
