@@ -165,6 +165,28 @@ impl Index {
     }
 }
 
+/// The event-aligned momentum samples of a clip: heading-frame joint momenta
+/// ([`crate::physics::momentum::clip_momenta`]), [`SAMPLES_PER_MATCH`] samples every 1/6 s from
+/// `frame`. The store computes these at ingest; the engine's predictions go through the same
+/// pipeline, so query and candidates are comparable.
+pub fn event_momenta(
+    body: &crate::physics::body::BodyModel,
+    clip: &Clip,
+    frame: usize,
+) -> Vec<Vec3> {
+    use crate::physics::momentum::{SAMPLE_INTERVAL, clip_momenta, resample};
+    let (_, local, _) = clip_momenta(body, clip);
+    resample(
+        &local,
+        clip.joints(),
+        clip.frame_time,
+        frame as f32 * clip.frame_time,
+        SAMPLE_INTERVAL,
+        SAMPLES_PER_MATCH,
+    )
+    .values
+}
+
 /// A shared, atomically replaceable index: readers take a snapshot ([`IndexHandle::load`]) and
 /// keep it for their whole query; [`IndexHandle::store`] swaps in a new one without blocking them.
 #[derive(Debug)]

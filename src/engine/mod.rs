@@ -1,4 +1,245 @@
 //! The online stage (the paper's sections V and VI): prediction, subset localization,
-//! retrieval, blending. Pure and synchronous: no async, no I/O.
+//! retrieval, blending. Pure and synchronous: no async, no I/O. The server calls
+//! [`Engine::react`] off the reactor.
 
+pub mod blend;
 pub mod index;
+pub mod predict;
+pub mod retrieve;
+pub mod session;
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use glam::{Quat, Vec3};
+use serde::{Deserialize, Serialize};
+
+pub use blend::{BlendConfig, BlendMethod};
+pub use index::{Index, IndexHandle};
+pub use predict::{PredictConfig, PredictionModel};
+pub use session::{Playhead, Pose, Session};
+
+use crate::labels::{Direction, Exertion, MAX_IMPULSE, MotionType, Strength, SubsetKey};
+use crate::mocap::Clip;
+use crate::mocap::kinematics::{self, Heading, HeadingRule};
+use crate::physics::body::BodyModel;
+
+/// What can go wrong answering a request.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum EngineError {
+    /// The request itself is wrong (maps to INVALID_ARGUMENT).
+    #[error("invalid input: {0}")]
+    InvalidInput(String),
+    /// The request is fine but there is nothing to answer it with (unknown skeleton kind, empty
+    /// database, no poses yet).
+    #[error("no data: {0}")]
+    NoData(String),
+}
+
+/// Engine parameters.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct EngineConfig {
+    pub predict: PredictConfig,
+    pub blend: BlendConfig,
+    /// σ of the Gaussian joint weights over hierarchy depth.
+    pub weight_sigma: f32,
+    /// Seconds of pose history a session keeps.
+    pub history_seconds: f32,
+    /// Number of runner-up candidates reported.
+    pub runner_ups: usize,
+    /// Motion type assumed when the history is too short to classify.
+    pub default_motion: MotionType,
+}
+
+impl Default for EngineConfig {
+    fn default() -> Self {
+        Self {
+            predict: PredictConfig::default(),
+            blend: BlendConfig::default(),
+            weight_sigma: 2.5,
+            history_seconds: 2.0,
+            runner_ups: 4,
+            default_motion: MotionType::Walk,
+        }
+    }
+}
+
+/// In which frame a force is given.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ForceFrame {
+    World,
+    /// The character's heading frame (+Z forward, +X left, Y up).
+    Heading,
+}
+
+/// A push: where, how hard (N), which way, for how long (s).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Perturbation {
+    pub joint: Exertion,
+    pub force: Vec3,
+    pub frame: ForceFrame,
+    pub duration: f32,
+}
+
+/// Microseconds spent per stage.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct StageTimings {
+    pub classify_us: u64,
+    pub predict_us: u64,
+    pub locate_us: u64,
+    pub retrieve_us: u64,
+    pub blend_us: u64,
+}
+
+/// What was retrieved and from where.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Retrieval {
+    pub clip_id: i64,
+    pub clip_name: String,
+    pub event_id: i64,
+    /// Frame of the retrieved clip where its push lands.
+    pub event_frame: usize,
+    /// The subset searched.
+    pub subset: SubsetKey,
+    /// The subset asked for, when it was empty and `subset` is its nearest neighbour.
+    pub fallback_from: Option<SubsetKey>,
+    pub score: f32,
+    /// Candidates searched.
+    pub candidates: usize,
+    /// Next best (event id, score).
+    pub runner_ups: Vec<(i64, f32)>,
+}
+
+/// The answer to a push.
+#[derive(Clone, Debug)]
+pub struct Reaction {
+    /// K predicted frames from the push (frame 0 = the pose at the push).
+    pub predicted: Vec<Pose>,
+    /// The blended continuation from the push on.
+    pub continuation: Vec<Pose>,
+    /// Seconds between frames of both.
+    pub frame_time: f32,
+    pub retrieval: Retrieval,
+    pub motion: MotionType,
+    /// ΔL of eq. 5 (world, kg·m²/s).
+    pub delta_l: Vec3,
+    pub timings: StageTimings,
+}
+
+/// The synthesis engine: an index snapshot source and parameters. Cheap to share (`Arc`).
+#[derive(Debug)]
+pub struct Engine {
+    pub index: Arc<IndexHandle>,
+    pub config: EngineConfig,
+}
+
+pub mod react;
+
+impl Engine {
+    pub fn new(index: Arc<IndexHandle>, config: EngineConfig) -> Self {
+        Self { index, config }
+    }
+
+    /// Opens a session for a skeleton kind and a body (kg, m).
+    pub fn session(&self, topology: &str, mass: f32, height: f32) -> Result<Session, EngineError> {
+        if !(mass.is_finite() && (20.0..=300.0).contains(&mass)) {
+            return Err(EngineError::InvalidInput(format!(
+                "body mass {mass} kg is outside 20–300 kg"
+            )));
+        }
+        if !(height.is_finite() && (0.5..=2.8).contains(&height)) {
+            return Err(EngineError::InvalidInput(format!(
+                "body height {height} m is outside 0.5–2.8 m"
+            )));
+        }
+        let index = self.index.load();
+        let Some(rec) = index.clips.iter().find(|c| c.topology == topology) else {
+            return Err(EngineError::NoData(format!(
+                "unknown skeleton kind {topology:?}"
+            )));
+        };
+        let mut skel = (*rec.clip.skeleton).clone();
+        skel.scale(height / rec.height.max(0.5));
+        let body = BodyModel::new(&skel, mass, height);
+        Ok(Session {
+            topology: topology.to_string(),
+            skeleton: Arc::new(skel),
+            body,
+            history: Default::default(),
+            playhead: None,
+            history_seconds: self.config.history_seconds as f64,
+            frame_time: rec.clip.frame_time,
+        })
+    }
+
+    /// Answers a push with the default strategy (the paper's, with our prediction model).
+    pub fn react(&self, session: &Session, push: &Perturbation) -> Result<Reaction, EngineError> {
+        react::react(self, session, push, &react::Options::default())
+    }
+}
+
+/// Checks a perturbation's values.
+pub fn validate_perturbation(p: &Perturbation, mass: f32) -> Result<(), EngineError> {
+    let bad = |m: String| Err(EngineError::InvalidInput(m));
+    if !p.force.is_finite() {
+        return bad("force is not finite".into());
+    }
+    if !(p.duration.is_finite() && p.duration > 0.0 && p.duration <= 1.0) {
+        return bad(format!("duration {} s must be in (0, 1]", p.duration));
+    }
+    let impulse = p.force.length() * p.duration;
+    if impulse <= 0.0 {
+        return bad("force is zero".into());
+    }
+    let limit = MAX_IMPULSE * mass / 70.0;
+    if impulse > limit {
+        return bad(format!(
+            "impulse {impulse:.0} N·s exceeds the {limit:.0} N·s a body of {mass} kg can be pushed with"
+        ));
+    }
+    Ok(())
+}
+
+/// The subset key of a push on a body of `mass` kg, force given in the heading frame.
+pub fn subset_key(
+    motion: MotionType,
+    joint: Exertion,
+    force_heading: Vec3,
+    duration: f32,
+    mass: f32,
+) -> SubsetKey {
+    SubsetKey {
+        motion,
+        exertion: joint,
+        strength: Strength::of_impulse(force_heading.length() * duration, mass),
+        direction: Direction::of_force(force_heading),
+    }
+}
+
+/// The heading of a clip's frame.
+pub fn heading_at(clip: &Clip, f: usize) -> Heading {
+    let rule = HeadingRule::for_skeleton(&clip.skeleton);
+    let poses = kinematics::forward_kinematics(&clip.slice(f, f + 1));
+    Heading::of(&rule, poses.frame_positions(0), poses.frame_orientations(0))
+}
+
+/// Frames of a clip as timed poses starting at `t0`.
+pub fn to_poses(clip: &Clip, t0: f64) -> Vec<Pose> {
+    (0..clip.frames())
+        .map(|f| Pose {
+            time: t0 + f as f64 * clip.frame_time as f64,
+            root: clip.root_translation[f],
+            rotations: clip.frame_rotations(f).to_vec(),
+        })
+        .collect()
+}
+
+fn micros(t: Instant) -> u64 {
+    t.elapsed().as_micros() as u64
+}
+
+/// Identity-rotation check used by tests and validation.
+pub fn is_unit(q: Quat) -> bool {
+    (q.length() - 1.0).abs() <= 1e-2
+}

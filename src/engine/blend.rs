@@ -1,0 +1,194 @@
+//! Blending: align the retrieved clip to the character, then a smooth transition onto it.
+//!
+//! Alignment rotates the retrieved clip about +Y so its heading at the push frame is the
+//! character's, moves it so its root lands under the character's, and scales its root
+//! translation by the ratio of leg lengths (the character's size over the capture subject's).
+//!
+//! Two transitions, compared by `recoil eval`:
+//! - [`BlendMethod::Inertialize`] (default): the difference between the character's pose (and
+//!   joint velocities) and the clip's first frame is carried as an offset that decays to zero
+//!   with a critically damped spring of half-life [`BlendConfig::half_life`] (inertialization,
+//!   Bollo, GDC 2018, in the spring form Holden describes).
+//! - [`BlendMethod::Crossfade`]: a smoothstep-weighted slerp from the predicted frames to the
+//!   clip over [`BlendConfig::crossfade`] seconds.
+
+use glam::{Quat, Vec3};
+
+use crate::mocap::kinematics::{self, Heading, HeadingRule};
+use crate::mocap::names::{self, Role};
+use crate::mocap::{Clip, Skeleton};
+
+/// Transition kind.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BlendMethod {
+    Inertialize,
+    Crossfade,
+}
+
+/// Blending parameters.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct BlendConfig {
+    pub method: BlendMethod,
+    /// Half-life (s) of the inertialization offset.
+    pub half_life: f32,
+    /// Length (s) of the cross-fade.
+    pub crossfade: f32,
+    /// Seconds of continuation returned after the push.
+    pub duration: f32,
+}
+
+impl Default for BlendConfig {
+    fn default() -> Self {
+        Self {
+            method: BlendMethod::Inertialize,
+            half_life: 0.12,
+            crossfade: 0.3,
+            duration: 2.0,
+        }
+    }
+}
+
+/// Sum of thigh and shin bone lengths (m), a measure of body size; falls back to the root's
+/// height in the rest pose when there are no legs by name.
+pub fn leg_length(skel: &Skeleton) -> f32 {
+    let roles = names::roles(skel);
+    let bones = skel.bone_lengths();
+    let children = skel.children();
+    let mut len = 0.0;
+    let mut count = 0;
+    for j in 0..skel.len() {
+        if matches!(roles[j].0, Role::Thigh | Role::Shin) {
+            // A joint's bone goes to its child: take the longest child's offset.
+            len += children[j].iter().map(|&c| bones[c]).fold(0.0, f32::max);
+            count += 1;
+        }
+    }
+    if count >= 2 {
+        len / (count as f32 / 2.0)
+    } else {
+        bones.iter().sum::<f32>() / 4.0
+    }
+}
+
+/// Samples a clip at `n` times `t0 + k·dt` (s), slerping between frames; past the end the last
+/// frame is held.
+pub fn resample_clip(clip: &Clip, t0: f32, dt: f32, n: usize) -> Clip {
+    let j = clip.joints();
+    let last = clip.frames() - 1;
+    let mut out = Clip {
+        skeleton: clip.skeleton.clone(),
+        frame_time: dt,
+        root_translation: Vec::with_capacity(n),
+        rotations: Vec::with_capacity(n * j),
+        translations: None,
+    };
+    for k in 0..n {
+        let x = ((t0 + k as f32 * dt) / clip.frame_time).clamp(0.0, last as f32);
+        let (f0, w) = (x.floor() as usize, x.fract());
+        let f1 = (f0 + 1).min(last);
+        out.root_translation
+            .push(clip.root_translation[f0].lerp(clip.root_translation[f1], w));
+        let (a, b) = (clip.frame_rotations(f0), clip.frame_rotations(f1));
+        for i in 0..j {
+            out.rotations.push(a[i].slerp(b[i], w));
+        }
+    }
+    out
+}
+
+/// Moves, turns and scales `target` so that its frame 0 stands where `character` (a pose's
+/// heading) stands, facing the same way. `scale` multiplies the root's displacement and height.
+pub fn align(target: &mut Clip, character: Heading, scale: f32) {
+    let rule = HeadingRule::for_skeleton(&target.skeleton);
+    let first = kinematics::forward_kinematics(&target.slice(0, 1));
+    let own = Heading::of(&rule, first.frame_positions(0), first.frame_orientations(0));
+    let turn = Quat::from_rotation_y(character.yaw - own.yaw);
+    for f in 0..target.frames() {
+        let r = target.root_translation[f];
+        let flat = Vec3::new(r.x, 0.0, r.z) - own.origin;
+        target.root_translation[f] =
+            character.origin + turn * (flat * scale) + Vec3::Y * (r.y * scale);
+        let q = &mut target.rotations[f * target.skeleton.len()];
+        *q = (turn * *q).normalize();
+    }
+}
+
+/// Critically damped decay of an offset x₀ with velocity v₀ (Holden's spring form).
+fn decay(x0: Vec3, v0: Vec3, half_life: f32, t: f32) -> Vec3 {
+    let y = 2.0 * std::f32::consts::LN_2 / half_life.max(1e-3);
+    let j1 = v0 + x0 * y;
+    (x0 + j1 * t) * (-y * t).exp()
+}
+
+/// Inertialization from the character's current pose (`cur`, with the pose one frame before,
+/// `prev`, for velocities) onto `target` (already aligned, same frame time).
+pub fn inertialize(
+    prev: (&[Quat], Vec3),
+    cur: (&[Quat], Vec3),
+    target: &Clip,
+    half_life: f32,
+) -> Clip {
+    let dt = target.frame_time;
+    let n = target.joints();
+    let mut out = target.clone();
+    if target.frames() == 0 {
+        return out;
+    }
+    let t1 = if target.frames() > 1 { 1 } else { 0 };
+    let (tr0, tr1) = (
+        target.frame_rotations(0).to_vec(),
+        target.frame_rotations(t1).to_vec(),
+    );
+    let mut x0 = Vec::with_capacity(n + 1);
+    let mut v0 = Vec::with_capacity(n + 1);
+    for j in 0..n {
+        // Offsets as rotation vectors: character ∘ target⁻¹.
+        let off = |c: Quat, t: Quat| {
+            let mut d = c * t.conjugate();
+            if d.w < 0.0 {
+                d = -d;
+            }
+            d.to_scaled_axis()
+        };
+        let o_now = off(cur.0[j], tr0[j]);
+        // The target one frame before its start, extrapolated backwards.
+        let before = ((tr0[j] * tr1[j].conjugate()) * tr0[j]).normalize();
+        let o_prev = off(prev.0[j], before);
+        x0.push(o_now);
+        v0.push((o_now - o_prev) / dt);
+    }
+    let root_off = cur.1 - target.root_translation[0];
+    let root_prev = prev.1 - (target.root_translation[0] * 2.0 - target.root_translation[t1]);
+    x0.push(root_off);
+    v0.push((root_off - root_prev) / dt);
+    for f in 0..out.frames() {
+        let t = f as f32 * dt;
+        for j in 0..n {
+            let o = decay(x0[j], v0[j], half_life, t);
+            let k = f * n + j;
+            out.rotations[k] = (Quat::from_scaled_axis(o) * out.rotations[k]).normalize();
+        }
+        out.root_translation[f] += decay(x0[n], v0[n], half_life, t);
+    }
+    out
+}
+
+/// Cross-fade from `source` (the predicted frames) onto `target` over `seconds`.
+pub fn crossfade(source: &Clip, target: &Clip, seconds: f32) -> Clip {
+    let n = target.joints();
+    let mut out = target.clone();
+    for f in 0..out.frames().min(source.frames()) {
+        let x = (f as f32 * target.frame_time / seconds.max(1e-3)).clamp(0.0, 1.0);
+        let w = x * x * (3.0 - 2.0 * x);
+        out.root_translation[f] = source.root_translation[f].lerp(target.root_translation[f], w);
+        for j in 0..n {
+            let k = f * n + j;
+            out.rotations[k] = source.rotations[k]
+                .slerp(target.rotations[k], w)
+                .normalize();
+        }
+    }
+    out
+}

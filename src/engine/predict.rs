@@ -1,0 +1,291 @@
+//! Prediction (the paper's eq. 5–7): the change of angular momentum a push causes, and the K
+//! frames that follow it.
+//!
+//! The nominal motion is what the character would have done without the push: the rest of a
+//! database clip when the client plays one, else an extrapolation of the newest pose (every
+//! joint keeps turning at its current local angular velocity, decaying with
+//! [`PredictConfig::nominal_decay`]; the root keeps its horizontal velocity).
+//!
+//! On top of it the push adds, decaying with [`PredictConfig::decay`] as balance recovers:
+//! - [`PredictionModel::Paper`]: ΔL = r × F·Δt at the struck joint only (eq. 7), turned into an
+//!   extra angular velocity of that joint's segment, Δω = ΔL / I (I about the joint, along ΔL).
+//! - [`PredictionModel::Chain`] (default): the same ΔL about the struck joint's pivot (its
+//!   parent) turns the whole subtree hanging from the pivot, plus the whole body turns about its
+//!   COM by (c→point) × J / I_body and the root takes the linear impulse Δv = J / m.
+//!
+//! In both, the root takes the linear impulse F·Δt / m, decaying with
+//! [`PredictConfig::root_decay`]. Predicted momenta come from the predicted frames through the
+//! same pipeline as the database's ([`crate::physics::momentum::clip_momenta`]).
+
+use glam::{Quat, Vec3};
+
+use crate::mocap::Clip;
+use crate::mocap::kinematics::{self, GlobalPoses};
+use crate::physics::body::BodyModel;
+use crate::physics::momentum::{self, SAMPLE_INTERVAL, SAMPLES_PER_MATCH, Samples};
+
+/// Which prediction model to use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PredictionModel {
+    Paper,
+    Chain,
+}
+
+/// Prediction parameters.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct PredictConfig {
+    pub model: PredictionModel,
+    /// Seconds predicted after the push (≥ the 1.5 s the similarity compares).
+    pub horizon: f32,
+    /// Time constant (s) of the decay of the push's extra angular velocity.
+    pub decay: f32,
+    /// Time constant (s) of the decay of the root's extra linear velocity.
+    pub root_decay: f32,
+    /// Time constant (s) of the decay of the extrapolated joint velocities.
+    pub nominal_decay: f32,
+}
+
+impl Default for PredictConfig {
+    fn default() -> Self {
+        Self {
+            model: PredictionModel::Chain,
+            horizon: 1.6,
+            decay: 0.35,
+            root_decay: 0.5,
+            nominal_decay: 0.3,
+        }
+    }
+}
+
+/// A push on a joint: force in newtons (world frame) for `duration` seconds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Push {
+    pub joint: usize,
+    pub force: Vec3,
+    pub duration: f32,
+}
+
+/// What [`predict`] returns.
+#[derive(Clone, Debug)]
+pub struct Prediction {
+    /// K frames from the push (frame 0 is the pose at the push).
+    pub frames: Clip,
+    /// Heading-frame joint momenta, [`SAMPLES_PER_MATCH`] samples every 1/6 s from the push.
+    pub momenta: Samples,
+    /// ΔL (world, kg·m²/s) of eq. 5.
+    pub delta_l: Vec3,
+}
+
+/// Extends `history` (whose last frame is "now") by `frames` extrapolated frames.
+pub fn extrapolate(history: &Clip, frames: usize, decay: f32) -> Clip {
+    let mut out = history.clone();
+    let n = history.frames();
+    let j = history.joints();
+    let dt = history.frame_time;
+    let last = history.frame_rotations(n - 1).to_vec();
+    let prev = if n >= 2 {
+        history.frame_rotations(n - 2).to_vec()
+    } else {
+        last.clone()
+    };
+    let omega: Vec<Vec3> = last
+        .iter()
+        .zip(&prev)
+        .map(|(b, a)| kinematics::angular_velocity(*a, *b, dt))
+        .collect();
+    let r1 = history.root_translation[n - 1];
+    let r0 = if n >= 2 {
+        history.root_translation[n - 2]
+    } else {
+        r1
+    };
+    let mut v = (r1 - r0) / dt;
+    v.y = 0.0;
+    for k in 1..=frames {
+        let t = k as f32 * dt;
+        let s = decay * (1.0 - (-t / decay).exp());
+        out.root_translation.push(r1 + v * t);
+        for i in 0..j {
+            // ω is the world-frame velocity of the local rotation: rotate on the left.
+            out.rotations
+                .push((Quat::from_scaled_axis(omega[i] * s) * last[i]).normalize());
+        }
+    }
+    out
+}
+
+/// Predicts the motion after a push landing at frame `p` of `motion` (history up to `p`, the
+/// nominal future after it; at least one frame). Returns K frames from `p`.
+pub fn predict(
+    motion: &Clip,
+    p: usize,
+    body: &BodyModel,
+    push: &Push,
+    cfg: &PredictConfig,
+) -> Prediction {
+    let dt = motion.frame_time;
+    let k = ((cfg.horizon / dt).ceil() as usize + 1).min(motion.frames() - p);
+    let poses = kinematics::forward_kinematics(&motion.slice(p, p + 1));
+    let impulse = push.force * push.duration;
+    let (plan, delta_l) = plan_push(
+        &poses,
+        &motion.skeleton.parents,
+        body,
+        push,
+        impulse,
+        cfg.model,
+    );
+    // Frames from one before the push (for the angular velocity at the push) to p + k.
+    let start = p.saturating_sub(1);
+    let mut out = motion.slice(start, p + k);
+    let skel = motion.skeleton.clone();
+    let n = skel.len();
+    let mut pos = vec![Vec3::ZERO; n];
+    let mut rot = vec![Quat::IDENTITY; n];
+    for f in (p - start)..out.frames() {
+        let t = (f - (p - start)) as f32 * dt;
+        let ang = cfg.decay * (1.0 - (-t / cfg.decay).exp());
+        let lin = cfg.root_decay * (1.0 - (-t / cfg.root_decay).exp());
+        out.root_translation[f] += plan.root_dv * lin;
+        // Global orientations of this frame, then the extra rotations, back to local.
+        let frame = &mut out.rotations[f * n..(f + 1) * n];
+        kinematics::pose_into(&skel, Vec3::ZERO, frame, None, &mut pos, &mut rot);
+        let body_turn = Quat::from_scaled_axis(plan.body_dw * ang);
+        let mut new_rot = rot.clone();
+        for j in 0..n {
+            let mut q = body_turn * rot[j];
+            if plan.joint_dw != Vec3::ZERO && plan.subtree[j] {
+                q = Quat::from_scaled_axis(plan.joint_dw * ang) * q;
+            }
+            new_rot[j] = q;
+        }
+        for j in 0..n {
+            frame[j] = match skel.parents[j] {
+                None => new_rot[j],
+                Some(pj) => (new_rot[pj].conjugate() * new_rot[j]).normalize(),
+            };
+        }
+    }
+    let (_, local, _) = momentum::clip_momenta(body, &out);
+    let t0 = (p - start) as f32 * dt;
+    let momenta = momentum::resample(&local, n, dt, t0, SAMPLE_INTERVAL, SAMPLES_PER_MATCH);
+    let frames = out.slice(p - start, out.frames());
+    Prediction {
+        frames,
+        momenta,
+        delta_l,
+    }
+}
+
+/// The velocity changes a push causes, computed at the push frame.
+struct Plan {
+    root_dv: Vec3,
+    /// Whole-body angular velocity change (world), about the COM.
+    body_dw: Vec3,
+    /// Angular velocity change of the rotated joint's subtree (world).
+    joint_dw: Vec3,
+    /// Which joints the joint-level rotation moves.
+    subtree: Vec<bool>,
+}
+
+fn plan_push(
+    poses: &GlobalPoses,
+    parents: &[Option<usize>],
+    body: &BodyModel,
+    push: &Push,
+    impulse: Vec3,
+    model: PredictionModel,
+) -> (Plan, Vec3) {
+    let pos = poses.frame_positions(0);
+    let rot = poses.frame_orientations(0);
+    let n = pos.len();
+    let com = body.com(pos, rot);
+    let point = pos[push.joint];
+    let root_dv = impulse / body.total_mass.max(1.0);
+    let (pivot_joint, pivot) = match (model, parents[push.joint]) {
+        (PredictionModel::Paper, _) => (push.joint, point),
+        (PredictionModel::Chain, Some(pj)) => (pj, pos[pj]),
+        (PredictionModel::Chain, None) => (0, com),
+    };
+    // eq. 5. In the paper's model the lever arm runs from the struck joint's parent.
+    let lever_from = match (model, parents[push.joint]) {
+        (_, Some(pj)) => pos[pj],
+        (_, None) => com,
+    };
+    let delta_l = momentum::impulse_delta_l(lever_from, point, push.force, push.duration);
+    let mut subtree = vec![false; n];
+    subtree[pivot_joint] = true;
+    for j in 0..n {
+        if let Some(pj) = parents[j] {
+            if subtree[pj] {
+                subtree[j] = true;
+            }
+        }
+    }
+    if model == PredictionModel::Paper {
+        // Only the struck segment turns.
+        subtree
+            .iter_mut()
+            .enumerate()
+            .for_each(|(j, s)| *s = j == push.joint || is_descendant(parents, j, push.joint));
+    }
+    let members: Vec<usize> = (0..n).filter(|&j| subtree[j]).collect();
+    let joint_dw = angular_change(body, pos, rot, &members, pivot, delta_l);
+    let body_dw = if model == PredictionModel::Chain {
+        let all: Vec<usize> = (0..n).collect();
+        angular_change(body, pos, rot, &all, com, (point - com).cross(impulse))
+    } else {
+        Vec3::ZERO
+    };
+    (
+        Plan {
+            root_dv,
+            body_dw,
+            joint_dw,
+            subtree,
+        },
+        delta_l,
+    )
+}
+
+fn is_descendant(parents: &[Option<usize>], mut j: usize, of: usize) -> bool {
+    while let Some(p) = parents[j] {
+        if p == of {
+            return true;
+        }
+        j = p;
+    }
+    false
+}
+
+/// Δω = ΔL / I for a set of segments turning rigidly about `pivot`, with I their inertia about
+/// the axis of ΔL through the pivot.
+fn angular_change(
+    body: &BodyModel,
+    pos: &[Vec3],
+    rot: &[Quat],
+    members: &[usize],
+    pivot: Vec3,
+    delta_l: Vec3,
+) -> Vec3 {
+    let mag = delta_l.length();
+    if mag < 1e-9 {
+        return Vec3::ZERO;
+    }
+    let axis = delta_l / mag;
+    let mut inertia = 0.0;
+    for &j in members {
+        let s = &body.segments[j];
+        if s.mass <= 0.0 {
+            continue;
+        }
+        let c = s.com_world(pos[j], rot[j]);
+        let d = (c - pivot).reject_from_normalized(axis);
+        let own = momentum::world_inertia(s.inertia_local(s.com), rot[j]);
+        inertia += s.mass * d.length_squared() + axis.dot(own * axis);
+    }
+    // A floor so a push on a nearly massless chain does not spin it absurdly.
+    axis * (mag / inertia.max(0.05))
+}

@@ -1,0 +1,307 @@
+//! One push, end to end: current motion → classify → predict → locate → retrieve → blend.
+
+use std::time::Instant;
+
+use super::blend::{self, BlendMethod};
+use super::index::Index;
+use super::predict::{self, Prediction, Push};
+use super::retrieve::{self, Candidate, Query};
+use super::session::{self, Session};
+use super::{
+    Engine, EngineError, ForceFrame, Perturbation, Reaction, Retrieval, StageTimings, heading_at,
+    micros, subset_key, to_poses, validate_perturbation,
+};
+use crate::labels::MotionType;
+use crate::mocap::Clip;
+
+/// Where to search.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Search {
+    /// The located subset (the paper).
+    #[default]
+    Subset,
+    /// Every event of the skeleton kind, no subsets (a baseline).
+    Whole,
+}
+
+/// Which candidate to take.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Pick {
+    /// The best by eq. 8.
+    #[default]
+    Best,
+    /// A random one of the searched set (a baseline), from this seed.
+    Random(u64),
+}
+
+/// Knobs for evaluation; the server uses the defaults.
+#[derive(Default)]
+pub struct Options<'a> {
+    pub search: Search,
+    pub pick: Pick,
+    /// Events (positions in the index) that may not be retrieved.
+    pub exclude: Option<&'a (dyn Fn(usize) -> bool + Sync)>,
+    /// Use this motion type instead of classifying the history.
+    pub motion: Option<MotionType>,
+    /// Use this blend method instead of the configured one.
+    pub blend: Option<BlendMethod>,
+}
+
+/// The character's motion around the push: history up to frame `p`, nominal future after it.
+pub(crate) struct Current {
+    pub motion: Clip,
+    pub p: usize,
+    pub known_type: Option<MotionType>,
+}
+
+pub(crate) fn current_motion(
+    engine: &Engine,
+    session: &Session,
+    index: &Index,
+) -> Result<Current, EngineError> {
+    let horizon = engine
+        .config
+        .predict
+        .horizon
+        .max(engine.config.blend.duration)
+        + 0.5;
+    if let Some(ph) = &session.playhead {
+        let rec = index
+            .clips
+            .get(ph.clip)
+            .ok_or_else(|| EngineError::NoData("the playhead's clip is gone".into()))?;
+        let clip = &rec.clip;
+        let dt = clip.frame_time;
+        let p = ((ph.time / dt).round() as usize).min(clip.frames() - 1);
+        let back = (engine.config.history_seconds / dt) as usize;
+        let start = p.saturating_sub(back);
+        let motion = clip.slice(start, p + (horizon / dt) as usize + 2);
+        // A clip that ends right after the playhead is extended by extrapolation.
+        let (motion, p) = extend(motion, p - start, horizon, engine);
+        return Ok(Current {
+            motion,
+            p,
+            known_type: Some(rec.motion),
+        });
+    }
+    let dt = session.frame_time;
+    let max = (engine.config.history_seconds / dt) as usize + 1;
+    let hist =
+        session::history_clip(&session.skeleton, &session.history, dt, max).ok_or_else(|| {
+            EngineError::NoData(
+                "no poses received yet: stream the character's pose before pushing it".into(),
+            )
+        })?;
+    let p = hist.frames() - 1;
+    let (motion, p) = extend(hist, p, horizon, engine);
+    Ok(Current {
+        motion,
+        p,
+        known_type: None,
+    })
+}
+
+fn extend(motion: Clip, p: usize, horizon: f32, engine: &Engine) -> (Clip, usize) {
+    let need = (horizon / motion.frame_time).ceil() as usize + 1;
+    let have = motion.frames() - 1 - p;
+    if have >= need {
+        return (motion, p);
+    }
+    (
+        predict::extrapolate(&motion, need - have, engine.config.predict.nominal_decay),
+        p,
+    )
+}
+
+/// The motion type of the history (up to the push).
+pub(crate) fn classify(engine: &Engine, cur: &Current) -> MotionType {
+    // TODO(analysis): classify the history with crate::analysis once it lands; a played clip
+    // knows its type.
+    cur.known_type.unwrap_or(engine.config.default_motion)
+}
+
+/// Answers one push.
+pub fn react(
+    engine: &Engine,
+    session: &Session,
+    push: &Perturbation,
+    opts: &Options,
+) -> Result<Reaction, EngineError> {
+    validate_perturbation(push, session.body.total_mass)?;
+    let index = engine.index.load();
+    let mut timings = StageTimings::default();
+    let cur = current_motion(engine, session, &index)?;
+    let t = Instant::now();
+    let motion_type = opts.motion.unwrap_or_else(|| classify(engine, &cur));
+    timings.classify_us = micros(t);
+
+    let t = Instant::now();
+    let heading = heading_at(&cur.motion, cur.p);
+    let (force_world, force_heading) = match push.frame {
+        ForceFrame::World => (push.force, heading.to_local_dir(push.force)),
+        ForceFrame::Heading => (heading.to_world_dir(push.force), push.force),
+    };
+    let joint = push.joint.joint(&cur.motion.skeleton).ok_or_else(|| {
+        EngineError::NoData(format!(
+            "this skeleton kind has no joint for {}",
+            push.joint
+        ))
+    })?;
+    let body = &session.body;
+    let prediction = predict::predict(
+        &cur.motion,
+        cur.p,
+        body,
+        &Push {
+            joint,
+            force: force_world,
+            duration: push.duration,
+        },
+        &engine.config.predict,
+    );
+    timings.predict_us = micros(t);
+
+    let t = Instant::now();
+    let want = subset_key(
+        motion_type,
+        push.joint,
+        force_heading,
+        push.duration,
+        body.total_mass,
+    );
+    let whole;
+    let (key, subset) = match opts.search {
+        Search::Subset => retrieve::locate(&index, &session.topology, want).ok_or_else(|| {
+            EngineError::NoData(format!(
+                "the database has no perturbation events for skeleton kind {}",
+                session.topology
+            ))
+        })?,
+        Search::Whole => {
+            whole = retrieve::whole_database(&index, &session.topology, None);
+            (want, &whole)
+        }
+    };
+    timings.locate_us = micros(t);
+
+    let t = Instant::now();
+    let query = Query::new(&prediction.momenta, weights(engine, session));
+    let no_exclusion = |_: usize| false;
+    let exclude = opts.exclude.unwrap_or(&no_exclusion);
+    let ranked = match opts.pick {
+        Pick::Best => retrieve::scan(&query, subset, engine.config.runner_ups + 1, exclude),
+        Pick::Random(seed) => random_pick(&query, subset, seed, exclude),
+    };
+    let best = *ranked
+        .first()
+        .ok_or_else(|| EngineError::NoData(format!("subset {key} has no candidate left")))?;
+    timings.retrieve_us = micros(t);
+
+    let t = Instant::now();
+    let continuation = continue_from(
+        engine,
+        &index,
+        session,
+        &cur,
+        &prediction,
+        best.event,
+        opts.blend.unwrap_or(engine.config.blend.method),
+    );
+    timings.blend_us = micros(t);
+
+    let ev = &index.events[best.event];
+    let rec = &index.clips[ev.clip];
+    let retrieval = Retrieval {
+        clip_id: rec.id,
+        clip_name: rec.name.clone(),
+        event_id: ev.id,
+        event_frame: ev.frame,
+        subset: key,
+        fallback_from: (key != want && opts.search == Search::Subset).then_some(want),
+        score: best.score,
+        candidates: subset.events.len(),
+        runner_ups: ranked
+            .iter()
+            .skip(1)
+            .map(|c| (index.events[c.event].id, c.score))
+            .collect(),
+    };
+    let t0 = session.current().map_or(0.0, |p| p.time);
+    Ok(Reaction {
+        predicted: to_poses(&prediction.frames, t0),
+        continuation: to_poses(&continuation, t0),
+        frame_time: cur.motion.frame_time,
+        retrieval,
+        motion: motion_type,
+        delta_l: prediction.delta_l,
+        timings,
+    })
+}
+
+/// Joint weights for the session's skeleton.
+pub(crate) fn weights(engine: &Engine, session: &Session) -> Vec<f32> {
+    let massive: Vec<bool> = session.body.segments.iter().map(|s| s.mass > 0.0).collect();
+    retrieve::joint_weights(
+        &session.skeleton.depths(),
+        &massive,
+        engine.config.weight_sigma,
+    )
+}
+
+fn random_pick(
+    query: &Query,
+    subset: &super::index::Subset,
+    seed: u64,
+    exclude: &(dyn Fn(usize) -> bool + Sync),
+) -> Vec<Candidate> {
+    use rand::{Rng, SeedableRng};
+    let allowed: Vec<usize> = (0..subset.events.len())
+        .filter(|&i| !exclude(subset.events[i]))
+        .collect();
+    if allowed.is_empty() {
+        return vec![];
+    }
+    let i = allowed[rand_chacha::ChaCha8Rng::seed_from_u64(seed).random_range(0..allowed.len())];
+    vec![Candidate {
+        event: subset.events[i],
+        score: query.score(subset, i),
+    }]
+}
+
+/// The blended continuation onto event `event` of the index.
+pub(crate) fn continue_from(
+    engine: &Engine,
+    index: &Index,
+    session: &Session,
+    cur: &Current,
+    prediction: &Prediction,
+    event: usize,
+    method: BlendMethod,
+) -> Clip {
+    let ev = &index.events[event];
+    let rec = &index.clips[ev.clip];
+    let dt = cur.motion.frame_time;
+    let n = (engine.config.blend.duration / dt).ceil() as usize + 1;
+    let mut target = blend::resample_clip(&rec.clip, ev.frame as f32 * rec.clip.frame_time, dt, n);
+    target.skeleton = cur.motion.skeleton.clone();
+    let scale =
+        blend::leg_length(&session.skeleton) / blend::leg_length(&rec.clip.skeleton).max(1e-3);
+    blend::align(&mut target, heading_at(&cur.motion, cur.p), scale);
+    match method {
+        BlendMethod::Inertialize => {
+            let pf = cur.p.saturating_sub(1);
+            let prev = (
+                cur.motion.frame_rotations(pf),
+                cur.motion.root_translation[pf],
+            );
+            let now = (
+                cur.motion.frame_rotations(cur.p),
+                cur.motion.root_translation[cur.p],
+            );
+            blend::inertialize(prev, now, &target, engine.config.blend.half_life)
+        }
+        BlendMethod::Crossfade => {
+            blend::crossfade(&prediction.frames, &target, engine.config.blend.crossfade)
+        }
+    }
+}

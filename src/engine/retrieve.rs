@@ -1,0 +1,243 @@
+//! Subset localization and retrieval (the paper's section VI, eq. 8).
+//!
+//! Similarity of a query (predicted momenta) and a candidate event (database momenta from its
+//! push frame), both [`SAMPLES_PER_MATCH`] samples every 1/6 s, heading frame:
+//! S = (1/10) Σᵢ Σⱼ wⱼ L̂ᵢⱼ · L̂'ᵢⱼ, with L̂ the normalized per-joint momenta and wⱼ a Gaussian of
+//! joint depth (root heaviest), normalized over the joints that carry mass. A joint whose
+//! momentum is ~0 in both counts as agreeing (1), in one only as 0.
+
+use rayon::prelude::*;
+
+use super::index::{Index, MIN_MOMENTUM, Subset};
+use crate::labels::{Direction, MotionType, SubsetKey};
+use crate::physics::momentum::{SAMPLES_PER_MATCH, Samples};
+
+/// Subsets larger than this are scanned in parallel.
+pub const PARALLEL_SCAN_MIN: usize = 2048;
+
+/// Joint weights: exp(−d²/(2σ²)) of hierarchy depth d, zero for massless joints, summing to 1.
+pub fn joint_weights(depths: &[u32], massive: &[bool], sigma: f32) -> Vec<f32> {
+    let w: Vec<f32> = depths
+        .iter()
+        .zip(massive)
+        .map(|(&d, &m)| {
+            if m {
+                (-(d as f32).powi(2) / (2.0 * sigma * sigma)).exp()
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let sum: f32 = w.iter().sum();
+    if sum > 0.0 {
+        w.into_iter().map(|x| x / sum).collect()
+    } else {
+        w
+    }
+}
+
+/// A query prepared for scanning: unit directions and a "still" flag per sample and joint.
+pub struct Query {
+    pub joints: usize,
+    dirs: Vec<glam::Vec3>,
+    still: Vec<bool>,
+    weights: Vec<f32>,
+}
+
+impl Query {
+    /// Prepares predicted momenta and joint weights.
+    pub fn new(momenta: &Samples, weights: Vec<f32>) -> Self {
+        let joints = momenta.joints;
+        let mut dirs = Vec::with_capacity(SAMPLES_PER_MATCH * joints);
+        let mut still = Vec::with_capacity(SAMPLES_PER_MATCH * joints);
+        for k in 0..SAMPLES_PER_MATCH * joints {
+            let v = momenta.values.get(k).copied().unwrap_or_default();
+            let m = v.length();
+            dirs.push(if m > MIN_MOMENTUM {
+                v / m
+            } else {
+                glam::Vec3::ZERO
+            });
+            still.push(m <= MIN_MOMENTUM);
+        }
+        Self {
+            joints,
+            dirs,
+            still,
+            weights,
+        }
+    }
+
+    /// Similarity with event `e` (position within the subset).
+    pub fn score(&self, s: &Subset, e: usize) -> f32 {
+        let stride = s.stride();
+        let dirs = &s.directions[e * stride..(e + 1) * stride];
+        let mags = &s.magnitudes[e * stride..(e + 1) * stride];
+        let mut total = 0.0;
+        for i in 0..SAMPLES_PER_MATCH {
+            for j in 0..self.joints {
+                let w = self.weights[j];
+                if w == 0.0 {
+                    continue;
+                }
+                let k = i * self.joints + j;
+                let cand_still = mags[k] <= MIN_MOMENTUM;
+                total += w * match (self.still[k], cand_still) {
+                    (true, true) => 1.0,
+                    (false, false) => self.dirs[k].dot(dirs[k]),
+                    _ => 0.0,
+                };
+            }
+        }
+        total / SAMPLES_PER_MATCH as f32
+    }
+}
+
+/// One scored candidate.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Candidate {
+    /// Position in [`Index::events`].
+    pub event: usize,
+    pub score: f32,
+}
+
+/// Scores every event of a subset (skipping those `exclude` rejects) and returns the best
+/// `top` by score, ties broken by the lower event position (deterministic).
+pub fn scan(
+    query: &Query,
+    subset: &Subset,
+    top: usize,
+    exclude: &(dyn Fn(usize) -> bool + Sync),
+) -> Vec<Candidate> {
+    let score = |i: usize| {
+        let event = subset.events[i];
+        (!exclude(event)).then(|| Candidate {
+            event,
+            score: query.score(subset, i),
+        })
+    };
+    let mut all: Vec<Candidate> = if subset.events.len() >= PARALLEL_SCAN_MIN {
+        (0..subset.events.len())
+            .into_par_iter()
+            .filter_map(score)
+            .collect()
+    } else {
+        (0..subset.events.len()).filter_map(score).collect()
+    };
+    let cmp =
+        |a: &Candidate, b: &Candidate| b.score.total_cmp(&a.score).then(a.event.cmp(&b.event));
+    if all.len() > top {
+        all.select_nth_unstable_by(top, cmp);
+        all.truncate(top);
+    }
+    all.sort_by(cmp);
+    all
+}
+
+/// How far apart two subset keys are, for falling back to the nearest non-empty subset:
+/// motion type 8, exertion 4, each strength level 1, direction 2 (opposite 3).
+pub fn key_distance(a: &SubsetKey, b: &SubsetKey) -> u32 {
+    let motion = if a.motion == b.motion { 0 } else { 8 };
+    let exertion = if a.exertion == b.exertion { 0 } else { 4 };
+    let strength = (a.strength.index() as i32 - b.strength.index() as i32).unsigned_abs();
+    let opposite = |x: Direction, y: Direction| {
+        matches!(
+            (x, y),
+            (Direction::Front, Direction::Back)
+                | (Direction::Back, Direction::Front)
+                | (Direction::Left, Direction::Right)
+                | (Direction::Right, Direction::Left)
+        )
+    };
+    let direction = if a.direction == b.direction {
+        0
+    } else if opposite(a.direction, b.direction) {
+        3
+    } else {
+        2
+    };
+    motion + exertion + strength + direction
+}
+
+/// The subset to search: the requested one if it has events, else the nearest non-empty one of
+/// the same topology (ties: the lower key). `None` when the topology has no events at all.
+pub fn locate<'a>(
+    index: &'a Index,
+    topology: &'a str,
+    want: SubsetKey,
+) -> Option<(SubsetKey, &'a Subset)> {
+    if let Some(s) = index
+        .subsets
+        .get(&(topology.to_string(), want))
+        .filter(|s| !s.events.is_empty())
+    {
+        return Some((want, s));
+    }
+    index
+        .subsets_of(topology)
+        .filter(|(_, s)| !s.events.is_empty())
+        .min_by_key(|(k, _)| (key_distance(&want, k), **k))
+        .map(|(k, s)| (*k, s))
+}
+
+/// Every subset of a topology merged, for the whole-database baseline.
+pub fn whole_database(index: &Index, topology: &str, motion: Option<MotionType>) -> Subset {
+    let mut out = Subset::default();
+    for (k, s) in index.subsets_of(topology) {
+        if motion.is_some_and(|m| m != k.motion) {
+            continue;
+        }
+        out.joints = s.joints;
+        out.events.extend_from_slice(&s.events);
+        out.directions.extend_from_slice(&s.directions);
+        out.magnitudes.extend_from_slice(&s.magnitudes);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::labels::{Exertion, Strength};
+
+    fn key(m: MotionType, e: Exertion, s: Strength, d: Direction) -> SubsetKey {
+        SubsetKey {
+            motion: m,
+            exertion: e,
+            strength: s,
+            direction: d,
+        }
+    }
+
+    #[test]
+    fn distance_prefers_same_motion_and_joint() {
+        let want = key(
+            MotionType::Walk,
+            Exertion::Back,
+            Strength::B,
+            Direction::Front,
+        );
+        let near = key(
+            MotionType::Walk,
+            Exertion::Back,
+            Strength::C,
+            Direction::Front,
+        );
+        let far = key(
+            MotionType::Run,
+            Exertion::Back,
+            Strength::B,
+            Direction::Front,
+        );
+        assert!(key_distance(&want, &near) < key_distance(&want, &far));
+        assert_eq!(key_distance(&want, &want), 0);
+    }
+
+    #[test]
+    fn weights_are_gaussian_and_skip_massless() {
+        let w = joint_weights(&[0, 1, 2, 3], &[true, true, true, false], 1.5);
+        assert!(w[0] > w[1] && w[1] > w[2]);
+        assert_eq!(w[3], 0.0);
+        assert!((w.iter().sum::<f32>() - 1.0).abs() < 1e-6);
+    }
+}

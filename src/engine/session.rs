@@ -1,0 +1,181 @@
+//! Session state: the client's recent poses (or a playhead on a database clip), from which the
+//! current motion, velocities and momenta are computed.
+
+use std::collections::VecDeque;
+use std::sync::Arc;
+
+use glam::{Quat, Vec3};
+
+use super::EngineError;
+use crate::mocap::{Clip, Skeleton};
+use crate::physics::body::BodyModel;
+
+/// One pose of the character: time (s, the client's clock, increasing), root translation (m,
+/// world) and local rotations of every joint of the session's skeleton kind.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Pose {
+    pub time: f64,
+    pub root: Vec3,
+    pub rotations: Vec<Quat>,
+}
+
+/// Where the client is in a database clip, when it plays one: the nominal future is known.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Playhead {
+    /// Position of the clip in the index.
+    pub clip: usize,
+    /// Seconds from the clip's first frame.
+    pub time: f32,
+}
+
+/// A client's session: its skeleton kind, body, and recent motion.
+#[derive(Clone, Debug)]
+pub struct Session {
+    pub topology: String,
+    /// The session's skeleton: the kind's reference skeleton scaled to the body height.
+    pub skeleton: Arc<Skeleton>,
+    pub body: BodyModel,
+    /// Most recent poses, oldest first, at most `history_seconds` old.
+    pub history: VecDeque<Pose>,
+    pub playhead: Option<Playhead>,
+    pub(crate) history_seconds: f64,
+    /// Frame time (s) that predictions and continuations are produced at.
+    pub frame_time: f32,
+}
+
+/// Longest accepted jump between two consecutive poses' times (s); a larger gap restarts the
+/// history (the client paused).
+const MAX_POSE_GAP: f64 = 0.5;
+
+impl Session {
+    /// Adds a pose. Poses must come in time order with finite values and unit quaternions
+    /// (within 1e-2), one rotation per joint.
+    pub fn push_pose(&mut self, pose: Pose) -> Result<(), EngineError> {
+        validate_pose(&pose, self.skeleton.len())?;
+        let mut pose = pose;
+        pose.rotations.iter_mut().for_each(|q| *q = q.normalize());
+        if let Some(last) = self.history.back() {
+            if pose.time <= last.time {
+                return Err(EngineError::InvalidInput(format!(
+                    "pose time {} is not after the previous pose's {}",
+                    pose.time, last.time
+                )));
+            }
+            if pose.time - last.time > MAX_POSE_GAP {
+                self.history.clear();
+            }
+        }
+        self.playhead = None;
+        self.history.push_back(pose);
+        let newest = self.history.back().map_or(0.0, |p| p.time);
+        while self
+            .history
+            .front()
+            .is_some_and(|p| newest - p.time > self.history_seconds)
+        {
+            self.history.pop_front();
+        }
+        Ok(())
+    }
+
+    /// Plays a database clip: the history becomes the clip up to `time`, the future is the clip.
+    pub fn set_playhead(
+        &mut self,
+        clip: usize,
+        time: f32,
+        clips: usize,
+    ) -> Result<(), EngineError> {
+        if clip >= clips {
+            return Err(EngineError::NoData(format!("no clip at position {clip}")));
+        }
+        if !(time.is_finite() && time >= 0.0) {
+            return Err(EngineError::InvalidInput(format!(
+                "playhead time {time} must be finite and ≥ 0"
+            )));
+        }
+        self.history.clear();
+        self.playhead = Some(Playhead { clip, time });
+        Ok(())
+    }
+
+    /// The current pose: the newest streamed pose.
+    pub fn current(&self) -> Option<&Pose> {
+        self.history.back()
+    }
+}
+
+/// Checks a pose's shape and values.
+pub fn validate_pose(pose: &Pose, joints: usize) -> Result<(), EngineError> {
+    let bad = |m: String| Err(EngineError::InvalidInput(m));
+    if pose.rotations.len() != joints {
+        return bad(format!(
+            "pose has {} rotations, the skeleton has {joints} joints",
+            pose.rotations.len()
+        ));
+    }
+    if !pose.time.is_finite() {
+        return bad("pose time is not finite".into());
+    }
+    if !pose.root.is_finite() || pose.root.abs().max_element() > 1e5 {
+        return bad(format!(
+            "root translation {:?} is not finite or beyond 100 km",
+            pose.root
+        ));
+    }
+    for (j, q) in pose.rotations.iter().enumerate() {
+        if !q.is_finite() {
+            return bad(format!("rotation of joint {j} is not finite"));
+        }
+        if (q.length() - 1.0).abs() > 1e-2 {
+            return bad(format!(
+                "rotation of joint {j} has norm {:.4}, expected a unit quaternion",
+                q.length()
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Resamples timed poses at a fixed frame time ending at the newest pose, as a clip (slerp
+/// between poses). At most `max_frames` frames.
+pub fn history_clip(
+    skel: &Arc<Skeleton>,
+    poses: &VecDeque<Pose>,
+    frame_time: f32,
+    max_frames: usize,
+) -> Option<Clip> {
+    let last = poses.back()?;
+    let first = poses.front()?;
+    let span = last.time - first.time;
+    let n = ((span / frame_time as f64).floor() as usize + 1)
+        .min(max_frames)
+        .max(1);
+    let joints = skel.len();
+    let mut root_translation = Vec::with_capacity(n);
+    let mut rotations = Vec::with_capacity(n * joints);
+    let mut k = 0usize;
+    for i in 0..n {
+        let t = last.time - (n - 1 - i) as f64 * frame_time as f64;
+        while k + 1 < poses.len() && poses[k + 1].time < t {
+            k += 1;
+        }
+        let a = &poses[k];
+        let b = poses.get(k + 1).unwrap_or(a);
+        let w = if b.time > a.time {
+            ((t - a.time) / (b.time - a.time)).clamp(0.0, 1.0) as f32
+        } else {
+            0.0
+        };
+        root_translation.push(a.root.lerp(b.root, w));
+        for j in 0..joints {
+            rotations.push(a.rotations[j].slerp(b.rotations[j], w));
+        }
+    }
+    Some(Clip {
+        skeleton: skel.clone(),
+        frame_time,
+        root_translation,
+        rotations,
+        translations: None,
+    })
+}

@@ -1,0 +1,259 @@
+//! The engine on real captures: an in-memory index of CMU walks with labelled events, pushed
+//! through the whole online stage.
+
+use std::sync::Arc;
+
+use glam::Vec3;
+use recoil::engine::index::{ClipRecord, EventRecord, Index, IndexHandle, event_momenta};
+use recoil::engine::{Engine, EngineConfig, EngineError, ForceFrame, Perturbation, Pose};
+use recoil::labels::{Direction, Exertion, MotionType, Strength, SubsetKey};
+use recoil::mocap::kinematics::quat_angle;
+use recoil::mocap::{Clip, LoadOptions, Scale, bvh};
+use recoil::physics::body::BodyModel;
+
+fn load(rel: &str) -> Clip {
+    let dir = recoil::mocap::data_dir().expect("shared mocap (set RECOIL_MOCAP_DIR)");
+    let mut c = bvh::read_file(dir.join(rel)).unwrap();
+    c.apply(&LoadOptions {
+        scale: Scale::Fixed(0.01),
+        fps: None,
+        skip_frames: 1,
+    });
+    c
+}
+
+fn key(e: Exertion, s: Strength, d: Direction) -> SubsetKey {
+    SubsetKey {
+        motion: MotionType::Walk,
+        exertion: e,
+        strength: s,
+        direction: d,
+    }
+}
+
+/// Three walks; events at a few frames, all "walk / back / b / front" but one "waist" event.
+fn engine() -> (Engine, String) {
+    let names = [
+        "cmu/walk/07_01.bvh",
+        "cmu/walk/07_02.bvh",
+        "cmu/walk/08_01.bvh",
+    ];
+    let mut clips = Vec::new();
+    let mut events = Vec::new();
+    for (i, n) in names.iter().enumerate() {
+        let clip = load(n);
+        let topology = clip.skeleton.topology_id();
+        let body = BodyModel::default_for(&clip.skeleton);
+        for (k, frame) in [40usize, 90, 120].into_iter().enumerate() {
+            let exertion = if i == 2 && k == 2 {
+                Exertion::Waist
+            } else {
+                Exertion::Back
+            };
+            events.push(EventRecord {
+                id: (i * 10 + k) as i64,
+                clip: i,
+                frame,
+                key: key(exertion, Strength::B, Direction::Front),
+                force_heading: Vec3::new(0.0, 0.0, -200.0),
+                impulse: 20.0,
+                labelled: true,
+                group: format!("{n}@{frame}"),
+                momenta: event_momenta(&body, &clip, frame),
+            });
+        }
+        clips.push(ClipRecord {
+            id: i as i64 + 1,
+            name: n.to_string(),
+            topology,
+            motion: MotionType::Walk,
+            clip: Arc::new(clip),
+            mass: 70.0,
+            height: 1.78,
+        });
+    }
+    let topology = clips[0].topology.clone();
+    let index = Index::build(clips, events);
+    (
+        Engine::new(Arc::new(IndexHandle::new(index)), EngineConfig::default()),
+        topology,
+    )
+}
+
+fn back_push(force: Vec3) -> Perturbation {
+    Perturbation {
+        joint: Exertion::Back,
+        force,
+        frame: ForceFrame::Heading,
+        duration: 0.1,
+    }
+}
+
+#[test]
+fn playhead_push_retrieves_from_the_subset_and_joins_the_motion() {
+    let (engine, topo) = engine();
+    let mut s = engine.session(&topo, 70.0, 1.78).unwrap();
+    s.set_playhead(0, 1.0, 3).unwrap();
+    let r = engine
+        .react(&s, &back_push(Vec3::new(0.0, 0.0, -200.0)))
+        .unwrap();
+    assert_eq!(
+        r.retrieval.subset,
+        key(Exertion::Back, Strength::B, Direction::Front)
+    );
+    assert_eq!(r.retrieval.fallback_from, None);
+    assert!(
+        r.retrieval.score > 0.0 && r.retrieval.score <= 1.0 + 1e-4,
+        "{}",
+        r.retrieval.score
+    );
+    assert!(
+        r.predicted.len() as f32 * r.frame_time >= 1.5,
+        "{} predicted frames",
+        r.predicted.len()
+    );
+    assert!(r.continuation.len() as f32 * r.frame_time >= 1.9);
+    // The continuation starts where the character is.
+    let clip = &engine.index.load().clips[0].clip;
+    let p = (1.0 / clip.frame_time).round() as usize;
+    let first = &r.continuation[0];
+    assert!(
+        (first.root - clip.root_translation[p]).length() < 0.01,
+        "root jumps by {:?}",
+        first.root - clip.root_translation[p]
+    );
+    for (j, q) in first.rotations.iter().enumerate() {
+        let a = quat_angle(*q, clip.frame_rotations(p)[j]);
+        assert!(a < 0.02, "joint {j} jumps by {a} rad");
+    }
+    assert!(
+        r.continuation
+            .iter()
+            .all(|p| p.root.is_finite() && p.rotations.iter().all(|q| q.is_finite()))
+    );
+}
+
+#[test]
+fn an_empty_subset_falls_back_and_says_so() {
+    let (engine, topo) = engine();
+    let mut s = engine.session(&topo, 70.0, 1.78).unwrap();
+    s.set_playhead(1, 0.8, 3).unwrap();
+    // From the left: no such events; the nearest subset is the same joint and strength.
+    let r = engine
+        .react(&s, &back_push(Vec3::new(-200.0, 0.0, 0.0)))
+        .unwrap();
+    assert_eq!(
+        r.retrieval.fallback_from,
+        Some(key(Exertion::Back, Strength::B, Direction::Left))
+    );
+    assert_eq!(r.retrieval.subset.exertion, Exertion::Back);
+}
+
+#[test]
+fn streamed_poses_work_like_a_playhead() {
+    let (engine, topo) = engine();
+    let clip = engine.index.load().clips[1].clip.clone();
+    let mut s = engine.session(&topo, 70.0, 1.78).unwrap();
+    for f in 0..60 {
+        s.push_pose(Pose {
+            time: f as f64 * clip.frame_time as f64,
+            root: clip.root_translation[f],
+            rotations: clip.frame_rotations(f).to_vec(),
+        })
+        .unwrap();
+    }
+    let r = engine
+        .react(&s, &back_push(Vec3::new(0.0, 0.0, -200.0)))
+        .unwrap();
+    let last = s.current().unwrap();
+    assert!((r.continuation[0].root - last.root).length() < 0.01);
+    assert_eq!(r.retrieval.subset.motion, MotionType::Walk);
+}
+
+#[test]
+fn bad_requests_are_invalid_input_with_a_reason() {
+    let (engine, topo) = engine();
+    let mut s = engine.session(&topo, 70.0, 1.78).unwrap();
+    let n = s.skeleton.len();
+    let pose = |t: f64| Pose {
+        time: t,
+        root: Vec3::ZERO,
+        rotations: vec![glam::Quat::IDENTITY; n],
+    };
+    s.push_pose(pose(1.0)).unwrap();
+    let cases = [
+        (s.push_pose(pose(0.5)), "not after"),
+        (
+            s.push_pose(Pose {
+                rotations: vec![glam::Quat::IDENTITY; 3],
+                ..pose(2.0)
+            }),
+            "rotations",
+        ),
+        (
+            s.push_pose(Pose {
+                root: Vec3::NAN,
+                ..pose(2.0)
+            }),
+            "root",
+        ),
+        (
+            s.push_pose(Pose {
+                rotations: vec![glam::Quat::from_xyzw(0.0, 0.0, 0.0, 2.0); n],
+                ..pose(2.0)
+            }),
+            "unit",
+        ),
+    ];
+    for (res, want) in cases {
+        match res {
+            Err(EngineError::InvalidInput(m)) => assert!(m.contains(want), "{m:?} lacks {want:?}"),
+            other => panic!("expected InvalidInput({want}), got {other:?}"),
+        }
+    }
+    for (push, want) in [
+        (back_push(Vec3::NAN), "finite"),
+        (back_push(Vec3::new(0.0, 0.0, 1e6)), "exceeds"),
+        (back_push(Vec3::ZERO), "zero"),
+    ] {
+        match engine.react(&s, &push) {
+            Err(EngineError::InvalidInput(m)) => assert!(m.contains(want), "{m:?} lacks {want:?}"),
+            other => panic!("expected InvalidInput({want}), got {other:?}"),
+        }
+    }
+    assert!(matches!(
+        engine.session("nope", 70.0, 1.78),
+        Err(EngineError::NoData(_))
+    ));
+    assert!(matches!(
+        engine.session(&topo, f32::NAN, 1.78),
+        Err(EngineError::InvalidInput(_))
+    ));
+}
+
+#[test]
+fn an_event_matches_itself_best() {
+    let (engine, topo) = engine();
+    let index = engine.index.load();
+    let subset = &index.subsets[&(
+        topo.clone(),
+        key(Exertion::Back, Strength::B, Direction::Front),
+    )];
+    let s = engine.session(&topo, 70.0, 1.78).unwrap();
+    let massive: Vec<bool> = s.body.segments.iter().map(|x| x.mass > 0.0).collect();
+    let w = recoil::engine::retrieve::joint_weights(&s.skeleton.depths(), &massive, 2.5);
+    let ev = &index.events[subset.events[3]];
+    let q = recoil::engine::retrieve::Query::new(
+        &recoil::physics::momentum::Samples {
+            interval: 1.0 / 6.0,
+            start: 0.0,
+            joints: s.skeleton.len(),
+            values: ev.momenta.clone(),
+        },
+        w,
+    );
+    let top = recoil::engine::retrieve::scan(&q, subset, 3, &|_| false);
+    assert_eq!(top[0].event, subset.events[3]);
+    assert!((top[0].score - 1.0).abs() < 1e-3, "{}", top[0].score);
+    assert!(top[1].score < top[0].score);
+}
