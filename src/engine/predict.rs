@@ -218,10 +218,10 @@ fn plan_push(
     let mut subtree = vec![false; n];
     subtree[pivot_joint] = true;
     for j in 0..n {
-        if let Some(pj) = parents[j] {
-            if subtree[pj] {
-                subtree[j] = true;
-            }
+        if let Some(pj) = parents[j]
+            && subtree[pj]
+        {
+            subtree[j] = true;
         }
     }
     if model == PredictionModel::Paper {
