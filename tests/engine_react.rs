@@ -257,3 +257,42 @@ fn an_event_matches_itself_best() {
     assert!((top[0].score - 1.0).abs() < 1e-3, "{}", top[0].score);
     assert!(top[1].score < top[0].score);
 }
+
+#[test]
+fn evaluation_covers_every_method_and_writes_a_table() {
+    use recoil::engine::eval::{EvalOptions, Method, evaluate, to_markdown};
+    let (engine, _) = engine();
+    let report = evaluate(
+        &engine,
+        &EvalOptions {
+            window: 0.5,
+            history: 0.3,
+            ..Default::default()
+        },
+    );
+    assert!(report.queries >= 3, "{} queries", report.queries);
+    for m in Method::ALL {
+        let n = report.outcomes.iter().filter(|o| o.method == m).count();
+        assert_eq!(
+            n, report.queries,
+            "{m:?} answered {n} of {}",
+            report.queries
+        );
+    }
+    // The unperturbed base capture is found in the index: "no reaction" replays the truth here
+    // (these events are not real pushes), so its error is ~0 while retrieval's is not.
+    let none = recoil::engine::eval::mean_mpjpe(&report, Method::NoReaction);
+    let ours = recoil::engine::eval::mean_mpjpe(&report, Method::Chain);
+    assert!(
+        none < 0.5 && ours > none,
+        "no reaction {none} cm, ours {ours} cm"
+    );
+    let md = to_markdown(&report, "three CMU walks");
+    assert!(md.contains("| method |") && md.contains("three CMU walks"));
+    assert_eq!(
+        md.lines()
+            .filter(|l| l.starts_with("| ") && !l.starts_with("| method"))
+            .count(),
+        Method::ALL.len()
+    );
+}

@@ -3,6 +3,7 @@
 //! [`Engine::react`] off the reactor.
 
 pub mod blend;
+pub mod eval;
 pub mod index;
 pub mod predict;
 pub mod retrieve;

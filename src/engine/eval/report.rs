@@ -1,0 +1,121 @@
+//! The evaluation table as Markdown.
+
+use std::fmt::Write as _;
+
+use super::{EvalReport, Method, Outcome};
+
+fn mean(v: &[f32]) -> f32 {
+    if v.is_empty() {
+        f32::NAN
+    } else {
+        v.iter().sum::<f32>() / v.len() as f32
+    }
+}
+
+fn percentile(v: &[f32], p: f32) -> f32 {
+    if v.is_empty() {
+        return f32::NAN;
+    }
+    let mut s = v.to_vec();
+    s.sort_by(f32::total_cmp);
+    s[((s.len() - 1) as f32 * p).round() as usize]
+}
+
+/// Per-method aggregates, in [`Method::ALL`] order.
+pub fn rows(report: &EvalReport) -> Vec<(Method, Vec<&Outcome>)> {
+    Method::ALL
+        .iter()
+        .map(|&m| {
+            (
+                m,
+                report.outcomes.iter().filter(|o| o.method == m).collect(),
+            )
+        })
+        .collect()
+}
+
+/// Mean MPJPE (cm) of a method, for tests and summaries.
+pub fn mean_mpjpe(report: &EvalReport, method: Method) -> f32 {
+    let v: Vec<f32> = report
+        .outcomes
+        .iter()
+        .filter(|o| o.method == method)
+        .map(|o| o.mpjpe_cm)
+        .collect();
+    mean(&v)
+}
+
+/// The report as a Markdown document; `dataset` names the data the figures come from.
+pub fn to_markdown(report: &EvalReport, dataset: &str) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# recoil evaluation\n");
+    let _ = writeln!(
+        s,
+        "Data: {dataset}. {} clips, {} perturbation events; {} leave-one-out queries ({} skipped: too close to a clip's ends). Metrics over the {:.1} s after the push; the query itself and every clip made from the same base clip and push time are excluded from the candidates.\n",
+        report.clips, report.events, report.queries, report.skipped, report.window
+    );
+    let _ = writeln!(
+        s,
+        "| method | queries | MPJPE cm (mean) | MPJPE cm (median) | root cm | same joint % | same strength % | same direction % | same type % | smoothness (peak/p99) | foot skate cm | µs/query p50 | µs/query p99 |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for (m, os) in rows(report) {
+        let f = |g: fn(&Outcome) -> f32| os.iter().map(|o| g(o)).collect::<Vec<f32>>();
+        let pct = |i: usize| {
+            if os.is_empty() {
+                f32::NAN
+            } else {
+                100.0 * os.iter().filter(|o| o.same_labels[i]).count() as f32 / os.len() as f32
+            }
+        };
+        let labels = if m == Method::NoReaction {
+            "– | – | – | –".to_string()
+        } else {
+            format!(
+                "{:.0} | {:.0} | {:.0} | {:.0}",
+                pct(0),
+                pct(1),
+                pct(2),
+                pct(3)
+            )
+        };
+        let us = f(|o| o.total_us as f32);
+        let _ = writeln!(
+            s,
+            "| {} | {} | {:.2} | {:.2} | {:.2} | {} | {:.2} | {:.1} | {:.0} | {:.0} |",
+            m.name(),
+            os.len(),
+            mean(&f(|o| o.mpjpe_cm)),
+            percentile(&f(|o| o.mpjpe_cm), 0.5),
+            mean(&f(|o| o.root_cm)),
+            labels,
+            mean(&f(|o| o.smooth_ratio)),
+            mean(&f(|o| o.skate_cm)),
+            percentile(&us, 0.5),
+            percentile(&us, 0.99),
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\nStage times of the paper's method and ours (µs, mean): "
+    );
+    for m in [Method::Paper, Method::Chain] {
+        let os: Vec<&Outcome> = report.outcomes.iter().filter(|o| o.method == m).collect();
+        let g = |h: fn(&Outcome) -> u64| mean(&os.iter().map(|o| h(o) as f32).collect::<Vec<_>>());
+        let _ = writeln!(
+            s,
+            "- {}: classify {:.0}, predict {:.0}, locate {:.0}, retrieve {:.0}, blend {:.0}",
+            m.name(),
+            g(|o| o.timings.classify_us),
+            g(|o| o.timings.predict_us),
+            g(|o| o.timings.locate_us),
+            g(|o| o.timings.retrieve_us),
+            g(|o| o.timings.blend_us)
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\nSmoothness is the peak joint angular acceleration in the blend window over the capture's own 99th percentile (≤ 1: no harsher than the capture). Foot skate sums the horizontal travel of feet within 5 cm of the clip's ground level."
+    );
+    s
+}
