@@ -199,16 +199,15 @@ fn evaluate_query(
     let mut out = Vec::new();
     for method in Method::ALL {
         let t = Instant::now();
-        let (cont, event, timings) = run_method(
+        let ctx = Ctx {
             engine,
             index,
             pose_db,
-            &session,
-            &push,
-            method,
-            &exclude,
-            opts.seed ^ q as u64,
-        )?;
+            session: &session,
+            push: &push,
+            exclude: &exclude,
+        };
+        let (cont, event, timings) = run_method(&ctx, method, opts.seed ^ q as u64)?;
         let total_us = t.elapsed().as_micros() as u64;
         let cont = cont.slice(0, n);
         let same_labels = match event {
