@@ -1,0 +1,143 @@
+//! Engine latency: retrieval (eq. 8 over the located subset) and a whole push (classify,
+//! predict, locate, retrieve, blend), on an index of real LAFAN1 captures with events spread
+//! over every subset; then the same on a 100× replicated index, against the whole-database scan.
+//!
+//! Besides criterion's means, prints p50/p99 (HDR histogram, bounded iterations).
+
+use std::hint::black_box;
+use std::sync::Arc;
+use std::time::Instant;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use hdrhistogram::Histogram;
+use recoil::engine::index::{event_momenta, ClipRecord, EventRecord, Index, IndexHandle};
+use recoil::engine::retrieve::{self, Query};
+use recoil::engine::{Engine, EngineConfig, ForceFrame, Perturbation, Session};
+use recoil::labels::{Direction, Exertion, MotionType, Strength, SubsetKey};
+use recoil::mocap::{bvh, LoadOptions, Scale};
+use recoil::physics::body::BodyModel;
+use recoil::physics::momentum::Samples;
+
+const CLIPS: [(&str, MotionType); 4] = [
+    ("lafan1/segments/walk1_subject1_walk2.bvh", MotionType::Walk),
+    ("lafan1/segments/walk3_subject1_walk2.bvh", MotionType::Walk),
+    ("lafan1/segments/pushAndStumble1_subject2_run.bvh", MotionType::Run),
+    ("lafan1/segments/jumps1_subject5_big.bvh", MotionType::Jump),
+];
+
+/// Events every `step` frames, labels cycling through every subset key of the clip's type;
+/// `replicate` copies of each event.
+fn index(step: usize, replicate: usize) -> Index {
+    let dir = recoil::mocap::data_dir().expect("shared mocap (set RECOIL_MOCAP_DIR)");
+    let mut clips = Vec::new();
+    let mut events = Vec::new();
+    let mut k = 0usize;
+    for (i, (rel, motion)) in CLIPS.iter().enumerate() {
+        let mut clip = bvh::read_file(dir.join(rel)).unwrap();
+        clip.apply(&LoadOptions { scale: Scale::Fixed(0.01), ..Default::default() });
+        let body = BodyModel::default_for(&clip.skeleton);
+        for frame in (30..clip.frames().saturating_sub(60)).step_by(step) {
+            let key = SubsetKey {
+                motion: *motion,
+                exertion: Exertion::ALL[k % 4],
+                strength: Strength::ALL[(k / 4) % 3],
+                direction: Direction::ALL[(k / 12) % 4],
+            };
+            k += 1;
+            let momenta = event_momenta(&body, &clip, frame);
+            for r in 0..replicate {
+                events.push(EventRecord { id: events.len() as i64, clip: i, frame, key, force_heading: key.direction.unit_force() * 200.0, impulse: 20.0, labelled: true, group: format!("{rel}@{frame}#{r}"), momenta: momenta.clone() });
+            }
+        }
+        let topology = clip.skeleton.topology_id();
+        clips.push(ClipRecord { id: i as i64, name: rel.to_string(), topology, motion: *motion, clip: Arc::new(clip), mass: 70.0, height: 1.78 });
+    }
+    Index::build(clips, events)
+}
+
+fn percentiles(name: &str, mut f: impl FnMut(usize)) {
+    let mut h = Histogram::<u64>::new(3).unwrap();
+    let start = Instant::now();
+    for i in 0..3000 {
+        let t = Instant::now();
+        f(i);
+        h.record(t.elapsed().as_nanos() as u64).unwrap();
+        if start.elapsed().as_secs() > 20 {
+            break;
+        }
+    }
+    println!("{name}: n={} p50={:.1} µs p99={:.1} µs max={:.1} µs", h.len(), h.value_at_quantile(0.5) as f64 / 1e3, h.value_at_quantile(0.99) as f64 / 1e3, h.max() as f64 / 1e3);
+}
+
+fn push(i: usize) -> Perturbation {
+    let d = Direction::ALL[i % 4].unit_force();
+    Perturbation { joint: Exertion::ALL[(i / 4) % 4], force: d * (100.0 + (i % 3) as f32 * 150.0), frame: ForceFrame::Heading, duration: 0.1 }
+}
+
+fn sessions(engine: &Engine) -> Vec<Session> {
+    let idx = engine.index.load();
+    (0..idx.clips.len())
+        .map(|c| {
+            let mut s = engine.session(&idx.clips[c].topology, 70.0, 1.78).unwrap();
+            s.set_playhead(c, 3.0, idx.clips.len()).unwrap();
+            s
+        })
+        .collect()
+}
+
+fn bench(c: &mut Criterion) {
+    let engine = Engine::new(Arc::new(IndexHandle::new(index(5, 1))), EngineConfig::default());
+    let idx = engine.index.load();
+    println!("sample-sized index: {} events in {} subsets", idx.events.len(), idx.subsets.len());
+    let sess = sessions(&engine);
+    let weights = recoil::engine::retrieve::joint_weights(&sess[0].skeleton.depths(), &sess[0].body.segments.iter().map(|s| s.mass > 0.0).collect::<Vec<_>>(), 2.5);
+    let joints = sess[0].skeleton.len();
+    let query = |e: usize| Query::new(&Samples { interval: 1.0 / 6.0, start: 0.0, joints, values: idx.events[e].momenta.clone() }, weights.clone());
+    let keys: Vec<_> = idx.subsets.keys().cloned().collect();
+    let q0 = query(0);
+    c.bench_function("retrieve: eq. 8 over the located subset", |b| {
+        let mut i = 0;
+        b.iter(|| {
+            i += 1;
+            let (t, k) = &keys[i % keys.len()];
+            let (_, s) = retrieve::locate(&idx, t, *k).unwrap();
+            black_box(retrieve::scan(&q0, s, 5, &|_| false))
+        })
+    });
+    percentiles("retrieve (locate + scan), sample-sized index", |i| {
+        let (t, k) = &keys[i % keys.len()];
+        let (_, s) = retrieve::locate(&idx, t, *k).unwrap();
+        black_box(retrieve::scan(&q0, s, 5, &|_| false));
+    });
+    c.bench_function("react: a whole push (playhead)", |b| {
+        let mut i = 0;
+        b.iter(|| {
+            i += 1;
+            black_box(engine.react(&sess[i % sess.len()], &push(i)).unwrap())
+        })
+    });
+    percentiles("react (whole push), sample-sized index", |i| {
+        black_box(engine.react(&sess[i % sess.len()], &push(i)).unwrap());
+    });
+
+    let big = index(5, 100);
+    println!("100x index: {} events in {} subsets", big.events.len(), big.subsets.len());
+    percentiles("100x: locate + scan of the subset", |i| {
+        let (t, k) = &keys[i % keys.len()];
+        let (_, s) = retrieve::locate(&big, t, *k).unwrap();
+        black_box(retrieve::scan(&q0, s, 5, &|_| false));
+    });
+    let topo = keys[0].0.clone();
+    let whole = retrieve::whole_database(&big, &topo, None);
+    println!("100x whole-database scan set: {} events", whole.events.len());
+    percentiles("100x: whole-database scan", |_| {
+        black_box(retrieve::scan(&q0, &whole, 5, &|_| false));
+    });
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().sample_size(30).measurement_time(std::time::Duration::from_secs(3)).warm_up_time(std::time::Duration::from_secs(1));
+    targets = bench
+}
+criterion_main!(benches);
