@@ -3,9 +3,11 @@
 //!
 //! The module map, pure core first, I/O at the edges:
 //! - [`mocap`]: BVH reader/writer, skeleton, clip, forward kinematics, joint roles.
+//! - [`analysis`]: motion type and perturbation detection with force features.
 //! - [`labels`]: motion types, exertion joints, strength levels, direction bins.
 #![allow(clippy::needless_range_loop, clippy::type_complexity)]
 
+pub mod analysis;
 pub mod cli;
 pub mod engine;
 pub mod labels;

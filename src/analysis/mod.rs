@@ -1,0 +1,8 @@
+//! Motion analysis, pure: motion type (walk / run / jump) and perturbation detection with
+//! estimated force features. Everything takes a [`crate::mocap::Clip`] in metres and a
+//! [`crate::physics::body::BodyModel`] and returns values.
+
+pub mod motion;
+pub mod signal;
+
+pub use motion::{MotionFeatures, classify, classify_features, classify_window, features};

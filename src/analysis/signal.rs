@@ -1,0 +1,98 @@
+//! Small signal helpers shared by the detectors: smoothing, derivatives and robust statistics.
+//!
+//! Everything takes plain slices sampled at a fixed frame time; widths are given in seconds so
+//! 30 fps and 120 Hz clips behave alike.
+
+use glam::Vec3;
+
+/// Gaussian smoothing of a per-frame series, standard deviation `sigma` seconds (frame time
+/// `dt`). The kernel is truncated at 3σ and renormalised at the ends, so a constant stays
+/// constant and the ends are not pulled towards zero. `sigma` below half a frame returns a copy.
+pub fn smooth(values: &[Vec3], dt: f32, sigma: f32) -> Vec<Vec3> {
+    let s = sigma / dt;
+    if !(s.is_finite() && s >= 0.5) || values.len() < 2 {
+        return values.to_vec();
+    }
+    let half = (3.0 * s).ceil() as isize;
+    let kernel: Vec<f32> = (-half..=half)
+        .map(|k| (-(k as f32).powi(2) / (2.0 * s * s)).exp())
+        .collect();
+    let n = values.len() as isize;
+    (0..n)
+        .map(|i| {
+            let (mut acc, mut w) = (Vec3::ZERO, 0.0);
+            for (k, &g) in (-half..=half).zip(&kernel) {
+                let j = i + k;
+                if (0..n).contains(&j) {
+                    acc += values[j as usize] * g;
+                    w += g;
+                }
+            }
+            acc / w
+        })
+        .collect()
+}
+
+/// Central-difference derivative of a single series (one-sided at the ends), units per second.
+pub fn derivative(values: &[Vec3], dt: f32) -> Vec<Vec3> {
+    crate::mocap::kinematics::differentiate(values, 1, dt)
+}
+
+/// The `q`-quantile (0..=1) of a set of numbers, by sorting a copy (nearest rank). NaNs sort
+/// last; an empty slice gives NaN.
+pub fn quantile(values: &[f32], q: f32) -> f32 {
+    if values.is_empty() {
+        return f32::NAN;
+    }
+    let mut v = values.to_vec();
+    v.sort_by(f32::total_cmp);
+    let i = ((v.len() - 1) as f32 * q.clamp(0.0, 1.0)).round() as usize;
+    v[i]
+}
+
+/// Median of a set of numbers.
+pub fn median(values: &[f32]) -> f32 {
+    quantile(values, 0.5)
+}
+
+/// Median and the median absolute deviation scaled to a normal standard deviation
+/// (1.4826 · MAD), the robust centre and spread of a series.
+pub fn median_mad(values: &[f32]) -> (f32, f32) {
+    let m = median(values);
+    let dev: Vec<f32> = values.iter().map(|v| (v - m).abs()).collect();
+    (m, 1.4826 * median(&dev))
+}
+
+/// Horizontal (XZ) part of a vector.
+pub fn horizontal(v: Vec3) -> Vec3 {
+    Vec3::new(v.x, 0.0, v.z)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn smoothing_keeps_constants_and_lines() {
+        let c = vec![Vec3::splat(2.0); 50];
+        assert!(
+            smooth(&c, 0.01, 0.05)
+                .iter()
+                .all(|v| (*v - c[0]).length() < 1e-5)
+        );
+        let line: Vec<Vec3> = (0..50).map(|i| Vec3::X * i as f32).collect();
+        let s = smooth(&line, 0.01, 0.05);
+        // Away from the ends a symmetric kernel leaves a line unchanged.
+        assert!((s[25] - line[25]).length() < 1e-3, "{:?}", s[25]);
+    }
+
+    #[test]
+    fn robust_statistics() {
+        let v = [1.0, 2.0, 3.0, 4.0, 100.0];
+        let (m, s) = median_mad(&v);
+        assert_eq!(m, 3.0);
+        assert!((s - 1.4826).abs() < 1e-4, "{s}");
+        assert_eq!(quantile(&v, 1.0), 100.0);
+        assert!(quantile(&[], 0.5).is_nan());
+    }
+}
