@@ -3,6 +3,8 @@
 //! [`crate::physics::body::BodyModel`] and returns values.
 
 pub mod motion;
+pub mod perturbation;
 pub mod signal;
 
 pub use motion::{MotionFeatures, classify, classify_features, classify_window, features};
+pub use perturbation::{Detection, DetectorConfig, NoiseLevel, detect, detect_window, detect_with};

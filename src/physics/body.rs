@@ -267,17 +267,53 @@ fn distal_bones(skel: &Skeleton, roles: &[(Role, Side)]) -> Vec<Vec3> {
             } else {
                 pick(&side_match).or_else(|| pick(&real))
             };
-            match chosen {
-                Some(c) => skel.offsets[c],
-                None => skel
-                    .end_sites
-                    .iter()
-                    .find(|(p, _)| *p == j)
-                    .map_or(Vec3::ZERO, |(_, o)| *o),
+            if let Some(c) = chosen {
+                return skel.offsets[c];
             }
+            if let Some((_, o)) = skel.end_sites.iter().find(|(p, _)| *p == j) {
+                return *o;
+            }
+            massless_children_bone(skel, roles, &children[j], j)
         })
         .collect()
 }
+
+/// The bone of a joint whose only children carry no data (fingers, eyes) and that has no End
+/// Site — CMU Daz-style `rHand` (five finger roots) and `head` (two eyes). Without a bone the
+/// segment would get no mass (the hands' 1.2 % and the head's share of 6.94 % lost, the head's
+/// mass moved down to the neck). A hand's bone runs to the mean of its finger roots (de Leva's
+/// hand COM is measured towards the third metacarpale, the middle finger's root); a head's
+/// bone continues its neck's direction for [`HEAD_LENGTH_SHARE`] of a 1.78 m body, less the
+/// neck bone (de Leva's head segment runs from the 7th cervical vertebra to the vertex).
+fn massless_children_bone(
+    skel: &Skeleton,
+    roles: &[(Role, Side)],
+    children: &[usize],
+    j: usize,
+) -> Vec3 {
+    if children.is_empty() {
+        return Vec3::ZERO;
+    }
+    match roles[j].0 {
+        Role::Hand => {
+            children.iter().map(|&c| skel.offsets[c]).sum::<Vec3>() / children.len() as f32
+        }
+        Role::Head => {
+            let up = skel.offsets[j].normalize_or(Vec3::Y);
+            let neck = skel.offsets[j].length();
+            // Scale from the skeleton itself: the neck-to-head bone is ~1/4 of the C7-vertex span.
+            let span = (HEAD_LENGTH_SHARE * DEFAULT_HEIGHT)
+                .max(4.0 * neck)
+                .min(8.0 * neck.max(1e-3));
+            up * (span - neck).max(0.5 * span)
+        }
+        _ => Vec3::ZERO,
+    }
+}
+
+/// de Leva (1996), male: the head-and-neck segment (cervicale to vertex) is 24.29 cm of a
+/// 174.1 cm stature.
+const HEAD_LENGTH_SHARE: f32 = 24.29 / 174.1;
 
 #[cfg(test)]
 mod tests {
@@ -309,6 +345,21 @@ mod tests {
             "{}",
             b.segments[thigh].mass
         );
+    }
+
+    #[test]
+    fn head_and_hands_without_end_sites_get_mass() {
+        let s = cmu();
+        let b = BodyModel::default_for(&s);
+        for name in ["head", "rHand", "lHand"] {
+            let j = s.index_of(name).unwrap();
+            assert!(b.segments[j].mass > 0.1, "{name}: {:?}", b.segments[j]);
+        }
+        // The head's COM sits above the head joint, not at the neck.
+        let head = b.segments[s.index_of("head").unwrap()];
+        assert!(head.bone.y > 0.05 && head.bone.length() < 0.3, "{head:?}");
+        let hand = b.segments[s.index_of("rHand").unwrap()];
+        assert!((0.03..0.15).contains(&hand.length()), "{hand:?}");
     }
 
     #[test]
