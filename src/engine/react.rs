@@ -113,11 +113,15 @@ fn extend(motion: Clip, p: usize, horizon: f32, engine: &Engine) -> (Clip, usize
     )
 }
 
-/// The motion type of the history (up to the push).
+/// The motion type of the history (up to the push): the analysis classifier on the last
+/// `history_seconds`; a history shorter than half a second says nothing, so a played clip's own
+/// type (or the configured default) is used.
 pub(crate) fn classify(engine: &Engine, cur: &Current) -> MotionType {
-    // TODO(analysis): classify the history with crate::analysis once it lands; a played clip
-    // knows its type.
-    cur.known_type.unwrap_or(engine.config.default_motion)
+    let history = &cur.motion.slice(0, cur.p + 1);
+    if history.duration() < 0.5 {
+        return cur.known_type.unwrap_or(engine.config.default_motion);
+    }
+    crate::analysis::motion::classify_window(history)
 }
 
 /// Answers one push.
