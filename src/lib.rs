@@ -11,3 +11,4 @@ pub mod engine;
 pub mod labels;
 pub mod mocap;
 pub mod physics;
+pub mod store;

@@ -1,5 +1,7 @@
 //! Command-line front end: one file per subcommand, each a thin shell around library calls.
 
+mod db;
+mod ingest;
 mod inspect;
 
 use std::process::ExitCode;
@@ -21,12 +23,18 @@ pub struct Cli {
 pub enum Command {
     /// Summarise BVH files: skeleton, rate, units, motion type, detected perturbations.
     Inspect(inspect::Args),
+    /// Parse BVH files (+ manifest), compute momenta, store clips and events in the database.
+    Ingest(ingest::Args),
+    /// The database: `stats`, `build-sample`.
+    Db(db::Args),
 }
 
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Inspect(a) => inspect::run(a),
+        Command::Ingest(a) => ingest::run(a),
+        Command::Db(a) => db::run(a),
     }
 }
 

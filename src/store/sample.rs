@@ -1,0 +1,93 @@
+//! The sample database: the shared real captures plus the simulated labelled set, in one call.
+//! `recoil db build-sample` runs it; the server's embedded default calls [`build`].
+//!
+//! Real captures: every BVH under the mocap folder, with the sample manifest (TEMPORARY: the
+//! embedded `mocap-sample.toml` until `config/mocap-sample.toml` lands from the analysis branch).
+//! Simulated set: HOOK — `recoil simulate-pushes --preset sample` (branch `sim`) is not on main
+//! yet. Until it is, pass its output manifest as [`SampleOptions::sim_manifest`]; once it lands,
+//! [`simulated_set`] will run it.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use super::ingest::{IngestOptions, IngestReport, Progress, collect_files, ingest};
+use super::{DbStats, StoreError, open, stats};
+use crate::mocap::manifest::Manifest;
+
+/// The manifest of the shared captures (paths relative to the mocap folder).
+pub const SAMPLE_MANIFEST: &str = include_str!("mocap-sample.toml");
+
+/// What to build.
+#[derive(Clone, Debug)]
+pub struct SampleOptions {
+    /// The shared captures (`mocap::data_dir()`).
+    pub mocap_dir: PathBuf,
+    pub db_path: PathBuf,
+    /// Output manifest of `recoil simulate-pushes --preset sample`, when already produced.
+    pub sim_manifest: Option<PathBuf>,
+    /// Where the simulation writes its clips when [`simulated_set`] runs it.
+    pub work_dir: Option<PathBuf>,
+    pub batch_size: usize,
+}
+
+/// What was built.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct SampleStats {
+    pub real: IngestReport,
+    /// `None` when no simulated set was available (see the module doc).
+    pub simulated: Option<IngestReport>,
+    pub db: DbStats,
+}
+
+/// The sample manifest rooted at `mocap_dir`.
+pub fn sample_manifest(mocap_dir: &Path) -> Result<Manifest, StoreError> {
+    let mut m = Manifest::from_toml(SAMPLE_MANIFEST)
+        .map_err(|e| StoreError::Manifest(format!("embedded sample manifest: {e}")))?;
+    m.root = Some(mocap_dir.to_path_buf());
+    Ok(m)
+}
+
+/// The simulated labelled set's manifest: the given one, else the simulation's output.
+/// HOOK: returns `None` until `simulate-pushes` lands on main (branch `sim`).
+pub fn simulated_set(opts: &SampleOptions) -> Result<Option<Manifest>, StoreError> {
+    match &opts.sim_manifest {
+        Some(p) => Manifest::load(p)
+            .map(Some)
+            .map_err(|e| StoreError::Manifest(e.to_string())),
+        None => Ok(None), // TODO(sim): run sim::simulate_pushes(preset "sample", work_dir)
+    }
+}
+
+/// Builds (or tops up: ingest is idempotent) the sample database.
+pub async fn build(
+    opts: &SampleOptions,
+    progress: Arc<dyn Progress>,
+) -> Result<SampleStats, StoreError> {
+    let pool = open(&opts.db_path).await?;
+    let manifest = sample_manifest(&opts.mocap_dir)?;
+    let files = collect_files(std::slice::from_ref(&opts.mocap_dir))?;
+    let base = IngestOptions {
+        manifest: Some(manifest),
+        batch_size: opts.batch_size,
+        ..Default::default()
+    };
+    let real = ingest(&pool, &files, &base, progress.clone()).await?;
+    let simulated = match simulated_set(opts)? {
+        Some(m) => {
+            let files = super::ingest::manifest_files(&m);
+            let o = IngestOptions {
+                manifest: Some(m),
+                ..base
+            };
+            Some(ingest(&pool, &files, &o, progress).await?)
+        }
+        None => None,
+    };
+    let db = stats(&pool).await?;
+    pool.close().await;
+    Ok(SampleStats {
+        real,
+        simulated,
+        db,
+    })
+}
