@@ -8,20 +8,23 @@ use std::hint::black_box;
 use std::sync::Arc;
 use std::time::Instant;
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{Criterion, criterion_group, criterion_main};
 use hdrhistogram::Histogram;
-use recoil::engine::index::{event_momenta, ClipRecord, EventRecord, Index, IndexHandle};
+use recoil::engine::index::{ClipRecord, EventRecord, Index, IndexHandle, event_momenta};
 use recoil::engine::retrieve::{self, Query};
 use recoil::engine::{Engine, EngineConfig, ForceFrame, Perturbation, Session};
 use recoil::labels::{Direction, Exertion, MotionType, Strength, SubsetKey};
-use recoil::mocap::{bvh, LoadOptions, Scale};
+use recoil::mocap::{LoadOptions, Scale, bvh};
 use recoil::physics::body::BodyModel;
 use recoil::physics::momentum::Samples;
 
 const CLIPS: [(&str, MotionType); 4] = [
     ("lafan1/segments/walk1_subject1_walk2.bvh", MotionType::Walk),
     ("lafan1/segments/walk3_subject1_walk2.bvh", MotionType::Walk),
-    ("lafan1/segments/pushAndStumble1_subject2_run.bvh", MotionType::Run),
+    (
+        "lafan1/segments/pushAndStumble1_subject2_run.bvh",
+        MotionType::Run,
+    ),
     ("lafan1/segments/jumps1_subject5_big.bvh", MotionType::Jump),
 ];
 
@@ -34,7 +37,10 @@ fn index(step: usize, replicate: usize) -> Index {
     let mut k = 0usize;
     for (i, (rel, motion)) in CLIPS.iter().enumerate() {
         let mut clip = bvh::read_file(dir.join(rel)).unwrap();
-        clip.apply(&LoadOptions { scale: Scale::Fixed(0.01), ..Default::default() });
+        clip.apply(&LoadOptions {
+            scale: Scale::Fixed(0.01),
+            ..Default::default()
+        });
         let body = BodyModel::default_for(&clip.skeleton);
         for frame in (30..clip.frames().saturating_sub(60)).step_by(step) {
             let key = SubsetKey {
@@ -46,11 +52,29 @@ fn index(step: usize, replicate: usize) -> Index {
             k += 1;
             let momenta = event_momenta(&body, &clip, frame);
             for r in 0..replicate {
-                events.push(EventRecord { id: events.len() as i64, clip: i, frame, key, force_heading: key.direction.unit_force() * 200.0, impulse: 20.0, labelled: true, group: format!("{rel}@{frame}#{r}"), momenta: momenta.clone() });
+                events.push(EventRecord {
+                    id: events.len() as i64,
+                    clip: i,
+                    frame,
+                    key,
+                    force_heading: key.direction.unit_force() * 200.0,
+                    impulse: 20.0,
+                    labelled: true,
+                    group: format!("{rel}@{frame}#{r}"),
+                    momenta: momenta.clone(),
+                });
             }
         }
         let topology = clip.skeleton.topology_id();
-        clips.push(ClipRecord { id: i as i64, name: rel.to_string(), topology, motion: *motion, clip: Arc::new(clip), mass: 70.0, height: 1.78 });
+        clips.push(ClipRecord {
+            id: i as i64,
+            name: rel.to_string(),
+            topology,
+            motion: *motion,
+            clip: Arc::new(clip),
+            mass: 70.0,
+            height: 1.78,
+        });
     }
     Index::build(clips, events)
 }
@@ -66,12 +90,23 @@ fn percentiles(name: &str, mut f: impl FnMut(usize)) {
             break;
         }
     }
-    println!("{name}: n={} p50={:.1} µs p99={:.1} µs max={:.1} µs", h.len(), h.value_at_quantile(0.5) as f64 / 1e3, h.value_at_quantile(0.99) as f64 / 1e3, h.max() as f64 / 1e3);
+    println!(
+        "{name}: n={} p50={:.1} µs p99={:.1} µs max={:.1} µs",
+        h.len(),
+        h.value_at_quantile(0.5) as f64 / 1e3,
+        h.value_at_quantile(0.99) as f64 / 1e3,
+        h.max() as f64 / 1e3
+    );
 }
 
 fn push(i: usize) -> Perturbation {
     let d = Direction::ALL[i % 4].unit_force();
-    Perturbation { joint: Exertion::ALL[(i / 4) % 4], force: d * (100.0 + (i % 3) as f32 * 150.0), frame: ForceFrame::Heading, duration: 0.1 }
+    Perturbation {
+        joint: Exertion::ALL[(i / 4) % 4],
+        force: d * (100.0 + (i % 3) as f32 * 150.0),
+        frame: ForceFrame::Heading,
+        duration: 0.1,
+    }
 }
 
 fn sessions(engine: &Engine) -> Vec<Session> {
@@ -86,13 +121,39 @@ fn sessions(engine: &Engine) -> Vec<Session> {
 }
 
 fn bench(c: &mut Criterion) {
-    let engine = Engine::new(Arc::new(IndexHandle::new(index(5, 1))), EngineConfig::default());
+    let engine = Engine::new(
+        Arc::new(IndexHandle::new(index(5, 1))),
+        EngineConfig::default(),
+    );
     let idx = engine.index.load();
-    println!("sample-sized index: {} events in {} subsets", idx.events.len(), idx.subsets.len());
+    println!(
+        "sample-sized index: {} events in {} subsets",
+        idx.events.len(),
+        idx.subsets.len()
+    );
     let sess = sessions(&engine);
-    let weights = recoil::engine::retrieve::joint_weights(&sess[0].skeleton.depths(), &sess[0].body.segments.iter().map(|s| s.mass > 0.0).collect::<Vec<_>>(), 2.5);
+    let weights = recoil::engine::retrieve::joint_weights(
+        &sess[0].skeleton.depths(),
+        &sess[0]
+            .body
+            .segments
+            .iter()
+            .map(|s| s.mass > 0.0)
+            .collect::<Vec<_>>(),
+        2.5,
+    );
     let joints = sess[0].skeleton.len();
-    let query = |e: usize| Query::new(&Samples { interval: 1.0 / 6.0, start: 0.0, joints, values: idx.events[e].momenta.clone() }, weights.clone());
+    let query = |e: usize| {
+        Query::new(
+            &Samples {
+                interval: 1.0 / 6.0,
+                start: 0.0,
+                joints,
+                values: idx.events[e].momenta.clone(),
+            },
+            weights.clone(),
+        )
+    };
     let keys: Vec<_> = idx.subsets.keys().cloned().collect();
     let q0 = query(0);
     c.bench_function("retrieve: eq. 8 over the located subset", |b| {
@@ -121,7 +182,11 @@ fn bench(c: &mut Criterion) {
     });
 
     let big = index(5, 100);
-    println!("100x index: {} events in {} subsets", big.events.len(), big.subsets.len());
+    println!(
+        "100x index: {} events in {} subsets",
+        big.events.len(),
+        big.subsets.len()
+    );
     percentiles("100x: locate + scan of the subset", |i| {
         let (t, k) = &keys[i % keys.len()];
         let (_, s) = retrieve::locate(&big, t, *k).unwrap();
@@ -129,7 +194,10 @@ fn bench(c: &mut Criterion) {
     });
     let topo = keys[0].0.clone();
     let whole = retrieve::whole_database(&big, &topo, None);
-    println!("100x whole-database scan set: {} events", whole.events.len());
+    println!(
+        "100x whole-database scan set: {} events",
+        whole.events.len()
+    );
     percentiles("100x: whole-database scan", |_| {
         black_box(retrieve::scan(&q0, &whole, 5, &|_| false));
     });

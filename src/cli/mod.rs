@@ -1,6 +1,7 @@
 //! Command-line front end: one file per subcommand, each a thin shell around library calls.
 
 mod db;
+mod eval;
 mod ingest;
 mod inspect;
 
@@ -27,6 +28,8 @@ pub enum Command {
     Ingest(ingest::Args),
     /// The database: `stats`, `build-sample`.
     Db(db::Args),
+    /// Leave-one-out evaluation of the engine and its baselines (writes docs/evaluation.md).
+    Eval(eval::Args),
 }
 
 /// Runs a parsed command line.
@@ -35,6 +38,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Inspect(a) => inspect::run(a),
         Command::Ingest(a) => ingest::run(a),
         Command::Db(a) => db::run(a),
+        Command::Eval(a) => eval::run(a),
     }
 }
 
