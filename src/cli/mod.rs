@@ -4,6 +4,7 @@ mod db;
 mod eval;
 mod ingest;
 mod inspect;
+mod simulate;
 
 use std::process::ExitCode;
 
@@ -30,6 +31,8 @@ pub enum Command {
     Db(db::Args),
     /// Leave-one-out evaluation of the engine and its baselines (writes docs/evaluation.md).
     Eval(eval::Args),
+    /// Simulate pushes on the base captures (rapier): labelled BVH windows + one manifest.
+    SimulatePushes(simulate::Args),
 }
 
 /// Runs a parsed command line.
@@ -39,6 +42,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Ingest(a) => ingest::run(a),
         Command::Db(a) => db::run(a),
         Command::Eval(a) => eval::run(a),
+        Command::SimulatePushes(a) => simulate::run(a),
     }
 }
 

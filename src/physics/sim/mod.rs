@@ -17,7 +17,9 @@
 //! Everything is pure: clips in, clips out, deterministic (rapier is deterministic for the
 //! same inputs on one machine; nothing here is random).
 
+pub mod evaluate;
 pub mod metrics;
+pub mod plan;
 mod reference;
 mod rig;
 mod run;
@@ -101,6 +103,9 @@ pub struct SimConfig {
     pub history: f32,
     /// Seconds recorded after the push (the window needs all of it).
     pub after: f32,
+    /// Seconds at the start of a base clip a window never includes (CMU clips jump by up to
+    /// 0.4 rad per joint in their first frames after the T-pose).
+    pub lead_in: f32,
     /// Ground friction coefficient.
     pub friction: f32,
     pub gains: JointGains,
@@ -120,6 +125,7 @@ impl Default for SimConfig {
             solver_iterations: 8,
             history: 1.0,
             after: 1.6,
+            lead_in: 0.05,
             friction: 0.9,
             gains: JointGains {
                 omega: 120.0,
@@ -152,6 +158,8 @@ pub struct SimResult {
     pub window_start: usize,
     /// Frame of the window where the push starts.
     pub push_frame_in_window: usize,
+    /// Seconds the push lasts.
+    pub push_duration: f32,
     /// The force (N) in the heading frame at the push frame, and in the world.
     pub force_heading: Vec3,
     pub force_world: Vec3,
@@ -221,7 +229,8 @@ pub fn simulate_push(
         .joint(&clip.skeleton)
         .ok_or(SimError::NoExertionJoint(push.exertion))?;
     let history = (cfg.history / clip.frame_time).round() as usize;
-    let start = push.frame.saturating_sub(history);
+    let lead = (cfg.lead_in / clip.frame_time).ceil() as usize;
+    let start = push.frame.saturating_sub(history).max(lead).min(push.frame);
     run::simulate_window(clip, body, start, push.frame + after + 1, push, joint, cfg)
 }
 

@@ -4,8 +4,8 @@
 
 use glam::{Quat, Vec3};
 
-use crate::mocap::kinematics::{self, GlobalPoses};
 use crate::mocap::Clip;
+use crate::mocap::kinematics::{self, GlobalPoses};
 use crate::physics::body::BodyModel;
 use crate::physics::momentum;
 

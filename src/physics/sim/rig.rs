@@ -42,6 +42,8 @@ pub(crate) struct Rig {
     pub radius: Vec<f32>,
     /// Mass (kg) of each joint's body (0 without a body).
     pub mass: Vec<f32>,
+    /// Centre of mass of each body in its own frame (m).
+    pub local_com: Vec<Vec3>,
 }
 
 /// Which joints get a body: the root (it carries the root spring) and every massive joint.
@@ -94,7 +96,8 @@ fn torque_limit(role: Role) -> f32 {
     }
 }
 
-/// A capture's initial state: global pose and velocities of every joint.
+/// A capture's initial state: global pose of every joint, velocity of every segment's COM and
+/// angular velocity.
 pub(crate) struct InitialState<'a> {
     pub positions: &'a [Vec3],
     pub orientations: &'a [Quat],
@@ -132,6 +135,7 @@ pub(crate) fn build(
             .collect(),
         radius: vec![0.0; n],
         mass: vec![0.0; n],
+        local_com: vec![Vec3::ZERO; n],
     };
     let segs = sim_segments(skel, model);
     let inertia = subtree_inertia(skel, &segs, init);
@@ -174,6 +178,7 @@ pub(crate) fn sim_segments(skel: &Skeleton, model: &BodyModel) -> Vec<Segment> {
 fn add_segment(rig: &mut Rig, seg: &Segment, j: usize, init: &InitialState) {
     let seg = *seg;
     rig.mass[j] = seg.mass;
+    rig.local_com[j] = seg.bone * seg.com;
     let len = seg.length();
     let r = if j == 0 {
         capsule_radius(seg.mass, len).max(0.1)

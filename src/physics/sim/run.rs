@@ -44,7 +44,14 @@ pub(super) fn simulate_window(
         .collect();
     let anchors = rig::body_parents(skel, &sim);
     let reference = Reference::new(clip, body, &radius, &anchors, (start, end));
-    let (linvel, angvel) = reference.velocities(0);
+    let (joint_vel, angvel) = reference.velocities(0);
+    // Rapier's linear velocity is the COM's: v_joint + ω × (COM − joint).
+    let linvel: Vec<Vec3> = (0..skel.len())
+        .map(|j| {
+            let r = reference.poses.orientation(0, j) * (segs[j].bone * segs[j].com);
+            joint_vel[j] + angvel[j].cross(r)
+        })
+        .collect();
     let init = InitialState {
         positions: reference.poses.frame_positions(0),
         orientations: reference.poses.frame_orientations(0),
@@ -98,6 +105,7 @@ pub(super) fn simulate_window(
         clip: rec.into_clip(clip, &reference),
         window_start: start,
         push_frame_in_window: pf,
+        push_duration: push.duration,
         force_heading,
         force_world,
         joint,
@@ -124,14 +132,7 @@ fn reaction_gain(t: f32, push: &ActivePush, cfg: &SimConfig) -> f32 {
 }
 
 /// One physics step from `t` to `t + dt`.
-fn step(
-    rig: &mut Rig,
-    reference: &Reference,
-    push: &ActivePush,
-    t: f32,
-    dt: f32,
-    cfg: &SimConfig,
-) {
+fn step(rig: &mut Rig, reference: &Reference, push: &ActivePush, t: f32, dt: f32, cfg: &SimConfig) {
     let tn = t + dt;
     set_joint_targets(rig, reference, tn);
     set_root_targets(rig, reference, tn);
@@ -212,7 +213,7 @@ fn apply_feed_forward(rig: &mut Rig, reference: &Reference, t: f32) {
     let Some(rb) = rig.world.bodies.get_mut(h) else {
         return;
     };
-    let c_pelvis = gv(rb.center_of_mass());
+    let c_pelvis = gv(rb.translation()) + gq(*rb.rotation()) * rig.local_com[0];
     rb.reset_forces(false);
     rb.reset_torques(false);
     rb.add_force(rv(force), true);
@@ -227,7 +228,7 @@ fn sim_com(rig: &Rig) -> (Vec3, Vec3) {
             continue;
         };
         let mj = rig.mass[j];
-        c += gv(rb.center_of_mass()) * mj;
+        c += (gv(rb.translation()) + gq(*rb.rotation()) * rig.local_com[j]) * mj;
         v += gv(rb.linvel()) * mj;
         m += mj;
     }

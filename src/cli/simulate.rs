@@ -1,0 +1,266 @@
+//! `recoil simulate-pushes --input DIR --out DIR [--preset sample|full] [--seed N]
+//! [--side-by-side] [--plot]`: the labelled perturbation database, simulated on real captures.
+//!
+//! Base clips are the manifest's clips with a motion type (default `config/mocap-sample.toml`,
+//! paths relative to `--input`). Every result is a BVH window (centimetres) under `--out`, and
+//! one manifest, `--out/manifest.toml`, labels them all. The detector's reading of the windows
+//! is written to `--out/detector.md`.
+
+mod plot;
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::Context as _;
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+
+use crate::labels::MotionType;
+use crate::mocap::manifest::{ClipEntry, Manifest, PerturbationLabel};
+use crate::mocap::{Clip, bvh};
+use crate::physics::body::BodyModel;
+use crate::physics::sim::evaluate::{self, Outcome};
+use crate::physics::sim::plan::{self, BaseClip, Job, Preset};
+use crate::physics::sim::{SimConfig, SimResult, simulate_push};
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// The mocap folder the manifest's paths are relative to (e.g. ../shared/mocap).
+    #[arg(long)]
+    pub input: PathBuf,
+    /// Where the windows, the manifest and the detector report go (created).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Manifest naming the base clips and their motion types.
+    #[arg(long, default_value = "config/mocap-sample.toml")]
+    pub manifest: PathBuf,
+    #[arg(long, value_enum, default_value_t = PresetArg::Sample)]
+    pub preset: PresetArg,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Also write the capture window beside each result (`*_capture.bvh`, 1 m to the side).
+    #[arg(long)]
+    pub side_by_side: bool,
+    /// Also write a PNG (COM deviation and per-joint momentum) for the first push of every
+    /// motion type × exertion.
+    #[arg(long)]
+    pub plot: bool,
+    /// At most this many pushes (0 = the whole preset), taken evenly from the plan.
+    #[arg(long, default_value_t = 0)]
+    pub limit: usize,
+}
+
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum PresetArg {
+    Sample,
+    Full,
+}
+
+/// A loaded base clip.
+struct Base {
+    rel: PathBuf,
+    motion: MotionType,
+    clip: Clip,
+    body: BodyModel,
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let started = Instant::now();
+    let bases = load_bases(&args.manifest, &args.input)?;
+    let cfg = SimConfig::default();
+    let descr: Vec<BaseClip> = bases
+        .iter()
+        .map(|b| BaseClip {
+            motion: b.motion,
+            frames: b.clip.frames(),
+            frame_time: b.clip.frame_time,
+        })
+        .collect();
+    let preset = match args.preset {
+        PresetArg::Sample => Preset::Sample,
+        PresetArg::Full => Preset::Full,
+    };
+    let mut jobs = plan::plan(&descr, preset, args.seed, &cfg);
+    if args.limit > 0 && jobs.len() > args.limit {
+        let step = jobs.len() as f32 / args.limit as f32;
+        jobs = (0..args.limit)
+            .map(|i| jobs[(i as f32 * step) as usize].clone())
+            .collect();
+    }
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let bar = ProgressBar::new(jobs.len() as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} pushes ({eta})")
+            .expect("static template"),
+    );
+    let plotted = plot_choice(&jobs, &bases, args.plot);
+    let results: Vec<anyhow::Result<(ClipEntry, Outcome, f32)>> = jobs
+        .par_iter()
+        .enumerate()
+        .map(|(i, job)| {
+            let r = run_job(&bases[job.clip], job, &cfg, &args, plotted[i]);
+            bar.inc(1);
+            r
+        })
+        .collect();
+    bar.finish_and_clear();
+    let mut manifest = Manifest::default();
+    let mut outcomes = Vec::new();
+    let mut sim_seconds = 0.0;
+    for r in results {
+        let (entry, outcome, secs) = r?;
+        manifest.clips.push(entry);
+        outcomes.push(outcome);
+        sim_seconds += secs;
+    }
+    let path = args.out.join("manifest.toml");
+    std::fs::write(&path, manifest.to_toml())
+        .with_context(|| format!("writing {}", path.display()))?;
+    let report = evaluate::summarise(&outcomes).to_markdown();
+    std::fs::write(args.out.join("detector.md"), &report)?;
+    let wall = started.elapsed().as_secs_f32();
+    println!(
+        "{} pushes on {} base clips, {:.0} s simulated in {:.1} s wall ({:.1}× real time, {} threads)",
+        jobs.len(),
+        bases.len(),
+        sim_seconds,
+        wall,
+        sim_seconds / wall.max(1e-3),
+        rayon::current_num_threads()
+    );
+    println!(
+        "manifest: {}\n\ndetector on the simulated windows:\n{report}",
+        path.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The manifest's clips with a motion type, loaded and scaled.
+fn load_bases(manifest: &Path, input: &Path) -> anyhow::Result<Vec<Base>> {
+    let mut m = Manifest::load(manifest)?;
+    m.root = Some(input.to_path_buf());
+    let mut out = Vec::new();
+    for entry in m.clips.iter() {
+        let Some(motion) = entry.motion else { continue };
+        let path = m.resolve(entry);
+        let mut clip = bvh::read_file(&path)?;
+        clip.apply(&m.load_options(entry));
+        let (mass, height) = m.subject(entry);
+        let body = BodyModel::new(&clip.skeleton, mass, height);
+        out.push(Base {
+            rel: entry.path.clone(),
+            motion,
+            clip,
+            body,
+        });
+    }
+    anyhow::ensure!(
+        !out.is_empty(),
+        "{}: no clip with a motion type",
+        manifest.display()
+    );
+    Ok(out)
+}
+
+/// Which jobs get a plot: the first of every motion type × exertion.
+fn plot_choice(jobs: &[Job], bases: &[Base], on: bool) -> Vec<bool> {
+    let mut seen = std::collections::HashSet::new();
+    jobs.iter()
+        .map(|j| on && seen.insert((bases[j.clip].motion, j.push.exertion)))
+        .collect()
+}
+
+/// File stem of a result: base clip, push frame and labels.
+fn stem(base: &Base, job: &Job) -> String {
+    let name = base
+        .rel
+        .file_stem()
+        .map_or("clip".into(), |s| s.to_string_lossy().into_owned());
+    format!(
+        "{name}_f{}_{}_{}_{}",
+        job.push.frame, job.push.exertion, job.strength, job.direction
+    )
+}
+
+fn run_job(
+    base: &Base,
+    job: &Job,
+    cfg: &SimConfig,
+    args: &Args,
+    plot_it: bool,
+) -> anyhow::Result<(ClipEntry, Outcome, f32)> {
+    let r = simulate_push(&base.clip, &base.body, &job.push, cfg)
+        .with_context(|| format!("{}: push at frame {}", base.rel.display(), job.push.frame))?;
+    let rel = PathBuf::from(base.motion.as_str()).join(format!("{}.bvh", stem(base, job)));
+    let file = args.out.join(&rel);
+    if let Some(dir) = file.parent() {
+        std::fs::create_dir_all(dir)?;
+    }
+    std::fs::write(&file, bvh::to_string(&r.clip, 0.01))
+        .with_context(|| format!("writing {}", file.display()))?;
+    let capture = base
+        .clip
+        .slice(r.window_start, r.window_start + r.clip.frames());
+    if args.side_by_side {
+        write_side_by_side(&capture, &r, &file)?;
+    }
+    if plot_it {
+        plot::write(&file.with_extension("png"), &capture, &r, &base.body)?;
+    }
+    let push_frames = (job.push.duration / r.clip.frame_time).round() as usize;
+    let outcome = evaluate::detect(
+        &r.clip,
+        &base.body,
+        r.push_frame_in_window,
+        (job.direction, job.strength),
+        push_frames,
+    );
+    let entry = entry(base, job, &r, rel);
+    Ok((entry, outcome, r.clip.duration()))
+}
+
+/// The capture window, moved 1 m to the body's left (heading frame at the push), so a viewer
+/// shows both side by side.
+fn write_side_by_side(capture: &Clip, r: &SimResult, file: &Path) -> anyhow::Result<()> {
+    let mut c = capture.clone();
+    let left = r.force_world.cross(glam::Vec3::Y).normalize_or_zero();
+    let side = if left == glam::Vec3::ZERO {
+        glam::Vec3::X
+    } else {
+        left
+    };
+    c.root_translation.iter_mut().for_each(|p| *p += side);
+    let path = file.with_file_name(format!(
+        "{}_capture.bvh",
+        file.file_stem().unwrap_or_default().to_string_lossy()
+    ));
+    std::fs::write(&path, bvh::to_string(&c, 0.01))
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+/// The manifest entry of a result: written in centimetres at the clip's own rate.
+fn entry(base: &Base, job: &Job, r: &SimResult, rel: PathBuf) -> ClipEntry {
+    let f = r.force_heading;
+    ClipEntry {
+        path: rel,
+        motion: Some(base.motion),
+        fps: Some(r.clip.fps()),
+        skip_frames: Some(0),
+        scale: Some(0.01),
+        subject_mass: Some(base.body.total_mass),
+        subject_height: Some(base.body.height),
+        source: Some(base.rel.clone()),
+        perturbations: vec![PerturbationLabel {
+            frame: r.push_frame_in_window,
+            exertion: job.push.exertion,
+            strength: job.strength,
+            direction: job.direction,
+            force: [f.x, f.y, f.z],
+            duration: job.push.duration,
+            impulse: job.push.impulse,
+            seed: Some(job.seed),
+        }],
+    }
+}

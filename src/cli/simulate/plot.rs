@@ -1,0 +1,139 @@
+//! A PNG of one simulated push, drawn without text (no fonts are available to plotters here):
+//! top, the COM deviation from the capture (heading frame at the push: red = sideways X,
+//! blue = forward Z, green = vertical Y, m); bottom, per-joint angular momentum magnitude
+//! (kg·m²/s) of the root, the struck joint and both upper arms: thick = simulated, thin =
+//! capture. Grey vertical lines: the push's start and end; black horizontal line: zero.
+
+use std::path::Path;
+
+use anyhow::Context as _;
+use glam::Vec3;
+use plotters::prelude::*;
+
+use crate::mocap::kinematics::{Heading, HeadingRule};
+use crate::mocap::names::{self, Role, Side};
+use crate::mocap::{Clip, kinematics};
+use crate::physics::body::BodyModel;
+use crate::physics::momentum;
+use crate::physics::sim::SimResult;
+
+const SIZE: (u32, u32) = (900, 700);
+
+pub fn write(path: &Path, capture: &Clip, r: &SimResult, body: &BodyModel) -> anyhow::Result<()> {
+    draw(path, capture, r, body)
+        .map_err(|e| anyhow::anyhow!("{e}"))
+        .with_context(|| format!("plotting {}", path.display()))
+}
+
+fn draw(
+    path: &Path,
+    capture: &Clip,
+    r: &SimResult,
+    body: &BodyModel,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (top, bottom) = root.split_vertically(SIZE.1 / 2);
+    let dt = r.clip.frame_time;
+    let t: Vec<f32> = (0..r.clip.frames()).map(|f| f as f32 * dt).collect();
+    let t_push = r.push_frame_in_window as f32 * dt;
+    let t_end = t.last().copied().unwrap_or(1.0);
+    // COM deviation in the heading frame of the push.
+    let cap_poses = kinematics::forward_kinematics(capture);
+    let cap_com = momentum::whole_body(body, &cap_poses, dt).com;
+    let pf = r.push_frame_in_window;
+    let rule = HeadingRule::for_skeleton(&capture.skeleton);
+    let h = Heading::of(
+        &rule,
+        cap_poses.frame_positions(pf),
+        cap_poses.frame_orientations(pf),
+    );
+    let dev: Vec<Vec3> = r
+        .com
+        .iter()
+        .zip(&cap_com)
+        .map(|(s, c)| h.to_local_dir(*s - *c))
+        .collect();
+    let span = dev
+        .iter()
+        .map(|v| v.abs().max_element())
+        .fold(0.01f32, f32::max);
+    panel(&top, t_end, (-span, span), t_push, r, |c| {
+        for (k, color) in [(0, RED), (2, BLUE), (1, GREEN)] {
+            let pts = t.iter().zip(&dev).map(|(x, v)| (*x, v[k]));
+            c.draw_series(LineSeries::new(pts, color.stroke_width(2)))?;
+        }
+        Ok(())
+    })?;
+    // Per-joint momentum magnitudes.
+    let (_, sim_l, _) = momentum::clip_momenta(body, &r.clip);
+    let (_, cap_l, _) = momentum::clip_momenta(body, capture);
+    let n = r.clip.joints();
+    let skel = &capture.skeleton;
+    let joints: Vec<usize> = [
+        Some(0),
+        Some(r.joint),
+        names::find(skel, Role::UpperArm, Side::Left),
+        names::find(skel, Role::UpperArm, Side::Right),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    let top_l = joints
+        .iter()
+        .flat_map(|&j| (0..r.clip.frames()).map(move |f| f * n + j))
+        .map(|k| sim_l[k].length().max(cap_l[k].length()))
+        .fold(0.01f32, f32::max);
+    let colors = [BLACK, RED, BLUE, MAGENTA];
+    panel(&bottom, t_end, (0.0, top_l), t_push, r, |c| {
+        for (i, &j) in joints.iter().enumerate() {
+            let col = colors[i % colors.len()];
+            let series = |l: &[Vec3]| {
+                (0..r.clip.frames())
+                    .map(|f| (t[f], l[f * n + j].length()))
+                    .collect::<Vec<_>>()
+            };
+            c.draw_series(LineSeries::new(series(&sim_l), col.stroke_width(3)))?;
+            c.draw_series(LineSeries::new(
+                series(&cap_l),
+                col.mix(0.5).stroke_width(1),
+            ))?;
+        }
+        Ok(())
+    })?;
+    root.present()?;
+    Ok(())
+}
+
+type Chart<'a, 'b> = ChartContext<
+    'a,
+    BitMapBackend<'b>,
+    Cartesian2d<plotters::coord::types::RangedCoordf32, plotters::coord::types::RangedCoordf32>,
+>;
+
+/// One panel: zero line, push start/end lines, then the caller's series.
+fn panel<'b>(
+    area: &DrawingArea<BitMapBackend<'b>, plotters::coord::Shift>,
+    t_end: f32,
+    y: (f32, f32),
+    t_push: f32,
+    r: &SimResult,
+    series: impl FnOnce(&mut Chart<'_, 'b>) -> Result<(), Box<dyn std::error::Error>>,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let mut c = ChartBuilder::on(area)
+        .margin(12)
+        .build_cartesian_2d(0f32..t_end, y.0 * 1.1..y.1 * 1.1)?;
+    let grey = RGBColor(160, 160, 160);
+    let t_stop = t_push + r.push_duration;
+    for x in [t_push, t_stop] {
+        c.draw_series(LineSeries::new([(x, y.0), (x, y.1)], grey.stroke_width(1)))?;
+    }
+    c.draw_series(LineSeries::new(
+        [(0.0, 0.0), (t_end, 0.0)],
+        BLACK.stroke_width(1),
+    ))?;
+    // One tick per second on the zero line.
+    let ticks = (0..=t_end as usize).map(|s| (s as f32, 0.0));
+    c.draw_series(ticks.map(|p| Circle::new(p, 3, BLACK.filled())))?;
+    series(&mut c)
+}

@@ -1,0 +1,118 @@
+//! How the project's perturbation detector ([`crate::analysis::perturbation`]) reads simulated
+//! pushes: hit rate of the push frame and confusion of direction and strength.
+
+use crate::analysis::perturbation::{self, DetectorConfig};
+use crate::labels::{Direction, Strength};
+use crate::mocap::Clip;
+use crate::physics::body::BodyModel;
+
+/// Frames either side of the labelled push frame that still count as a hit.
+pub const HIT_TOLERANCE: usize = 2;
+
+/// One labelled window and what the detector made of it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Outcome {
+    pub label_frame: usize,
+    pub label_direction: Direction,
+    pub label_strength: Strength,
+    /// Detected frame, direction and strength (None: nothing detected).
+    pub detected: Option<(usize, Direction, Strength)>,
+    /// Frames the push lasts (the detector's peak falls within it, not at its start).
+    pub push_frames: usize,
+}
+
+impl Outcome {
+    /// Within ±[`HIT_TOLERANCE`] frames of the labelled (start) frame.
+    pub fn hit(&self) -> bool {
+        self.detected
+            .is_some_and(|(f, _, _)| f.abs_diff(self.label_frame) <= HIT_TOLERANCE)
+    }
+    /// Within the push, widened by ±[`HIT_TOLERANCE`] frames.
+    pub fn hit_during(&self) -> bool {
+        self.detected.is_some_and(|(f, _, _)| {
+            f + HIT_TOLERANCE >= self.label_frame
+                && f <= self.label_frame + self.push_frames + HIT_TOLERANCE
+        })
+    }
+}
+
+/// Runs the detector on one simulated window (its strongest detection, the window's own noise).
+pub fn detect(
+    clip: &Clip,
+    body: &BodyModel,
+    label_frame: usize,
+    label: (Direction, Strength),
+    push_frames: usize,
+) -> Outcome {
+    let det = perturbation::detect_window(clip, body, &DetectorConfig::default(), None);
+    Outcome {
+        label_frame,
+        label_direction: label.0,
+        label_strength: label.1,
+        detected: det.map(|d| (d.frame, d.direction, d.strength)),
+        push_frames,
+    }
+}
+
+/// Summary over many outcomes.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Summary {
+    pub total: usize,
+    pub detected: usize,
+    pub hits: usize,
+    pub hits_during: usize,
+    /// `direction[label][estimate]`, over windows with a detection within the push.
+    pub direction: [[usize; 4]; 4],
+    /// `strength[label][estimate]`, same windows.
+    pub strength: [[usize; 3]; 3],
+}
+
+/// Tallies outcomes.
+pub fn summarise(outcomes: &[Outcome]) -> Summary {
+    let mut s = Summary {
+        total: outcomes.len(),
+        ..Summary::default()
+    };
+    for o in outcomes {
+        let Some((_, d, st)) = o.detected else {
+            continue;
+        };
+        s.detected += 1;
+        s.hits += o.hit() as usize;
+        if o.hit_during() {
+            s.hits_during += 1;
+            s.direction[o.label_direction.index()][d.index()] += 1;
+            s.strength[o.label_strength.index()][st.index()] += 1;
+        }
+    }
+    s
+}
+
+impl Summary {
+    /// A Markdown report: rates and both confusion tables (rows: label, columns: estimate).
+    pub fn to_markdown(&self) -> String {
+        let pct = |n: usize| 100.0 * n as f32 / self.total.max(1) as f32;
+        let mut out = format!(
+            "windows {}, detected {} ({:.0} %), push frame ±{HIT_TOLERANCE} frames {} ({:.0} %), \
+             within the push ±{HIT_TOLERANCE} frames {} ({:.0} %)\n\n",
+            self.total,
+            self.detected,
+            pct(self.detected),
+            self.hits,
+            pct(self.hits),
+            self.hits_during,
+            pct(self.hits_during)
+        );
+        out += "| direction label \\ estimate | front | back | left | right |\n|---|---|---|---|---|\n";
+        for d in Direction::ALL {
+            let r = self.direction[d.index()];
+            out += &format!("| {d} | {} | {} | {} | {} |\n", r[0], r[1], r[2], r[3]);
+        }
+        out += "\n| strength label \\ estimate | a | b | c |\n|---|---|---|---|\n";
+        for s in Strength::ALL {
+            let r = self.strength[s.index()];
+            out += &format!("| {s} | {} | {} | {} |\n", r[0], r[1], r[2]);
+        }
+        out
+    }
+}
