@@ -16,6 +16,7 @@ use anyhow::Context as _;
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 
+use crate::analysis::perturbation::DetectorConfig;
 use crate::labels::MotionType;
 use crate::mocap::manifest::{ClipEntry, Manifest, PerturbationLabel};
 use crate::mocap::{Clip, bvh};
@@ -96,7 +97,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .expect("static template"),
     );
     let plotted = plot_choice(&jobs, &bases, args.plot);
-    let results: Vec<anyhow::Result<(ClipEntry, Outcome, f32)>> = jobs
+    let results: Vec<anyhow::Result<(ClipEntry, [Outcome; 2], f32)>> = jobs
         .par_iter()
         .enumerate()
         .map(|(i, job)| {
@@ -107,18 +108,25 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .collect();
     bar.finish_and_clear();
     let mut manifest = Manifest::default();
-    let mut outcomes = Vec::new();
+    let (mut outcomes, mut sensitive_outcomes) = (Vec::new(), Vec::new());
     let mut sim_seconds = 0.0;
     for r in results {
-        let (entry, outcome, secs) = r?;
+        let (entry, [o, s], secs) = r?;
         manifest.clips.push(entry);
-        outcomes.push(outcome);
+        outcomes.push(o);
+        sensitive_outcomes.push(s);
         sim_seconds += secs;
     }
     let path = args.out.join("manifest.toml");
     std::fs::write(&path, manifest.to_toml())
         .with_context(|| format!("writing {}", path.display()))?;
-    let report = evaluate::summarise(&outcomes).to_markdown();
+    let report = format!(
+        "## Default detector\n\n{}\n## Sensitive detector (min_accel {}, min_score {})\n\n{}",
+        evaluate::summarise(&outcomes).to_markdown(),
+        sensitive().min_accel,
+        sensitive().min_score,
+        evaluate::summarise(&sensitive_outcomes).to_markdown()
+    );
     std::fs::write(args.out.join("detector.md"), &report)?;
     let wall = started.elapsed().as_secs_f32();
     println!(
@@ -135,6 +143,16 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         path.display()
     );
     Ok(ExitCode::SUCCESS)
+}
+
+/// A more sensitive detector than the default (whose 4 m/s² floor is above what pushes of
+/// band A and most of B cause on a 70 kg body), reported beside it.
+fn sensitive() -> DetectorConfig {
+    DetectorConfig {
+        min_accel: 1.0,
+        min_score: 4.0,
+        ..DetectorConfig::default()
+    }
 }
 
 /// The manifest's clips with a motion type, loaded and scaled.
@@ -190,7 +208,7 @@ fn run_job(
     cfg: &SimConfig,
     args: &Args,
     plot_it: bool,
-) -> anyhow::Result<(ClipEntry, Outcome, f32)> {
+) -> anyhow::Result<(ClipEntry, [Outcome; 2], f32)> {
     let r = simulate_push(&base.clip, &base.body, &job.push, cfg)
         .with_context(|| format!("{}: push at frame {}", base.rel.display(), job.push.frame))?;
     let rel = PathBuf::from(base.motion.as_str()).join(format!("{}.bvh", stem(base, job)));
@@ -210,15 +228,14 @@ fn run_job(
         plot::write(&file.with_extension("png"), &capture, &r, &base.body)?;
     }
     let push_frames = (job.push.duration / r.clip.frame_time).round() as usize;
-    let outcome = evaluate::detect(
-        &r.clip,
-        &base.body,
-        r.push_frame_in_window,
-        (job.direction, job.strength),
-        push_frames,
-    );
+    let label = (job.direction, job.strength);
+    let pf = r.push_frame_in_window;
+    let outcomes = [
+        evaluate::detect(&r.clip, &base.body, pf, label, push_frames),
+        evaluate::detect_with(&r.clip, &base.body, &sensitive(), pf, label, push_frames),
+    ];
     let entry = entry(base, job, &r, rel);
-    Ok((entry, outcome, r.clip.duration()))
+    Ok((entry, outcomes, r.clip.duration()))
 }
 
 /// The capture window, moved 1 m to the body's left (heading frame at the push), so a viewer

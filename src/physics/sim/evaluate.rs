@@ -36,7 +36,8 @@ impl Outcome {
     }
 }
 
-/// Runs the detector on one simulated window (its strongest detection, the window's own noise).
+/// Runs the detector (default configuration) on one simulated window: its strongest
+/// detection, against the window's own noise.
 pub fn detect(
     clip: &Clip,
     body: &BodyModel,
@@ -44,7 +45,26 @@ pub fn detect(
     label: (Direction, Strength),
     push_frames: usize,
 ) -> Outcome {
-    let det = perturbation::detect_window(clip, body, &DetectorConfig::default(), None);
+    detect_with(
+        clip,
+        body,
+        &DetectorConfig::default(),
+        label_frame,
+        label,
+        push_frames,
+    )
+}
+
+/// [`detect`] with a given detector configuration.
+pub fn detect_with(
+    clip: &Clip,
+    body: &BodyModel,
+    cfg: &DetectorConfig,
+    label_frame: usize,
+    label: (Direction, Strength),
+    push_frames: usize,
+) -> Outcome {
+    let det = perturbation::detect_window(clip, body, cfg, None);
     Outcome {
         label_frame,
         label_direction: label.0,

@@ -231,7 +231,14 @@ pub fn simulate_push(
     let history = (cfg.history / clip.frame_time).round() as usize;
     let lead = (cfg.lead_in / clip.frame_time).ceil() as usize;
     let start = push.frame.saturating_sub(history).max(lead).min(push.frame);
-    run::simulate_window(clip, body, start, push.frame + after + 1, push, joint, cfg)
+    run::simulate_window(
+        clip,
+        body,
+        (start, push.frame + after + 1),
+        push,
+        joint,
+        cfg,
+    )
 }
 
 /// Rotation helpers between glam 0.34 (ours) and rapier's glam (0.33, via glamx).

@@ -23,14 +23,70 @@ struct ActivePush {
 pub(super) fn simulate_window(
     clip: &Clip,
     body: &BodyModel,
-    start: usize,
-    end: usize,
+    (start, end): (usize, usize),
     push: &PushSpec,
     joint: usize,
     cfg: &SimConfig,
 ) -> Result<SimResult, SimError> {
     let skel = &clip.skeleton;
     let sim = rig::simulated_joints(skel, body);
+    let (reference, mut rig) = prepare(clip, body, &sim, (start, end), cfg);
+    // The push, in the world: heading of the captured pose at the push frame.
+    let pf = push.frame - start;
+    let heading = Heading::of(
+        &HeadingRule::for_skeleton(skel),
+        reference.poses.frame_positions(pf),
+        reference.poses.frame_orientations(pf),
+    );
+    let force_heading = push.direction.normalize_or_zero() * (push.impulse / push.duration);
+    let force_world = heading.to_world_dir(force_heading);
+    let t0 = pf as f32 * clip.frame_time;
+    let active = ActivePush {
+        start: t0,
+        end: t0 + push.duration,
+        joint,
+        force: force_world,
+    };
+    let substeps = (clip.frame_time * cfg.rate_hz - 1e-3).ceil().max(1.0) as usize;
+    let dt = clip.frame_time / substeps as f32;
+    rig.world.integration_parameters.dt = dt;
+    let mut rec = Recorder::new(&reference, &sim, &skel.parents, body, &rig);
+    rec.record(&reference, &rig, 0);
+    for f in 0..reference.frames - 1 {
+        for s in 0..substeps {
+            let t = f as f32 * clip.frame_time + s as f32 * dt;
+            step(&mut rig, &reference, &active, t, dt, cfg);
+        }
+        if !rec.record(&reference, &rig, f + 1) {
+            return Err(SimError::Diverged { frame: f + 1 });
+        }
+    }
+    Ok(SimResult {
+        clip: rec.to_clip(clip, &reference),
+        window_start: start,
+        push_frame_in_window: pf,
+        push_duration: push.duration,
+        force_heading,
+        force_world,
+        joint,
+        com_velocity: rec.com_velocity,
+        com: rec.com,
+        ground_y: reference.ground_y,
+        max_sink: rec.max_sink,
+        steps: (reference.frames - 1) * substeps,
+        dt,
+    })
+}
+
+/// The capture's targets for the range and the body built at its first frame.
+fn prepare(
+    clip: &Clip,
+    body: &BodyModel,
+    sim: &[bool],
+    range: (usize, usize),
+    cfg: &SimConfig,
+) -> (Reference, Rig) {
+    let skel = &clip.skeleton;
     let segs = rig::sim_segments(skel, body);
     let radius: Vec<f32> = (0..skel.len())
         .map(|j| {
@@ -42,8 +98,8 @@ pub(super) fn simulate_window(
             }
         })
         .collect();
-    let anchors = rig::body_parents(skel, &sim);
-    let reference = Reference::new(clip, body, &radius, &anchors, (start, end));
+    let anchors = rig::body_parents(skel, sim);
+    let reference = Reference::new(clip, body, &radius, &anchors, range);
     let (joint_vel, angvel) = reference.velocities(0);
     // Rapier's linear velocity is the COM's: v_joint + ω × (COM − joint).
     let linvel: Vec<Vec3> = (0..skel.len())
@@ -59,63 +115,9 @@ pub(super) fn simulate_window(
         angvel: &angvel,
     };
     let n = skel.len();
-    let mut rig = rig::build(
-        skel,
-        body,
-        &init,
-        &reference.chain_off[..n],
-        reference.ground_y,
-        cfg,
-    );
-    // The push, in the world: heading of the captured pose at the push frame.
-    let pf = push.frame - start;
-    let rule = HeadingRule::for_skeleton(skel);
-    let heading = Heading::of(
-        &rule,
-        reference.poses.frame_positions(pf),
-        reference.poses.frame_orientations(pf),
-    );
-    let force_mag = push.impulse / push.duration;
-    let force_heading = push.direction.normalize_or_zero() * force_mag;
-    let force_world = heading.to_world_dir(force_heading);
-    let t0 = pf as f32 * clip.frame_time;
-    let active = ActivePush {
-        start: t0,
-        end: t0 + push.duration,
-        joint,
-        force: force_world,
-    };
-    let substeps = (clip.frame_time * cfg.rate_hz - 1e-3).ceil().max(1.0) as usize;
-    let dt = clip.frame_time / substeps as f32;
-    rig.world.integration_parameters.dt = dt;
-    let mut rec = Recorder::new(&reference, &sim, &skel.parents, body, &rig);
-    rec.record(&reference, &rig, 0);
-    let mut steps = 0;
-    for f in 0..reference.frames - 1 {
-        for s in 0..substeps {
-            let t = f as f32 * clip.frame_time + s as f32 * dt;
-            step(&mut rig, &reference, &active, t, dt, cfg);
-            steps += 1;
-        }
-        if !rec.record(&reference, &rig, f + 1) {
-            return Err(SimError::Diverged { frame: f + 1 });
-        }
-    }
-    Ok(SimResult {
-        clip: rec.into_clip(clip, &reference),
-        window_start: start,
-        push_frame_in_window: pf,
-        push_duration: push.duration,
-        force_heading,
-        force_world,
-        joint,
-        com_velocity: rec.com_velocity,
-        com: rec.com,
-        ground_y: reference.ground_y,
-        max_sink: rec.max_sink,
-        steps,
-        dt,
-    })
+    let chain = &reference.chain_off[..n];
+    let rig = rig::build(skel, body, &init, chain, reference.ground_y, cfg);
+    (reference, rig)
 }
 
 /// Root spring gain factor at time `t` for a push starting at `start`.
@@ -316,7 +318,7 @@ impl<'a> Recorder<'a> {
         ok && c.is_finite() && v.is_finite() && v.length() < 50.0
     }
 
-    fn into_clip(&self, base: &Clip, reference: &Reference) -> Clip {
+    fn to_clip(&self, base: &Clip, reference: &Reference) -> Clip {
         Clip {
             skeleton: base.skeleton.clone(),
             frame_time: base.frame_time,
