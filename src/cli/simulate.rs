@@ -43,8 +43,8 @@ pub struct Args {
     /// Also write the capture window beside each result (`*_capture.bvh`, 1 m to the side).
     #[arg(long)]
     pub side_by_side: bool,
-    /// Also write a PNG (COM deviation and per-joint momentum) for the first push of every
-    /// motion type × exertion.
+    /// Also write a PNG (COM deviation and per-joint momentum) for the first strength-C push
+    /// of every motion type × exertion.
     #[arg(long)]
     pub plot: bool,
     /// At most this many pushes (0 = the whole preset), taken evenly from the plan.
@@ -83,6 +83,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         PresetArg::Full => Preset::Full,
     };
     let mut jobs = plan::plan(&descr, preset, args.seed, &cfg);
+    eprintln!(
+        "planned {} pushes on {} base clips",
+        jobs.len(),
+        bases.len()
+    );
     if args.limit > 0 && jobs.len() > args.limit {
         let step = jobs.len() as f32 / args.limit as f32;
         jobs = (0..args.limit)
@@ -182,11 +187,14 @@ fn load_bases(manifest: &Path, input: &Path) -> anyhow::Result<Vec<Base>> {
     Ok(out)
 }
 
-/// Which jobs get a plot: the first of every motion type × exertion.
+/// Which jobs get a plot: the first strength-C push of every motion type × exertion.
 fn plot_choice(jobs: &[Job], bases: &[Base], on: bool) -> Vec<bool> {
     let mut seen = std::collections::HashSet::new();
     jobs.iter()
-        .map(|j| on && seen.insert((bases[j.clip].motion, j.push.exertion)))
+        .map(|j| {
+            on && j.strength == crate::labels::Strength::C
+                && seen.insert((bases[j.clip].motion, j.push.exertion))
+        })
         .collect()
 }
 

@@ -1,7 +1,8 @@
 //! A PNG of one simulated push, drawn without text (no fonts are available to plotters here):
 //! top, the COM deviation from the capture (heading frame at the push: red = sideways X,
 //! blue = forward Z, green = vertical Y, m); bottom, per-joint angular momentum magnitude
-//! (kg·m²/s) of the root, the struck joint and both upper arms: thick = simulated, thin =
+//! (kg·m²/s) of the root (black), the struck joint (red; a struck root stays black), the left
+//! (blue) and right (magenta) upper arms (a struck arm is red): thick = simulated, thin =
 //! capture. Grey vertical lines: the push's start and end; black horizontal line: zero.
 
 use std::path::Path;
@@ -70,24 +71,24 @@ fn draw(
     let (_, cap_l, _) = momentum::clip_momenta(body, capture);
     let n = r.clip.joints();
     let skel = &capture.skeleton;
-    let joints: Vec<usize> = [
-        Some(0),
-        Some(r.joint),
-        names::find(skel, Role::UpperArm, Side::Left),
-        names::find(skel, Role::UpperArm, Side::Right),
-    ]
-    .into_iter()
-    .flatten()
-    .collect();
+    let mut joints: Vec<(usize, RGBColor)> = Vec::new();
+    for (j, col) in [
+        (Some(0), BLACK),
+        (Some(r.joint), RED),
+        (names::find(skel, Role::UpperArm, Side::Left), BLUE),
+        (names::find(skel, Role::UpperArm, Side::Right), MAGENTA),
+    ] {
+        if let Some(j) = j.filter(|j| !joints.iter().any(|(k, _)| k == j)) {
+            joints.push((j, col));
+        }
+    }
     let top_l = joints
         .iter()
-        .flat_map(|&j| (0..r.clip.frames()).map(move |f| f * n + j))
+        .flat_map(|&(j, _)| (0..r.clip.frames()).map(move |f| f * n + j))
         .map(|k| sim_l[k].length().max(cap_l[k].length()))
         .fold(0.01f32, f32::max);
-    let colors = [BLACK, RED, BLUE, MAGENTA];
     panel(&bottom, t_end, (0.0, top_l), t_push, r, |c| {
-        for (i, &j) in joints.iter().enumerate() {
-            let col = colors[i % colors.len()];
+        for &(j, col) in &joints {
             let series = |l: &[Vec3]| {
                 (0..r.clip.frames())
                     .map(|f| (t[f], l[f * n + j].length()))

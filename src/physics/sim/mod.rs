@@ -116,6 +116,9 @@ pub struct SimConfig {
     pub reaction_ramp: f32,
     /// Root spring (horizontal, angular) gain factor during the reaction delay.
     pub reaction_gain: f32,
+    /// Joint motor stiffness factor during the reaction delay (Zordan & Hodgins lower the
+    /// tracking gains at impact so the struck parts give way, then restore them).
+    pub joint_reaction_gain: f32,
 }
 
 impl Default for SimConfig {
@@ -145,6 +148,7 @@ impl Default for SimConfig {
             reaction_delay: 0.15,
             reaction_ramp: 0.35,
             reaction_gain: 0.1,
+            joint_reaction_gain: 0.1,
         }
     }
 }

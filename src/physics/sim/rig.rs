@@ -44,6 +44,8 @@ pub(crate) struct Rig {
     pub mass: Vec<f32>,
     /// Centre of mass of each body in its own frame (m).
     pub local_com: Vec<Vec3>,
+    /// Full (stiffness N·m/rad, damping N·m·s/rad) of each joint's motor.
+    pub joint_pd: Vec<(f32, f32)>,
 }
 
 /// Which joints get a body: the root (it carries the root spring) and every massive joint.
@@ -136,6 +138,7 @@ pub(crate) fn build(
         radius: vec![0.0; n],
         mass: vec![0.0; n],
         local_com: vec![Vec3::ZERO; n],
+        joint_pd: vec![(0.0, 0.0); n],
     };
     let segs = sim_segments(skel, model);
     let inertia = subtree_inertia(skel, &segs, init);
@@ -263,6 +266,7 @@ fn add_motor(rig: &mut Rig, pair: (usize, usize), offset: Vec3, inertia: f32, cf
     };
     let (k, c) = cfg.gains.joint_pd();
     let (k, c) = (k * inertia.max(1e-4), c * inertia.max(1e-4));
+    rig.joint_pd[j] = (k, c);
     let mut joint = GenericJointBuilder::new(JointAxesMask::LOCKED_SPHERICAL_AXES)
         .local_frame1(pose(offset, Quat::IDENTITY))
         .local_frame2(pose(Vec3::ZERO, Quat::IDENTITY))

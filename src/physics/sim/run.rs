@@ -120,26 +120,33 @@ fn prepare(
     (reference, rig)
 }
 
-/// Root spring gain factor at time `t` for a push starting at `start`.
-fn reaction_gain(t: f32, push: &ActivePush, cfg: &SimConfig) -> f32 {
+/// Gain factor at time `t` around a push: 1 before it, `low` from its start for the reaction
+/// delay, then a linear ramp back to 1.
+fn reaction_gain(t: f32, push: &ActivePush, cfg: &SimConfig, low: f32) -> f32 {
     let since = t - push.start;
     if since < 0.0 {
         1.0
     } else if since < cfg.reaction_delay {
-        cfg.reaction_gain
+        low
     } else {
         let a = ((since - cfg.reaction_delay) / cfg.reaction_ramp.max(1e-3)).min(1.0);
-        cfg.reaction_gain + (1.0 - cfg.reaction_gain) * a
+        low + (1.0 - low) * a
     }
 }
 
 /// One physics step from `t` to `t + dt`.
 fn step(rig: &mut Rig, reference: &Reference, push: &ActivePush, t: f32, dt: f32, cfg: &SimConfig) {
     let tn = t + dt;
-    set_joint_targets(rig, reference, tn);
+    let pushed = push.force != Vec3::ZERO && t + 1e-6 >= push.start - dt * 0.5;
+    let joint_gain = if pushed {
+        reaction_gain(t, push, cfg, cfg.joint_reaction_gain)
+    } else {
+        1.0
+    };
+    set_joint_targets(rig, reference, tn, joint_gain);
     set_root_targets(rig, reference, tn);
-    if push.force != Vec3::ZERO && t + 1e-6 >= push.start - dt * 0.5 {
-        rig::set_root_gains(rig, reaction_gain(t, push, cfg), cfg);
+    if pushed {
+        rig::set_root_gains(rig, reaction_gain(t, push, cfg, cfg.reaction_gain), cfg);
     }
     apply_feed_forward(rig, reference, t + 0.5 * dt);
     if t + 1e-6 >= push.start && t + 1e-6 < push.end {
@@ -157,7 +164,9 @@ fn step(rig: &mut Rig, reference: &Reference, push: &ActivePush, t: f32, dt: f32
     rig.world.step();
 }
 
-fn set_joint_targets(rig: &mut Rig, reference: &Reference, t: f32) {
+/// Joint motor targets at time `t`, gains scaled by `g` (stiffness × g, damping × √g: the same
+/// damping ratio, a lower frequency).
+fn set_joint_targets(rig: &mut Rig, reference: &Reference, t: f32, g: f32) {
     let (f, _) = reference.at(t);
     let n = reference.joints;
     for j in 0..n {
@@ -174,10 +183,8 @@ fn set_joint_targets(rig: &mut Rig, reference: &Reference, t: f32) {
             (rapier3d::prelude::JointAxis::AngY, w.y),
             (rapier3d::prelude::JointAxis::AngZ, w.z),
         ] {
-            let (k, c) = d
-                .motor(axis)
-                .map_or((0.0, 0.0), |m| (m.stiffness, m.damping));
-            d.set_motor(axis, 0.0, v, k, c);
+            let (k, c) = rig.joint_pd[j];
+            d.set_motor(axis, 0.0, v, k * g, c * g.sqrt());
         }
     }
 }

@@ -1,0 +1,44 @@
+//! `recoil simulate-pushes` end to end on a few pushes: BVH windows that read back, one manifest
+//! whose labels match the files, side-by-side captures and plots.
+
+use std::process::Command;
+
+use recoil::mocap::bvh;
+use recoil::mocap::manifest::Manifest;
+
+#[test]
+fn writes_windows_and_one_manifest() {
+    let data = recoil::mocap::data_dir().expect("shared mocap data");
+    let out = tempfile::tempdir().unwrap();
+    let status = Command::new(env!("CARGO_BIN_EXE_recoil"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(["simulate-pushes", "--input"])
+        .arg(&data)
+        .arg("--out")
+        .arg(out.path())
+        .args(["--preset", "sample", "--seed", "3", "--limit", "4"])
+        .args(["--side-by-side", "--plot"])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let m = Manifest::load(&out.path().join("manifest.toml")).unwrap();
+    assert_eq!(m.clips.len(), 4);
+    for entry in &m.clips {
+        let label = &entry.perturbations[0];
+        let mut clip = bvh::read_file(m.resolve(entry)).unwrap();
+        clip.apply(&m.load_options(entry));
+        // History before the push and at least 1.5 s after it.
+        assert!(label.frame > 0);
+        assert!((clip.frames() - label.frame) as f32 * clip.frame_time >= 1.5);
+        assert!(entry.source.is_some() && entry.motion.is_some());
+        let f = glam::Vec3::from(label.force);
+        assert!((f.length() * label.duration - label.impulse).abs() < 1e-3 * label.impulse);
+        assert_eq!(recoil::labels::Direction::of_force(f), label.direction);
+        let capture = m.resolve(entry).with_file_name(format!(
+            "{}_capture.bvh",
+            entry.path.file_stem().unwrap().to_string_lossy()
+        ));
+        assert!(capture.exists(), "{}", capture.display());
+    }
+    assert!(out.path().join("detector.md").exists());
+}
