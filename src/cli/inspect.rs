@@ -1,45 +1,253 @@
-//! `recoil inspect FILE...`
+//! `recoil inspect FILE...`: skeleton, rate, duration, units, motion type and detected
+//! perturbations of BVH files, as text or JSON. A file that cannot be read is reported with its
+//! path and line; the others are still inspected, and the exit code is non-zero.
 
-use std::path::PathBuf;
+use std::io::Write;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use crate::mocap::{bvh, clip::estimate_scale};
+use anyhow::Context as _;
+use serde::Serialize;
+
+use crate::analysis::{self, Detection, MotionFeatures};
+use crate::labels::MotionType;
+use crate::mocap::clip::{ScaleEstimate, estimate_scale};
+use crate::mocap::manifest::Manifest;
+use crate::mocap::names::{self, Role};
+use crate::mocap::{Clip, LoadOptions, Scale, bvh};
+use crate::physics::body::BodyModel;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// BVH files (.bvh or .bvh.gz).
     #[arg(required = true)]
     pub files: Vec<PathBuf>,
-    /// Print JSON instead of text.
+    /// Print JSON (one array of reports) instead of text.
     #[arg(long)]
     pub json: bool,
+    /// Frame rate (Hz) to use instead of the file's Frame Time.
+    #[arg(long)]
+    pub fps: Option<f32>,
+    /// Leading frames to drop (1 for an added T-pose).
+    #[arg(long)]
+    pub skip_frames: Option<usize>,
+    /// Metres per file unit (0.01 for centimetres); default: estimated.
+    #[arg(long)]
+    pub scale: Option<f32>,
+    /// Take fps, skip_frames, scale and the subject from this manifest's entry for each file
+    /// (matched by path, else by file name); flags given on the command line win.
+    #[arg(long)]
+    pub manifest: Option<PathBuf>,
+}
+
+/// Everything `inspect` says about one file.
+#[derive(Debug, Serialize)]
+pub struct Report {
+    pub path: PathBuf,
+    pub joints: usize,
+    pub depth: u32,
+    pub channels: usize,
+    pub topology_id: String,
+    /// Joint name → role, for the joints a naming rule knows.
+    pub mapped: Vec<(String, String)>,
+    /// Names no rule knows.
+    pub unmapped: Vec<String>,
+    pub frames: usize,
+    pub fps: f32,
+    pub duration_s: f32,
+    pub skipped_frames: usize,
+    pub starts_with_rest_pose: bool,
+    /// Metres per file unit used.
+    pub scale: f32,
+    /// What the estimate from the poses says (for comparison with `scale`).
+    pub scale_estimate: ScaleEstimate,
+    /// Motion type from the manifest, when it gives one.
+    pub labelled_motion: Option<MotionType>,
+    pub motion: MotionType,
+    pub motion_features: MotionFeatures,
+    pub body_mass_kg: f32,
+    pub perturbations: Vec<Detection>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let manifest = match &args.manifest {
+        Some(p) => Some(Manifest::load(p).with_context(|| format!("reading {}", p.display()))?),
+        None => None,
+    };
+    let mut reports = Vec::new();
     let mut failed = false;
     for path in &args.files {
-        match bvh::read_file(path) {
-            Ok(clip) => {
-                let s = estimate_scale(&clip);
-                println!(
-                    "{}: {} joints, {} frames, {:.1} fps, unit {} ({:.4} m)",
-                    path.display(),
-                    clip.joints(),
-                    clip.frames(),
-                    clip.fps(),
-                    s.unit,
-                    s.factor
-                );
+        match inspect(path, &args, manifest.as_ref()) {
+            Ok(r) => {
+                if !args.json {
+                    print_text(&mut std::io::stdout().lock(), &r);
+                }
+                reports.push(r);
             }
             Err(e) => {
-                eprintln!("error: {e}");
+                eprintln!("error: {e:#}");
                 failed = true;
             }
         }
+    }
+    if args.json {
+        // A closed pipe (`| head`) is not an error worth a panic.
+        let _ = writeln!(
+            std::io::stdout().lock(),
+            "{}",
+            serde_json::to_string_pretty(&reports)?
+        );
     }
     Ok(if failed {
         ExitCode::FAILURE
     } else {
         ExitCode::SUCCESS
     })
+}
+
+/// Reads and analyses one file. Errors carry the path (and the line, for format errors).
+pub fn inspect(path: &Path, args: &Args, manifest: Option<&Manifest>) -> anyhow::Result<Report> {
+    // The load error names the path and line already; flatten it so the chain does not repeat.
+    let mut clip = bvh::read_file(path).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let entry = manifest.and_then(|m| m.entry_for(path));
+    let mut opts = match (manifest, entry) {
+        (Some(m), Some(e)) => m.load_options(e),
+        _ => LoadOptions::default(),
+    };
+    if let Some(f) = args.fps {
+        anyhow::ensure!(f.is_finite() && f > 0.0, "--fps {f} must be positive");
+        opts.fps = Some(f);
+    }
+    if let Some(s) = args.skip_frames {
+        opts.skip_frames = s;
+    }
+    if let Some(s) = args.scale {
+        anyhow::ensure!(s.is_finite() && s > 0.0, "--scale {s} must be positive");
+        opts.scale = Scale::Fixed(s);
+    }
+    let (mass, height) = match (manifest, entry) {
+        (Some(m), Some(e)) => m.subject(e),
+        _ => (
+            crate::physics::body::DEFAULT_MASS,
+            crate::physics::body::DEFAULT_HEIGHT,
+        ),
+    };
+    let rest = clip.starts_with_rest_pose();
+    let skipped = if opts.skip_frames < clip.frames() {
+        opts.skip_frames
+    } else {
+        0
+    };
+    // The estimate in file units, before any scale is applied.
+    let scale_estimate = estimate_scale(&clip);
+    let scale = clip.apply(&opts);
+    let body = BodyModel::new(&clip.skeleton, mass, height);
+    Ok(report(
+        path,
+        &clip,
+        skipped,
+        rest,
+        scale,
+        scale_estimate,
+        entry.and_then(|e| e.motion),
+        &body,
+    ))
+}
+
+#[allow(clippy::too_many_arguments)]
+fn report(
+    path: &Path,
+    clip: &Clip,
+    skipped_frames: usize,
+    starts_with_rest_pose: bool,
+    scale: f32,
+    scale_estimate: ScaleEstimate,
+    labelled_motion: Option<MotionType>,
+    body: &BodyModel,
+) -> Report {
+    let skel = &clip.skeleton;
+    let roles = names::roles(skel);
+    let (mut mapped, mut unmapped) = (Vec::new(), Vec::new());
+    for (name, (role, side)) in skel.names.iter().zip(&roles) {
+        if *role == Role::Unknown {
+            unmapped.push(name.clone());
+        } else {
+            mapped.push((name.clone(), format!("{role:?}/{side:?}")));
+        }
+    }
+    Report {
+        path: path.to_path_buf(),
+        joints: skel.len(),
+        depth: skel.depths().into_iter().max().unwrap_or(0),
+        channels: skel.channel_count(),
+        topology_id: skel.topology_id(),
+        mapped,
+        unmapped,
+        frames: clip.frames(),
+        fps: clip.fps(),
+        duration_s: clip.duration(),
+        skipped_frames,
+        starts_with_rest_pose,
+        scale,
+        scale_estimate,
+        labelled_motion,
+        motion: analysis::classify(clip),
+        motion_features: analysis::features(clip),
+        body_mass_kg: body.total_mass,
+        perturbations: analysis::detect(clip, body),
+    }
+}
+
+fn print_text(o: &mut impl Write, r: &Report) {
+    let _ = writeln!(o, "{}", r.path.display());
+    let _ = writeln!(
+        o,
+        "  skeleton: {} joints, depth {}, {} channels, topology {}",
+        r.joints, r.depth, r.channels, r.topology_id
+    );
+    let _ = writeln!(
+        o,
+        "  roles: {} mapped, {} unmapped{}",
+        r.mapped.len(),
+        r.unmapped.len(),
+        if r.unmapped.is_empty() {
+            String::new()
+        } else {
+            format!(" ({})", r.unmapped.join(", "))
+        }
+    );
+    let _ = writeln!(
+        o,
+        "  motion: {} frames at {:.2} fps = {:.2} s (skipped {}; frame 0 rest pose: {})",
+        r.frames, r.fps, r.duration_s, r.skipped_frames, r.starts_with_rest_pose
+    );
+    let _ = writeln!(
+        o,
+        "  units: {:.5} m per unit (estimate: {} = {:.5}, body ~{:.2} m)",
+        r.scale, r.scale_estimate.unit, r.scale_estimate.factor, r.scale_estimate.height_m
+    );
+    let f = &r.motion_features;
+    let _ = writeln!(
+        o,
+        "  motion type: {}{} (arm swing {:.0} deg, root rise {:.3}, bob {:.3} leg lengths)",
+        r.motion,
+        r.labelled_motion
+            .map_or(String::new(), |m| format!(" (manifest: {m})")),
+        f.arm_swing_deg,
+        f.root_rise,
+        f.root_bob
+    );
+    let _ = writeln!(
+        o,
+        "  perturbations: {} ({:.2}/min)",
+        r.perturbations.len(),
+        r.perturbations.len() as f32 / r.duration_s.max(1e-3) * 60.0
+    );
+    for d in &r.perturbations {
+        let _ = writeln!(
+            o,
+            "    frame {} (t {:.2} s): score {:.1}, {:.2} m/s², from {}, {:.1} N·s ({}), at {}",
+            d.frame, d.time, d.score, d.accel, d.direction, d.impulse, d.strength, d.exertion
+        );
+    }
 }
