@@ -140,21 +140,38 @@ impl Clip {
         s
     }
 
-    /// True when frame 0 looks like an added rest pose: every non-root joint's rotation is
-    /// (almost) identity while the next frame is not. CMU's Daz-style conversions start so.
+    /// True when frame 0 looks like an added rest pose: at least 40 % of the non-root joints sit
+    /// within 1° of identity in frame 0, at least 3 joints jump by more than [`REST_JUMP_DEG`]
+    /// from frame 0 to frame 1, and 80 % of those jumping joints start within
+    /// [`REST_JUMP_DEG`] of identity. CMU's Daz-style conversions start so (arms out, then the
+    /// arms drop by ~20° in one frame at 120 Hz); their T-pose frame is not exactly identity
+    /// everywhere (fingers at up to 10°, thighs at 2–4°, a shin at 10° in subject 8), which is
+    /// why not every joint is required to be at identity. A capture that starts in motion has
+    /// few joints at identity and changes little from one frame to the next.
     pub fn starts_with_rest_pose(&self) -> bool {
-        if self.frames() < 2 {
+        if self.frames() < 2 || self.joints() < 2 {
             return false;
         }
-        let near_identity = |f: usize| {
-            self.frame_rotations(f)
-                .iter()
-                .skip(1)
-                .all(|q| q.w.abs() > 0.99999)
-        };
-        near_identity(0) && !near_identity(1)
+        use super::kinematics::quat_angle;
+        let (f0, f1) = (self.frame_rotations(0), self.frame_rotations(1));
+        let jump = REST_JUMP_DEG.to_radians();
+        let near = |q: Quat, deg: f32| quat_angle(Quat::IDENTITY, q) < deg.to_radians();
+        let others = self.joints() - 1;
+        let at_identity = (1..self.joints()).filter(|&j| near(f0[j], 1.0)).count();
+        let moving: Vec<usize> = (1..self.joints())
+            .filter(|&j| quat_angle(f0[j], f1[j]) > jump)
+            .collect();
+        let from_rest = moving
+            .iter()
+            .filter(|&&j| near(f0[j], REST_JUMP_DEG))
+            .count();
+        at_identity * 5 >= others * 2 && moving.len() >= 3 && from_rest * 3 >= moving.len() * 2
     }
 }
+
+/// Rotation change (deg) between frames 0 and 1 that marks a joint as jumping out of an added
+/// rest pose (at 120 Hz a limb turns well under 1° per frame; at 30 fps a few degrees).
+pub const REST_JUMP_DEG: f32 = 5.0;
 
 /// Known length units and their factor to metres: metres, centimetres, millimetres, inches,
 /// and CMU's ASF unit (lengths in the ASF files are inches × 0.45, so one unit is
