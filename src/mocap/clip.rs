@@ -142,7 +142,7 @@ impl Clip {
 
     /// True when frame 0 looks like an added rest pose: at least 40 % of the non-root joints sit
     /// within 1° of identity in frame 0, at least 3 joints jump by more than [`REST_JUMP_DEG`]
-    /// from frame 0 to frame 1, and 80 % of those jumping joints start within
+    /// from frame 0 to frame 1, and two thirds of those jumping joints start within
     /// [`REST_JUMP_DEG`] of identity. CMU's Daz-style conversions start so (arms out, then the
     /// arms drop by ~20° in one frame at 120 Hz); their T-pose frame is not exactly identity
     /// everywhere (fingers at up to 10°, thighs at 2–4°, a shin at 10° in subject 8), which is
