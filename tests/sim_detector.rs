@@ -42,7 +42,7 @@ fn detector_finds_strong_simulated_pushes() {
             min_score: 4.0,
             ..DetectorConfig::default()
         };
-        let os = evaluate::detect_with(&r.clip, &body, &sensitive, pf, label, 3);
+        let os = evaluate::detect_with(&r.clip, &body, (&sensitive, None), pf, label, 3);
         eprintln!(
             "{d}: label frame {pf}, default {:?}, sensitive {:?}",
             o.detected, os.detected

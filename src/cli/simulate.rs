@@ -4,7 +4,7 @@
 //! Base clips are the manifest's clips with a motion type (default `config/mocap-sample.toml`,
 //! paths relative to `--input`). Every result is a BVH window (centimetres) under `--out`, and
 //! one manifest, `--out/manifest.toml`, labels them all. The detector's reading of the windows
-//! is written to `--out/detector.md`.
+//! (against the noise level of the whole base clip) is written to `--out/detector.md`.
 
 mod plot;
 
@@ -16,7 +16,7 @@ use anyhow::Context as _;
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 
-use crate::analysis::perturbation::DetectorConfig;
+use crate::analysis::perturbation::{self, DetectorConfig, NoiseLevel};
 use crate::labels::MotionType;
 use crate::mocap::manifest::{ClipEntry, Manifest, PerturbationLabel};
 use crate::mocap::{Clip, bvh};
@@ -64,6 +64,8 @@ struct Base {
     motion: MotionType,
     clip: Clip,
     body: BodyModel,
+    /// The detector's noise level on the whole base clip (default, sensitive settings).
+    noise: [Option<NoiseLevel>; 2],
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -125,12 +127,15 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let path = args.out.join("manifest.toml");
     std::fs::write(&path, manifest.to_toml())
         .with_context(|| format!("writing {}", path.display()))?;
+    let motions: Vec<MotionType> = jobs.iter().map(|j| bases[j.clip].motion).collect();
     let report = format!(
-        "## Default detector\n\n{}\n## Sensitive detector (min_accel {}, min_score {})\n\n{}",
+        "## Default detector\n\n{}{}\n## Sensitive detector (min_accel {}, min_score {})\n\n{}{}",
         evaluate::summarise(&outcomes).to_markdown(),
+        breakdown(&outcomes, &motions),
         sensitive().min_accel,
         sensitive().min_score,
-        evaluate::summarise(&sensitive_outcomes).to_markdown()
+        evaluate::summarise(&sensitive_outcomes).to_markdown(),
+        breakdown(&sensitive_outcomes, &motions),
     );
     std::fs::write(args.out.join("detector.md"), &report)?;
     let wall = started.elapsed().as_secs_f32();
@@ -160,6 +165,32 @@ fn sensitive() -> DetectorConfig {
     }
 }
 
+/// Hit rates per motion type and per strength level.
+fn breakdown(outcomes: &[Outcome], motions: &[MotionType]) -> String {
+    let mut out = String::from("\n");
+    for m in MotionType::ALL {
+        let sel: Vec<Outcome> = outcomes
+            .iter()
+            .zip(motions)
+            .filter(|(_, k)| *k == m)
+            .map(|(o, _)| *o)
+            .collect();
+        out += &format!("- {m}: {}\n", evaluate::summarise(&sel).rates_line());
+    }
+    for s in crate::labels::Strength::ALL {
+        let sel: Vec<Outcome> = outcomes
+            .iter()
+            .filter(|o| o.label_strength == *s)
+            .copied()
+            .collect();
+        out += &format!(
+            "- strength {s}: {}\n",
+            evaluate::summarise(&sel).rates_line()
+        );
+    }
+    out
+}
+
 /// The manifest's clips with a motion type, loaded and scaled.
 fn load_bases(manifest: &Path, input: &Path) -> anyhow::Result<Vec<Base>> {
     let mut m = Manifest::load(manifest)?;
@@ -172,11 +203,14 @@ fn load_bases(manifest: &Path, input: &Path) -> anyhow::Result<Vec<Base>> {
         clip.apply(&m.load_options(entry));
         let (mass, height) = m.subject(entry);
         let body = BodyModel::new(&clip.skeleton, mass, height);
+        let noise = [DetectorConfig::default(), sensitive()]
+            .map(|c| perturbation::noise_level(&clip, &body, &c));
         out.push(Base {
             rel: entry.path.clone(),
             motion,
             clip,
             body,
+            noise,
         });
     }
     anyhow::ensure!(
@@ -238,9 +272,24 @@ fn run_job(
     let push_frames = (job.push.duration / r.clip.frame_time).round() as usize;
     let label = (job.direction, job.strength);
     let pf = r.push_frame_in_window;
+    let (default, sens) = (DetectorConfig::default(), sensitive());
     let outcomes = [
-        evaluate::detect(&r.clip, &base.body, pf, label, push_frames),
-        evaluate::detect_with(&r.clip, &base.body, &sensitive(), pf, label, push_frames),
+        evaluate::detect_with(
+            &r.clip,
+            &base.body,
+            (&default, base.noise[0]),
+            pf,
+            label,
+            push_frames,
+        ),
+        evaluate::detect_with(
+            &r.clip,
+            &base.body,
+            (&sens, base.noise[1]),
+            pf,
+            label,
+            push_frames,
+        ),
     ];
     let entry = entry(base, job, &r, rel);
     Ok((entry, outcomes, r.clip.duration()))

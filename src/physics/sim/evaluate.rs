@@ -1,7 +1,7 @@
 //! How the project's perturbation detector ([`crate::analysis::perturbation`]) reads simulated
 //! pushes: hit rate of the push frame and confusion of direction and strength.
 
-use crate::analysis::perturbation::{self, DetectorConfig};
+use crate::analysis::perturbation::{self, DetectorConfig, NoiseLevel};
 use crate::labels::{Direction, Strength};
 use crate::mocap::Clip;
 use crate::physics::body::BodyModel;
@@ -45,26 +45,21 @@ pub fn detect(
     label: (Direction, Strength),
     push_frames: usize,
 ) -> Outcome {
-    detect_with(
-        clip,
-        body,
-        &DetectorConfig::default(),
-        label_frame,
-        label,
-        push_frames,
-    )
+    let cfg = DetectorConfig::default();
+    detect_with(clip, body, (&cfg, None), label_frame, label, push_frames)
 }
 
-/// [`detect`] with a given detector configuration.
+/// [`detect`] with a given detector configuration and, optionally, the noise level of the
+/// base clip (a longer stretch of the same motion than the window).
 pub fn detect_with(
     clip: &Clip,
     body: &BodyModel,
-    cfg: &DetectorConfig,
+    (cfg, noise): (&DetectorConfig, Option<NoiseLevel>),
     label_frame: usize,
     label: (Direction, Strength),
     push_frames: usize,
 ) -> Outcome {
-    let det = perturbation::detect_window(clip, body, cfg, None);
+    let det = perturbation::detect_window(clip, body, cfg, noise);
     Outcome {
         label_frame,
         label_direction: label.0,
@@ -109,6 +104,18 @@ pub fn summarise(outcomes: &[Outcome]) -> Summary {
 }
 
 impl Summary {
+    /// One line: detected, hit at the push start, hit within the push (counts and percent).
+    pub fn rates_line(&self) -> String {
+        let pct = |n: usize| 100.0 * n as f32 / self.total.max(1) as f32;
+        format!(
+            "{} windows: detected {:.0} %, at the push frame ±{HIT_TOLERANCE} {:.0} %, within the push {:.0} %",
+            self.total,
+            pct(self.detected),
+            pct(self.hits),
+            pct(self.hits_during)
+        )
+    }
+
     /// A Markdown report: rates and both confusion tables (rows: label, columns: estimate).
     pub fn to_markdown(&self) -> String {
         let pct = |n: usize| 100.0 * n as f32 / self.total.max(1) as f32;
