@@ -104,7 +104,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .expect("static template"),
     );
     let plotted = plot_choice(&jobs, &bases, args.plot);
-    let results: Vec<anyhow::Result<(ClipEntry, [Outcome; 2], f32)>> = jobs
+    let results: Vec<anyhow::Result<(ClipEntry, [Outcome; 2], f32, f32)>> = jobs
         .par_iter()
         .enumerate()
         .map(|(i, job)| {
@@ -116,9 +116,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     bar.finish_and_clear();
     let mut manifest = Manifest::default();
     let (mut outcomes, mut sensitive_outcomes) = (Vec::new(), Vec::new());
-    let mut sim_seconds = 0.0;
+    let (mut sim_seconds, mut max_sink) = (0.0, 0.0f32);
     for r in results {
-        let (entry, [o, s], secs) = r?;
+        let (entry, [o, s], secs, sink) = r?;
+        max_sink = max_sink.max(sink);
         manifest.clips.push(entry);
         outcomes.push(o);
         sensitive_outcomes.push(s);
@@ -149,7 +150,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         rayon::current_num_threads()
     );
     println!(
-        "manifest: {}\n\ndetector on the simulated windows:\n{report}",
+        "deepest any body part went into the ground: {:.2} cm\nmanifest: {}\n\n\
+         detector on the simulated windows:\n{report}",
+        max_sink * 100.0,
         path.display()
     );
     Ok(ExitCode::SUCCESS)
@@ -250,7 +253,7 @@ fn run_job(
     cfg: &SimConfig,
     args: &Args,
     plot_it: bool,
-) -> anyhow::Result<(ClipEntry, [Outcome; 2], f32)> {
+) -> anyhow::Result<(ClipEntry, [Outcome; 2], f32, f32)> {
     let r = simulate_push(&base.clip, &base.body, &job.push, cfg)
         .with_context(|| format!("{}: push at frame {}", base.rel.display(), job.push.frame))?;
     let rel = PathBuf::from(base.motion.as_str()).join(format!("{}.bvh", stem(base, job)));
@@ -292,7 +295,7 @@ fn run_job(
         ),
     ];
     let entry = entry(base, job, &r, rel);
-    Ok((entry, outcomes, r.clip.duration()))
+    Ok((entry, outcomes, r.clip.duration(), r.max_sink))
 }
 
 /// The capture window, moved 1 m to the body's left (heading frame at the push), so a viewer
