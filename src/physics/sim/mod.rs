@@ -10,8 +10,8 @@
 //! act on the pelvis so the whole body follows the captured COM without the spring having to
 //! lag behind (the "hand of god" carries the weight; the ground plane with friction catches
 //! feet that the push drives into it). A push is an impulse J = F·Δt spread over its duration
-//! at the exertion joint's body; for a short reaction delay after it the horizontal and angular
-//! root gains drop (a person does not resist before reacting), then ramp back, so the body is
+//! at the exertion joint's body; for a short reaction delay after it the joint motors' stiffness
+//! and the horizontal and angular root gains drop (a person does not resist before reacting), then ramp back, so the body is
 //! moved by the push and recovers toward the capture.
 //!
 //! Everything is pure: clips in, clips out, deterministic (rapier is deterministic for the
