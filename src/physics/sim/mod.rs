@@ -11,8 +11,8 @@
 //! lag behind (the "hand of god" carries the weight; the ground plane with friction catches
 //! feet that the push drives into it). A push is an impulse J = F·Δt spread over its duration
 //! at the exertion joint's body; for a short reaction delay after it the joint motors' stiffness
-//! and the horizontal and angular root gains drop (a person does not resist before reacting), then ramp back, so the body is
-//! moved by the push and recovers toward the capture.
+//! and the horizontal and angular root gains drop (a person does not resist before reacting),
+//! then ramp back, so the body is moved by the push and recovers toward the capture.
 //!
 //! Everything is pure: clips in, clips out, deterministic (rapier is deterministic for the
 //! same inputs on one machine; nothing here is random).
