@@ -4,6 +4,7 @@
 //! The module map, pure core first, I/O at the edges:
 //! - [`mocap`]: BVH reader/writer, skeleton, clip, forward kinematics, joint roles.
 //! - [`labels`]: motion types, exertion joints, strength levels, direction bins.
+//! - [`server`]: gRPC + HTTP edge (the only place proto types live).
 #![allow(clippy::needless_range_loop, clippy::type_complexity)]
 
 pub mod cli;
@@ -11,3 +12,4 @@ pub mod engine;
 pub mod labels;
 pub mod mocap;
 pub mod physics;
+pub mod server;

@@ -1,6 +1,7 @@
 //! Command-line front end: one file per subcommand, each a thin shell around library calls.
 
 mod inspect;
+mod serve;
 
 use std::process::ExitCode;
 
@@ -21,12 +22,15 @@ pub struct Cli {
 pub enum Command {
     /// Summarise BVH files: skeleton, rate, units, motion type, detected perturbations.
     Inspect(inspect::Args),
+    /// Serve gRPC + HTTP (builds the sample database first when there is none).
+    Serve(serve::Args),
 }
 
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Inspect(a) => inspect::run(a),
+        Command::Serve(a) => serve::run(a),
     }
 }
 

@@ -1,0 +1,131 @@
+//! `recoil serve`: load (or build) the database, then serve gRPC + HTTP until SIGTERM / Ctrl-C.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+
+use anyhow::Context as _;
+
+use crate::engine::index::IndexHandle;
+use crate::server::{self, config::Config, data};
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// A TOML file layered over config/default.toml.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// gRPC + HTTP address (server.listen).
+    #[arg(long)]
+    pub listen: Option<String>,
+    /// Separate HTTP address (server.http_listen).
+    #[arg(long)]
+    pub http_listen: Option<String>,
+    /// SQLite database (data.database).
+    #[arg(long)]
+    pub db: Option<PathBuf>,
+    /// MoCap folder to build the sample database from (data.mocap_dir).
+    #[arg(long)]
+    pub mocap_dir: Option<PathBuf>,
+    /// Maximum concurrent sessions (limits.max_sessions).
+    #[arg(long)]
+    pub max_sessions: Option<usize>,
+    /// Print the merged configuration as TOML and exit.
+    #[arg(long)]
+    pub print_config: bool,
+}
+
+impl Args {
+    /// The flags as a partial configuration (only the ones given).
+    fn overrides(&self) -> toml::Table {
+        let mut t = toml::Table::new();
+        let mut put = |section: &str, key: &str, v: toml::Value| {
+            t.entry(section)
+                .or_insert_with(|| toml::Table::new().into())
+                .as_table_mut()
+                .expect("a table")
+                .insert(key.into(), v);
+        };
+        if let Some(v) = &self.listen {
+            put("server", "listen", v.clone().into());
+        }
+        if let Some(v) = &self.http_listen {
+            put("server", "http_listen", v.clone().into());
+        }
+        if let Some(v) = &self.db {
+            put("data", "database", v.display().to_string().into());
+        }
+        if let Some(v) = &self.mocap_dir {
+            put("data", "mocap_dir", v.display().to_string().into());
+        }
+        if let Some(v) = self.max_sessions {
+            put("limits", "max_sessions", (v as i64).into());
+        }
+        t
+    }
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let config =
+        Config::load(args.config.as_deref(), &args.overrides()).context("configuration")?;
+    if args.print_config {
+        print!("{}", config.to_toml());
+        return Ok(ExitCode::SUCCESS);
+    }
+    let mut rt = tokio::runtime::Builder::new_multi_thread();
+    if config.server.worker_threads > 0 {
+        rt.worker_threads(config.server.worker_threads);
+    }
+    let rt = rt.enable_all().build().context("tokio runtime")?;
+    rt.block_on(serve(config))?;
+    Ok(ExitCode::SUCCESS)
+}
+
+async fn serve(config: Config) -> anyhow::Result<()> {
+    let c = config.clone();
+    let index = tokio::task::spawn_blocking(move || data::load(&c, true)).await??;
+    eprintln!(
+        "recoil: {} clips, {} events, {} skeleton kinds",
+        index.clips.len(),
+        index.events.len(),
+        index.skeletons.len()
+    );
+    let listener = tokio::net::TcpListener::bind(config.server.listen)
+        .await
+        .with_context(|| format!("binding {}", config.server.listen))?;
+    let http = match config.http_addr()? {
+        Some(a) => Some(
+            tokio::net::TcpListener::bind(a)
+                .await
+                .with_context(|| format!("binding {a}"))?,
+        ),
+        None => None,
+    };
+    eprintln!("recoil: serving gRPC + HTTP on {}", listener.local_addr()?);
+    server::run(
+        listener,
+        http,
+        Arc::new(IndexHandle::new(index)),
+        config,
+        shutdown_signal(),
+    )
+    .await
+}
+
+/// Resolves on Ctrl-C or SIGTERM.
+async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! { _ = ctrl_c => {}, _ = term => {} }
+}

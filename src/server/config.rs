@@ -1,0 +1,125 @@
+//! Typed, layered server configuration: `config/default.toml` (compiled in) → an optional file →
+//! `RECOIL_*` environment variables (`__` between section and key) → command-line flags.
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+
+use figment::Figment;
+use figment::providers::{Env, Format, Serialized, Toml};
+use serde::{Deserialize, Serialize};
+
+/// The defaults, as shipped in `config/default.toml`.
+pub const DEFAULT_TOML: &str = include_str!("../../config/default.toml");
+
+/// Everything `recoil serve` can be told.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    pub server: ServerSection,
+    pub limits: Limits,
+    pub engine: EngineSection,
+    pub data: DataSection,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ServerSection {
+    /// gRPC + HTTP address.
+    pub listen: SocketAddr,
+    /// Separate HTTP address ("" = same port as gRPC).
+    pub http_listen: String,
+    /// Seconds streams get to finish on shutdown.
+    pub shutdown_grace: f64,
+    /// Tokio worker threads (0 = one per core).
+    pub worker_threads: usize,
+}
+
+/// Per-server and per-session limits.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Limits {
+    pub max_sessions: usize,
+    pub max_message_bytes: usize,
+    pub max_poses_per_second: f64,
+    pub max_events_per_second: f64,
+    /// Seconds.
+    pub idle_timeout: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EngineSection {
+    pub predicted_frames: usize,
+    pub continuation_seconds: f32,
+    pub blend_seconds: f32,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DataSection {
+    pub database: PathBuf,
+    pub mocap_dir: String,
+    pub build_if_missing: bool,
+}
+
+impl Default for Config {
+    /// The shipped defaults.
+    fn default() -> Self {
+        Figment::from(Toml::string(DEFAULT_TOML))
+            .extract()
+            .expect("config/default.toml is valid")
+    }
+}
+
+impl Config {
+    /// Merges the layers: defaults, `file` (if any), `RECOIL_*` variables, then `overrides`
+    /// (flags, as a partial `{section: {key: value}}` map; absent keys leave lower layers).
+    pub fn load(file: Option<&Path>, overrides: &toml::Table) -> Result<Config, figment::Error> {
+        let mut f = Figment::from(Toml::string(DEFAULT_TOML));
+        if let Some(p) = file {
+            f = f.merge(Toml::file_exact(p));
+        }
+        f.merge(
+            Env::prefixed("RECOIL_")
+                .filter(|k| k.as_str().contains("__"))
+                .split("__"),
+        )
+        .merge(Serialized::defaults(overrides))
+        .extract()
+    }
+
+    /// The merged configuration as TOML.
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).unwrap_or_default()
+    }
+
+    /// The separate HTTP address, when one is configured.
+    pub fn http_addr(&self) -> Result<Option<SocketAddr>, std::net::AddrParseError> {
+        let s = self.server.http_listen.trim();
+        if s.is_empty() {
+            Ok(None)
+        } else {
+            s.parse().map(Some)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_parse_and_flags_override() {
+        let d = Config::default();
+        assert_eq!(d.limits.max_sessions, 4096);
+        let mut o = toml::Table::new();
+        let mut limits = toml::Table::new();
+        limits.insert("max_sessions".into(), 7.into());
+        o.insert("limits".into(), limits.into());
+        let c = Config::load(None, &o).unwrap();
+        assert_eq!(c.limits.max_sessions, 7);
+        assert_eq!(c.server, d.server);
+        let back: Config = toml::from_str(&c.to_toml()).unwrap();
+        assert_eq!(back, c);
+    }
+}

@@ -1,0 +1,340 @@
+//! The one place proto messages become domain values and back, and where every client input is
+//! validated. A rejected input gives `INVALID_ARGUMENT` with a reason naming the field.
+
+use glam::{Quat, Vec3};
+use tonic::Status;
+
+use super::catalog;
+use super::engine::{self, ForceFrame, Perturbation, Pose};
+use super::proto as pb;
+use crate::labels::{Direction, Exertion, MAX_IMPULSE, MotionType, Strength, SubsetKey};
+use crate::mocap::Skeleton;
+
+/// Largest |coordinate| (m) a root position may have.
+pub const MAX_COORD: f32 = 10_000.0;
+/// Quaternion norms accepted (then renormalised).
+pub const QUAT_NORM: (f32, f32) = (0.99, 1.01);
+/// Body mass (kg) and height (m) ranges; 0 picks the defaults.
+pub const MASS_RANGE: (f32, f32) = (20.0, 300.0);
+pub const HEIGHT_RANGE: (f32, f32) = (0.5, 2.5);
+pub const DEFAULT_MASS: f32 = 70.0;
+pub const DEFAULT_HEIGHT: f32 = 1.78;
+/// Longest force duration (s).
+pub const MAX_DURATION: f32 = 1.0;
+
+fn invalid(reason: impl Into<String>) -> Status {
+    Status::invalid_argument(reason)
+}
+
+fn vec3(v: Option<&pb::Vec3>, field: &str) -> Result<Vec3, Status> {
+    let v = v.ok_or_else(|| invalid(format!("{field} is missing")))?;
+    let v = Vec3::new(v.x, v.y, v.z);
+    if !v.is_finite() {
+        return Err(invalid(format!("{field} is not finite: {v}")));
+    }
+    Ok(v)
+}
+
+pub fn pb_vec3(v: Vec3) -> pb::Vec3 {
+    pb::Vec3 {
+        x: v.x,
+        y: v.y,
+        z: v.z,
+    }
+}
+
+/// Mass and height of an `Open`, defaults applied and ranges checked.
+pub fn body(open: &pb::Open) -> Result<(f32, f32), Status> {
+    let pick = |v: f32, d: f32, (lo, hi): (f32, f32), name: &str, unit: &str| {
+        if v == 0.0 {
+            Ok(d)
+        } else if v.is_finite() && (lo..=hi).contains(&v) {
+            Ok(v)
+        } else {
+            Err(invalid(format!(
+                "open.{name} = {v} {unit} is outside [{lo}, {hi}]"
+            )))
+        }
+    };
+    Ok((
+        pick(open.mass, DEFAULT_MASS, MASS_RANGE, "mass", "kg")?,
+        pick(open.height, DEFAULT_HEIGHT, HEIGHT_RANGE, "height", "m")?,
+    ))
+}
+
+/// A client pose, checked against the skeleton's joint count and the previous pose's time.
+pub fn pose(p: &pb::Pose, joints: usize, prev_time: Option<f64>) -> Result<Pose, Status> {
+    if !p.time.is_finite() {
+        return Err(invalid(format!("pose.time is not finite: {}", p.time)));
+    }
+    if let Some(prev) = prev_time.filter(|&t| p.time <= t) {
+        return Err(invalid(format!(
+            "pose.time {} is not after the previous pose's {prev} (timestamps must increase)",
+            p.time
+        )));
+    }
+    let root = vec3(p.root.as_ref(), "pose.root")?;
+    if root.abs().max_element() > MAX_COORD {
+        return Err(invalid(format!("pose.root {root} is beyond {MAX_COORD} m")));
+    }
+    if p.rotations.len() != joints {
+        return Err(invalid(format!(
+            "pose has {} rotations, the skeleton has {joints} joints",
+            p.rotations.len()
+        )));
+    }
+    let rotations = p
+        .rotations
+        .iter()
+        .enumerate()
+        .map(|(j, q)| quat(q, j))
+        .collect::<Result<_, _>>()?;
+    Ok(Pose {
+        time: p.time,
+        root,
+        rotations,
+    })
+}
+
+fn quat(q: &pb::Quat, j: usize) -> Result<Quat, Status> {
+    let q = Quat::from_xyzw(q.x, q.y, q.z, q.w);
+    if !q.is_finite() {
+        return Err(invalid(format!("pose.rotations[{j}] is not finite")));
+    }
+    let n = q.length();
+    if !(QUAT_NORM.0..=QUAT_NORM.1).contains(&n) {
+        return Err(invalid(format!(
+            "pose.rotations[{j}] has norm {n}, not a unit quaternion (accepted {:?})",
+            QUAT_NORM
+        )));
+    }
+    Ok(q / n)
+}
+
+pub fn pb_pose(p: &Pose) -> pb::Pose {
+    pb::Pose {
+        time: p.time,
+        root: Some(pb_vec3(p.root)),
+        rotations: p
+            .rotations
+            .iter()
+            .map(|q| pb::Quat {
+                x: q.x,
+                y: q.y,
+                z: q.z,
+                w: q.w,
+            })
+            .collect(),
+    }
+}
+
+pub fn exertion(e: i32) -> Option<Exertion> {
+    match pb::Exertion::try_from(e).ok()? {
+        pb::Exertion::Unspecified => None,
+        pb::Exertion::Back => Some(Exertion::Back),
+        pb::Exertion::Waist => Some(Exertion::Waist),
+        pb::Exertion::LeftShoulder => Some(Exertion::LeftShoulder),
+        pb::Exertion::RightShoulder => Some(Exertion::RightShoulder),
+    }
+}
+
+pub fn pb_exertion(e: Exertion) -> pb::Exertion {
+    match e {
+        Exertion::Back => pb::Exertion::Back,
+        Exertion::Waist => pb::Exertion::Waist,
+        Exertion::LeftShoulder => pb::Exertion::LeftShoulder,
+        Exertion::RightShoulder => pb::Exertion::RightShoulder,
+    }
+}
+
+/// A perturbation, checked: a known target, a finite non-zero force, a duration in (0, 1] s and
+/// an impulse no larger than [`MAX_IMPULSE`].
+pub fn perturbation(p: &pb::Perturb, skel: &Skeleton) -> Result<Perturbation, Status> {
+    use pb::perturb::Target;
+    let joint = match &p.target {
+        None => return Err(invalid("perturb.target is missing (exertion or joint)")),
+        Some(Target::Exertion(e)) => exertion(*e).ok_or_else(|| {
+            invalid(format!(
+                "perturb.exertion {e} is not a known exertion point"
+            ))
+        })?,
+        Some(Target::Joint(name)) => joint_exertion(name, skel)?,
+    };
+    let force = vec3(p.force.as_ref(), "perturb.force")?;
+    if force.length() <= 0.0 {
+        return Err(invalid("perturb.force is zero"));
+    }
+    if !(p.duration.is_finite() && p.duration > 0.0 && p.duration <= MAX_DURATION) {
+        return Err(invalid(format!(
+            "perturb.duration = {} s is outside (0, {MAX_DURATION}]",
+            p.duration
+        )));
+    }
+    let impulse = force.length() * p.duration;
+    if impulse > MAX_IMPULSE {
+        return Err(invalid(format!(
+            "perturb impulse |force|·duration = {impulse:.1} N·s exceeds {MAX_IMPULSE} N·s"
+        )));
+    }
+    let frame = match pb::ForceFrame::try_from(p.frame) {
+        Ok(pb::ForceFrame::Unspecified | pb::ForceFrame::World) => ForceFrame::World,
+        Ok(pb::ForceFrame::Heading) => ForceFrame::Heading,
+        Err(_) => {
+            return Err(invalid(format!(
+                "perturb.frame {} is not a known frame",
+                p.frame
+            )));
+        }
+    };
+    Ok(Perturbation {
+        joint,
+        force,
+        frame,
+        duration: p.duration,
+    })
+}
+
+/// The exertion point a joint name stands for on this skeleton.
+fn joint_exertion(name: &str, skel: &Skeleton) -> Result<Exertion, Status> {
+    let j = skel.index_of(name).ok_or_else(|| {
+        invalid(format!(
+            "perturb.joint {name:?} is not a joint of the skeleton"
+        ))
+    })?;
+    Exertion::ALL
+        .iter()
+        .copied()
+        .find(|e| e.joint(skel) == Some(j))
+        .ok_or_else(|| {
+            let ok: Vec<String> = Exertion::ALL
+                .iter()
+                .filter_map(|e| e.joint(skel).map(|j| skel.names[j].clone()))
+                .collect();
+            invalid(format!(
+                "perturb.joint {name:?} is not an exertion joint (one of {})",
+                ok.join(", ")
+            ))
+        })
+}
+
+pub fn motion(m: i32) -> Option<MotionType> {
+    match pb::MotionType::try_from(m).ok()? {
+        pb::MotionType::Unspecified => None,
+        pb::MotionType::Walk => Some(MotionType::Walk),
+        pb::MotionType::Run => Some(MotionType::Run),
+        pb::MotionType::Jump => Some(MotionType::Jump),
+    }
+}
+
+pub fn pb_motion(m: MotionType) -> pb::MotionType {
+    match m {
+        MotionType::Walk => pb::MotionType::Walk,
+        MotionType::Run => pb::MotionType::Run,
+        MotionType::Jump => pb::MotionType::Jump,
+    }
+}
+
+pub fn pb_key(k: &SubsetKey) -> pb::SubsetKey {
+    pb::SubsetKey {
+        motion: pb_motion(k.motion) as i32,
+        exertion: pb_exertion(k.exertion) as i32,
+        strength: match k.strength {
+            Strength::A => pb::Strength::A,
+            Strength::B => pb::Strength::B,
+            Strength::C => pb::Strength::C,
+        } as i32,
+        direction: match k.direction {
+            Direction::Front => pb::Direction::Front,
+            Direction::Back => pb::Direction::Back,
+            Direction::Left => pb::Direction::Left,
+            Direction::Right => pb::Direction::Right,
+        } as i32,
+    }
+}
+
+pub fn pb_retrieval(event_id: u64, r: &engine::Reaction, total_us: u32) -> pb::Retrieval {
+    let t = &r.timings;
+    let q = &r.retrieval;
+    pb::Retrieval {
+        event_id,
+        clip_id: q.clip_id,
+        clip_name: q.clip_name.clone(),
+        db_event_id: q.event_id,
+        subset: Some(pb_key(&q.subset)),
+        fallback: q.fallback.is_some(),
+        requested: Some(pb_key(q.fallback.as_ref().unwrap_or(&q.subset))),
+        score: q.score,
+        runner_ups: q
+            .runner_ups
+            .iter()
+            .map(|c| pb::Candidate {
+                clip_id: c.clip_id,
+                db_event_id: c.event_id,
+                score: c.score,
+            })
+            .collect(),
+        timings: Some(pb::StageTimings {
+            predict_us: t.predict_us,
+            locate_us: t.locate_us,
+            retrieve_us: t.retrieve_us,
+            blend_us: t.blend_us,
+            total_us,
+        }),
+    }
+}
+
+pub fn pb_kind(k: &catalog::KindInfo) -> pb::SkeletonKind {
+    pb::SkeletonKind {
+        topology: k.topology.clone(),
+        joints: k.joints as u32,
+        root: k.root.clone(),
+        clips: k.clips as u32,
+        events: k.events as u32,
+    }
+}
+
+pub fn pb_clip(c: &catalog::ClipInfo) -> pb::ClipInfo {
+    pb::ClipInfo {
+        id: c.id,
+        name: c.name.clone(),
+        topology: c.topology.clone(),
+        motion: pb_motion(c.motion) as i32,
+        frames: c.frames as u32,
+        frame_time: c.frame_time,
+        duration: c.duration,
+        events: c.events as u32,
+        mass: c.mass,
+        height: c.height,
+    }
+}
+
+pub fn pb_skeleton(s: &catalog::SkeletonInfo) -> pb::Skeleton {
+    pb::Skeleton {
+        topology: s.topology.clone(),
+        joints: s
+            .joints
+            .iter()
+            .map(|j| pb::Joint {
+                name: j.name.clone(),
+                parent: j.parent,
+                offset: Some(pb_vec3(Vec3::from_array(j.offset))),
+            })
+            .collect(),
+        exertion_joints: s
+            .exertion_joints
+            .iter()
+            .map(|(e, j)| pb::ExertionJoint {
+                exertion: pb_exertion(*e) as i32,
+                joint: j.clone(),
+            })
+            .collect(),
+    }
+}
+
+/// An engine error as a status: bad input → INVALID_ARGUMENT, missing data → FAILED_PRECONDITION.
+pub fn engine_status(e: engine::EngineError) -> Status {
+    match e {
+        engine::EngineError::InvalidInput(m) => Status::invalid_argument(m),
+        engine::EngineError::NoData(m) => Status::failed_precondition(m),
+    }
+}

@@ -1,0 +1,73 @@
+//! The HTTP side: `/healthz` (live), `/readyz` (serving), `/metrics` (Prometheus) and a small
+//! JSON API mirroring the listing calls under `/api/v1`.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+
+use axum::extract::{Path, Query, State};
+use axum::http::{StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use axum::routing::get;
+use axum::{Json, Router};
+
+use super::{Shared, catalog};
+use crate::labels::MotionType;
+
+/// The HTTP routes.
+pub fn router(shared: Arc<Shared>) -> Router {
+    Router::new()
+        .route("/healthz", get(|| async { "ok\n" }))
+        .route("/readyz", get(readyz))
+        .route("/metrics", get(metrics))
+        .route("/api/v1/skeletons", get(kinds))
+        .route("/api/v1/skeletons/{topology}", get(skeleton))
+        .route("/api/v1/clips", get(clips))
+        .with_state(shared)
+}
+
+async fn readyz(State(s): State<Arc<Shared>>) -> Response {
+    if s.ready.load(Ordering::Acquire) && !*s.shutdown.borrow() {
+        (StatusCode::OK, "ready\n").into_response()
+    } else {
+        (StatusCode::SERVICE_UNAVAILABLE, "not ready\n").into_response()
+    }
+}
+
+async fn metrics(State(s): State<Arc<Shared>>) -> Response {
+    (
+        [(header::CONTENT_TYPE, "text/plain; version=0.0.4")],
+        s.metrics.render(),
+    )
+        .into_response()
+}
+
+async fn kinds(State(s): State<Arc<Shared>>) -> Json<Vec<catalog::KindInfo>> {
+    Json(catalog::kinds(&s.index.load()))
+}
+
+async fn skeleton(State(s): State<Arc<Shared>>, Path(t): Path<String>) -> Response {
+    match catalog::skeleton(&s.index.load(), &t) {
+        Some(k) => Json(k).into_response(),
+        None => (StatusCode::NOT_FOUND, format!("no skeleton kind {t:?}\n")).into_response(),
+    }
+}
+
+async fn clips(State(s): State<Arc<Shared>>, Query(q): Query<HashMap<String, String>>) -> Response {
+    let motion = match q.get("motion").map(|m| MotionType::parse(m).ok_or(m)) {
+        None => None,
+        Some(Ok(m)) => Some(m),
+        Some(Err(m)) => {
+            return (
+                StatusCode::BAD_REQUEST,
+                format!("motion {m:?} is not walk, run or jump\n"),
+            )
+                .into_response();
+        }
+    };
+    let topology = q
+        .get("topology")
+        .map(String::as_str)
+        .filter(|t| !t.is_empty());
+    Json(catalog::clips(&s.index.load(), topology, motion)).into_response()
+}

@@ -1,0 +1,173 @@
+//! The network edge: gRPC (tonic) and HTTP (axum) on one tokio runtime and one port, and the
+//! only module where proto types live (conversions in [`convert`]).
+//!
+//! [`run`] serves on a bound listener until a shutdown future resolves, then stops accepting,
+//! ends open streams with UNAVAILABLE and waits for them up to the grace period.
+
+pub mod catalog;
+pub mod config;
+pub mod convert;
+pub mod data;
+mod grpc;
+mod http;
+pub mod limits;
+mod session;
+pub mod standin;
+pub mod telemetry;
+
+/// The engine the server drives. STAND-IN until `crate::engine` lands (see [`standin`]).
+pub use standin as engine;
+
+use std::future::Future;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+use anyhow::Context as _;
+use tokio::net::TcpListener;
+use tokio::sync::watch;
+
+use crate::engine::index::IndexHandle;
+use config::{Config, Limits};
+use engine::{Engine, EngineConfig};
+
+/// Generated protobuf and tonic code for `recoil.v1`.
+#[allow(clippy::all, missing_docs)]
+pub mod proto {
+    tonic::include_proto!("recoil.v1");
+    /// The encoded descriptor set of `proto/recoil/v1`, for reflection.
+    pub const FILE_DESCRIPTOR_SET: &[u8] =
+        tonic::include_file_descriptor_set!("recoil_v1_descriptor");
+}
+
+/// State every handler shares.
+pub struct Shared {
+    pub(crate) engine: Arc<Engine>,
+    pub(crate) index: Arc<IndexHandle>,
+    pub(crate) limits: Limits,
+    pub(crate) registry: Arc<limits::Registry>,
+    pub(crate) shutdown: watch::Receiver<bool>,
+    pub(crate) ready: AtomicBool,
+    pub(crate) metrics: metrics_exporter_prometheus::PrometheusHandle,
+}
+
+impl Shared {
+    /// Open sessions now.
+    pub fn active_sessions(&self) -> usize {
+        self.registry.active()
+    }
+}
+
+/// Engine settings from the configuration.
+pub fn engine_config(c: &Config) -> EngineConfig {
+    EngineConfig {
+        predicted_frames: c.engine.predicted_frames,
+        continuation_seconds: c.engine.continuation_seconds,
+        blend_seconds: c.engine.blend_seconds,
+    }
+}
+
+/// Serves gRPC + HTTP on `listener` (and HTTP also on `http_listener` when given) until
+/// `shutdown` resolves; then drains within `config.server.shutdown_grace` seconds.
+pub async fn run(
+    listener: TcpListener,
+    http_listener: Option<TcpListener>,
+    index: Arc<IndexHandle>,
+    config: Config,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> anyhow::Result<()> {
+    let (stop_tx, stop_rx) = watch::channel(false);
+    let shared = Arc::new(Shared {
+        engine: Arc::new(Engine::new(index.clone(), engine_config(&config))),
+        index,
+        limits: config.limits.clone(),
+        registry: limits::Registry::new(config.limits.max_sessions),
+        shutdown: stop_rx.clone(),
+        ready: AtomicBool::new(true),
+        metrics: telemetry::handle(),
+    });
+    let (health, health_service) = tonic_health::server::health_reporter();
+    health
+        .set_serving::<proto::recoil_server::RecoilServer<grpc::Service>>()
+        .await;
+    let app = routes(
+        shared.clone(),
+        health_service,
+        config.limits.max_message_bytes,
+    )?;
+    let http_app = http::router(shared.clone());
+    let app = if http_listener.is_some() {
+        app
+    } else {
+        app.merge(http_app.clone())
+    };
+    let addr = listener.local_addr()?;
+    tracing::info!(%addr, "serving gRPC and HTTP");
+    let grpc = tokio::spawn(serve(listener, app, stopped(stop_rx.clone())));
+    let http_task =
+        http_listener.map(|l| tokio::spawn(serve(l, http_app, stopped(stop_rx.clone()))));
+    shutdown.await;
+    tracing::info!(active = shared.active_sessions(), "shutting down");
+    health
+        .set_not_serving::<proto::recoil_server::RecoilServer<grpc::Service>>()
+        .await;
+    let _ = stop_tx.send(true);
+    let grace = Duration::from_secs_f64(config.server.shutdown_grace.max(0.0));
+    let drained = tokio::time::timeout(grace, async {
+        let _ = grpc.await;
+        if let Some(h) = http_task {
+            let _ = h.await;
+        }
+    })
+    .await;
+    if drained.is_err() {
+        tracing::warn!(
+            ?grace,
+            "connections still open after the grace period; closing them"
+        );
+    }
+    Ok(())
+}
+
+/// Resolves once shutdown has been signalled.
+pub(crate) async fn stopped(mut rx: watch::Receiver<bool>) {
+    let _ = rx.wait_for(|s| *s).await;
+}
+
+async fn serve(
+    listener: TcpListener,
+    app: axum::Router,
+    stopped: impl Future<Output = ()> + Send + 'static,
+) -> std::io::Result<()> {
+    use axum::serve::ListenerExt;
+    let listener = listener.tap_io(|tcp| {
+        let _ = tcp.set_nodelay(true);
+    });
+    axum::serve(listener, app)
+        .with_graceful_shutdown(stopped)
+        .await
+}
+
+/// The gRPC services (recoil, health, reflection v1 and v1alpha) as an axum router.
+fn routes(
+    shared: Arc<Shared>,
+    health: tonic_health::pb::health_server::HealthServer<
+        impl tonic_health::pb::health_server::Health,
+    >,
+    max_message: usize,
+) -> anyhow::Result<axum::Router> {
+    let recoil = proto::recoil_server::RecoilServer::new(grpc::Service { shared })
+        .max_decoding_message_size(max_message);
+    let reflection = || {
+        tonic_reflection::server::Builder::configure()
+            .register_encoded_file_descriptor_set(proto::FILE_DESCRIPTOR_SET)
+            .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+    };
+    let v1 = reflection().build_v1().context("reflection v1")?;
+    let v1alpha = reflection().build_v1alpha().context("reflection v1alpha")?;
+    Ok(tonic::service::Routes::new(recoil)
+        .add_service(health)
+        .add_service(v1)
+        .add_service(v1alpha)
+        .into_axum_router())
+}

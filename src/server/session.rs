@@ -1,0 +1,438 @@
+//! The `Session` stream: one task per stream drives the client's messages, the engine jobs
+//! (off the reactor, on the blocking pool) and the paced continuation frames.
+//!
+//! The task ends, freeing the session's slot at once, when the client goes away (its half of
+//! the stream errors or the response stream is dropped), on the idle timeout, on a bad message
+//! (INVALID_ARGUMENT) or a broken limit (RESOURCE_EXHAUSTED), and on server shutdown
+//! (UNAVAILABLE). A client that half-closes gets its pending reactions first, then OK.
+
+use std::collections::VecDeque;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use tokio::sync::mpsc;
+use tokio::task::JoinHandle;
+use tokio::time::{Instant, sleep_until};
+use tonic::{Status, Streaming};
+
+use super::Shared;
+use super::convert;
+use super::engine::{EngineError, Perturbation, Reaction, Session};
+use super::limits::{Bucket, Slot};
+use super::proto as pb;
+use super::proto::client_message::Msg as In;
+use super::proto::server_message::Msg as Out;
+use crate::mocap::Skeleton;
+
+pub type Tx = mpsc::Sender<Result<pb::ServerMessage, Status>>;
+
+/// A reaction being computed.
+struct Job {
+    event_id: u64,
+    received: Instant,
+    handle: JoinHandle<Result<Reaction, EngineError>>,
+}
+
+/// Continuation frames being sent.
+struct Outgoing {
+    event_id: u64,
+    received: Option<Instant>,
+    frame_time: f32,
+    poses: Vec<pb::Pose>,
+    next: usize,
+    started: Instant,
+    fast: bool,
+}
+
+impl Outgoing {
+    fn due(&self) -> Instant {
+        if self.fast {
+            return self.started;
+        }
+        self.started + Duration::from_secs_f64(self.next as f64 * self.frame_time as f64)
+    }
+}
+
+/// A pose or playhead waiting for the session while a reaction holds it.
+enum Motion {
+    Pose(super::engine::Pose),
+    Playhead(i64, f64),
+}
+
+/// Per-stream state.
+struct Driver {
+    shared: Arc<Shared>,
+    tx: Tx,
+    skel: Arc<Skeleton>,
+    topology: String,
+    session: Arc<Mutex<Session>>,
+    fast: bool,
+    last_time: Option<f64>,
+    backlog: Vec<Motion>,
+    queued: VecDeque<(u64, Instant, Perturbation)>,
+    poses: Bucket,
+    events: Bucket,
+    _slot: Slot,
+}
+
+/// Runs one Session stream to its end.
+pub async fn run(shared: Arc<Shared>, mut inbound: Streaming<pb::ClientMessage>, tx: Tx) {
+    let mut driver = match open(&shared, &mut inbound, &tx).await {
+        Ok(Some(d)) => d,
+        Ok(None) => return,
+        Err(status) => return fail(&tx, status).await,
+    };
+    if let Err(status) = driver.drive(&mut inbound).await {
+        fail(&tx, status).await;
+    }
+}
+
+async fn fail(tx: &Tx, status: Status) {
+    super::telemetry::error(&status);
+    tracing::debug!(code = ?status.code(), reason = status.message(), "session ended");
+    let _ = tx.send(Err(status)).await;
+}
+
+/// Waits for the `open` message, checks it, takes a slot and answers `opened`.
+async fn open(
+    shared: &Arc<Shared>,
+    inbound: &mut Streaming<pb::ClientMessage>,
+    tx: &Tx,
+) -> Result<Option<Driver>, Status> {
+    let limits = &shared.limits;
+    let idle = Duration::from_secs_f64(limits.idle_timeout);
+    let shutdown = shared.shutdown.clone();
+    let first = tokio::select! {
+        m = tokio::time::timeout(idle, inbound.message()) => m,
+        _ = super::stopped(shutdown.clone()) => return Err(Status::unavailable("server shutting down")),
+        _ = tx.closed() => return Ok(None),
+    };
+    let open = match first {
+        Err(_) => {
+            return Err(Status::deadline_exceeded(
+                "no open message within the idle timeout",
+            ));
+        }
+        Ok(Err(_)) | Ok(Ok(None)) => return Ok(None),
+        Ok(Ok(Some(pb::ClientMessage {
+            msg: Some(In::Open(o)),
+        }))) => o,
+        Ok(Ok(Some(_))) => return Err(Status::invalid_argument("the first message must be open")),
+    };
+    let (mass, height) = convert::body(&open)?;
+    let skel = shared
+        .index
+        .load()
+        .skeletons
+        .get(&open.topology)
+        .cloned()
+        .ok_or_else(|| {
+            Status::not_found(format!(
+                "open.topology {:?} is not a skeleton kind of the database",
+                open.topology
+            ))
+        })?;
+    let slot = shared.registry.acquire().ok_or_else(|| {
+        Status::resource_exhausted(format!(
+            "the server holds its maximum of {} sessions",
+            limits.max_sessions
+        ))
+    })?;
+    let session = shared
+        .engine
+        .session(&open.topology, mass, height)
+        .map_err(convert::engine_status)?;
+    let opened = pb::Opened {
+        session_id: format!("s{}", slot.id),
+        joints: skel.len() as u32,
+        max_poses_per_second: limits.max_poses_per_second as f32,
+        max_events_per_second: limits.max_events_per_second as f32,
+        idle_timeout: limits.idle_timeout as f32,
+    };
+    tracing::debug!(session = slot.id, topology = %open.topology, mass, height, "session opened");
+    if tx
+        .send(Ok(pb::ServerMessage {
+            msg: Some(Out::Opened(opened)),
+        }))
+        .await
+        .is_err()
+    {
+        return Ok(None);
+    }
+    Ok(Some(Driver {
+        shared: shared.clone(),
+        tx: tx.clone(),
+        skel,
+        topology: open.topology.clone(),
+        session: Arc::new(Mutex::new(session)),
+        fast: open.pacing == pb::Pacing::AsFastAsPossible as i32,
+        last_time: None,
+        backlog: Vec::new(),
+        queued: VecDeque::new(),
+        poses: Bucket::new(limits.max_poses_per_second),
+        events: Bucket::new(limits.max_events_per_second),
+        _slot: slot,
+    }))
+}
+
+/// Resolves when the job finishes; never when there is none.
+async fn join(
+    job: &mut Option<Job>,
+) -> Result<Result<Reaction, EngineError>, tokio::task::JoinError> {
+    match job {
+        Some(j) => (&mut j.handle).await,
+        None => std::future::pending().await,
+    }
+}
+
+impl Driver {
+    async fn drive(&mut self, inbound: &mut Streaming<pb::ClientMessage>) -> Result<(), Status> {
+        let idle = Duration::from_secs_f64(self.shared.limits.idle_timeout);
+        let shutdown = self.shared.shutdown.clone();
+        let mut job: Option<Job> = None;
+        let mut out: Option<Outgoing> = None;
+        let mut client_done = false;
+        let mut last_activity = Instant::now();
+        loop {
+            if client_done && job.is_none() && out.is_none() && self.queued.is_empty() {
+                return Ok(());
+            }
+            if job.is_none() {
+                job = self.start_next();
+            }
+            let due = out.as_ref().map(Outgoing::due);
+            tokio::select! {
+                biased;
+                _ = super::stopped(shutdown.clone()) => return Err(Status::unavailable("server shutting down")),
+                _ = self.tx.closed() => return Ok(()),
+                r = join(&mut job) => {
+                    let j = job.take().expect("a finished job");
+                    let reaction = r.map_err(|e| Status::internal(format!("engine task failed: {e}")))?
+                        .map_err(convert::engine_status)?;
+                    self.flush_backlog()?;
+                    if let Some(old) = out.take() {
+                        self.cut_short(old).await;
+                    }
+                    out = Some(self.answer(j, reaction).await);
+                    last_activity = Instant::now();
+                }
+                _ = sleep_until(due.unwrap_or_else(Instant::now)), if due.is_some() => {
+                    let o = out.as_mut().expect("outgoing frames");
+                    if self.send_frames(o).await {
+                        out = None;
+                    }
+                    last_activity = Instant::now();
+                }
+                m = inbound.message(), if !client_done => match m {
+                    Ok(Some(m)) => { last_activity = Instant::now(); self.handle(m, job.is_some())?; }
+                    Ok(None) => client_done = true,
+                    Err(_) => return Ok(()),
+                },
+                _ = sleep_until(last_activity + idle), if !client_done => {
+                    return Err(Status::deadline_exceeded(format!("no message for {} s (idle timeout)", idle.as_secs_f64())));
+                }
+            }
+        }
+    }
+
+    /// Applies one client message.
+    fn handle(&mut self, m: pb::ClientMessage, busy: bool) -> Result<(), Status> {
+        let now = std::time::Instant::now();
+        match m.msg {
+            None => Err(Status::invalid_argument(
+                "empty client message (no msg set)",
+            )),
+            Some(In::Open(_)) => Err(Status::invalid_argument("open sent twice")),
+            Some(In::Pose(p)) => {
+                if !self.poses.take(now) {
+                    return Err(self.rate_error("poses", self.shared.limits.max_poses_per_second));
+                }
+                let pose = convert::pose(&p, self.skel.len(), self.last_time)?;
+                self.last_time = Some(pose.time);
+                metrics::counter!("recoil_poses_total").increment(1);
+                self.apply(Motion::Pose(pose), busy)
+            }
+            Some(In::Playhead(p)) => {
+                if !self.poses.take(now) {
+                    return Err(
+                        self.rate_error("playheads", self.shared.limits.max_poses_per_second)
+                    );
+                }
+                self.check_playhead(&p)?;
+                self.apply(Motion::Playhead(p.clip_id, p.time), busy)
+            }
+            Some(In::Perturb(p)) => {
+                if !self.events.take(now) {
+                    return Err(
+                        self.rate_error("perturbations", self.shared.limits.max_events_per_second)
+                    );
+                }
+                let pert = convert::perturbation(&p, &self.skel)?;
+                self.queued.push_back((p.event_id, Instant::now(), pert));
+                Ok(())
+            }
+        }
+    }
+
+    fn rate_error(&self, what: &str, rate: f64) -> Status {
+        Status::resource_exhausted(format!(
+            "more than {rate} {what} per second on this session"
+        ))
+    }
+
+    fn check_playhead(&self, p: &pb::Playhead) -> Result<(), Status> {
+        let index = self.shared.index.load();
+        let clip = index
+            .clips
+            .iter()
+            .find(|c| c.id == p.clip_id)
+            .ok_or_else(|| {
+                Status::invalid_argument(format!(
+                    "playhead.clip_id {} is not a clip of the database",
+                    p.clip_id
+                ))
+            })?;
+        if clip.topology != self.topology {
+            return Err(Status::invalid_argument(format!(
+                "playhead.clip_id {} has another skeleton kind",
+                p.clip_id
+            )));
+        }
+        let d = clip.clip.duration() as f64;
+        if !(p.time.is_finite() && (0.0..=d).contains(&p.time)) {
+            return Err(Status::invalid_argument(format!(
+                "playhead.time {} is outside the clip's [0, {d}] s",
+                p.time
+            )));
+        }
+        Ok(())
+    }
+
+    fn apply(&mut self, m: Motion, busy: bool) -> Result<(), Status> {
+        if busy {
+            self.backlog.push(m);
+            return Ok(());
+        }
+        let mut s = self.session.lock().expect("session lock");
+        match m {
+            Motion::Pose(p) => s.push_pose(p).map_err(convert::engine_status),
+            Motion::Playhead(c, t) => {
+                s.set_playhead(c, t);
+                Ok(())
+            }
+        }
+    }
+
+    fn flush_backlog(&mut self) -> Result<(), Status> {
+        for m in std::mem::take(&mut self.backlog) {
+            self.apply(m, false)?;
+        }
+        Ok(())
+    }
+
+    /// Starts the next queued perturbation on the blocking pool.
+    fn start_next(&mut self) -> Option<Job> {
+        let (event_id, received, pert) = self.queued.pop_front()?;
+        let engine = self.shared.engine.clone();
+        let session = self.session.clone();
+        let handle = tokio::task::spawn_blocking(move || {
+            let s = session.lock().expect("session lock");
+            engine.react(&s, &pert)
+        });
+        Some(Job {
+            event_id,
+            received,
+            handle,
+        })
+    }
+
+    /// Sends predicted frames and the retrieval, and returns the continuation to pace.
+    async fn answer(&self, j: Job, r: Reaction) -> Outgoing {
+        let t = &r.timings;
+        for (stage, us) in [
+            ("predict", t.predict_us),
+            ("locate", t.locate_us),
+            ("retrieve", t.retrieve_us),
+            ("blend", t.blend_us),
+        ] {
+            metrics::histogram!("recoil_stage_seconds", "stage" => stage).record(us as f64 * 1e-6);
+        }
+        let total = j.received.elapsed();
+        metrics::histogram!("recoil_stage_seconds", "stage" => "engine")
+            .record(total.as_secs_f64());
+        metrics::counter!("recoil_events_total").increment(1);
+        let predicted = pb::Predicted {
+            event_id: j.event_id,
+            frame_time: r.frame_time,
+            poses: r.predicted.iter().map(convert::pb_pose).collect(),
+        };
+        let retrieval = convert::pb_retrieval(j.event_id, &r, total.as_micros() as u32);
+        let _ = self
+            .tx
+            .send(Ok(pb::ServerMessage {
+                msg: Some(Out::Predicted(predicted)),
+            }))
+            .await;
+        let _ = self
+            .tx
+            .send(Ok(pb::ServerMessage {
+                msg: Some(Out::Retrieval(retrieval)),
+            }))
+            .await;
+        Outgoing {
+            event_id: j.event_id,
+            received: Some(j.received),
+            frame_time: r.frame_time,
+            poses: r.continuation.iter().map(convert::pb_pose).collect(),
+            next: 0,
+            started: Instant::now(),
+            fast: self.fast,
+        }
+    }
+
+    /// Sends the frames now due; true when the continuation is complete.
+    async fn send_frames(&self, o: &mut Outgoing) -> bool {
+        let end = if o.fast {
+            o.poses.len()
+        } else {
+            (o.next + 1).min(o.poses.len())
+        };
+        let msg = pb::Continuation {
+            event_id: o.event_id,
+            frame_time: o.frame_time,
+            offset: o.next as u32,
+            total: o.poses.len() as u32,
+            poses: o.poses[o.next..end].to_vec(),
+            last: end == o.poses.len(),
+        };
+        o.next = end;
+        let _ = self
+            .tx
+            .send(Ok(pb::ServerMessage {
+                msg: Some(Out::Continuation(msg)),
+            }))
+            .await;
+        if let Some(r) = o.received.take() {
+            metrics::histogram!("recoil_reaction_seconds").record(r.elapsed().as_secs_f64());
+        }
+        end == o.poses.len()
+    }
+
+    /// Ends a continuation a newer reaction replaces: an empty message with `last = true`.
+    async fn cut_short(&self, o: Outgoing) {
+        let msg = pb::Continuation {
+            event_id: o.event_id,
+            frame_time: o.frame_time,
+            offset: o.next as u32,
+            total: o.poses.len() as u32,
+            poses: vec![],
+            last: true,
+        };
+        let _ = self
+            .tx
+            .send(Ok(pb::ServerMessage {
+                msg: Some(Out::Continuation(msg)),
+            }))
+            .await;
+    }
+}

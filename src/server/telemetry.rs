@@ -1,0 +1,61 @@
+//! Prometheus metrics: one recorder per process, rendered by `/metrics`.
+//!
+//! Names: `recoil_sessions_active` (gauge), `recoil_sessions_total`, `recoil_events_total`,
+//! `recoil_poses_total`, `recoil_errors_total{code}` (counters), `recoil_stage_seconds{stage}`
+//! (histogram: predict, locate, retrieve, blend, engine) and `recoil_reaction_seconds`
+//! (perturbation received → first continuation frame sent).
+
+use std::sync::OnceLock;
+
+use metrics_exporter_prometheus::{PrometheusBuilder, PrometheusHandle};
+
+static HANDLE: OnceLock<PrometheusHandle> = OnceLock::new();
+
+/// Histogram buckets, seconds: 10 µs to 1 s.
+const BUCKETS: &[f64] = &[
+    1e-5, 2.5e-5, 5e-5, 1e-4, 2.5e-4, 5e-4, 1e-3, 2.5e-3, 5e-3, 1e-2, 2.5e-2, 5e-2, 0.1, 0.25, 0.5,
+    1.0,
+];
+
+/// The process's Prometheus handle, installing the recorder the first time. If another recorder
+/// was installed first, metrics go there and this handle renders an empty page.
+pub fn handle() -> PrometheusHandle {
+    HANDLE
+        .get_or_init(|| {
+            let recorder = PrometheusBuilder::new()
+                .set_buckets(BUCKETS)
+                .expect("non-empty buckets")
+                .build_recorder();
+            let handle = recorder.handle();
+            let _ = metrics::set_global_recorder(recorder);
+            describe();
+            handle
+        })
+        .clone()
+}
+
+fn describe() {
+    metrics::describe_gauge!("recoil_sessions_active", "Open Session streams");
+    metrics::describe_counter!("recoil_sessions_total", "Session streams opened");
+    metrics::describe_counter!("recoil_events_total", "Perturbation events answered");
+    metrics::describe_counter!("recoil_poses_total", "Poses received");
+    metrics::describe_counter!(
+        "recoil_errors_total",
+        "Calls ended with an error, by gRPC code"
+    );
+    metrics::describe_histogram!(
+        "recoil_stage_seconds",
+        metrics::Unit::Seconds,
+        "Engine time per stage"
+    );
+    metrics::describe_histogram!(
+        "recoil_reaction_seconds",
+        metrics::Unit::Seconds,
+        "Perturbation received to first continuation frame sent"
+    );
+}
+
+/// Counts an error status by code.
+pub fn error(status: &tonic::Status) {
+    metrics::counter!("recoil_errors_total", "code" => format!("{:?}", status.code())).increment(1);
+}
