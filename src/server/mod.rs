@@ -5,6 +5,7 @@
 //! ends open streams with UNAVAILABLE and waits for them up to the grace period.
 
 pub mod catalog;
+pub mod client;
 pub mod config;
 pub mod convert;
 pub mod data;
@@ -14,6 +15,7 @@ pub mod limits;
 mod session;
 pub mod standin;
 pub mod telemetry;
+pub mod testing;
 
 /// The engine the server drives. STAND-IN until `crate::engine` lands (see [`standin`]).
 pub use standin as engine;
@@ -67,8 +69,106 @@ pub fn engine_config(c: &Config) -> EngineConfig {
     }
 }
 
-/// Serves gRPC + HTTP on `listener` (and HTTP also on `http_listener` when given) until
-/// `shutdown` resolves; then drains within `config.server.shutdown_grace` seconds.
+/// A server ready to run: its shared state exists before it serves, so callers (tests, the
+/// CLI) can watch it through a [`Handle`].
+pub struct Server {
+    shared: Arc<Shared>,
+    stop: watch::Sender<bool>,
+    config: Config,
+}
+
+/// A cheap view of a running server's state.
+#[derive(Clone)]
+pub struct Handle(Arc<Shared>);
+
+impl Handle {
+    /// Open sessions now.
+    pub fn active_sessions(&self) -> usize {
+        self.0.active_sessions()
+    }
+}
+
+impl Server {
+    pub fn new(index: Arc<IndexHandle>, config: Config) -> Self {
+        let (stop, stop_rx) = watch::channel(false);
+        let shared = Arc::new(Shared {
+            engine: Arc::new(Engine::new(index.clone(), engine_config(&config))),
+            index,
+            limits: config.limits.clone(),
+            registry: limits::Registry::new(config.limits.max_sessions),
+            shutdown: stop_rx,
+            ready: AtomicBool::new(true),
+            metrics: telemetry::handle(),
+        });
+        Self {
+            shared,
+            stop,
+            config,
+        }
+    }
+
+    pub fn handle(&self) -> Handle {
+        Handle(self.shared.clone())
+    }
+
+    /// Serves gRPC + HTTP on `listener` (HTTP on `http_listener` instead, when given) until
+    /// `shutdown` resolves; then stops accepting, ends open streams with UNAVAILABLE and waits
+    /// for connections to close, at most `server.shutdown_grace` seconds.
+    pub async fn run(
+        self,
+        listener: TcpListener,
+        http_listener: Option<TcpListener>,
+        shutdown: impl Future<Output = ()> + Send + 'static,
+    ) -> anyhow::Result<()> {
+        let shared = self.shared;
+        let (health, health_service) = tonic_health::server::health_reporter();
+        health
+            .set_serving::<proto::recoil_server::RecoilServer<grpc::Service>>()
+            .await;
+        let app = routes(
+            shared.clone(),
+            health_service,
+            self.config.limits.max_message_bytes,
+        )?;
+        let http_app = http::router(shared.clone());
+        let app = if http_listener.is_some() {
+            app
+        } else {
+            app.merge(http_app.clone())
+        };
+        tracing::info!(addr = %listener.local_addr()?, "serving gRPC and HTTP");
+        let rx = &shared.shutdown;
+        let grpc = tokio::spawn(serve(listener, app, stopped(rx.clone())));
+        let http_task =
+            http_listener.map(|l| tokio::spawn(serve(l, http_app, stopped(rx.clone()))));
+        shutdown.await;
+        tracing::info!(active = shared.active_sessions(), "shutting down");
+        shared
+            .ready
+            .store(false, std::sync::atomic::Ordering::Release);
+        health
+            .set_not_serving::<proto::recoil_server::RecoilServer<grpc::Service>>()
+            .await;
+        let _ = self.stop.send(true);
+        let grace = Duration::from_secs_f64(self.config.server.shutdown_grace.max(0.0));
+        let drained = tokio::time::timeout(grace, async {
+            let _ = grpc.await;
+            if let Some(h) = http_task {
+                let _ = h.await;
+            }
+        })
+        .await;
+        if drained.is_err() {
+            tracing::warn!(
+                ?grace,
+                "connections still open after the grace period; closing them"
+            );
+        }
+        Ok(())
+    }
+}
+
+/// [`Server::new`] then [`Server::run`].
 pub async fn run(
     listener: TcpListener,
     http_listener: Option<TcpListener>,
@@ -76,57 +176,9 @@ pub async fn run(
     config: Config,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> anyhow::Result<()> {
-    let (stop_tx, stop_rx) = watch::channel(false);
-    let shared = Arc::new(Shared {
-        engine: Arc::new(Engine::new(index.clone(), engine_config(&config))),
-        index,
-        limits: config.limits.clone(),
-        registry: limits::Registry::new(config.limits.max_sessions),
-        shutdown: stop_rx.clone(),
-        ready: AtomicBool::new(true),
-        metrics: telemetry::handle(),
-    });
-    let (health, health_service) = tonic_health::server::health_reporter();
-    health
-        .set_serving::<proto::recoil_server::RecoilServer<grpc::Service>>()
-        .await;
-    let app = routes(
-        shared.clone(),
-        health_service,
-        config.limits.max_message_bytes,
-    )?;
-    let http_app = http::router(shared.clone());
-    let app = if http_listener.is_some() {
-        app
-    } else {
-        app.merge(http_app.clone())
-    };
-    let addr = listener.local_addr()?;
-    tracing::info!(%addr, "serving gRPC and HTTP");
-    let grpc = tokio::spawn(serve(listener, app, stopped(stop_rx.clone())));
-    let http_task =
-        http_listener.map(|l| tokio::spawn(serve(l, http_app, stopped(stop_rx.clone()))));
-    shutdown.await;
-    tracing::info!(active = shared.active_sessions(), "shutting down");
-    health
-        .set_not_serving::<proto::recoil_server::RecoilServer<grpc::Service>>()
-        .await;
-    let _ = stop_tx.send(true);
-    let grace = Duration::from_secs_f64(config.server.shutdown_grace.max(0.0));
-    let drained = tokio::time::timeout(grace, async {
-        let _ = grpc.await;
-        if let Some(h) = http_task {
-            let _ = h.await;
-        }
-    })
-    .await;
-    if drained.is_err() {
-        tracing::warn!(
-            ?grace,
-            "connections still open after the grace period; closing them"
-        );
-    }
-    Ok(())
+    Server::new(index, config)
+        .run(listener, http_listener, shutdown)
+        .await
 }
 
 /// Resolves once shutdown has been signalled.

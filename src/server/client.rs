@@ -1,0 +1,176 @@
+//! The client side of the `Session` stream, for `recoil client`, `recoil loadgen` and tests:
+//! open a stream, send messages, collect each perturbation's full reply.
+
+use tokio::sync::mpsc;
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::transport::Channel;
+use tonic::{Status, Streaming};
+
+use super::convert::pb_vec3;
+use super::proto as pb;
+use super::proto::client_message::Msg as In;
+use super::proto::server_message::Msg as Out;
+use crate::mocap::Clip;
+
+pub type RecoilClient = pb::recoil_client::RecoilClient<Channel>;
+
+/// Connects to `url` (e.g. `http://127.0.0.1:50051`).
+pub async fn connect(url: &str) -> Result<RecoilClient, tonic::transport::Error> {
+    let ch = Channel::from_shared(url.to_string())
+        .expect("a valid URL")
+        .tcp_nodelay(true)
+        .connect()
+        .await?;
+    Ok(pb::recoil_client::RecoilClient::new(ch).max_decoding_message_size(64 << 20))
+}
+
+/// An open Session stream.
+pub struct SessionClient {
+    tx: mpsc::Sender<pb::ClientMessage>,
+    rx: Streaming<pb::ServerMessage>,
+}
+
+/// Everything the server sent for one perturbation.
+#[derive(Clone, Debug, Default)]
+pub struct ReactionReply {
+    pub predicted: Option<pb::Predicted>,
+    pub retrieval: Option<pb::Retrieval>,
+    pub continuation: Vec<pb::Pose>,
+    pub frame_time: f32,
+}
+
+impl SessionClient {
+    /// Opens a stream without sending anything yet.
+    pub async fn start(client: &mut RecoilClient) -> Result<Self, Status> {
+        let (tx, rx) = mpsc::channel(64);
+        let rx = client.session(ReceiverStream::new(rx)).await?.into_inner();
+        Ok(Self { tx, rx })
+    }
+
+    /// Opens a stream and a session; returns the server's `opened`.
+    pub async fn open(
+        client: &mut RecoilClient,
+        open: pb::Open,
+    ) -> Result<(Self, pb::Opened), Status> {
+        let mut s = Self::start(client).await?;
+        s.send(In::Open(open)).await;
+        match s.next().await? {
+            Some(Out::Opened(o)) => Ok((s, o)),
+            other => Err(Status::internal(format!("expected opened, got {other:?}"))),
+        }
+    }
+
+    /// Sends a message; false when the stream is gone.
+    pub async fn send(&self, m: In) -> bool {
+        self.tx
+            .send(pb::ClientMessage { msg: Some(m) })
+            .await
+            .is_ok()
+    }
+
+    /// The next server message; `Ok(None)` when the stream ended with OK.
+    pub async fn next(&mut self) -> Result<Option<Out>, Status> {
+        loop {
+            match self.rx.message().await? {
+                None => return Ok(None),
+                Some(pb::ServerMessage { msg: Some(m) }) => return Ok(Some(m)),
+                Some(_) => continue,
+            }
+        }
+    }
+
+    /// Reads until the continuation of `event_id` is complete.
+    pub async fn reaction(&mut self, event_id: u64) -> Result<ReactionReply, Status> {
+        let mut r = ReactionReply::default();
+        loop {
+            match self.next().await? {
+                None => return Err(Status::unknown("stream ended before the reaction")),
+                Some(Out::Predicted(p)) if p.event_id == event_id => r.predicted = Some(p),
+                Some(Out::Retrieval(q)) if q.event_id == event_id => r.retrieval = Some(q),
+                Some(Out::Continuation(c)) if c.event_id == event_id => {
+                    r.frame_time = c.frame_time;
+                    r.continuation.extend(c.poses);
+                    if c.last {
+                        return Ok(r);
+                    }
+                }
+                Some(_) => {}
+            }
+        }
+    }
+
+    /// Reads until the stream ends; the final status (`Ok` when it ended cleanly).
+    pub async fn finish(&mut self) -> Result<(), Status> {
+        while self.next().await?.is_some() {}
+        Ok(())
+    }
+
+    /// Closes the client's half of the stream.
+    pub fn close(self) -> Streaming<pb::ServerMessage> {
+        self.rx
+    }
+}
+
+/// Frame `f` of a clip as a pose at `time` seconds.
+pub fn pose_of(clip: &Clip, f: usize, time: f64) -> pb::Pose {
+    pb::Pose {
+        time,
+        root: Some(pb_vec3(clip.root_translation[f])),
+        rotations: clip
+            .frame_rotations(f)
+            .iter()
+            .map(|q| pb::Quat {
+                x: q.x,
+                y: q.y,
+                z: q.z,
+                w: q.w,
+            })
+            .collect(),
+    }
+}
+
+/// A perturbation message.
+pub fn perturb(
+    event_id: u64,
+    exertion: pb::Exertion,
+    force: [f32; 3],
+    frame: pb::ForceFrame,
+    duration: f32,
+) -> In {
+    In::Perturb(pb::Perturb {
+        event_id,
+        target: Some(pb::perturb::Target::Exertion(exertion as i32)),
+        force: Some(pb::Vec3 {
+            x: force[0],
+            y: force[1],
+            z: force[2],
+        }),
+        frame: frame as i32,
+        duration,
+    })
+}
+
+/// Received poses as a clip of `skeleton` (for writing BVH).
+pub fn to_clip(
+    skeleton: std::sync::Arc<crate::mocap::Skeleton>,
+    frame_time: f32,
+    poses: &[pb::Pose],
+) -> Clip {
+    let mut clip = Clip {
+        skeleton,
+        frame_time,
+        root_translation: Vec::with_capacity(poses.len()),
+        rotations: Vec::new(),
+        translations: None,
+    };
+    for p in poses {
+        let r = p.root.clone().unwrap_or_default();
+        clip.root_translation.push(glam::Vec3::new(r.x, r.y, r.z));
+        clip.rotations.extend(
+            p.rotations
+                .iter()
+                .map(|q| glam::Quat::from_xyzw(q.x, q.y, q.z, q.w)),
+        );
+    }
+    clip
+}
