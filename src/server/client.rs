@@ -68,6 +68,11 @@ impl SessionClient {
             .is_ok()
     }
 
+    /// Sends a message as is (tests send malformed ones).
+    pub async fn send_raw(&self, m: pb::ClientMessage) -> bool {
+        self.tx.send(m).await.is_ok()
+    }
+
     /// The next server message; `Ok(None)` when the stream ended with OK.
     pub async fn next(&mut self) -> Result<Option<Out>, Status> {
         loop {

@@ -68,6 +68,8 @@ struct Driver {
     session: Arc<Mutex<Session>>,
     fast: bool,
     last_time: Option<f64>,
+    /// A pose or playhead has been received.
+    has_motion: bool,
     backlog: Vec<Motion>,
     queued: VecDeque<(u64, Instant, Perturbation)>,
     poses: Bucket,
@@ -167,6 +169,7 @@ async fn open(
         session: Arc::new(Mutex::new(session)),
         fast: open.pacing == pb::Pacing::AsFastAsPossible as i32,
         last_time: None,
+        has_motion: false,
         backlog: Vec::new(),
         queued: VecDeque::new(),
         poses: Bucket::new(limits.max_poses_per_second),
@@ -226,7 +229,11 @@ impl Driver {
                 m = inbound.message(), if !client_done => match m {
                     Ok(Some(m)) => { last_activity = Instant::now(); self.handle(m, job.is_some())?; }
                     Ok(None) => client_done = true,
-                    Err(_) => return Ok(()),
+                    Err(_) if self.tx.is_closed() => return Ok(()),
+                    Err(st) if st.code() == tonic::Code::OutOfRange => {
+                        return Err(Status::resource_exhausted(st.message().to_string()));
+                    }
+                    Err(st) => return Err(st),
                 },
                 _ = sleep_until(last_activity + idle), if !client_done => {
                     return Err(Status::deadline_exceeded(format!("no message for {} s (idle timeout)", idle.as_secs_f64())));
@@ -268,6 +275,9 @@ impl Driver {
                     );
                 }
                 let pert = convert::perturbation(&p, &self.skel)?;
+                if !self.has_motion {
+                    return Err(Status::invalid_argument("perturb sent before any pose or playhead"));
+                }
                 self.queued.push_back((p.event_id, Instant::now(), pert));
                 Ok(())
             }
@@ -309,6 +319,7 @@ impl Driver {
     }
 
     fn apply(&mut self, m: Motion, busy: bool) -> Result<(), Status> {
+        self.has_motion = true;
         if busy {
             self.backlog.push(m);
             return Ok(());
