@@ -28,7 +28,9 @@ struct Fixture {
 }
 
 async fn fixture() -> Fixture {
-    let server = TestServer::start(small_index().unwrap(), config()).await.unwrap();
+    let server = TestServer::start(small_index().unwrap(), config())
+        .await
+        .unwrap();
     let client = client::connect(&server.url()).await.unwrap();
     let index = server.index.load();
     let open = pb::Open {
@@ -38,7 +40,12 @@ async fn fixture() -> Fixture {
         pacing: pb::Pacing::RealTime as i32,
     };
     let clip = index.clips[0].clip.clone();
-    Fixture { server, client, open, clip }
+    Fixture {
+        server,
+        client,
+        open,
+        clip,
+    }
 }
 
 async fn final_status(s: &mut SessionClient) -> tonic::Status {
@@ -63,14 +70,24 @@ async fn settle(server: &TestServer, n: usize) -> usize {
 }
 
 fn push(id: u64) -> In {
-    client::perturb(id, pb::Exertion::Waist, [0.0, 0.0, 150.0], pb::ForceFrame::World, 0.1)
+    client::perturb(
+        id,
+        pb::Exertion::Waist,
+        [0.0, 0.0, 150.0],
+        pb::ForceFrame::World,
+        0.1,
+    )
 }
 
 #[tokio::test]
 async fn session_count_is_capped_and_a_vanished_client_frees_its_slot() {
     let mut f = fixture().await;
-    let (a, _) = SessionClient::open(&mut f.client, f.open.clone()).await.unwrap();
-    let (mut b, _) = SessionClient::open(&mut f.client, f.open.clone()).await.unwrap();
+    let (a, _) = SessionClient::open(&mut f.client, f.open.clone())
+        .await
+        .unwrap();
+    let (mut b, _) = SessionClient::open(&mut f.client, f.open.clone())
+        .await
+        .unwrap();
     assert_eq!(f.server.handle.active_sessions(), 2);
     let mut c = SessionClient::start(&mut f.client).await.unwrap();
     c.send(In::Open(f.open.clone())).await;
@@ -86,10 +103,16 @@ async fn session_count_is_capped_and_a_vanished_client_frees_its_slot() {
         }
     }
     drop(b);
-    assert_eq!(settle(&f.server, 1).await, 1, "dropping the stream frees its session");
+    assert_eq!(
+        settle(&f.server, 1).await,
+        1,
+        "dropping the stream frees its session"
+    );
     // A client whose whole connection goes away frees its session too.
     let mut other = client::connect(&f.server.url()).await.unwrap();
-    let (d, _) = SessionClient::open(&mut other, f.open.clone()).await.unwrap();
+    let (d, _) = SessionClient::open(&mut other, f.open.clone())
+        .await
+        .unwrap();
     assert_eq!(f.server.handle.active_sessions(), 2);
     drop(d);
     drop(other);
@@ -101,28 +124,38 @@ async fn session_count_is_capped_and_a_vanished_client_frees_its_slot() {
 #[tokio::test]
 async fn pose_and_event_rates_are_limited() {
     let mut f = fixture().await;
-    let (mut s, opened) = SessionClient::open(&mut f.client, f.open.clone()).await.unwrap();
+    let (mut s, opened) = SessionClient::open(&mut f.client, f.open.clone())
+        .await
+        .unwrap();
     assert_eq!(opened.max_poses_per_second, 20.0);
     for i in 0..60 {
-        s.send(In::Pose(pose_of(&f.clip, i, i as f64 * 0.001))).await;
+        s.send(In::Pose(pose_of(&f.clip, i, i as f64 * 0.001)))
+            .await;
     }
     let st = final_status(&mut s).await;
     assert_eq!(st.code(), Code::ResourceExhausted);
     assert!(st.message().contains("20 poses per second"), "{st:?}");
-    let (mut s, _) = SessionClient::open(&mut f.client, f.open.clone()).await.unwrap();
+    let (mut s, _) = SessionClient::open(&mut f.client, f.open.clone())
+        .await
+        .unwrap();
     s.send(In::Pose(pose_of(&f.clip, 5, 0.0))).await;
     for i in 0..6 {
         s.send(push(i)).await;
     }
     let st = final_status(&mut s).await;
     assert_eq!(st.code(), Code::ResourceExhausted);
-    assert!(st.message().contains("2 perturbations per second"), "{st:?}");
+    assert!(
+        st.message().contains("2 perturbations per second"),
+        "{st:?}"
+    );
 }
 
 #[tokio::test]
 async fn idle_sessions_time_out() {
     let mut f = fixture().await;
-    let (mut s, _) = SessionClient::open(&mut f.client, f.open.clone()).await.unwrap();
+    let (mut s, _) = SessionClient::open(&mut f.client, f.open.clone())
+        .await
+        .unwrap();
     let st = final_status(&mut s).await;
     assert_eq!(st.code(), Code::DeadlineExceeded);
     assert!(st.message().contains("idle timeout"), "{st:?}");
@@ -132,7 +165,9 @@ async fn idle_sessions_time_out() {
 #[tokio::test]
 async fn oversized_messages_are_refused() {
     let mut f = fixture().await;
-    let (mut s, _) = SessionClient::open(&mut f.client, f.open.clone()).await.unwrap();
+    let (mut s, _) = SessionClient::open(&mut f.client, f.open.clone())
+        .await
+        .unwrap();
     let mut pose = pose_of(&f.clip, 5, 0.0);
     let q = pose.rotations[0];
     pose.rotations = vec![q; 1000];
@@ -141,7 +176,9 @@ async fn oversized_messages_are_refused() {
     assert_eq!(st.code(), Code::ResourceExhausted, "{st:?}");
     assert!(st.message().contains("too large"), "{st:?}");
     // The server is still fine.
-    let (mut s, _) = SessionClient::open(&mut f.client, f.open.clone()).await.unwrap();
+    let (mut s, _) = SessionClient::open(&mut f.client, f.open.clone())
+        .await
+        .unwrap();
     s.send(In::Pose(pose_of(&f.clip, 5, 0.0))).await;
     s.send(push(3)).await;
     assert!(!s.reaction(3).await.unwrap().continuation.is_empty());

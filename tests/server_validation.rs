@@ -94,7 +94,14 @@ async fn bad_open_messages_are_rejected() {
     let mut f = fixture().await;
     let t = f.topology.clone();
     let pose = In::Pose(f.good_pose.clone());
-    expect(&mut f, None, vec![pose], Code::InvalidArgument, "first message must be open").await;
+    expect(
+        &mut f,
+        None,
+        vec![pose],
+        Code::InvalidArgument,
+        "first message must be open",
+    )
+    .await;
     for (mass, height, reason) in [
         (f32::NAN, 1.7, "open.mass"),
         (5.0, 1.7, "open.mass"),
@@ -103,12 +110,30 @@ async fn bad_open_messages_are_rejected() {
         (70.0, 9.0, "open.height"),
         (70.0, -1.0, "open.height"),
     ] {
-        let o = pb::Open { mass, height, ..open(&t) };
+        let o = pb::Open {
+            mass,
+            height,
+            ..open(&t)
+        };
         expect(&mut f, Some(o), vec![], Code::InvalidArgument, reason).await;
     }
-    expect(&mut f, Some(open("no-such-kind")), vec![], Code::NotFound, "open.topology").await;
+    expect(
+        &mut f,
+        Some(open("no-such-kind")),
+        vec![],
+        Code::NotFound,
+        "open.topology",
+    )
+    .await;
     let again = In::Open(open(&t));
-    expect(&mut f, Some(open(&t)), vec![again], Code::InvalidArgument, "open sent twice").await;
+    expect(
+        &mut f,
+        Some(open(&t)),
+        vec![again],
+        Code::InvalidArgument,
+        "open sent twice",
+    )
+    .await;
 }
 
 #[tokio::test]
@@ -122,25 +147,90 @@ async fn bad_poses_are_rejected() {
         In::Pose(p)
     };
     let cases: Vec<(In, &str)> = vec![
-        (with(&|p| {p.rotations.pop();}), "rotations, the skeleton has"),
-        (with(&|p| p.rotations.push(pb::Quat { w: 1.0, ..Default::default() })), "rotations, the skeleton has"),
+        (
+            with(&|p| {
+                p.rotations.pop();
+            }),
+            "rotations, the skeleton has",
+        ),
+        (
+            with(&|p| {
+                p.rotations.push(pb::Quat {
+                    w: 1.0,
+                    ..Default::default()
+                })
+            }),
+            "rotations, the skeleton has",
+        ),
         (with(&|p| p.root = None), "pose.root is missing"),
-        (with(&|p| p.root.as_mut().unwrap().x = f32::NAN), "pose.root is not finite"),
-        (with(&|p| p.root.as_mut().unwrap().y = f32::INFINITY), "pose.root is not finite"),
+        (
+            with(&|p| p.root.as_mut().unwrap().x = f32::NAN),
+            "pose.root is not finite",
+        ),
+        (
+            with(&|p| p.root.as_mut().unwrap().y = f32::INFINITY),
+            "pose.root is not finite",
+        ),
         (with(&|p| p.root.as_mut().unwrap().z = 1e7), "beyond"),
         (with(&|p| p.time = f64::NAN), "pose.time is not finite"),
-        (with(&|p| p.rotations[3].w = f32::NAN), "pose.rotations[3] is not finite"),
-        (with(&|p| p.rotations[2] = pb::Quat { x: 0.0, y: 0.0, z: 0.0, w: 2.0 }), "pose.rotations[2] has norm 2"),
-        (with(&|p| p.rotations[0] = pb::Quat::default()), "pose.rotations[0] has norm 0"),
+        (
+            with(&|p| p.rotations[3].w = f32::NAN),
+            "pose.rotations[3] is not finite",
+        ),
+        (
+            with(&|p| {
+                p.rotations[2] = pb::Quat {
+                    x: 0.0,
+                    y: 0.0,
+                    z: 0.0,
+                    w: 2.0,
+                }
+            }),
+            "pose.rotations[2] has norm 2",
+        ),
+        (
+            with(&|p| p.rotations[0] = pb::Quat::default()),
+            "pose.rotations[0] has norm 0",
+        ),
     ];
     for (m, reason) in cases {
-        expect(&mut f, Some(open(&t)), vec![m], Code::InvalidArgument, reason).await;
+        expect(
+            &mut f,
+            Some(open(&t)),
+            vec![m],
+            Code::InvalidArgument,
+            reason,
+        )
+        .await;
     }
-    let later = In::Pose(pb::Pose { time: 2.0, ..good.clone() });
-    let earlier = In::Pose(pb::Pose { time: 1.5, ..good.clone() });
-    expect(&mut f, Some(open(&t)), vec![later.clone(), earlier], Code::InvalidArgument, "timestamps must increase").await;
-    let same = In::Pose(pb::Pose { time: 2.0, ..good.clone() });
-    expect(&mut f, Some(open(&t)), vec![later, same], Code::InvalidArgument, "not after").await;
+    let later = In::Pose(pb::Pose {
+        time: 2.0,
+        ..good.clone()
+    });
+    let earlier = In::Pose(pb::Pose {
+        time: 1.5,
+        ..good.clone()
+    });
+    expect(
+        &mut f,
+        Some(open(&t)),
+        vec![later.clone(), earlier],
+        Code::InvalidArgument,
+        "timestamps must increase",
+    )
+    .await;
+    let same = In::Pose(pb::Pose {
+        time: 2.0,
+        ..good.clone()
+    });
+    expect(
+        &mut f,
+        Some(open(&t)),
+        vec![later, same],
+        Code::InvalidArgument,
+        "not after",
+    )
+    .await;
     let mut s = SessionClient::start(&mut f.client).await.unwrap();
     s.send(In::Open(open(&t))).await;
     s.send_raw(pb::ClientMessage { msg: None }).await;
@@ -162,33 +252,121 @@ async fn bad_perturbations_and_playheads_are_rejected() {
     let pose = In::Pose(f.good_pose.clone());
     let world = pb::ForceFrame::World as i32;
     let cases: Vec<(In, &str)> = vec![
-        (push(None, [0.0, 0.0, 100.0], world, 0.1), "perturb.target is missing"),
-        (push(Some(Target::Exertion(0)), [0.0, 0.0, 100.0], world, 0.1), "not a known exertion"),
-        (push(Some(Target::Exertion(42)), [0.0, 0.0, 100.0], world, 0.1), "not a known exertion"),
-        (push(Some(Target::Joint("tail".into())), [0.0, 0.0, 100.0], world, 0.1), "\"tail\" is not a joint"),
-        (push(Some(Target::Joint("head".into())), [0.0, 0.0, 100.0], world, 0.1), "not an exertion joint"),
-        (push(back(), [f32::NAN, 0.0, 100.0], world, 0.1), "perturb.force is not finite"),
-        (push(back(), [0.0, f32::NEG_INFINITY, 0.0], world, 0.1), "perturb.force is not finite"),
-        (push(back(), [0.0, 0.0, 0.0], world, 0.1), "perturb.force is zero"),
+        (
+            push(None, [0.0, 0.0, 100.0], world, 0.1),
+            "perturb.target is missing",
+        ),
+        (
+            push(Some(Target::Exertion(0)), [0.0, 0.0, 100.0], world, 0.1),
+            "not a known exertion",
+        ),
+        (
+            push(Some(Target::Exertion(42)), [0.0, 0.0, 100.0], world, 0.1),
+            "not a known exertion",
+        ),
+        (
+            push(
+                Some(Target::Joint("tail".into())),
+                [0.0, 0.0, 100.0],
+                world,
+                0.1,
+            ),
+            "\"tail\" is not a joint",
+        ),
+        (
+            push(
+                Some(Target::Joint("head".into())),
+                [0.0, 0.0, 100.0],
+                world,
+                0.1,
+            ),
+            "not an exertion joint",
+        ),
+        (
+            push(back(), [f32::NAN, 0.0, 100.0], world, 0.1),
+            "perturb.force is not finite",
+        ),
+        (
+            push(back(), [0.0, f32::NEG_INFINITY, 0.0], world, 0.1),
+            "perturb.force is not finite",
+        ),
+        (
+            push(back(), [0.0, 0.0, 0.0], world, 0.1),
+            "perturb.force is zero",
+        ),
         (push(back(), [0.0, 0.0, 1e6], world, 0.1), "exceeds 400 N·s"),
-        (push(back(), [0.0, 0.0, 100.0], world, 0.0), "perturb.duration"),
-        (push(back(), [0.0, 0.0, 100.0], world, 5.0), "perturb.duration"),
-        (push(back(), [0.0, 0.0, 100.0], world, f32::NAN), "perturb.duration"),
+        (
+            push(back(), [0.0, 0.0, 100.0], world, 0.0),
+            "perturb.duration",
+        ),
+        (
+            push(back(), [0.0, 0.0, 100.0], world, 5.0),
+            "perturb.duration",
+        ),
+        (
+            push(back(), [0.0, 0.0, 100.0], world, f32::NAN),
+            "perturb.duration",
+        ),
         (push(back(), [0.0, 0.0, 100.0], 9, 0.1), "perturb.frame 9"),
     ];
     for (m, reason) in cases {
-        expect(&mut f, Some(open(&t)), vec![pose.clone(), m], Code::InvalidArgument, reason).await;
+        expect(
+            &mut f,
+            Some(open(&t)),
+            vec![pose.clone(), m],
+            Code::InvalidArgument,
+            reason,
+        )
+        .await;
     }
     let good_push = push(back(), [0.0, 0.0, 100.0], world, 0.1);
-    expect(&mut f, Some(open(&t)), vec![good_push], Code::InvalidArgument, "before any pose or playhead").await;
+    expect(
+        &mut f,
+        Some(open(&t)),
+        vec![good_push],
+        Code::InvalidArgument,
+        "before any pose or playhead",
+    )
+    .await;
     let id = f.clip_id;
     for (playhead, reason) in [
-        (pb::Playhead { clip_id: 999, time: 0.0 }, "playhead.clip_id 999"),
-        (pb::Playhead { clip_id: id, time: -1.0 }, "playhead.time"),
-        (pb::Playhead { clip_id: id, time: 1e9 }, "playhead.time"),
-        (pb::Playhead { clip_id: id, time: f64::NAN }, "playhead.time"),
+        (
+            pb::Playhead {
+                clip_id: 999,
+                time: 0.0,
+            },
+            "playhead.clip_id 999",
+        ),
+        (
+            pb::Playhead {
+                clip_id: id,
+                time: -1.0,
+            },
+            "playhead.time",
+        ),
+        (
+            pb::Playhead {
+                clip_id: id,
+                time: 1e9,
+            },
+            "playhead.time",
+        ),
+        (
+            pb::Playhead {
+                clip_id: id,
+                time: f64::NAN,
+            },
+            "playhead.time",
+        ),
     ] {
-        expect(&mut f, Some(open(&t)), vec![In::Playhead(playhead)], Code::InvalidArgument, reason).await;
+        expect(
+            &mut f,
+            Some(open(&t)),
+            vec![In::Playhead(playhead)],
+            Code::InvalidArgument,
+            reason,
+        )
+        .await;
     }
 }
 
@@ -197,19 +375,33 @@ async fn bad_unary_requests_are_rejected() {
     let mut f = fixture().await;
     let e = f
         .client
-        .list_clips(pb::ListClipsRequest { topology: String::new(), motion: 17 })
+        .list_clips(pb::ListClipsRequest {
+            topology: String::new(),
+            motion: 17,
+        })
         .await
         .unwrap_err();
     assert_eq!(e.code(), Code::InvalidArgument);
     assert!(e.message().contains("motion 17"), "{e:?}");
     for (start, end) in [(-1.0, 0.0), (2.0, 1.0), (f64::NAN, 0.0), (0.0, 1e9)] {
-        let req = pb::StreamClipRequest { clip_id: f.clip_id, start, end, pacing: 0 };
+        let req = pb::StreamClipRequest {
+            clip_id: f.clip_id,
+            start,
+            end,
+            pacing: 0,
+        };
         let e = f.client.stream_clip(req).await.unwrap_err();
         assert_eq!(e.code(), Code::InvalidArgument, "{start}..{end}: {e:?}");
         assert!(e.message().contains("start"), "{e:?}");
     }
-    let req = pb::StreamClipRequest { clip_id: 12345, ..Default::default() };
-    assert_eq!(f.client.stream_clip(req).await.unwrap_err().code(), Code::NotFound);
+    let req = pb::StreamClipRequest {
+        clip_id: 12345,
+        ..Default::default()
+    };
+    assert_eq!(
+        f.client.stream_clip(req).await.unwrap_err().code(),
+        Code::NotFound
+    );
 }
 
 /// Random messages (bounded: 150 sessions of up to 8 messages) never crash the server; every
@@ -235,24 +427,44 @@ async fn random_garbage_does_not_crash_the_server() {
             let m = match rng.random_range(0..4) {
                 0 => In::Pose(pb::Pose {
                     time: wild(&mut rng) as f64,
-                    root: Some(pb::Vec3 { x: wild(&mut rng), y: wild(&mut rng), z: wild(&mut rng) }),
+                    root: Some(pb::Vec3 {
+                        x: wild(&mut rng),
+                        y: wild(&mut rng),
+                        z: wild(&mut rng),
+                    }),
                     rotations: (0..rng.random_range(joints - 1..joints + 2))
-                        .map(|_| pb::Quat { x: wild(&mut rng), y: wild(&mut rng), z: wild(&mut rng), w: wild(&mut rng) })
+                        .map(|_| pb::Quat {
+                            x: wild(&mut rng),
+                            y: wild(&mut rng),
+                            z: wild(&mut rng),
+                            w: wild(&mut rng),
+                        })
                         .collect(),
                 }),
-                1 => In::Playhead(pb::Playhead { clip_id: rng.random_range(-2..5), time: wild(&mut rng) as f64 }),
+                1 => In::Playhead(pb::Playhead {
+                    clip_id: rng.random_range(-2..5),
+                    time: wild(&mut rng) as f64,
+                }),
                 2 => push(
                     Some(Target::Exertion(rng.random_range(-1..6))),
                     [wild(&mut rng), wild(&mut rng), wild(&mut rng)],
                     rng.random_range(-1..4),
                     wild(&mut rng),
                 ),
-                _ => In::Open(pb::Open { topology: t.clone(), mass: wild(&mut rng), height: wild(&mut rng), pacing: rng.random_range(-1..4) }),
+                _ => In::Open(pb::Open {
+                    topology: t.clone(),
+                    mass: wild(&mut rng),
+                    height: wild(&mut rng),
+                    pacing: rng.random_range(-1..4),
+                }),
             };
             msgs.push(m);
         }
         let s = SessionClient::start(&mut f.client).await.unwrap();
-        let o = pb::Open { mass: wild(&mut rng).abs(), ..open(&t) };
+        let o = pb::Open {
+            mass: wild(&mut rng).abs(),
+            ..open(&t)
+        };
         s.send(In::Open(o)).await;
         for m in msgs {
             s.send(m).await;
@@ -262,7 +474,13 @@ async fn random_garbage_does_not_crash_the_server() {
     // Still serving: a good session gets its reaction.
     let (mut s, _) = SessionClient::open(&mut f.client, open(&t)).await.unwrap();
     s.send(In::Pose(f.good_pose.clone())).await;
-    s.send(push(back(), [0.0, 0.0, 100.0], pb::ForceFrame::World as i32, 0.1)).await;
+    s.send(push(
+        back(),
+        [0.0, 0.0, 100.0],
+        pb::ForceFrame::World as i32,
+        0.1,
+    ))
+    .await;
     assert!(!s.reaction(1).await.unwrap().continuation.is_empty());
     drop(f.server);
 }

@@ -276,7 +276,9 @@ impl Driver {
                 }
                 let pert = convert::perturbation(&p, &self.skel)?;
                 if !self.has_motion {
-                    return Err(Status::invalid_argument("perturb sent before any pose or playhead"));
+                    return Err(Status::invalid_argument(
+                        "perturb sent before any pose or playhead",
+                    ));
                 }
                 self.queued.push_back((p.event_id, Instant::now(), pert));
                 Ok(())
