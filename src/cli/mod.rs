@@ -1,6 +1,8 @@
 //! Command-line front end: one file per subcommand, each a thin shell around library calls.
 
+mod client;
 mod inspect;
+mod loadgen;
 mod serve;
 
 use std::process::ExitCode;
@@ -24,6 +26,10 @@ pub enum Command {
     Inspect(inspect::Args),
     /// Serve gRPC + HTTP (builds the sample database first when there is none).
     Serve(serve::Args),
+    /// Play a stored clip as a client, push it, write the reply as BVH + JSON.
+    Client(client::Args),
+    /// Load test: N concurrent sessions on 127.0.0.1, latency percentiles.
+    Loadgen(loadgen::Args),
 }
 
 /// Runs a parsed command line.
@@ -31,6 +37,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Inspect(a) => inspect::run(a),
         Command::Serve(a) => serve::run(a),
+        Command::Client(a) => client::run(a),
+        Command::Loadgen(a) => loadgen::run(a),
     }
 }
 

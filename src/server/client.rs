@@ -169,7 +169,7 @@ pub fn to_clip(
         translations: None,
     };
     for p in poses {
-        let r = p.root.clone().unwrap_or_default();
+        let r = p.root.unwrap_or_default();
         clip.root_translation.push(glam::Vec3::new(r.x, r.y, r.z));
         clip.rotations.extend(
             p.rotations

@@ -74,7 +74,10 @@ impl Default for Config {
 impl Config {
     /// Merges the layers: defaults, `file` (if any), `RECOIL_*` variables, then `overrides`
     /// (flags, as a partial `{section: {key: value}}` map; absent keys leave lower layers).
-    pub fn load(file: Option<&Path>, overrides: &toml::Table) -> Result<Config, figment::Error> {
+    pub fn load(
+        file: Option<&Path>,
+        overrides: &toml::Table,
+    ) -> Result<Config, Box<figment::Error>> {
         let mut f = Figment::from(Toml::string(DEFAULT_TOML));
         if let Some(p) = file {
             f = f.merge(Toml::file_exact(p));
@@ -86,6 +89,7 @@ impl Config {
         )
         .merge(Serialized::defaults(overrides))
         .extract()
+        .map_err(Box::new)
     }
 
     /// The merged configuration as TOML.

@@ -338,3 +338,33 @@ pub fn engine_status(e: engine::EngineError) -> Status {
         engine::EngineError::NoData(m) => Status::failed_precondition(m),
     }
 }
+
+/// A skeleton received from a server, as a domain skeleton with the standard BVH channel layout
+/// (for writing what a client received as BVH).
+pub fn skeleton_from_pb(s: &pb::Skeleton) -> Result<Skeleton, String> {
+    let n = s.joints.len();
+    if n == 0 {
+        return Err("skeleton has no joints".into());
+    }
+    let mut parents = Vec::with_capacity(n);
+    for (i, j) in s.joints.iter().enumerate() {
+        parents.push(match (i, j.parent) {
+            (0, -1) => None,
+            (0, p) => return Err(format!("root has parent {p}")),
+            (i, p) if p >= 0 && (p as usize) < i => Some(p as usize),
+            (i, p) => return Err(format!("joint {i} has parent {p}, not an earlier joint")),
+        });
+    }
+    let offsets = s
+        .joints
+        .iter()
+        .map(|j| j.offset.map_or(Vec3::ZERO, |o| Vec3::new(o.x, o.y, o.z)))
+        .collect();
+    Ok(Skeleton {
+        names: s.joints.iter().map(|j| j.name.clone()).collect(),
+        parents,
+        offsets,
+        end_sites: vec![],
+        channels: crate::mocap::bvh::standard_layout(n),
+    })
+}

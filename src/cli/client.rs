@@ -1,0 +1,284 @@
+//! `recoil client`: plays a stored clip as a game client would, pushes the character at a given
+//! time, and writes what it received as BVH (the motion up to the push, then the continuation)
+//! and a JSON summary.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context as _, bail};
+
+use crate::mocap::bvh;
+use crate::server::client::{self, SessionClient};
+use crate::server::convert;
+use crate::server::proto as pb;
+use crate::server::proto::client_message::Msg as In;
+use crate::server::proto::server_message::Msg as Out;
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Server URL.
+    #[arg(long, default_value = "http://127.0.0.1:50051")]
+    pub addr: String,
+    /// Clip to play: its name or database id (default: the first clip).
+    #[arg(long)]
+    pub clip: Option<String>,
+    /// Seconds into the clip when the push lands.
+    #[arg(long, default_value_t = 1.0)]
+    pub push_at: f64,
+    /// Exertion point: back, waist, left_shoulder, right_shoulder.
+    #[arg(long, default_value = "back")]
+    pub exertion: String,
+    /// Force in newtons, "x,y,z".
+    #[arg(long, default_value = "0,0,-200", allow_hyphen_values = true)]
+    pub force: String,
+    /// Frame of the force: heading or world.
+    #[arg(long, default_value = "heading")]
+    pub frame: String,
+    /// Seconds the force lasts.
+    #[arg(long, default_value_t = 0.1)]
+    pub duration: f32,
+    /// Poses per second sent before the push.
+    #[arg(long, default_value_t = 30.0)]
+    pub rate: f64,
+    /// Send poses as fast as possible instead of in real time.
+    #[arg(long)]
+    pub fast: bool,
+    /// Use a playhead on the clip instead of streaming poses.
+    #[arg(long)]
+    pub playhead: bool,
+    /// BVH output (centimetres).
+    #[arg(long, default_value = "reaction.bvh")]
+    pub out: PathBuf,
+    /// JSON summary output ("-" = stdout).
+    #[arg(long, default_value = "-")]
+    pub summary: String,
+}
+
+fn parse_force(s: &str) -> anyhow::Result<[f32; 3]> {
+    let v: Vec<f32> = s
+        .split(',')
+        .map(|x| x.trim().parse())
+        .collect::<Result<_, _>>()
+        .with_context(|| format!("--force {s:?}"))?;
+    v.try_into()
+        .map_err(|_| anyhow::anyhow!("--force needs three numbers x,y,z"))
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    rt.block_on(play(args))?;
+    Ok(ExitCode::SUCCESS)
+}
+
+async fn play(args: Args) -> anyhow::Result<()> {
+    let force = parse_force(&args.force)?;
+    let exertion = crate::labels::Exertion::parse(&args.exertion)
+        .with_context(|| format!("--exertion {:?}", args.exertion))?;
+    let frame = match args.frame.as_str() {
+        "heading" => pb::ForceFrame::Heading,
+        "world" => pb::ForceFrame::World,
+        f => bail!("--frame {f:?}: heading or world"),
+    };
+    let mut c = client::connect(&args.addr)
+        .await
+        .with_context(|| format!("connecting to {}", args.addr))?;
+    let clips = c
+        .list_clips(pb::ListClipsRequest::default())
+        .await?
+        .into_inner()
+        .clips;
+    let info = match &args.clip {
+        None => clips.first(),
+        Some(k) => clips
+            .iter()
+            .find(|c| &c.name == k || c.id.to_string() == *k),
+    }
+    .with_context(|| format!("no clip {:?} on the server", args.clip))?
+    .clone();
+    let skel = c
+        .get_skeleton(pb::GetSkeletonRequest {
+            topology: info.topology.clone(),
+        })
+        .await?
+        .into_inner();
+    let skel = Arc::new(convert::skeleton_from_pb(&skel).map_err(anyhow::Error::msg)?);
+    let req = pb::StreamClipRequest {
+        clip_id: info.id,
+        pacing: pb::Pacing::AsFastAsPossible as i32,
+        ..Default::default()
+    };
+    let mut stream = c.stream_clip(req).await?.into_inner();
+    let mut frames = Vec::new();
+    while let Some(m) = stream.message().await? {
+        frames.extend(m.poses);
+    }
+    let push_frame =
+        ((args.push_at / info.frame_time as f64) as usize).min(frames.len().saturating_sub(1));
+    let open = pb::Open {
+        topology: info.topology.clone(),
+        pacing: pb::Pacing::AsFastAsPossible as i32,
+        ..Default::default()
+    };
+    let (mut session, opened) = SessionClient::open(&mut c, open).await?;
+    eprintln!(
+        "session {} on clip {} ({} frames); pushing at {:.2} s",
+        opened.session_id,
+        info.name,
+        frames.len(),
+        args.push_at
+    );
+    send_motion(&session, &args, &info, &frames, push_frame).await;
+    let sent = Instant::now();
+    session
+        .send(client::perturb(
+            1,
+            pb::Exertion::from(exertion),
+            force,
+            frame,
+            args.duration,
+        ))
+        .await;
+    let (mut t_pred, mut t_cont) = (None, None);
+    let mut reply = client::ReactionReply::default();
+    loop {
+        match session
+            .next()
+            .await?
+            .context("stream ended before the reaction")?
+        {
+            Out::Predicted(p) => {
+                t_pred = Some(sent.elapsed());
+                reply.predicted = Some(p)
+            }
+            Out::Retrieval(r) => reply.retrieval = Some(r),
+            Out::Continuation(m) => {
+                t_cont.get_or_insert(sent.elapsed());
+                reply.frame_time = m.frame_time;
+                reply.continuation.extend(m.poses);
+                if m.last {
+                    break;
+                }
+            }
+            Out::Opened(_) => {}
+        }
+    }
+    let mut all: Vec<pb::Pose> = frames[..=push_frame].to_vec();
+    all.extend(resample(
+        &reply.continuation,
+        reply.frame_time,
+        info.frame_time,
+    ));
+    let clip = client::to_clip(skel, info.frame_time, &all);
+    std::fs::write(&args.out, bvh::to_string(&clip, 0.01))
+        .with_context(|| format!("writing {}", args.out.display()))?;
+    let summary = summary(
+        &info,
+        &args,
+        &reply,
+        &frames[push_frame],
+        t_pred,
+        t_cont,
+        all.len(),
+    );
+    let text = serde_json::to_string_pretty(&summary)?;
+    if args.summary == "-" {
+        println!("{text}")
+    } else {
+        std::fs::write(&args.summary, text)?
+    }
+    eprintln!("wrote {} ({} frames)", args.out.display(), all.len());
+    Ok(())
+}
+
+impl From<crate::labels::Exertion> for pb::Exertion {
+    fn from(e: crate::labels::Exertion) -> Self {
+        convert::pb_exertion(e)
+    }
+}
+
+/// Sends the clip's frames up to the push as poses at `--rate` (or one playhead).
+async fn send_motion(
+    session: &SessionClient,
+    args: &Args,
+    info: &pb::ClipInfo,
+    frames: &[pb::Pose],
+    push_frame: usize,
+) {
+    if args.playhead {
+        session
+            .send(In::Playhead(pb::Playhead {
+                clip_id: info.id,
+                time: push_frame as f64 * info.frame_time as f64,
+            }))
+            .await;
+        return;
+    }
+    let step = ((1.0 / args.rate.max(1.0)) / info.frame_time as f64)
+        .round()
+        .max(1.0) as usize;
+    let mut tick = tokio::time::interval(Duration::from_secs_f64(
+        step as f64 * info.frame_time as f64,
+    ));
+    let mut f = push_frame % step;
+    while f <= push_frame {
+        if !args.fast {
+            tick.tick().await;
+        }
+        session.send(In::Pose(frames[f].clone())).await;
+        f += step;
+    }
+}
+
+/// Nearest-frame resampling from one frame time to another.
+fn resample(poses: &[pb::Pose], from: f32, to: f32) -> Vec<pb::Pose> {
+    if poses.is_empty() || (from - to).abs() < 1e-6 || from <= 0.0 {
+        return poses.to_vec();
+    }
+    let n = ((poses.len() as f32 - 1.0) * from / to) as usize + 1;
+    (0..n)
+        .map(|i| poses[((i as f32 * to / from).round() as usize).min(poses.len() - 1)].clone())
+        .collect()
+}
+
+fn summary(
+    info: &pb::ClipInfo,
+    args: &Args,
+    r: &client::ReactionReply,
+    last: &pb::Pose,
+    t_pred: Option<Duration>,
+    t_cont: Option<Duration>,
+    frames: usize,
+) -> serde_json::Value {
+    let q = r.retrieval.clone().unwrap_or_default();
+    let jump = r.continuation.first().map(|p| {
+        let (a, b) = (p.root.unwrap_or_default(), last.root.unwrap_or_default());
+        glam::Vec3::new(a.x - b.x, a.y - b.y, a.z - b.z).length()
+    });
+    serde_json::json!({
+        "clip": info.name, "push_at_s": args.push_at, "exertion": args.exertion, "force_n": args.force,
+        "frame": args.frame, "duration_s": args.duration,
+        "predicted_frames": r.predicted.as_ref().map_or(0, |p| p.poses.len()),
+        "continuation_frames": r.continuation.len(),
+        "retrieved": { "clip_id": q.clip_id, "clip": q.clip_name, "event_id": q.db_event_id, "score": q.score,
+            "fallback": q.fallback, "subset": q.subset.map(key_json), "requested": q.requested.map(key_json),
+            "timings_us": q.timings.map(|t| serde_json::json!({ "predict": t.predict_us, "locate": t.locate_us,
+                "retrieve": t.retrieve_us, "blend": t.blend_us, "total": t.total_us })) },
+        "latency_ms": { "predicted": t_pred.map(|d| d.as_secs_f64() * 1e3), "first_continuation": t_cont.map(|d| d.as_secs_f64() * 1e3) },
+        "first_frame_offset_m": jump, "bvh": args.out, "bvh_frames": frames,
+    })
+}
+
+fn key_json(k: pb::SubsetKey) -> serde_json::Value {
+    let name = |s: &str, prefix: &str| s.trim_start_matches(prefix).to_lowercase();
+    serde_json::json!({
+        "motion": name(k.motion().as_str_name(), "MOTION_TYPE_"),
+        "exertion": name(k.exertion().as_str_name(), "EXERTION_"),
+        "strength": name(k.strength().as_str_name(), "STRENGTH_"),
+        "direction": name(k.direction().as_str_name(), "DIRECTION_"),
+    })
+}

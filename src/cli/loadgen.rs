@@ -1,0 +1,299 @@
+//! `recoil loadgen`: N concurrent sessions streaming poses at R Hz and pushing every S seconds,
+//! bounded in time and count, against a server on the loopback interface only. Prints
+//! throughput and HDR latency percentiles: perturbation sent → predicted frames received, and →
+//! first continuation frame received.
+
+use std::collections::HashMap;
+use std::net::IpAddr;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context as _, bail};
+use hdrhistogram::Histogram;
+use tokio::sync::Mutex;
+
+use crate::server::client::{self, RecoilClient, SessionClient};
+use crate::server::proto as pb;
+use crate::server::proto::client_message::Msg as In;
+use crate::server::proto::server_message::Msg as Out;
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct Args {
+    /// Server URL; its host must be a loopback address (127.0.0.0/8 or ::1).
+    #[arg(long, default_value = "http://127.0.0.1:50051")]
+    pub addr: String,
+    /// Concurrent sessions.
+    #[arg(long, default_value_t = 100)]
+    pub sessions: usize,
+    /// Poses per second per session.
+    #[arg(long, default_value_t = 30.0)]
+    pub rate: f64,
+    /// Seconds between perturbations of one session.
+    #[arg(long, default_value_t = 2.0)]
+    pub perturb_every: f64,
+    /// Seconds of load after the ramp (at most 600).
+    #[arg(long, default_value_t = 10.0)]
+    pub duration: f64,
+    /// Seconds over which sessions are opened.
+    #[arg(long, default_value_t = 2.0)]
+    pub ramp: f64,
+    /// HTTP/2 connections to spread sessions over (0 = one per 100 sessions).
+    #[arg(long, default_value_t = 0)]
+    pub connections: usize,
+    /// Server process id, to report its resident memory per session (from /proc).
+    #[arg(long)]
+    pub server_pid: Option<u32>,
+}
+
+/// Shared counters and histograms (µs).
+struct Stats {
+    poses: AtomicU64,
+    events: AtomicU64,
+    replies: AtomicU64,
+    frames: AtomicU64,
+    predicted: Mutex<Histogram<u64>>,
+    first: Mutex<Histogram<u64>>,
+    errors: Mutex<HashMap<String, u64>>,
+}
+
+/// Refuses any address that is not loopback.
+pub fn check_loopback(url: &str) -> anyhow::Result<()> {
+    let uri: axum::http::Uri = url
+        .parse()
+        .with_context(|| format!("--addr {url:?} is not a URL"))?;
+    let host = uri.host().context("--addr has no host")?;
+    let host = host.trim_start_matches('[').trim_end_matches(']');
+    let ok = host == "localhost" || host.parse::<IpAddr>().is_ok_and(|ip| ip.is_loopback());
+    if !ok {
+        bail!(
+            "loadgen only targets the loopback interface (127.0.0.1, ::1, localhost), not {host}"
+        );
+    }
+    Ok(())
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    check_loopback(&args.addr)?;
+    if !(args.duration > 0.0 && args.duration <= 600.0) {
+        bail!("--duration must be in (0, 600] s");
+    }
+    if !(args.rate > 0.0 && args.rate <= 1000.0 && args.perturb_every > 0.0) {
+        bail!("--rate must be in (0, 1000] and --perturb-every > 0");
+    }
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?;
+    rt.block_on(load(args))
+}
+
+async fn load(args: Args) -> anyhow::Result<ExitCode> {
+    let conns = if args.connections == 0 {
+        args.sessions.div_ceil(100).max(1)
+    } else {
+        args.connections
+    };
+    let mut clients = Vec::with_capacity(conns);
+    for _ in 0..conns {
+        clients.push(
+            client::connect(&args.addr)
+                .await
+                .with_context(|| format!("connecting to {}", args.addr))?,
+        );
+    }
+    let (info, frames) = first_clip(&mut clients[0]).await?;
+    let frames = Arc::new(frames);
+    let hist = || Histogram::<u64>::new_with_bounds(1, 60_000_000, 3).expect("histogram bounds");
+    let stats = Arc::new(Stats {
+        poses: AtomicU64::new(0),
+        events: AtomicU64::new(0),
+        replies: AtomicU64::new(0),
+        frames: AtomicU64::new(0),
+        predicted: Mutex::new(hist()),
+        first: Mutex::new(hist()),
+        errors: Mutex::new(HashMap::new()),
+    });
+    let rss0 = args.server_pid.and_then(rss_kib);
+    let start = Instant::now();
+    let end = start + Duration::from_secs_f64(args.ramp + args.duration);
+    let mut tasks = Vec::with_capacity(args.sessions);
+    for i in 0..args.sessions {
+        let at = start + Duration::from_secs_f64(args.ramp * i as f64 / args.sessions as f64);
+        let c = clients[i % conns].clone();
+        let (info, frames, stats, args) =
+            (info.clone(), frames.clone(), stats.clone(), args.clone());
+        tasks.push(tokio::spawn(async move {
+            tokio::time::sleep_until(at.into()).await;
+            if let Err(st) = one_session(c, &info, &frames, &stats, &args, i, end).await {
+                *stats
+                    .errors
+                    .lock()
+                    .await
+                    .entry(format!("{:?}: {}", st.code(), st.message()))
+                    .or_default() += 1;
+            }
+        }));
+    }
+    let mut peak_rss = rss0;
+    let sampler = async {
+        loop {
+            tokio::time::sleep(Duration::from_millis(500)).await;
+            if let Some(r) = args.server_pid.and_then(rss_kib) {
+                peak_rss = Some(peak_rss.map_or(r, |p: u64| p.max(r)));
+            }
+        }
+    };
+    tokio::select! { _ = futures::future::join_all(tasks) => {}, _ = sampler => {} }
+    let elapsed = start.elapsed().as_secs_f64();
+    report(&args, &stats, elapsed, rss0, peak_rss).await
+}
+
+async fn first_clip(c: &mut RecoilClient) -> anyhow::Result<(pb::ClipInfo, Vec<pb::Pose>)> {
+    let clips = c
+        .list_clips(pb::ListClipsRequest::default())
+        .await?
+        .into_inner()
+        .clips;
+    let info = clips
+        .into_iter()
+        .max_by_key(|c| c.frames)
+        .context("the server has no clips")?;
+    let req = pb::StreamClipRequest {
+        clip_id: info.id,
+        pacing: pb::Pacing::AsFastAsPossible as i32,
+        ..Default::default()
+    };
+    let mut s = c.stream_clip(req).await?.into_inner();
+    let mut frames = Vec::new();
+    while let Some(m) = s.message().await? {
+        frames.extend(m.poses);
+    }
+    Ok((info, frames))
+}
+
+/// One session until `end`: a writer loop of poses and pushes, and a reader loop of replies.
+async fn one_session(
+    mut c: RecoilClient,
+    info: &pb::ClipInfo,
+    frames: &[pb::Pose],
+    stats: &Stats,
+    args: &Args,
+    i: usize,
+    end: Instant,
+) -> Result<(), tonic::Status> {
+    let open = pb::Open {
+        topology: info.topology.clone(),
+        pacing: pb::Pacing::AsFastAsPossible as i32,
+        ..Default::default()
+    };
+    let (mut s, _) = SessionClient::open(&mut c, open).await?;
+    let period = Duration::from_secs_f64(1.0 / args.rate);
+    let step = ((1.0 / args.rate) / info.frame_time as f64).max(1.0) as usize;
+    let every = (args.perturb_every * args.rate).round().max(1.0) as u64;
+    let phase = (i as u64 * 7919) % every;
+    let mut tick = tokio::time::interval(period);
+    let mut sent: HashMap<u64, Instant> = HashMap::new();
+    let mut got_first: HashMap<u64, bool> = HashMap::new();
+    let (mut n, mut event) = (0u64, 0u64);
+    loop {
+        tokio::select! {
+            _ = tick.tick() => {
+                if Instant::now() >= end { break; }
+                let mut p = frames[(n as usize * step) % frames.len()].clone();
+                p.time = n as f64 / args.rate;
+                s.send(In::Pose(p)).await;
+                stats.poses.fetch_add(1, Ordering::Relaxed);
+                if n % every == phase && n > 0 {
+                    event += 1;
+                    sent.insert(event, Instant::now());
+                    s.send(client::perturb(event, pb::Exertion::Back, [0.0, 0.0, -200.0], pb::ForceFrame::Heading, 0.1)).await;
+                    stats.events.fetch_add(1, Ordering::Relaxed);
+                }
+                n += 1;
+            }
+            m = s.next() => match m? {
+                None => return Ok(()),
+                Some(Out::Predicted(p)) => if let Some(t) = sent.get(&p.event_id) {
+                    let _ = stats.predicted.lock().await.record(t.elapsed().as_micros() as u64);
+                },
+                Some(Out::Continuation(m)) => {
+                    stats.frames.fetch_add(m.poses.len() as u64, Ordering::Relaxed);
+                    if !got_first.contains_key(&m.event_id) && let Some(t) = sent.get(&m.event_id) {
+                        got_first.insert(m.event_id, true);
+                        let _ = stats.first.lock().await.record(t.elapsed().as_micros() as u64);
+                        stats.replies.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
+                Some(_) => {}
+            }
+        }
+    }
+    Ok(())
+}
+
+fn rss_kib(pid: u32) -> Option<u64> {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmRSS:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
+}
+
+async fn report(
+    args: &Args,
+    s: &Stats,
+    elapsed: f64,
+    rss0: Option<u64>,
+    peak: Option<u64>,
+) -> anyhow::Result<ExitCode> {
+    let ms = |h: &Histogram<u64>, q: f64| h.value_at_quantile(q) as f64 / 1000.0;
+    let pred = s.predicted.lock().await;
+    let first = s.first.lock().await;
+    let errors = s.errors.lock().await;
+    let (poses, events, replies) = (
+        s.poses.load(Ordering::Relaxed),
+        s.events.load(Ordering::Relaxed),
+        s.replies.load(Ordering::Relaxed),
+    );
+    println!(
+        "loadgen: {} sessions x {} poses/s, a push every {} s, {:.1} s (ramp {} s) against {}",
+        args.sessions, args.rate, args.perturb_every, elapsed, args.ramp, args.addr
+    );
+    println!(
+        "sent: {poses} poses ({:.0}/s), {events} perturbations ({:.1}/s); answered: {replies}; continuation frames received: {}",
+        poses as f64 / elapsed,
+        events as f64 / elapsed,
+        s.frames.load(Ordering::Relaxed)
+    );
+    for (name, h) in [
+        ("push -> predicted frames", &*pred),
+        ("push -> first continuation frame", &*first),
+    ] {
+        println!(
+            "{name:34} n={:6} p50={:7.2} ms p90={:7.2} ms p99={:7.2} ms p99.9={:7.2} ms max={:7.2} ms",
+            h.len(),
+            ms(h, 0.5),
+            ms(h, 0.9),
+            ms(h, 0.99),
+            ms(h, 0.999),
+            h.max() as f64 / 1000.0
+        );
+    }
+    if let (Some(a), Some(b)) = (rss0, peak) {
+        println!(
+            "server RSS: {:.1} MiB before, {:.1} MiB peak: {:.1} KiB per session",
+            a as f64 / 1024.0,
+            b as f64 / 1024.0,
+            (b.saturating_sub(a)) as f64 / args.sessions.max(1) as f64
+        );
+    }
+    let total_errors: u64 = errors.values().sum();
+    println!("errors: {total_errors}");
+    for (e, n) in errors.iter() {
+        println!("  {n} x {e}");
+    }
+    Ok(if total_errors == 0 {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}
