@@ -28,7 +28,7 @@ struct Fixture {
 }
 
 async fn fixture() -> Fixture {
-    let server = TestServer::start(small_index().unwrap(), config())
+    let server = TestServer::start(small_index().await.unwrap(), config())
         .await
         .unwrap();
     let client = client::connect(&server.url()).await.unwrap();

@@ -12,7 +12,9 @@ use tonic::Code;
 async fn server(grace: f64) -> TestServer {
     let mut c = Config::default();
     c.server.shutdown_grace = grace;
-    TestServer::start(small_index().unwrap(), c).await.unwrap()
+    TestServer::start(small_index().await.unwrap(), c)
+        .await
+        .unwrap()
 }
 
 #[tokio::test]

@@ -13,7 +13,7 @@ async fn python_grpcio_client_runs_a_session() {
         eprintln!("SKIPPED: python3 is not installed, so the Python grpcio client cannot run");
         return;
     }
-    let s = TestServer::start(small_index().unwrap(), Config::default())
+    let s = TestServer::start(small_index().await.unwrap(), Config::default())
         .await
         .unwrap();
     let root = env!("CARGO_MANIFEST_DIR");

@@ -9,7 +9,7 @@ use recoil::server::proto::server_message::Msg as Out;
 use recoil::server::testing::{TestServer, small_index};
 
 async fn server() -> TestServer {
-    TestServer::start(small_index().expect("small index"), Config::default())
+    TestServer::start(small_index().await.expect("small index"), Config::default())
         .await
         .unwrap()
 }

@@ -19,7 +19,7 @@ struct Fixture {
 }
 
 async fn fixture() -> Fixture {
-    let server = TestServer::start(small_index().unwrap(), Config::default())
+    let server = TestServer::start(small_index().await.unwrap(), Config::default())
         .await
         .unwrap();
     let client = client::connect(&server.url()).await.unwrap();

@@ -1,6 +1,9 @@
 //! Command-line front end: one file per subcommand, each a thin shell around library calls.
 
 mod client;
+mod db;
+mod eval;
+mod ingest;
 mod inspect;
 mod loadgen;
 mod serve;
@@ -30,6 +33,12 @@ pub enum Command {
     Client(client::Args),
     /// Load test: N concurrent sessions on 127.0.0.1, latency percentiles.
     Loadgen(loadgen::Args),
+    /// Parse BVH files (+ manifest), compute momenta, store clips and events in the database.
+    Ingest(ingest::Args),
+    /// The database: `stats`, `build-sample`.
+    Db(db::Args),
+    /// Leave-one-out evaluation of the engine and its baselines (writes docs/evaluation.md).
+    Eval(eval::Args),
 }
 
 /// Runs a parsed command line.
@@ -39,6 +48,9 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Serve(a) => serve::run(a),
         Command::Client(a) => client::run(a),
         Command::Loadgen(a) => loadgen::run(a),
+        Command::Ingest(a) => ingest::run(a),
+        Command::Db(a) => db::run(a),
+        Command::Eval(a) => eval::run(a),
     }
 }
 

@@ -81,8 +81,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 }
 
 async fn serve(config: Config) -> anyhow::Result<()> {
-    let c = config.clone();
-    let index = tokio::task::spawn_blocking(move || data::load(&c, true)).await??;
+    let index = data::load(&config, true).await?;
     eprintln!(
         "recoil: {} clips, {} events, {} skeleton kinds",
         index.clips.len(),

@@ -1,19 +1,20 @@
-//! Where the served index comes from: the SQLite database, built from the MoCap sample when
-//! missing ("the embedded default").
-//!
-//! HOOK: the store (issue 4) is not on main yet. Until it is, [`load`] builds an in-memory
-//! index straight from the sample's BVH files with placeholder events ([`demo_index`]), and
-//! says so in the log; the database path is not read or written.
+//! Where the served index comes from: the SQLite database ([`crate::store`]), built from the
+//! MoCap sample when missing ("the embedded default", [`crate::store::sample::build`]).
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use anyhow::bail;
+use anyhow::{Context as _, bail};
 
 use super::config::Config;
 use crate::engine::index::{ClipRecord, EventRecord, Index};
 use crate::labels::{Direction, Exertion, MotionType, Strength, SubsetKey};
 use crate::mocap::{LoadOptions, bvh};
+use crate::store::{
+    self,
+    ingest::{FileOutcome, Progress},
+    sample::SampleOptions,
+};
 
 /// The MoCap folder to build from: the configured one, else [`crate::mocap::data_dir`].
 pub fn mocap_dir(config: &Config) -> Option<PathBuf> {
@@ -36,34 +37,91 @@ pub fn no_mocap_help() -> String {
         .to_string()
 }
 
-/// The index to serve, per the configuration, with a progress bar on stderr when `progress`.
-pub fn load(config: &Config, progress: bool) -> anyhow::Result<Index> {
-    let Some(dir) = mocap_dir(config) else {
-        bail!("{}", no_mocap_help());
-    };
-    tracing::warn!(dir = %dir.display(), "store not available yet: serving an in-memory sample index with placeholder events");
-    let files = sample_files(&dir);
-    if files.is_empty() {
-        bail!(
-            "{} holds no cmu/{{walk,run,jump}}/*.bvh; {}",
-            dir.display(),
-            no_mocap_help()
+/// The index to serve, per the configuration: the database, built first from the MoCap sample
+/// when it is missing (with a progress bar on stderr when `progress`).
+pub async fn load(config: &Config, progress: bool) -> anyhow::Result<Index> {
+    let db = &config.data.database;
+    if !db.exists() {
+        if !config.data.build_if_missing {
+            bail!(
+                "database {} does not exist (and data.build_if_missing = false)",
+                db.display()
+            );
+        }
+        let Some(dir) = mocap_dir(config) else {
+            bail!(
+                "database {} does not exist and {}",
+                db.display(),
+                no_mocap_help()
+            );
+        };
+        eprintln!(
+            "recoil: no database at {}; building the sample from {}",
+            db.display(),
+            dir.display()
+        );
+        let opts = SampleOptions {
+            mocap_dir: dir,
+            db_path: db.clone(),
+            sim_manifest: None,
+            work_dir: None,
+            batch_size: 16,
+        };
+        let bar: Arc<dyn Progress> = if progress {
+            Arc::new(Bar::default())
+        } else {
+            Arc::new(store::ingest::NoProgress)
+        };
+        let built = store::sample::build(&opts, bar)
+            .await
+            .context("building the sample database")?;
+        if built.real.ingested == 0 {
+            let _ = std::fs::remove_file(db);
+            bail!(
+                "no BVH file could be ingested from {}; {}",
+                opts.mocap_dir.display(),
+                no_mocap_help()
+            );
+        }
+    }
+    let pool = store::open(db)
+        .await
+        .with_context(|| format!("opening {}", db.display()))?;
+    let index = store::load::load_index(&pool)
+        .await
+        .context("loading the index")?;
+    pool.close().await;
+    if index.events.is_empty() {
+        tracing::warn!(
+            "the database holds no perturbation events: sessions will get FAILED_PRECONDITION on a push"
         );
     }
-    let bar = progress.then(|| {
-        let b = indicatif::ProgressBar::new(files.len() as u64);
-        b.set_message("building the sample database");
-        b
-    });
-    let index = demo_index(&files, |_| {
-        if let Some(b) = &bar {
-            b.inc(1)
-        }
-    })?;
-    if let Some(b) = bar {
-        b.finish_and_clear();
-    }
     Ok(index)
+}
+
+/// An indicatif bar over the store's ingest progress.
+#[derive(Default)]
+struct Bar(std::sync::OnceLock<indicatif::ProgressBar>);
+
+impl Progress for Bar {
+    fn start(&self, files: usize) {
+        let b = indicatif::ProgressBar::new(files as u64);
+        b.set_message("ingesting");
+        let _ = self.0.set(b);
+    }
+    fn file_done(&self, _path: &Path, _outcome: &FileOutcome) {
+        if let Some(b) = self.0.get() {
+            b.inc(1);
+        }
+    }
+}
+
+impl Drop for Bar {
+    fn drop(&mut self) {
+        if let Some(b) = self.0.get() {
+            b.finish_and_clear();
+        }
+    }
 }
 
 /// The CMU sample files of `dir` with their motion type from the folder name.
@@ -83,7 +141,7 @@ pub fn sample_files(dir: &Path) -> Vec<(PathBuf, MotionType)> {
     out
 }
 
-/// An index from BVH files with placeholder events: every clip gets events at 1/4, 1/2 and
+/// An index straight from BVH files (no database) with placeholder events: every clip gets events at 1/4, 1/2 and
 /// 3/4 of its length, their labels cycling through every exertion, strength and direction so
 /// each subset key is present. Momenta are left empty (the stand-in engine does not score).
 pub fn demo_index(

@@ -4,6 +4,7 @@
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use anyhow::Context as _;
 use tokio::sync::oneshot;
@@ -24,8 +25,87 @@ pub fn small_files() -> anyhow::Result<Vec<(PathBuf, MotionType)>> {
     ])
 }
 
-/// The small index of [`small_files`].
-pub fn small_index() -> anyhow::Result<Index> {
+/// The small index of [`small_files`], built through the store: a manifest labelling three
+/// made-up pushes per clip (frames 40, 80, 120; labels cycling through every exertion, strength
+/// and direction), ingested into a temporary SQLite file and loaded back.
+pub async fn small_index() -> anyhow::Result<Index> {
+    use crate::labels::{Direction, Exertion, Strength};
+    use crate::mocap::manifest::{ClipEntry, Manifest, PerturbationLabel};
+    static N: AtomicUsize = AtomicUsize::new(0);
+    let mut n = 0usize;
+    let clips = small_files()?
+        .into_iter()
+        .map(|(path, motion)| {
+            let perturbations = [40, 80, 120]
+                .into_iter()
+                .map(|frame| {
+                    let (e, s, d) = (
+                        Exertion::ALL[n % 4],
+                        Strength::ALL[(n / 4) % 3],
+                        Direction::ALL[(n / 2) % 4],
+                    );
+                    n += 1;
+                    let impulse = s.nominal_impulse();
+                    let f = d.unit_force() * impulse / 0.1;
+                    PerturbationLabel {
+                        frame,
+                        exertion: e,
+                        strength: s,
+                        direction: d,
+                        force: f.to_array(),
+                        duration: 0.1,
+                        impulse,
+                        seed: None,
+                    }
+                })
+                .collect();
+            ClipEntry {
+                path,
+                motion: Some(motion),
+                skip_frames: Some(1),
+                perturbations,
+                ..Default::default()
+            }
+        })
+        .collect();
+    let manifest = Manifest {
+        clips,
+        ..Default::default()
+    };
+    let files = crate::store::ingest::manifest_files(&manifest);
+    let db = std::env::temp_dir().join(format!(
+        "recoil-test-{}-{}.db",
+        std::process::id(),
+        N.fetch_add(1, Ordering::Relaxed)
+    ));
+    let pool = crate::store::open(&db).await?;
+    let opts = crate::store::ingest::IngestOptions {
+        manifest: Some(manifest),
+        ..Default::default()
+    };
+    let report = crate::store::ingest::ingest(
+        &pool,
+        &files,
+        &opts,
+        Arc::new(crate::store::ingest::NoProgress),
+    )
+    .await?;
+    anyhow::ensure!(
+        report.failed.is_empty(),
+        "ingest failed: {:?}",
+        report.failed
+    );
+    let index = crate::store::load::load_index(&pool).await?;
+    pool.close().await;
+    for ext in ["", "-wal", "-shm"] {
+        let _ = std::fs::remove_file(format!("{}{ext}", db.display()));
+    }
+    Ok(index)
+}
+
+/// The same clips without a database, for callers that want no SQLite (see
+/// [`data::demo_index`]).
+pub fn small_index_no_db() -> anyhow::Result<Index> {
     data::demo_index(&small_files()?, |_| {})
 }
 
