@@ -17,7 +17,8 @@ pub const DEFAULT_TOML: &str = include_str!("../../config/default.toml");
 pub struct Config {
     pub server: ServerSection,
     pub limits: Limits,
-    pub engine: EngineSection,
+    /// The engine's parameters ([`crate::engine::EngineConfig`]).
+    pub engine: crate::engine::EngineConfig,
     pub data: DataSection,
 }
 
@@ -44,14 +45,6 @@ pub struct Limits {
     pub max_events_per_second: f64,
     /// Seconds.
     pub idle_timeout: f64,
-}
-
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct EngineSection {
-    pub predicted_frames: usize,
-    pub continuation_seconds: f32,
-    pub blend_seconds: f32,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -125,5 +118,7 @@ mod tests {
         assert_eq!(c.server, d.server);
         let back: Config = toml::from_str(&c.to_toml()).unwrap();
         assert_eq!(back, c);
+        // The shipped file documents the engine's own defaults.
+        assert_eq!(d.engine, crate::engine::EngineConfig::default());
     }
 }

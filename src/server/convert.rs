@@ -5,8 +5,9 @@ use glam::{Quat, Vec3};
 use tonic::Status;
 
 use super::catalog;
-use super::engine::{self, ForceFrame, Perturbation, Pose};
 use super::proto as pb;
+use crate::engine::index::Index;
+use crate::engine::{self, ForceFrame, Perturbation, Pose};
 use crate::labels::{Direction, Exertion, MAX_IMPULSE, MotionType, Strength, SubsetKey};
 use crate::mocap::Skeleton;
 
@@ -252,7 +253,12 @@ pub fn pb_key(k: &SubsetKey) -> pb::SubsetKey {
     }
 }
 
-pub fn pb_retrieval(event_id: u64, r: &engine::Reaction, total_us: u32) -> pb::Retrieval {
+pub fn pb_retrieval(
+    event_id: u64,
+    r: &engine::Reaction,
+    total_us: u32,
+    index: &Index,
+) -> pb::Retrieval {
     let t = &r.timings;
     let q = &r.retrieval;
     pb::Retrieval {
@@ -261,23 +267,28 @@ pub fn pb_retrieval(event_id: u64, r: &engine::Reaction, total_us: u32) -> pb::R
         clip_name: q.clip_name.clone(),
         db_event_id: q.event_id,
         subset: Some(pb_key(&q.subset)),
-        fallback: q.fallback.is_some(),
-        requested: Some(pb_key(q.fallback.as_ref().unwrap_or(&q.subset))),
+        fallback: q.fallback_from.is_some(),
+        requested: Some(pb_key(q.fallback_from.as_ref().unwrap_or(&q.subset))),
         score: q.score,
         runner_ups: q
             .runner_ups
             .iter()
-            .map(|c| pb::Candidate {
-                clip_id: c.clip_id,
-                db_event_id: c.event_id,
-                score: c.score,
+            .map(|&(id, score)| pb::Candidate {
+                clip_id: index
+                    .events
+                    .iter()
+                    .find(|e| e.id == id)
+                    .map_or(0, |e| index.clips[e.clip].id),
+                db_event_id: id,
+                score,
             })
             .collect(),
         timings: Some(pb::StageTimings {
-            predict_us: t.predict_us,
-            locate_us: t.locate_us,
-            retrieve_us: t.retrieve_us,
-            blend_us: t.blend_us,
+            classify_us: t.classify_us as u32,
+            predict_us: t.predict_us as u32,
+            locate_us: t.locate_us as u32,
+            retrieve_us: t.retrieve_us as u32,
+            blend_us: t.blend_us as u32,
             total_us,
         }),
     }

@@ -13,12 +13,10 @@ mod grpc;
 mod http;
 pub mod limits;
 mod session;
-pub mod standin;
 pub mod telemetry;
 pub mod testing;
 
-/// The engine the server drives. STAND-IN until `crate::engine` lands (see [`standin`]).
-pub use standin as engine;
+use crate::engine;
 
 use std::future::Future;
 use std::sync::Arc;
@@ -31,7 +29,7 @@ use tokio::sync::watch;
 
 use crate::engine::index::IndexHandle;
 use config::{Config, Limits};
-use engine::{Engine, EngineConfig};
+use engine::Engine;
 
 /// Generated protobuf and tonic code for `recoil.v1`.
 #[allow(clippy::all, missing_docs)]
@@ -60,15 +58,6 @@ impl Shared {
     }
 }
 
-/// Engine settings from the configuration.
-pub fn engine_config(c: &Config) -> EngineConfig {
-    EngineConfig {
-        predicted_frames: c.engine.predicted_frames,
-        continuation_seconds: c.engine.continuation_seconds,
-        blend_seconds: c.engine.blend_seconds,
-    }
-}
-
 /// A server ready to run: its shared state exists before it serves, so callers (tests, the
 /// CLI) can watch it through a [`Handle`].
 pub struct Server {
@@ -92,7 +81,7 @@ impl Server {
     pub fn new(index: Arc<IndexHandle>, config: Config) -> Self {
         let (stop, stop_rx) = watch::channel(false);
         let shared = Arc::new(Shared {
-            engine: Arc::new(Engine::new(index.clone(), engine_config(&config))),
+            engine: Arc::new(Engine::new(index.clone(), config.engine.clone())),
             index,
             limits: config.limits.clone(),
             registry: limits::Registry::new(config.limits.max_sessions),

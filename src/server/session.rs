@@ -17,11 +17,11 @@ use tonic::{Status, Streaming};
 
 use super::Shared;
 use super::convert;
-use super::engine::{EngineError, Perturbation, Reaction, Session};
 use super::limits::{Bucket, Slot};
 use super::proto as pb;
 use super::proto::client_message::Msg as In;
 use super::proto::server_message::Msg as Out;
+use crate::engine::{EngineError, Perturbation, Reaction, Session};
 use crate::mocap::Skeleton;
 
 pub type Tx = mpsc::Sender<Result<pb::ServerMessage, Status>>;
@@ -55,8 +55,9 @@ impl Outgoing {
 
 /// A pose or playhead waiting for the session while a reaction holds it.
 enum Motion {
-    Pose(super::engine::Pose),
-    Playhead(i64, f64),
+    Pose(crate::engine::Pose),
+    /// Position of the clip in the index, seconds.
+    Playhead(usize, f64),
 }
 
 /// Per-stream state.
@@ -265,8 +266,8 @@ impl Driver {
                         self.rate_error("playheads", self.shared.limits.max_poses_per_second)
                     );
                 }
-                self.check_playhead(&p)?;
-                self.apply(Motion::Playhead(p.clip_id, p.time), busy)
+                let pos = self.check_playhead(&p)?;
+                self.apply(Motion::Playhead(pos, p.time), busy)
             }
             Some(In::Perturb(p)) => {
                 if !self.events.take(now) {
@@ -292,12 +293,14 @@ impl Driver {
         ))
     }
 
-    fn check_playhead(&self, p: &pb::Playhead) -> Result<(), Status> {
+    /// Checks a playhead; the clip's position in the index.
+    fn check_playhead(&self, p: &pb::Playhead) -> Result<usize, Status> {
         let index = self.shared.index.load();
-        let clip = index
+        let (pos, clip) = index
             .clips
             .iter()
-            .find(|c| c.id == p.clip_id)
+            .enumerate()
+            .find(|(_, c)| c.id == p.clip_id)
             .ok_or_else(|| {
                 Status::invalid_argument(format!(
                     "playhead.clip_id {} is not a clip of the database",
@@ -317,7 +320,7 @@ impl Driver {
                 p.time
             )));
         }
-        Ok(())
+        Ok(pos)
     }
 
     fn apply(&mut self, m: Motion, busy: bool) -> Result<(), Status> {
@@ -330,8 +333,9 @@ impl Driver {
         match m {
             Motion::Pose(p) => s.push_pose(p).map_err(convert::engine_status),
             Motion::Playhead(c, t) => {
-                s.set_playhead(c, t);
-                Ok(())
+                let clips = self.shared.index.load().clips.len();
+                s.set_playhead(c, t as f32, clips)
+                    .map_err(convert::engine_status)
             }
         }
     }
@@ -363,6 +367,7 @@ impl Driver {
     async fn answer(&self, j: Job, r: Reaction) -> Outgoing {
         let t = &r.timings;
         for (stage, us) in [
+            ("classify", t.classify_us),
             ("predict", t.predict_us),
             ("locate", t.locate_us),
             ("retrieve", t.retrieve_us),
@@ -379,7 +384,12 @@ impl Driver {
             frame_time: r.frame_time,
             poses: r.predicted.iter().map(convert::pb_pose).collect(),
         };
-        let retrieval = convert::pb_retrieval(j.event_id, &r, total.as_micros() as u32);
+        let retrieval = convert::pb_retrieval(
+            j.event_id,
+            &r,
+            total.as_micros() as u32,
+            &self.shared.index.load(),
+        );
         let _ = self
             .tx
             .send(Ok(pb::ServerMessage {
