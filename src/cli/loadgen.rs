@@ -42,6 +42,9 @@ pub struct Args {
     /// HTTP/2 connections to spread sessions over (0 = one per 100 sessions).
     #[arg(long, default_value_t = 0)]
     pub connections: usize,
+    /// Clip whose frames the sessions stream (name; default: the longest clip).
+    #[arg(long)]
+    pub clip: Option<String>,
     /// Server process id, to report its resident memory per session (from /proc).
     #[arg(long)]
     pub server_pid: Option<u32>,
@@ -102,7 +105,7 @@ async fn load(args: Args) -> anyhow::Result<ExitCode> {
                 .with_context(|| format!("connecting to {}", args.addr))?,
         );
     }
-    let (info, frames) = first_clip(&mut clients[0]).await?;
+    let (info, frames) = pick_clip(&mut clients[0], args.clip.as_deref()).await?;
     let frames = Arc::new(frames);
     let hist = || Histogram::<u64>::new_with_bounds(1, 60_000_000, 3).expect("histogram bounds");
     let stats = Arc::new(Stats {
