@@ -152,16 +152,25 @@ async fn load(args: Args) -> anyhow::Result<ExitCode> {
     report(&args, &stats, elapsed, rss0, peak_rss).await
 }
 
-async fn first_clip(c: &mut RecoilClient) -> anyhow::Result<(pb::ClipInfo, Vec<pb::Pose>)> {
+async fn pick_clip(
+    c: &mut RecoilClient,
+    name: Option<&str>,
+) -> anyhow::Result<(pb::ClipInfo, Vec<pb::Pose>)> {
     let clips = c
         .list_clips(pb::ListClipsRequest::default())
         .await?
         .into_inner()
         .clips;
-    let info = clips
-        .into_iter()
-        .max_by_key(|c| c.frames)
-        .context("the server has no clips")?;
+    let info = match name {
+        Some(n) => clips
+            .into_iter()
+            .find(|c| c.name == n)
+            .with_context(|| format!("no clip {n:?} on the server"))?,
+        None => clips
+            .into_iter()
+            .max_by_key(|c| c.frames)
+            .context("the server has no clips")?,
+    };
     let req = pb::StreamClipRequest {
         clip_id: info.id,
         pacing: pb::Pacing::AsFastAsPossible as i32,
@@ -258,8 +267,14 @@ async fn report(
         s.replies.load(Ordering::Relaxed),
     );
     println!(
-        "loadgen: {} sessions x {} poses/s, a push every {} s, {:.1} s (ramp {} s) against {}",
-        args.sessions, args.rate, args.perturb_every, elapsed, args.ramp, args.addr
+        "loadgen: {} sessions x {} poses/s, a push every {} s, {:.1} s (ramp {} s) against {}, clip {}",
+        args.sessions,
+        args.rate,
+        args.perturb_every,
+        elapsed,
+        args.ramp,
+        args.addr,
+        args.clip.as_deref().unwrap_or("(the longest)")
     );
     println!(
         "sent: {poses} poses ({:.0}/s), {events} perturbations ({:.1}/s); answered: {replies}; continuation frames received: {}",
