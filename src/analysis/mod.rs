@@ -5,6 +5,9 @@
 pub mod motion;
 pub mod perturbation;
 pub mod signal;
+pub mod support;
 
 pub use motion::{MotionFeatures, classify, classify_features, classify_window, features};
-pub use perturbation::{Detection, DetectorConfig, NoiseLevel, detect, detect_window, detect_with};
+pub use perturbation::{
+    Detection, DetectorConfig, NoiseLevel, Statistic, detect, detect_window, detect_with,
+};

@@ -25,14 +25,31 @@ use glam::Vec3;
 use serde::Serialize;
 
 use super::signal::{derivative, horizontal, median_mad, smooth};
+use super::support::unexplained_acceleration;
 use crate::labels::{Direction, Exertion, Strength};
 use crate::mocap::Clip;
 use crate::mocap::kinematics::{self, GlobalPoses, Heading};
 use crate::physics::{body::BodyModel, momentum};
 
+/// Which per-frame statistic the detector thresholds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Statistic {
+    /// |a_xz| of the smoothed COM: simple, but gait's own braking and propulsion reach it.
+    ComAcceleration,
+    /// The part of |a_xz| that no ground force inside the support polygon explains
+    /// ([`super::support::unexplained_acceleration`]). Experimental, not the default: on LAFAN1
+    /// it separates well (clean walks ≤ 3.7 m/s², push takes up to 17–42 m/s²), but on the CMU
+    /// Daz-style walks it reaches 6 m/s² (their feet have no heel point and few frames to find
+    /// the floor from), above the plain COM acceleration's 3.0.
+    Unexplained,
+}
+
 /// Tuning of the detector; [`Default`] holds the documented values.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct DetectorConfig {
+    /// The statistic thresholded.
+    pub statistic: Statistic,
     /// Gaussian smoothing of the COM (s).
     pub smoothing: f32,
     /// Seconds at each end of a clip where no detection is made and no noise is measured.
@@ -50,6 +67,7 @@ pub struct DetectorConfig {
 impl Default for DetectorConfig {
     fn default() -> Self {
         Self {
+            statistic: Statistic::ComAcceleration,
             smoothing: 0.05,
             edge: 0.25,
             min_score: 6.0,
@@ -77,8 +95,10 @@ pub struct Detection {
     pub time: f32,
     /// Robust z-score of the peak against the clip's noise.
     pub score: f32,
-    /// Peak horizontal COM acceleration (m/s²).
+    /// Horizontal COM acceleration at the peak (m/s²).
     pub accel: f32,
+    /// The thresholded statistic at the peak (m/s²; see [`Statistic`]).
+    pub statistic: f32,
     /// Where the force comes from (heading frame of the peak frame).
     pub direction: Direction,
     /// m·|Δv_xz| (N·s).
@@ -95,6 +115,9 @@ struct Signals {
     poses: GlobalPoses,
     headings: Vec<Heading>,
     velocity: Vec<Vec3>,
+    /// |a_xz| of the smoothed COM (m/s²).
+    com_accel: Vec<f32>,
+    /// The thresholded statistic (m/s²).
     accel: Vec<f32>,
 }
 
@@ -108,14 +131,17 @@ fn signals(clip: &Clip, body: &BodyModel, cfg: &DetectorConfig) -> Signals {
         cfg.smoothing,
     );
     let velocity = derivative(&com, dt);
-    let accel = derivative(&velocity, dt)
-        .iter()
-        .map(|a| horizontal(*a).length())
-        .collect();
+    let acc3 = derivative(&velocity, dt);
+    let com_accel: Vec<f32> = acc3.iter().map(|a| horizontal(*a).length()).collect();
+    let accel = match cfg.statistic {
+        Statistic::ComAcceleration => com_accel.clone(),
+        Statistic::Unexplained => unexplained_acceleration(clip, &poses, &com, &acc3),
+    };
     Signals {
         poses,
         headings,
         velocity,
+        com_accel,
         accel,
     }
 }
@@ -223,7 +249,8 @@ fn features_at(
         frame: f,
         time: f as f32 * dt,
         score: (s.accel[f] - noise.median) / noise.sigma,
-        accel: s.accel[f],
+        accel: s.com_accel[f],
+        statistic: s.accel[f],
         direction: Direction::of_force(delta_v),
         impulse,
         strength: Strength::of_impulse(impulse, body.total_mass),

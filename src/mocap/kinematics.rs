@@ -132,17 +132,27 @@ pub fn differentiate(values: &[Vec3], joints: usize, dt: f32) -> Vec<Vec3> {
 
 /// Angular velocity (rad/s, world frame) that takes orientation `a` to `b` in `dt` seconds:
 /// ω = 2·log(b·a⁻¹)/dt, taking the shorter way round.
+///
+/// With d = b·a⁻¹ = (v, w), w ≥ 0: ω = v · 2·atan2(|v|, w)/(|v|·dt). For the small rotations
+/// between neighbouring frames (|v|/w < 0.1, under 11°) atan(x)/x is summed as its series
+/// 1 − x²/3 + x⁴/5 − x⁶/7 (truncation < 1.2e-9, far below f32 precision), which needs neither
+/// a square root nor an atan2; larger rotations take the exact path.
+#[inline]
 pub fn angular_velocity(a: Quat, b: Quat, dt: f32) -> Vec3 {
     let mut d = b * a.conjugate();
     if d.w < 0.0 {
         d = -d;
     }
-    let (axis, angle) = d.to_axis_angle();
-    if !angle.is_finite() || angle.abs() < 1e-9 {
-        // Small-angle limit: log(q) ≈ q.xyz
-        return Vec3::new(d.x, d.y, d.z) * (2.0 / dt);
+    let v = Vec3::new(d.x, d.y, d.z);
+    let s2 = v.length_squared();
+    let w2 = d.w * d.w;
+    if s2 < 0.01 * w2 {
+        let x2 = s2 / w2;
+        let series = 1.0 - x2 * (1.0 / 3.0 - x2 * (1.0 / 5.0 - x2 * (1.0 / 7.0)));
+        return v * (2.0 * series / (d.w * dt));
     }
-    axis * (angle / dt)
+    let s = s2.sqrt();
+    v * (2.0 * s.atan2(d.w) / (s * dt))
 }
 
 /// Angular velocities of every joint of every frame (world frame), by central differences of
@@ -268,6 +278,27 @@ mod tests {
         // Quaternion sign must not matter.
         let got = angular_velocity(a, -b, dt);
         assert!((got - w).length() < 1e-3, "{got:?} vs {w:?}");
+    }
+
+    #[test]
+    fn angular_velocity_series_matches_the_exact_log() {
+        // Across the switch between the series and the exact path, and at large angles.
+        for angle in [1e-6f32, 1e-3, 0.05, 0.19, 0.2, 0.21, 0.5, 2.0, 3.1] {
+            let axis = Vec3::new(0.3, -0.5, 0.8).normalize();
+            let dt = 0.01;
+            let a = Quat::from_rotation_y(0.7);
+            let b = Quat::from_axis_angle(axis, angle) * a;
+            let got = angular_velocity(a, b, dt);
+            let want = axis * angle / dt;
+            assert!(
+                (got - want).length() <= 2e-6 * want.length() + 1e-5,
+                "{angle}: {got:?} vs {want:?}"
+            );
+        }
+        assert_eq!(
+            angular_velocity(Quat::IDENTITY, Quat::IDENTITY, 0.1),
+            Vec3::ZERO
+        );
     }
 
     #[test]

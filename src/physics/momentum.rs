@@ -29,7 +29,9 @@ pub fn joint_momenta(
                 continue;
             }
             let k = f * n + j;
-            out[k] = world_inertia(local[j], poses.orientations[k]) * angular_velocity[k];
+            // R I Rᵀ ω, as R (I (Rᵀ ω)): two rotations instead of two 3×3 products.
+            let r = poses.orientations[k];
+            out[k] = r * (local[j] * (r.conjugate() * angular_velocity[k]));
         }
     }
     out

@@ -303,14 +303,28 @@ fn parse_motion(
     }
     while start < bytes.len() {
         let end = memchr_newline(&bytes[start..]).map_or(bytes.len(), |i| start + i);
-        let line = &text[start..end];
         let before = values.len();
         let mut found = 0usize;
-        for field in line.split([' ', '\t', '\r']).filter(|f| !f.is_empty()) {
+        // Fields are separated by spaces, tabs and CRs; scanned by hand (a `split` with a
+        // character set was a third of the parse time).
+        let mut i = start;
+        while i < end {
+            while i < end && matches!(bytes[i], b' ' | b'\t' | b'\r') {
+                i += 1;
+            }
+            let f0 = i;
+            while i < end && !matches!(bytes[i], b' ' | b'\t' | b'\r') {
+                i += 1;
+            }
+            if f0 == i {
+                break;
+            }
             found += 1;
             if found > channels {
                 continue;
             }
+            // ASCII separators: the byte indices are char boundaries.
+            let field = &text[f0..i];
             let v: f32 = field
                 .parse()
                 .map_err(|_| BvhError::new(line_no, K::NotANumber(field.into())))?;
@@ -374,7 +388,12 @@ fn build_clip(skel: Skeleton, frame_time: f32, frames: usize, values: &[f32]) ->
                 if ch.is_position() {
                     t[ch.axis()] = v;
                 } else {
-                    q *= Quat::from_axis_angle(Vec3::AXES[ch.axis()], v.to_radians());
+                    let a = v.to_radians();
+                    q *= match ch.axis() {
+                        0 => Quat::from_rotation_x(a),
+                        1 => Quat::from_rotation_y(a),
+                        _ => Quat::from_rotation_z(a),
+                    };
                 }
             }
             if j == 0 {
