@@ -1,4 +1,5 @@
 //! Forward kinematics on the real files: rigid bones, feet on the ground.
+#![allow(clippy::needless_range_loop)]
 
 #[path = "foundation_common.rs"]
 mod common;

@@ -65,6 +65,7 @@ fn flight(clip: &Clip, p: &GlobalPoses) -> (usize, usize) {
 }
 
 /// Least-squares polynomial fit of degree 1 or 2: coefficients [c0, c1, (c2)].
+#[allow(clippy::needless_range_loop)]
 fn polyfit(t: &[f64], y: &[f64], degree: usize) -> Vec<f64> {
     let k = degree + 1;
     let mut m = vec![vec![0.0; k]; k];
