@@ -255,7 +255,7 @@ fn sensitivity_to_synthetic_shoves() {
         );
         found_at.insert((dv * 10.0) as i32, (found, tried, right));
     }
-    // Measured: 0/16 at 0.3 m/s, 2/16 at 0.5, 10/16 at 0.7, 12/16 at 0.9, 14/16 at 1.2; every
+    // Measured: 0/16 at 0.3 m/s, 4/16 at 0.5, 12/16 at 0.7, 13/16 at 0.9, 14/16 at 1.2; every
     // shove found is given its true direction.
     let (found, tried, right) = found_at[&12];
     assert!(

@@ -18,8 +18,13 @@
 //!    struck segment: of the exertion joints (back, waist, shoulders), the one whose own velocity
 //!    change along Δv is largest (the struck part moves first and most).
 //!
-//! Defaults come from the shared captures: on the clean CMU walks and runs (edges excluded) |a_xz|
-//! never exceeds 3.0 m/s² and its robust z-score never 5; LAFAN1's push takes reach 4–7.5 m/s².
+//! Defaults come from the shared captures (σ = 0.05 s, edges excluded): on the clean CMU walks
+//! and runs |a_xz| never exceeds 3.0 m/s² (robust z ≤ 4.8); on the LAFAN1 walks the highest peak
+//! is 3.49 m/s² (z 6.3, walk2_subject1), the closest clean case to the 3.6 floor; LAFAN1's push
+//! takes reach 4–7.5 m/s². Sensitivity, measured by adding shoves of 0.1 s to clean walks and
+//! runs (tests/foundation_analysis.rs): about half are found at Δv ≈ 0.6 m/s (42 N·s for
+//! 70 kg), most above 0.9 m/s, almost none under 0.4 m/s — gait's own braking and propulsion
+//! hide the weaker pushes of strength A and B. Every shove found got its true direction.
 
 use glam::Vec3;
 use serde::Serialize;
@@ -38,10 +43,10 @@ pub enum Statistic {
     /// |a_xz| of the smoothed COM: simple, but gait's own braking and propulsion reach it.
     ComAcceleration,
     /// The part of |a_xz| that no ground force inside the support polygon explains
-    /// ([`super::support::unexplained_acceleration`]). Experimental, not the default: on LAFAN1
-    /// it separates well (clean walks ≤ 3.7 m/s², push takes up to 17–42 m/s²), but on the CMU
-    /// Daz-style walks it reaches 6 m/s² (their feet have no heel point and few frames to find
-    /// the floor from), above the plain COM acceleration's 3.0.
+    /// ([`super::support::unexplained_acceleration`]). Experimental, not the default: gait's own
+    /// accelerations drop out (clean CMU walks 0, LAFAN1 walks ≤ 1.9 m/s²), but flight phases
+    /// of runs keep 3.7–5.3 m/s² of smoothing blur and model error, and on synthetic shoves it
+    /// was not more sensitive than [`Statistic::ComAcceleration`] at a like false-alarm rate.
     Unexplained,
 }
 
@@ -70,8 +75,8 @@ impl Default for DetectorConfig {
             statistic: Statistic::ComAcceleration,
             smoothing: 0.05,
             edge: 0.25,
-            min_score: 6.0,
-            min_accel: 4.0,
+            min_score: 5.0,
+            min_accel: 3.6,
             refractory: 1.0,
             window: 0.15,
         }

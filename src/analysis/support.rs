@@ -19,7 +19,7 @@ use crate::mocap::names::{self, Role, Side};
 /// Standard gravity (m/s²).
 pub const G: f32 = 9.81;
 /// A foot is down when one of its points is within this height (m) of that point's own floor.
-pub const CONTACT_HEIGHT: f32 = 0.03;
+pub const CONTACT_HEIGHT: f32 = 0.09;
 /// Half the width of a foot (m): the support polygon is the hull of the feet's centre lines
 /// grown by this much.
 pub const FOOT_HALF_WIDTH: f32 = 0.05;
