@@ -113,6 +113,11 @@ pub struct Detection {
     pub exertion: Exertion,
     /// COM velocity change over the window (m/s, heading frame: +Z forward, +X left).
     pub delta_v: Vec3,
+    /// Estimated push duration (s): the width of the acceleration peak at half its height
+    /// (at least one frame; widened by the smoothing, so an upper estimate for short pushes).
+    pub duration: f32,
+    /// Estimated mean horizontal force (N, heading frame): m·Δv_xz / duration.
+    pub force: Vec3,
 }
 
 /// The per-frame signals the detector works on.
@@ -250,6 +255,7 @@ fn features_at(
     let dv_world = s.velocity[b] - s.velocity[a];
     let delta_v = heading.to_local_dir(dv_world);
     let impulse = body.total_mass * horizontal(dv_world).length();
+    let duration = half_height_width(&s.com_accel, f) as f32 * dt;
     Detection {
         frame: f,
         time: f as f32 * dt,
@@ -261,7 +267,17 @@ fn features_at(
         strength: Strength::of_impulse(impulse, body.total_mass),
         exertion: struck_segment(clip, &s.poses, a, b, dv_world),
         delta_v,
+        duration,
+        force: horizontal(delta_v) * (body.total_mass / duration),
     }
+}
+
+/// Frames around `f` where `x` stays above half of `x[f]` (at least 1).
+fn half_height_width(x: &[f32], f: usize) -> usize {
+    let half = 0.5 * x[f];
+    let left = (0..f).rev().take_while(|&i| x[i] > half).count();
+    let right = (f + 1..x.len()).take_while(|&i| x[i] > half).count();
+    left + right + 1
 }
 
 /// Of the exertion joints, the one whose velocity change over frames `[a, b]` along the COM's

@@ -246,8 +246,16 @@ fn print_text(o: &mut impl Write, r: &Report) {
     for d in &r.perturbations {
         let _ = writeln!(
             o,
-            "    frame {} (t {:.2} s): score {:.1}, {:.2} m/s², from {}, {:.1} N·s ({}), at {}",
-            d.frame, d.time, d.score, d.accel, d.direction, d.impulse, d.strength, d.exertion
+            "    frame {} (t {:.2} s): score {:.1}, {:.2} m/s², from {}, {:.1} N·s ({}) over ~{:.2} s, at {}",
+            d.frame,
+            d.time,
+            d.score,
+            d.accel,
+            d.direction,
+            d.impulse,
+            d.strength,
+            d.duration,
+            d.exertion
         );
     }
 }
