@@ -35,8 +35,8 @@ use crate::mocap::kinematics::{self, GlobalPoses, Heading};
 use crate::mocap::names::{self, Role, Side};
 
 /// Root rise (over leg length) above which a window is a jump: midpoint between the highest
-/// rise of any 2 s running or walking window of the shared captures (0.17, LAFAN1 run2 and
-/// obstacles2) and the lowest rise of a CMU jump clip (0.305, 13_11), rounded.
+/// rise of any 2 s running or walking window of the shared captures (0.17, LAFAN1
+/// obstacles2_subject2_run) and the lowest rise of a CMU jump clip (0.305, 13_11), rounded.
 pub const JUMP_RISE: f32 = 0.24;
 /// Root bob (over leg length) above which a non-jump window is a run: midpoint between the
 /// CMU walks (≤ 0.049; 07_12 excepted, see the report) and the CMU runs (≥ 0.101), rounded.
@@ -50,8 +50,9 @@ pub const HOP_S: f32 = 0.5;
 /// flight) has the jump in about half of its windows; a long take with one hop over an
 /// obstacle does not become a jump.
 pub const JUMP_SHARE: f32 = 0.25;
-/// Share of run windows (after jumps) that makes a clip a run: LAFAN1 walking takes have at
-/// most 15 % of windows over [`RUN_BOB`], the running takes at least 40 %.
+/// Share of run windows (after jumps) that makes a clip a run: the LAFAN1 walking takes have at
+/// most 16 % of their windows over [`RUN_BOB`] (walk2_subject1: 12 of 77), the running takes at
+/// least 34 % (obstacles2_subject2_run, which walks for its first 18 s: 20 of 59).
 pub const RUN_SHARE: f32 = 0.3;
 
 /// The classifier's inputs for one clip or window.
