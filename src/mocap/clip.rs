@@ -254,3 +254,56 @@ fn vertical_span_p90(clip: &Clip) -> f32 {
     spans.sort_by(f32::total_cmp);
     spans[(spans.len() * 9 / 10).min(spans.len() - 1)]
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mocap::skeleton::Channel;
+
+    /// A chain of `n` joints, two frames with the given rotation angles (rad, about X).
+    fn chain(n: usize, f0: &[f32], f1: &[f32]) -> Clip {
+        let skel = Skeleton {
+            names: (0..n).map(|i| format!("j{i}")).collect(),
+            parents: (0..n).map(|i| i.checked_sub(1)).collect(),
+            offsets: vec![Vec3::Y; n],
+            end_sites: vec![],
+            channels: vec![vec![Channel::Xrotation]; n],
+        };
+        let rot = |a: &[f32]| {
+            a.iter()
+                .map(|&x| Quat::from_rotation_x(x))
+                .collect::<Vec<_>>()
+        };
+        Clip {
+            skeleton: Arc::new(skel),
+            frame_time: 1.0 / 120.0,
+            root_translation: vec![Vec3::ZERO; 2],
+            rotations: [rot(f0), rot(f1)].concat(),
+            translations: None,
+        }
+    }
+
+    #[test]
+    fn rest_pose_needs_identity_then_a_jump() {
+        let r = 0.4; // 23°, like CMU's arms dropping from the T-pose
+        // Identity frame, then most joints jump: a rest pose, even with one joint left bent.
+        assert!(
+            chain(6, &[0.0, 0.0, 0.0, 0.0, 0.0, 0.2], &[0.0, r, r, r, r, 0.2])
+                .starts_with_rest_pose()
+        );
+        // A capture that starts in motion: bent joints that barely move.
+        assert!(
+            !chain(6, &[0.0, r, r, r, r, r], &[0.0, r, r, r, r, r + 0.01]).starts_with_rest_pose()
+        );
+        // Jumping joints that did not start at identity: no rest pose.
+        assert!(
+            !chain(
+                6,
+                &[0.0, 0.5, 0.5, 0.5, 0.0, 0.0],
+                &[0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+            )
+            .starts_with_rest_pose()
+        );
+        assert!(!chain(6, &[0.0; 6], &[0.0; 6]).starts_with_rest_pose());
+    }
+}
