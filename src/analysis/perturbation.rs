@@ -13,7 +13,8 @@
 //!    [`DetectorConfig::min_accel`] (an absolute floor: a short clip of steady walking has a
 //!    tiny MAD), at least [`DetectorConfig::refractory`] seconds after the previous one (a push
 //!    and the recovery steps it causes count once).
-//! 4. Features over ±[`DetectorConfig::window`] s around the peak: Δv of the COM, in the heading
+//! 4. Features over the peak (above half its height, widened by the smoothing, at most
+//!    ±[`DetectorConfig::window`] s): Δv of the COM, in the heading
 //!    frame of the peak frame (→ [`Direction`]); the impulse m·|Δv_xz| (N·s, → [`Strength`]); the
 //!    struck segment: of the exertion joints (back, waist, shoulders), the one whose own velocity
 //!    change along Δv is largest (the struck part moves first and most).
@@ -65,7 +66,8 @@ pub struct DetectorConfig {
     pub min_accel: f32,
     /// Least time between two detections (s).
     pub refractory: f32,
-    /// Half-width (s) of the window over which Δv is measured.
+    /// Largest half-width (s) of the window over which Δv is measured (the window is the
+    /// acceleration peak above half its height, widened by `smoothing` on each side).
     pub window: f32,
 }
 
@@ -249,13 +251,20 @@ fn features_at(
 ) -> Detection {
     let dt = clip.frame_time;
     let n = s.velocity.len();
+    // Δv over the peak: where |a_xz| stays above half its height, widened by the smoothing on
+    // each side, at most ±window.
+    let (left, right) = half_height_extent(&s.com_accel, f);
+    let pad = (cfg.smoothing / dt).round() as usize;
     let w = ((cfg.window / dt).round() as usize).max(1);
-    let (a, b) = (f.saturating_sub(w), (f + w).min(n - 1));
+    let (a, b) = (
+        f.saturating_sub((left + pad).min(w)),
+        (f + (right + pad).min(w)).min(n - 1),
+    );
     let heading = s.headings[f];
     let dv_world = s.velocity[b] - s.velocity[a];
     let delta_v = heading.to_local_dir(dv_world);
     let impulse = body.total_mass * horizontal(dv_world).length();
-    let duration = half_height_width(&s.com_accel, f) as f32 * dt;
+    let duration = (left + right + 1) as f32 * dt;
     Detection {
         frame: f,
         time: f as f32 * dt,
@@ -272,12 +281,12 @@ fn features_at(
     }
 }
 
-/// Frames around `f` where `x` stays above half of `x[f]` (at least 1).
-fn half_height_width(x: &[f32], f: usize) -> usize {
+/// Frames before and after `f` where `x` stays above half of `x[f]`.
+fn half_height_extent(x: &[f32], f: usize) -> (usize, usize) {
     let half = 0.5 * x[f];
     let left = (0..f).rev().take_while(|&i| x[i] > half).count();
     let right = (f + 1..x.len()).take_while(|&i| x[i] > half).count();
-    left + right + 1
+    (left, right)
 }
 
 /// Of the exertion joints, the one whose velocity change over frames `[a, b]` along the COM's
