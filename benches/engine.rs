@@ -121,6 +121,11 @@ fn sessions(engine: &Engine) -> Vec<Session> {
 }
 
 fn bench(c: &mut Criterion) {
+    // Only when benchmarking for real (`cargo bench` passes --bench): listing or test mode
+    // (nextest, `cargo test --benches`) must stay quiet and quick.
+    if !std::env::args().any(|a| a == "--bench") {
+        return;
+    }
     let engine = Engine::new(
         Arc::new(IndexHandle::new(index(5, 1))),
         EngineConfig::default(),
