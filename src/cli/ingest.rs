@@ -41,6 +41,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         Some(p) => Some(Manifest::load(p)?),
         None => None,
     };
+    if let Some(m) = &manifest {
+        store::ingest::check_manifest(m)?; // before the database file is even created
+    }
     let files = match (&manifest, args.paths.is_empty()) {
         (Some(m), true) => store::ingest::manifest_files(m),
         (None, true) => {
