@@ -98,3 +98,65 @@ async fn killed_mid_batch_the_database_holds_exactly_the_committed_batches() {
         "{summary}"
     );
 }
+
+/// Without the hook: SIGKILL as soon as batch 2 reports its commit, wherever the process is
+/// then (usually parsing or writing batch 3). The database must hold a whole number of batches,
+/// at least the two reported: a prefix of the sorted file list, each clip complete.
+#[tokio::test]
+async fn killed_at_an_arbitrary_moment_the_database_holds_whole_batches() {
+    let (mocap, tmp) = (data(), tempfile::tempdir().unwrap());
+    let dir = mocap.join("cmu");
+    let db = tmp.path().join("crash.db");
+    let mut child = ingest_cmd(&dir, &db)
+        .env("RUST_LOG", "recoil=info")
+        .env("NO_COLOR", "1")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stderr = child.stderr.take().unwrap();
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            if line.contains("batch committed") && line.contains("batch=2") {
+                let _ = tx.send(());
+            }
+        }
+    });
+    let seen = rx.recv_timeout(Duration::from_secs(120));
+    child.kill().unwrap();
+    child.wait().unwrap();
+    seen.expect("batch 2 committed");
+
+    let pool = recoil::store::open(&db).await.unwrap();
+    let ok: String = sqlx::query_scalar("PRAGMA integrity_check")
+        .fetch_one(&pool)
+        .await
+        .unwrap();
+    assert_eq!(ok, "ok");
+    let stored: Vec<String> =
+        sqlx::query_scalar("SELECT source_path FROM clips ORDER BY source_path")
+            .fetch_all(&pool)
+            .await
+            .unwrap();
+    let files = recoil::store::ingest::collect_files(&[dir]).unwrap();
+    let n = stored.len();
+    eprintln!("{n} of {} clips committed when killed", files.len());
+    assert!(
+        n >= 4 && (n % 2 == 0 || n == files.len()),
+        "{n} clips: not whole batches of 2"
+    );
+    let prefix: Vec<String> = files[..n].iter().map(|p| p.display().to_string()).collect();
+    assert_eq!(stored, prefix, "the first {n} files, in batch order");
+    let complete: i64 = sqlx::query_scalar(
+        "SELECT COUNT(*) FROM clips c JOIN frames f ON f.clip_id = c.id
+         JOIN clip_momenta m ON m.clip_id = c.id",
+    )
+    .fetch_one(&pool)
+    .await
+    .unwrap();
+    assert_eq!(
+        complete as usize, n,
+        "every stored clip has its frames and momenta"
+    );
+}

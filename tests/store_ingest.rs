@@ -267,3 +267,34 @@ async fn reingest_is_a_no_op_and_replace_reprocesses() {
         assert_eq!(n, 3, "no orphaned {t} rows");
     }
 }
+
+#[tokio::test]
+async fn reload_swaps_the_index_while_old_snapshots_stay_valid() {
+    let (d, tmp) = (data(), tempfile::tempdir().unwrap());
+    let pool = store::open(&tmp.path().join("t.db")).await.unwrap();
+    ingest(&pool, &[d.join(REAL[0])], &IngestOptions::default()).await;
+    let handle = recoil::engine::index::IndexHandle::new(store::load_index(&pool).await.unwrap());
+    let before = handle.load();
+    let m = write_manifest(tmp.path(), &labelled_manifest(&d, "b"));
+    let files = store::ingest::manifest_files(&m);
+    ingest(
+        &pool,
+        &files,
+        &IngestOptions {
+            manifest: Some(m),
+            ..Default::default()
+        },
+    )
+    .await;
+    let s = store::reload(&pool, &handle).await.unwrap();
+    assert_eq!((s.clips, s.events), (4, 4));
+    assert!(s.bytes_per_event > 0.0 && s.heap_bytes > 0);
+    let after = handle.load();
+    assert_eq!(
+        (before.clips.len(), before.events.len()),
+        (1, 0),
+        "old snapshot unchanged"
+    );
+    assert_eq!((after.clips.len(), after.events.len()), (4, 4));
+    assert_eq!(before.clips[0].clip.frames(), after.clips[0].clip.frames());
+}

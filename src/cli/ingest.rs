@@ -121,6 +121,7 @@ impl Bar {
 impl Progress for Bar {
     fn start(&self, files: usize) {
         self.0.set_length(files as u64);
+        self.0.set_position(0);
     }
     fn file_done(&self, path: &Path, outcome: &FileOutcome) {
         self.0.inc(1);
