@@ -143,7 +143,7 @@ async fn killed_at_an_arbitrary_moment_the_database_holds_whole_batches() {
     let n = stored.len();
     eprintln!("{n} of {} clips committed when killed", files.len());
     assert!(
-        n >= 4 && (n % 2 == 0 || n == files.len()),
+        n >= 4 && (n.is_multiple_of(2) || n == files.len()),
         "{n} clips: not whole batches of 2"
     );
     let prefix: Vec<String> = files[..n].iter().map(|p| p.display().to_string()).collect();

@@ -132,8 +132,12 @@ async fn ingest_reopen_and_compare_with_memory() {
     let pool = store::open(&db).await.unwrap();
     let s = store::stats(&pool).await.unwrap();
     assert_eq!((s.clips, s.events, s.schema_version), (6, 4, 2));
+    // Motion types: the manifest's for the labelled set (run, run, walk), the analysis
+    // classifier's for the three unlabelled captures.
     let runs = s.motion_types.iter().find(|m| m.motion == "run").unwrap();
-    assert_eq!((runs.clips, runs.labelled), (5, 2), "{:?}", s.motion_types);
+    assert_eq!(runs.labelled, 2, "{:?}", s.motion_types);
+    let labelled: i64 = s.motion_types.iter().map(|m| m.labelled).sum();
+    assert_eq!(labelled, 3, "{:?}", s.motion_types);
     assert_eq!(s.skeletons.len(), 2, "CMU Daz and LAFAN1 topologies");
     let back_b: Vec<_> = s.subsets.iter().filter(|x| x.exertion == "back").collect();
     assert_eq!(back_b.len(), 1);

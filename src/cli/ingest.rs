@@ -22,6 +22,10 @@ pub struct Args {
     /// Labels and load options (see mocap::manifest).
     #[arg(long)]
     pub manifest: Option<PathBuf>,
+    /// Folder the manifest's clip paths are relative to (default: the manifest's `root`, else
+    /// its own folder).
+    #[arg(long, requires = "manifest")]
+    pub root: Option<PathBuf>,
     /// The database file (created if missing).
     #[arg(long, env = "RECOIL_DB", default_value = DEFAULT_DB)]
     pub db: PathBuf,
@@ -38,7 +42,13 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let manifest = match &args.manifest {
-        Some(p) => Some(Manifest::load(p)?),
+        Some(p) => {
+            let mut m = Manifest::load(p)?;
+            if let Some(r) = &args.root {
+                m.root = Some(r.clone());
+            }
+            Some(m)
+        }
         None => None,
     };
     if let Some(m) = &manifest {

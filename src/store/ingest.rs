@@ -14,7 +14,7 @@ use rayon::prelude::*;
 use sqlx::SqlitePool;
 
 use super::StoreError;
-use super::fallback::{Detector, PathFallback};
+use super::detect::{Analysis, Detector};
 use super::prepare::{content_hash, prepare};
 use super::write::{ClipRows, stall_batch, write_batch};
 use crate::mocap::manifest::{ClipEntry, Manifest};
@@ -38,7 +38,7 @@ impl Default for IngestOptions {
             manifest: None,
             replace: false,
             batch_size: 16,
-            detector: Arc::new(PathFallback),
+            detector: Arc::new(Analysis),
         }
     }
 }

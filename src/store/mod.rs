@@ -11,7 +11,7 @@
 //! rayon inside `spawn_blocking`, never on the reactor.
 
 pub mod codec;
-pub mod fallback;
+pub mod detect;
 pub mod ingest;
 pub mod load;
 pub mod prepare;

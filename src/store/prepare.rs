@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use glam::Vec3;
 use sha2::{Digest, Sha256};
 
-use super::fallback::Detector;
+use super::detect::Detector;
 use crate::labels::{MotionType, SubsetKey};
 use crate::mocap::manifest::{ClipEntry, Manifest};
 use crate::mocap::{Clip, LoadOptions, bvh};
@@ -109,7 +109,7 @@ pub fn prepare(
     let skip_frames = opts.skip_frames;
     let (motion, motion_labelled) = match entry.and_then(|e| e.motion) {
         Some(m) => (m, true),
-        None => (detector.motion_type(&clip, path), false),
+        None => (detector.motion_type(&clip), false),
     };
     let name = clip_name(path);
     let source = entry
@@ -249,7 +249,7 @@ fn detected_events(
     body: &BodyModel,
 ) -> Vec<PreparedEvent> {
     detector
-        .perturbations(ctx.clip, body, ctx.motion)
+        .perturbations(ctx.clip, body)
         .into_iter()
         .filter(|d| d.frame < ctx.clip.frames())
         .map(|d| PreparedEvent {

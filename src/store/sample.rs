@@ -1,8 +1,9 @@
 //! The sample database: the shared real captures plus the simulated labelled set, in one call.
 //! `recoil db build-sample` runs it; the server's embedded default calls [`build`].
 //!
-//! Real captures: every BVH under the mocap folder, with the sample manifest (TEMPORARY: the
-//! embedded `mocap-sample.toml` until `config/mocap-sample.toml` lands from the analysis branch).
+//! Real captures: every BVH under the mocap folder, with `config/mocap-sample.toml` (embedded at
+//! build time, so the server needs no config file); what it leaves out (some motion types, every
+//! push) comes from the analysis detector.
 //! Simulated set: HOOK — `recoil simulate-pushes --preset sample` (branch `sim`) is not on main
 //! yet. Until it is, pass its output manifest as [`SampleOptions::sim_manifest`]; once it lands,
 //! [`simulated_set`] will run it.
@@ -14,8 +15,9 @@ use super::ingest::{IngestOptions, IngestReport, Progress, collect_files, ingest
 use super::{DbStats, StoreError, open, stats};
 use crate::mocap::manifest::Manifest;
 
-/// The manifest of the shared captures (paths relative to the mocap folder).
-pub const SAMPLE_MANIFEST: &str = include_str!("mocap-sample.toml");
+/// The manifest of the shared captures (`config/mocap-sample.toml`; paths relative to the
+/// mocap folder).
+pub const SAMPLE_MANIFEST: &str = include_str!("../../config/mocap-sample.toml");
 
 /// What to build.
 #[derive(Clone, Debug)]
