@@ -104,7 +104,13 @@ fn bench_load(c: &mut Criterion) {
     });
     let mut g = c.benchmark_group("load_index");
     g.sample_size(10);
-    for (name, factor) in [("sample", 1), ("sample_x100", 100)] {
+    // `cargo test --all-targets` runs benches once without `--bench`: keep that quick (2×).
+    let big = if std::env::args().any(|a| a == "--bench") {
+        100
+    } else {
+        2
+    };
+    for (name, factor) in [("sample", 1), ("sample_x100", big)] {
         let (_, s) = rt.block_on(async {
             if factor > 1 {
                 store::replicate_events(&pool, factor).await.unwrap();
@@ -112,7 +118,7 @@ fn bench_load(c: &mut Criterion) {
             store::load_index_with_stats(&pool).await.unwrap()
         });
         eprintln!(
-            "{name}: {} clips, {} events, {} subsets; heap {:.1} MB; {:.0} B/event; load {:.0} ms",
+            "{name} ({factor}x): {} clips, {} events, {} subsets; heap {:.1} MB; {:.0} B/event; load {:.0} ms",
             s.clips,
             s.events,
             s.subsets,

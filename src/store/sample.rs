@@ -32,6 +32,19 @@ pub struct SampleOptions {
     pub batch_size: usize,
 }
 
+impl SampleOptions {
+    /// The shared captures in `mocap_dir` into `db_path`, batches of 16, no simulated set given.
+    pub fn new(mocap_dir: impl Into<PathBuf>, db_path: impl Into<PathBuf>) -> Self {
+        Self {
+            mocap_dir: mocap_dir.into(),
+            db_path: db_path.into(),
+            sim_manifest: None,
+            work_dir: None,
+            batch_size: 16,
+        }
+    }
+}
+
 /// What was built.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct SampleStats {
