@@ -131,7 +131,7 @@ async fn ingest_reopen_and_compare_with_memory() {
     // Reopen: everything must come from the file.
     let pool = store::open(&db).await.unwrap();
     let s = store::stats(&pool).await.unwrap();
-    assert_eq!((s.clips, s.events, s.schema_version), (6, 4, 2));
+    assert_eq!((s.clips, s.events, s.schema_version), (6, 4, 3));
     // Motion types: the manifest's for the labelled set (run, run, walk), the analysis
     // classifier's for the three unlabelled captures.
     let runs = s.motion_types.iter().find(|m| m.motion == "run").unwrap();
@@ -301,4 +301,31 @@ async fn reload_swaps_the_index_while_old_snapshots_stay_valid() {
     );
     assert_eq!((after.clips.len(), after.events.len()), (4, 4));
     assert_eq!(before.clips[0].clip.frames(), after.clips[0].clip.frames());
+}
+
+#[tokio::test]
+async fn a_file_whose_content_changed_replaces_its_old_version() {
+    let (d, tmp) = (data(), tempfile::tempdir().unwrap());
+    let pool = store::open(&tmp.path().join("t.db")).await.unwrap();
+    let file = tmp.path().join("clip.bvh");
+    std::fs::copy(d.join("cmu/run/09_01.bvh"), &file).unwrap();
+    let o = IngestOptions::default();
+    assert_eq!(
+        ingest(&pool, std::slice::from_ref(&file), &o)
+            .await
+            .ingested,
+        1
+    );
+    std::fs::copy(d.join("cmu/run/09_02.bvh"), &file).unwrap();
+    let r = ingest(&pool, std::slice::from_ref(&file), &o).await;
+    assert_eq!((r.ingested, r.replaced), (1, 1), "{r:?}");
+    let frames: Vec<i64> = sqlx::query_scalar("SELECT frame_count FROM clips")
+        .fetch_all(&pool)
+        .await
+        .unwrap();
+    assert_eq!(
+        frames,
+        vec![130],
+        "only the new content (09_02 minus its T-pose)"
+    );
 }

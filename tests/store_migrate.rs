@@ -35,7 +35,7 @@ async fn a_version_1_database_is_upgraded_on_open() {
             .fetch_all(&pool)
             .await
             .unwrap();
-    assert_eq!(versions, vec![1, 2]);
+    assert_eq!(versions, vec![1, 2, 3]);
     let (grp, source): (String, Option<String>) =
         sqlx::query_as("SELECT e.grp, c.source FROM events e JOIN clips c ON c.id = e.clip_id")
             .fetch_one(&pool)

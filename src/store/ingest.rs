@@ -2,7 +2,8 @@
 //!
 //! A producer on a blocking thread reads, hashes, parses and analyses each batch with rayon;
 //! the async side writes batches as they come (so parsing batch k+1 overlaps writing batch k).
-//! A file already stored (same sha256) is left alone unless `replace`; a bad file is reported
+//! A file already stored (same sha256) is left alone unless `replace`; a file whose content
+//! changed since it was stored (same path, other sha256) replaces its old rows; a bad file is reported
 //! and skipped; a SQL failure stops the run, leaving every earlier batch committed.
 
 use std::collections::{HashMap, HashSet};

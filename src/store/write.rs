@@ -17,6 +17,8 @@ pub(crate) struct ClipRows {
     pub event_momenta: Vec<Vec<u8>>,
     pub names_json: String,
     pub parents_json: String,
+    /// The file's canonical path: a file whose content changed replaces its older version.
+    pub source_path: String,
 }
 
 impl ClipRows {
@@ -41,6 +43,10 @@ impl ClipRows {
                 .collect(),
             names_json: serde_json::to_string(&c.skeleton.names).expect("names serialise"),
             parents_json: serde_json::to_string(&parents).expect("parents serialise"),
+            source_path: std::fs::canonicalize(&p.path)
+                .unwrap_or_else(|_| p.path.clone())
+                .to_string_lossy()
+                .into_owned(),
             meta: p,
         }
     }
@@ -73,13 +79,16 @@ pub(crate) async fn write_batch(
     let mut tx = pool.begin().await?;
     let mut out = BatchWritten::default();
     for r in rows {
-        if replace {
-            let done = sqlx::query("DELETE FROM clips WHERE content_hash = ?")
-                .bind(&r.meta.hash)
-                .execute(&mut *tx)
-                .await?;
-            out.replaced += (done.rows_affected() > 0) as usize;
-        }
+        // The same content (with `replace`), or an older content of the same file: replaced.
+        let done = sqlx::query(
+            "DELETE FROM clips WHERE (content_hash = ?1 AND ?2) OR (source_path = ?3 AND content_hash <> ?1)",
+        )
+        .bind(&r.meta.hash)
+        .bind(replace)
+        .bind(&r.source_path)
+        .execute(&mut *tx)
+        .await?;
+        out.replaced += (done.rows_affected() > 0) as usize;
         let kind = skeleton_kind(&mut tx, r).await?;
         let id = insert_clip(&mut tx, r, kind).await?;
         insert_frames(&mut tx, r, id).await?;
@@ -131,7 +140,7 @@ async fn insert_clip(tx: &mut Tx<'_>, r: &ClipRows, kind: i64) -> Result<i64, St
          VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
     )
     .bind(&p.name)
-    .bind(p.path.to_string_lossy().into_owned())
+    .bind(&r.source_path)
     .bind(&p.hash)
     .bind(kind)
     .bind(&p.skeleton_json)
