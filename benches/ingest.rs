@@ -118,13 +118,14 @@ fn bench_load(c: &mut Criterion) {
             store::load_index_with_stats(&pool).await.unwrap()
         });
         eprintln!(
-            "{name} ({factor}x): {} clips, {} events, {} subsets; heap {:.1} MB; {:.0} B/event; load {:.0} ms",
+            "{name} ({factor}x): {} clips, {} events, {} subsets; heap {:.1} MB; {:.0} B/event; load {:.0} ms (fetch {:.0} ms)",
             s.clips,
             s.events,
             s.subsets,
             s.heap_bytes as f64 / 1e6,
             s.bytes_per_event,
-            s.elapsed.as_secs_f64() * 1e3
+            s.elapsed.as_secs_f64() * 1e3,
+            s.fetch.as_secs_f64() * 1e3
         );
         g.bench_function(name, |b| {
             b.iter(|| rt.block_on(store::load_index(&pool)).unwrap())

@@ -56,6 +56,8 @@ pub struct LoadStats {
     pub subsets: usize,
     /// Wall time from the first query to the built index.
     pub elapsed: Duration,
+    /// Of which: reading the rows from SQLite (the rest decodes blobs and packs subsets).
+    pub fetch: Duration,
     /// [`Index::heap_bytes`]: packed subsets, event momenta and clip frames.
     pub heap_bytes: usize,
     /// Bytes per event held for retrieval: packed subset arrays plus the event's own record and
@@ -86,6 +88,7 @@ pub async fn load_index_with_stats(pool: &SqlitePool) -> Result<(Index, LoadStat
     )
     .fetch_all(pool)
     .await?;
+    let fetched = start.elapsed();
     let index = blocking(move || build(clips, events)).await??;
     let n = index.events.len();
     let packed: usize = index
@@ -103,6 +106,7 @@ pub async fn load_index_with_stats(pool: &SqlitePool) -> Result<(Index, LoadStat
         events: n,
         subsets: index.subsets.len(),
         elapsed: start.elapsed(),
+        fetch: fetched,
         heap_bytes: index.heap_bytes(),
         bytes_per_event: if n == 0 {
             0.0
