@@ -44,37 +44,42 @@ pub struct ShapeError {
     pub width: usize,
 }
 
-fn floats(
-    b: &[u8],
-    count: usize,
-    width: usize,
-) -> Result<impl Iterator<Item = f32> + '_, ShapeError> {
-    if b.len() != count * width * 4 {
-        return Err(ShapeError {
+fn check(b: &[u8], count: usize, width: usize) -> Result<(), ShapeError> {
+    if b.len() == count * width * 4 {
+        Ok(())
+    } else {
+        Err(ShapeError {
             len: b.len(),
             count,
             width,
-        });
+        })
     }
-    Ok(b.chunks_exact(4)
-        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])))
+}
+
+fn f32_at(c: &[u8], i: usize) -> f32 {
+    f32::from_le_bytes([c[4 * i], c[4 * i + 1], c[4 * i + 2], c[4 * i + 3]])
 }
 
 /// Decodes `count` vectors.
 pub fn to_vec3s(b: &[u8], count: usize) -> Result<Vec<Vec3>, ShapeError> {
-    let f: Vec<f32> = floats(b, count, 3)?.collect();
-    Ok(f.chunks_exact(3).map(Vec3::from_slice).collect())
+    check(b, count, 3)?;
+    Ok(b.chunks_exact(12)
+        .map(|c| Vec3::new(f32_at(c, 0), f32_at(c, 1), f32_at(c, 2)))
+        .collect())
 }
 
-/// Decodes `count` quaternions.
+/// Decodes `count` quaternions (x, y, z, w).
 pub fn to_quats(b: &[u8], count: usize) -> Result<Vec<Quat>, ShapeError> {
-    let f: Vec<f32> = floats(b, count, 4)?.collect();
-    Ok(f.chunks_exact(4).map(Quat::from_slice).collect())
+    check(b, count, 4)?;
+    Ok(b.chunks_exact(16)
+        .map(|c| Quat::from_xyzw(f32_at(c, 0), f32_at(c, 1), f32_at(c, 2), f32_at(c, 3)))
+        .collect())
 }
 
 /// Decodes `count` f32s.
 pub fn to_f32s(b: &[u8], count: usize) -> Result<Vec<f32>, ShapeError> {
-    Ok(floats(b, count, 1)?.collect())
+    check(b, count, 1)?;
+    Ok(b.chunks_exact(4).map(|c| f32_at(c, 0)).collect())
 }
 
 #[cfg(test)]

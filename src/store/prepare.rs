@@ -8,6 +8,7 @@ use sha2::{Digest, Sha256};
 
 use super::detect::Detector;
 use crate::labels::{MotionType, SubsetKey};
+use crate::mocap::kinematics::Heading;
 use crate::mocap::manifest::{ClipEntry, Manifest};
 use crate::mocap::{Clip, LoadOptions, bvh};
 use crate::physics::body::{BodyModel, DEFAULT_HEIGHT, DEFAULT_MASS};
@@ -77,16 +78,23 @@ pub fn clip_name(path: &Path) -> String {
     n
 }
 
-/// Parses and analyses one file; `entry` is its manifest entry (of `manifest`), if any. The error is one line naming the file (and the line of a
-/// format error, or the manifest entry at fault).
-pub fn prepare(
+/// A parsed clip with its load options applied.
+struct Loaded {
+    clip: Clip,
+    scale: f32,
+    skip_frames: usize,
+    mass: f32,
+    height: f32,
+}
+
+/// Parses a file and applies its load options (the manifest's, else: skip an added rest pose,
+/// estimate the unit, 70 kg / 1.78 m).
+fn load(
     path: &Path,
     bytes: &[u8],
-    hash: String,
     manifest: Option<&Manifest>,
     entry: Option<&ClipEntry>,
-    detector: &dyn Detector,
-) -> Result<Prepared, String> {
+) -> Result<Loaded, String> {
     let mut clip = bvh::parse(bytes).map_err(|e| format!("{}: {e}", path.display()))?;
     let (mut opts, (mass, height)) = match (manifest, entry) {
         (Some(m), Some(e)) => (m.load_options(e), m.subject(e)),
@@ -106,7 +114,33 @@ pub fn prepare(
         ));
     }
     let scale = clip.apply(&opts);
-    let skip_frames = opts.skip_frames;
+    Ok(Loaded {
+        clip,
+        scale,
+        skip_frames: opts.skip_frames,
+        mass,
+        height,
+    })
+}
+
+/// Parses and analyses one file; `entry` is its manifest entry (of `manifest`), if any. The
+/// error is one line naming the file (and the line of a format error, or the manifest entry at
+/// fault).
+pub fn prepare(
+    path: &Path,
+    bytes: &[u8],
+    hash: String,
+    manifest: Option<&Manifest>,
+    entry: Option<&ClipEntry>,
+    detector: &dyn Detector,
+) -> Result<Prepared, String> {
+    let Loaded {
+        clip,
+        scale,
+        skip_frames,
+        mass,
+        height,
+    } = load(path, bytes, manifest, entry)?;
     let (motion, motion_labelled) = match entry.and_then(|e| e.motion) {
         Some(m) => (m, true),
         None => (detector.motion_type(&clip), false),
@@ -133,12 +167,7 @@ pub fn prepare(
         None => Vec::new(),
     };
     let samples = momentum::resample(&local, j, dt, 0.0, SAMPLE_INTERVAL, usize::MAX);
-    let yaws = (0..samples.len())
-        .map(|s| {
-            let f = ((s as f32 * SAMPLE_INTERVAL / dt).round() as usize).min(clip.frames() - 1);
-            headings[f].yaw
-        })
-        .collect();
+    let yaws = sample_yaws(&headings, samples.len(), dt);
     let skeleton_json = serde_json::to_string(&*clip.skeleton).map_err(|e| e.to_string())?;
     let reference_bvh = hierarchy_text(&clip);
     Ok(Prepared {
@@ -267,6 +296,16 @@ fn detected_events(
             score: Some(d.score),
             group: ctx.group(d.frame),
             momenta: ctx.samples(d.frame),
+        })
+        .collect()
+}
+
+/// Heading yaw (rad) at each of `n` samples every 1/6 s (nearest frame).
+fn sample_yaws(headings: &[Heading], n: usize, dt: f32) -> Vec<f32> {
+    (0..n)
+        .map(|s| {
+            let f = (s as f32 * SAMPLE_INTERVAL / dt).round() as usize;
+            headings[f.min(headings.len() - 1)].yaw
         })
         .collect()
 }
