@@ -2,7 +2,8 @@
 //!
 //! A producer on a blocking thread reads, hashes, parses and analyses each batch with rayon;
 //! the async side writes batches as they come (so parsing batch k+1 overlaps writing batch k).
-//! A file already stored (same sha256) is left alone unless `replace`; a bad file is reported
+//! A file already stored (same sha256) is left alone unless `replace`; a file whose content
+//! changed since it was stored (same path, other sha256) replaces its old rows; a bad file is reported
 //! and skipped; a SQL failure stops the run, leaving every earlier batch committed.
 
 use std::collections::{HashMap, HashSet};
@@ -14,7 +15,7 @@ use rayon::prelude::*;
 use sqlx::SqlitePool;
 
 use super::StoreError;
-use super::fallback::{Detector, PathFallback};
+use super::detect::{Analysis, Detector};
 use super::prepare::{content_hash, prepare};
 use super::write::{ClipRows, stall_batch, write_batch};
 use crate::mocap::manifest::{ClipEntry, Manifest};
@@ -38,7 +39,7 @@ impl Default for IngestOptions {
             manifest: None,
             replace: false,
             batch_size: 16,
-            detector: Arc::new(PathFallback),
+            detector: Arc::new(Analysis),
         }
     }
 }
