@@ -1,9 +1,12 @@
 //! Command-line front end: one file per subcommand, each a thin shell around library calls.
 
+mod client;
 mod db;
 mod eval;
 mod ingest;
 mod inspect;
+mod loadgen;
+mod serve;
 mod simulate;
 
 use std::process::ExitCode;
@@ -25,6 +28,12 @@ pub struct Cli {
 pub enum Command {
     /// Summarise BVH files: skeleton, rate, units, motion type, detected perturbations.
     Inspect(inspect::Args),
+    /// Serve gRPC + HTTP (builds the sample database first when there is none).
+    Serve(serve::Args),
+    /// Play a stored clip as a client, push it, write the reply as BVH + JSON.
+    Client(client::Args),
+    /// Load test: N concurrent sessions on 127.0.0.1, latency percentiles.
+    Loadgen(loadgen::Args),
     /// Parse BVH files (+ manifest), compute momenta, store clips and events in the database.
     Ingest(ingest::Args),
     /// The database: `stats`, `build-sample`.
@@ -39,6 +48,9 @@ pub enum Command {
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Inspect(a) => inspect::run(a),
+        Command::Serve(a) => serve::run(a),
+        Command::Client(a) => client::run(a),
+        Command::Loadgen(a) => loadgen::run(a),
         Command::Ingest(a) => ingest::run(a),
         Command::Db(a) => db::run(a),
         Command::Eval(a) => eval::run(a),
