@@ -1,6 +1,7 @@
-//! `recoil db stats [--db FILE] [--json]` and `recoil db build-sample [--mocap-dir DIR] [--db FILE]`
+//! `recoil db stats [--db FILE] [--json]` and
+//! `recoil db build-sample [--mocap-dir DIR] [--db FILE] [--sim-manifest FILE | --no-sim]`
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
 
@@ -31,9 +32,19 @@ pub enum DbCommand {
         mocap_dir: Option<PathBuf>,
         #[arg(long, env = "RECOIL_DB", default_value = DEFAULT_DB)]
         db: PathBuf,
-        /// Manifest written by `recoil simulate-pushes --preset sample`, if already run.
-        #[arg(long)]
+        /// Manifest written by `recoil simulate-pushes --preset sample`, if already run; without
+        /// it the simulation runs first (into --sim-dir).
+        #[arg(long, conflicts_with = "no_sim")]
         sim_manifest: Option<PathBuf>,
+        /// Where the simulation writes its windows and manifest (default: `<db>.sim/`).
+        #[arg(long)]
+        sim_dir: Option<PathBuf>,
+        /// Seed of the simulation plan.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Real captures only: no simulated labelled set.
+        #[arg(long)]
+        no_sim: bool,
         #[arg(long, default_value_t = 16)]
         batch: usize,
     },
@@ -61,16 +72,25 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             mocap_dir,
             db,
             sim_manifest,
+            sim_dir,
+            seed,
+            no_sim,
             batch,
         } => {
             let mocap_dir = mocap_dir
                 .or_else(crate::mocap::data_dir)
                 .context("no mocap folder: pass --mocap-dir or set RECOIL_MOCAP_DIR")?;
+            let sim_dir = sim_dir.unwrap_or_else(|| PathBuf::from(format!("{}.sim", db.display())));
+            let sim_manifest = match (sim_manifest, no_sim) {
+                (Some(m), _) => Some(m),
+                (None, true) => None,
+                (None, false) => Some(simulate_sample(&mocap_dir, &sim_dir, seed)?),
+            };
             let opts = SampleOptions {
                 mocap_dir,
                 db_path: db.clone(),
                 sim_manifest,
-                work_dir: None,
+                work_dir: Some(sim_dir),
                 batch_size: batch.max(1),
             };
             let bar = Arc::new(Bar::new(0));
@@ -79,9 +99,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             print_report(&s.real, &db, false)?;
             match &s.simulated {
                 Some(r) => print_report(r, &db, false)?,
-                None => eprintln!(
-                    "note: no simulated set (simulate-pushes not available yet; pass --sim-manifest)"
-                ),
+                None => eprintln!("note: no simulated set (--no-sim)"),
             }
             print!("{}", s.db.to_text());
             let ok = s.real.ok() && s.simulated.as_ref().is_none_or(|r| r.ok());
@@ -92,4 +110,26 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             })
         }
     }
+}
+
+/// Runs `recoil simulate-pushes --preset sample` on the shared captures (base clips from the
+/// embedded `config/mocap-sample.toml`) into `out`; returns its manifest.
+pub fn simulate_sample(mocap_dir: &Path, out: &Path, seed: u64) -> anyhow::Result<PathBuf> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let bases = out.join("base-clips.toml");
+    std::fs::write(&bases, store::sample::SAMPLE_MANIFEST)
+        .with_context(|| format!("writing {}", bases.display()))?;
+    eprintln!("simulating the sample pushes into {}", out.display());
+    let code = super::simulate::run(super::simulate::Args {
+        input: mocap_dir.to_path_buf(),
+        out: out.to_path_buf(),
+        manifest: bases,
+        preset: super::simulate::PresetArg::Sample,
+        seed,
+        side_by_side: false,
+        plot: false,
+        limit: 0,
+    })?;
+    anyhow::ensure!(code == ExitCode::SUCCESS, "simulate-pushes failed");
+    Ok(out.join("manifest.toml"))
 }

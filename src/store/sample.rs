@@ -4,9 +4,10 @@
 //! Real captures: every BVH under the mocap folder, with `config/mocap-sample.toml` (embedded at
 //! build time, so the server needs no config file); what it leaves out (some motion types, every
 //! push) comes from the analysis detector.
-//! Simulated set: HOOK — `recoil simulate-pushes --preset sample` (branch `sim`) is not on main
-//! yet. Until it is, pass its output manifest as [`SampleOptions::sim_manifest`]; once it lands,
-//! [`simulated_set`] will run it.
+//! Simulated set: the output manifest of `recoil simulate-pushes --preset sample`, given as
+//! [`SampleOptions::sim_manifest`]. `recoil db build-sample` runs the simulation first (the
+//! simulation lives in the CLI layer, `cli::simulate`); a library caller without a manifest
+//! gets the real captures only.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -27,7 +28,7 @@ pub struct SampleOptions {
     pub db_path: PathBuf,
     /// Output manifest of `recoil simulate-pushes --preset sample`, when already produced.
     pub sim_manifest: Option<PathBuf>,
-    /// Where the simulation writes its clips when [`simulated_set`] runs it.
+    /// Where the simulation wrote (or is to write) its clips; informational.
     pub work_dir: Option<PathBuf>,
     pub batch_size: usize,
 }
@@ -62,14 +63,13 @@ pub fn sample_manifest(mocap_dir: &Path) -> Result<Manifest, StoreError> {
     Ok(m)
 }
 
-/// The simulated labelled set's manifest: the given one, else the simulation's output.
-/// HOOK: returns `None` until `simulate-pushes` lands on main (branch `sim`).
+/// The simulated labelled set's manifest, when one was given.
 pub fn simulated_set(opts: &SampleOptions) -> Result<Option<Manifest>, StoreError> {
     match &opts.sim_manifest {
         Some(p) => Manifest::load(p)
             .map(Some)
             .map_err(|e| StoreError::Manifest(e.to_string())),
-        None => Ok(None), // TODO(sim): run sim::simulate_pushes(preset "sample", work_dir)
+        None => Ok(None),
     }
 }
 
