@@ -5,6 +5,7 @@
 //! - [`mocap`]: BVH reader/writer, skeleton, clip, forward kinematics, joint roles.
 //! - [`analysis`]: motion type and perturbation detection with force features.
 //! - [`labels`]: motion types, exertion joints, strength levels, direction bins.
+//! - [`server`]: gRPC + HTTP edge (the only place proto types live).
 #![allow(clippy::needless_range_loop, clippy::type_complexity)]
 
 pub mod analysis;
@@ -13,4 +14,5 @@ pub mod engine;
 pub mod labels;
 pub mod mocap;
 pub mod physics;
+pub mod server;
 pub mod store;

@@ -13,26 +13,49 @@
 //!    [`DetectorConfig::min_accel`] (an absolute floor: a short clip of steady walking has a
 //!    tiny MAD), at least [`DetectorConfig::refractory`] seconds after the previous one (a push
 //!    and the recovery steps it causes count once).
-//! 4. Features over ±[`DetectorConfig::window`] s around the peak: Δv of the COM, in the heading
+//! 4. Features over the peak (above half its height, widened by the smoothing, at most
+//!    ±[`DetectorConfig::window`] s): Δv of the COM, in the heading
 //!    frame of the peak frame (→ [`Direction`]); the impulse m·|Δv_xz| (N·s, → [`Strength`]); the
 //!    struck segment: of the exertion joints (back, waist, shoulders), the one whose own velocity
 //!    change along Δv is largest (the struck part moves first and most).
 //!
-//! Defaults come from the shared captures: on the clean CMU walks and runs (edges excluded) |a_xz|
-//! never exceeds 3.0 m/s² and its robust z-score never 5; LAFAN1's push takes reach 4–7.5 m/s².
+//! Defaults come from the shared captures (σ = 0.05 s, edges excluded): on the clean CMU walks
+//! and runs |a_xz| never exceeds 3.0 m/s² (robust z ≤ 4.8); on the LAFAN1 walks the highest peak
+//! is 3.49 m/s² (z 6.3, walk2_subject1), the closest clean case to the 3.6 floor; LAFAN1's push
+//! takes reach 4–7.5 m/s². Sensitivity, measured by adding shoves of 0.1 s to clean walks and
+//! runs (tests/foundation_analysis.rs): about half are found at Δv ≈ 0.6 m/s (42 N·s for
+//! 70 kg), most above 0.9 m/s, almost none under 0.4 m/s — gait's own braking and propulsion
+//! hide the weaker pushes of strength A and B. Every shove found got its true direction.
 
 use glam::Vec3;
 use serde::Serialize;
 
 use super::signal::{derivative, horizontal, median_mad, smooth};
+use super::support::unexplained_acceleration;
 use crate::labels::{Direction, Exertion, Strength};
 use crate::mocap::Clip;
 use crate::mocap::kinematics::{self, GlobalPoses, Heading};
 use crate::physics::{body::BodyModel, momentum};
 
+/// Which per-frame statistic the detector thresholds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Statistic {
+    /// |a_xz| of the smoothed COM: simple, but gait's own braking and propulsion reach it.
+    ComAcceleration,
+    /// The part of |a_xz| that no ground force inside the support polygon explains
+    /// ([`super::support::unexplained_acceleration`]). Experimental, not the default: gait's own
+    /// accelerations drop out (clean CMU walks 0, LAFAN1 walks ≤ 1.9 m/s²), but flight phases
+    /// of runs keep 3.7–5.3 m/s² of smoothing blur and model error, and on synthetic shoves it
+    /// was not more sensitive than [`Statistic::ComAcceleration`] at a like false-alarm rate.
+    Unexplained,
+}
+
 /// Tuning of the detector; [`Default`] holds the documented values.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct DetectorConfig {
+    /// The statistic thresholded.
+    pub statistic: Statistic,
     /// Gaussian smoothing of the COM (s).
     pub smoothing: f32,
     /// Seconds at each end of a clip where no detection is made and no noise is measured.
@@ -43,17 +66,19 @@ pub struct DetectorConfig {
     pub min_accel: f32,
     /// Least time between two detections (s).
     pub refractory: f32,
-    /// Half-width (s) of the window over which Δv is measured.
+    /// Largest half-width (s) of the window over which Δv is measured (the window is the
+    /// acceleration peak above half its height, widened by `smoothing` on each side).
     pub window: f32,
 }
 
 impl Default for DetectorConfig {
     fn default() -> Self {
         Self {
+            statistic: Statistic::ComAcceleration,
             smoothing: 0.05,
             edge: 0.25,
-            min_score: 6.0,
-            min_accel: 4.0,
+            min_score: 5.0,
+            min_accel: 3.6,
             refractory: 1.0,
             window: 0.15,
         }
@@ -77,8 +102,10 @@ pub struct Detection {
     pub time: f32,
     /// Robust z-score of the peak against the clip's noise.
     pub score: f32,
-    /// Peak horizontal COM acceleration (m/s²).
+    /// Horizontal COM acceleration at the peak (m/s²).
     pub accel: f32,
+    /// The thresholded statistic at the peak (m/s²; see [`Statistic`]).
+    pub statistic: f32,
     /// Where the force comes from (heading frame of the peak frame).
     pub direction: Direction,
     /// m·|Δv_xz| (N·s).
@@ -88,6 +115,11 @@ pub struct Detection {
     pub exertion: Exertion,
     /// COM velocity change over the window (m/s, heading frame: +Z forward, +X left).
     pub delta_v: Vec3,
+    /// Estimated push duration (s): the width of the acceleration peak at half its height
+    /// (at least one frame; widened by the smoothing, so an upper estimate for short pushes).
+    pub duration: f32,
+    /// Estimated mean horizontal force (N, heading frame): m·Δv_xz / duration.
+    pub force: Vec3,
 }
 
 /// The per-frame signals the detector works on.
@@ -95,6 +127,9 @@ struct Signals {
     poses: GlobalPoses,
     headings: Vec<Heading>,
     velocity: Vec<Vec3>,
+    /// |a_xz| of the smoothed COM (m/s²).
+    com_accel: Vec<f32>,
+    /// The thresholded statistic (m/s²).
     accel: Vec<f32>,
 }
 
@@ -108,14 +143,17 @@ fn signals(clip: &Clip, body: &BodyModel, cfg: &DetectorConfig) -> Signals {
         cfg.smoothing,
     );
     let velocity = derivative(&com, dt);
-    let accel = derivative(&velocity, dt)
-        .iter()
-        .map(|a| horizontal(*a).length())
-        .collect();
+    let acc3 = derivative(&velocity, dt);
+    let com_accel: Vec<f32> = acc3.iter().map(|a| horizontal(*a).length()).collect();
+    let accel = match cfg.statistic {
+        Statistic::ComAcceleration => com_accel.clone(),
+        Statistic::Unexplained => unexplained_acceleration(clip, &poses, &com, &acc3),
+    };
     Signals {
         poses,
         headings,
         velocity,
+        com_accel,
         accel,
     }
 }
@@ -213,23 +251,42 @@ fn features_at(
 ) -> Detection {
     let dt = clip.frame_time;
     let n = s.velocity.len();
+    // Δv over the peak: where |a_xz| stays above half its height, widened by the smoothing on
+    // each side, at most ±window.
+    let (left, right) = half_height_extent(&s.com_accel, f);
+    let pad = (cfg.smoothing / dt).round() as usize;
     let w = ((cfg.window / dt).round() as usize).max(1);
-    let (a, b) = (f.saturating_sub(w), (f + w).min(n - 1));
+    let (a, b) = (
+        f.saturating_sub((left + pad).min(w)),
+        (f + (right + pad).min(w)).min(n - 1),
+    );
     let heading = s.headings[f];
     let dv_world = s.velocity[b] - s.velocity[a];
     let delta_v = heading.to_local_dir(dv_world);
     let impulse = body.total_mass * horizontal(dv_world).length();
+    let duration = (left + right + 1) as f32 * dt;
     Detection {
         frame: f,
         time: f as f32 * dt,
         score: (s.accel[f] - noise.median) / noise.sigma,
-        accel: s.accel[f],
+        accel: s.com_accel[f],
+        statistic: s.accel[f],
         direction: Direction::of_force(delta_v),
         impulse,
         strength: Strength::of_impulse(impulse, body.total_mass),
         exertion: struck_segment(clip, &s.poses, a, b, dv_world),
         delta_v,
+        duration,
+        force: horizontal(delta_v) * (body.total_mass / duration),
     }
+}
+
+/// Frames before and after `f` where `x` stays above half of `x[f]`.
+fn half_height_extent(x: &[f32], f: usize) -> (usize, usize) {
+    let half = 0.5 * x[f];
+    let left = (0..f).rev().take_while(|&i| x[i] > half).count();
+    let right = (f + 1..x.len()).take_while(|&i| x[i] > half).count();
+    (left, right)
 }
 
 /// Of the exertion joints, the one whose velocity change over frames `[a, b]` along the COM's

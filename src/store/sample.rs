@@ -1,11 +1,13 @@
 //! The sample database: the shared real captures plus the simulated labelled set, in one call.
 //! `recoil db build-sample` runs it; the server's embedded default calls [`build`].
 //!
-//! Real captures: every BVH under the mocap folder, with the sample manifest (TEMPORARY: the
-//! embedded `mocap-sample.toml` until `config/mocap-sample.toml` lands from the analysis branch).
-//! Simulated set: HOOK — `recoil simulate-pushes --preset sample` (branch `sim`) is not on main
-//! yet. Until it is, pass its output manifest as [`SampleOptions::sim_manifest`]; once it lands,
-//! [`simulated_set`] will run it.
+//! Real captures: every BVH under the mocap folder, with `config/mocap-sample.toml` (embedded at
+//! build time, so the server needs no config file); what it leaves out (some motion types, every
+//! push) comes from the analysis detector.
+//! Simulated set: the output manifest of `recoil simulate-pushes --preset sample`, given as
+//! [`SampleOptions::sim_manifest`]. `recoil db build-sample` runs the simulation first (the
+//! simulation lives in the CLI layer, `cli::simulate`); a library caller without a manifest
+//! gets the real captures only.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -14,8 +16,9 @@ use super::ingest::{IngestOptions, IngestReport, Progress, collect_files, ingest
 use super::{DbStats, StoreError, open, stats};
 use crate::mocap::manifest::Manifest;
 
-/// The manifest of the shared captures (paths relative to the mocap folder).
-pub const SAMPLE_MANIFEST: &str = include_str!("mocap-sample.toml");
+/// The manifest of the shared captures (`config/mocap-sample.toml`; paths relative to the
+/// mocap folder).
+pub const SAMPLE_MANIFEST: &str = include_str!("../../config/mocap-sample.toml");
 
 /// What to build.
 #[derive(Clone, Debug)]
@@ -25,9 +28,22 @@ pub struct SampleOptions {
     pub db_path: PathBuf,
     /// Output manifest of `recoil simulate-pushes --preset sample`, when already produced.
     pub sim_manifest: Option<PathBuf>,
-    /// Where the simulation writes its clips when [`simulated_set`] runs it.
+    /// Where the simulation wrote (or is to write) its clips; informational.
     pub work_dir: Option<PathBuf>,
     pub batch_size: usize,
+}
+
+impl SampleOptions {
+    /// The shared captures in `mocap_dir` into `db_path`, batches of 16, no simulated set given.
+    pub fn new(mocap_dir: impl Into<PathBuf>, db_path: impl Into<PathBuf>) -> Self {
+        Self {
+            mocap_dir: mocap_dir.into(),
+            db_path: db_path.into(),
+            sim_manifest: None,
+            work_dir: None,
+            batch_size: 16,
+        }
+    }
 }
 
 /// What was built.
@@ -47,14 +63,13 @@ pub fn sample_manifest(mocap_dir: &Path) -> Result<Manifest, StoreError> {
     Ok(m)
 }
 
-/// The simulated labelled set's manifest: the given one, else the simulation's output.
-/// HOOK: returns `None` until `simulate-pushes` lands on main (branch `sim`).
+/// The simulated labelled set's manifest, when one was given.
 pub fn simulated_set(opts: &SampleOptions) -> Result<Option<Manifest>, StoreError> {
     match &opts.sim_manifest {
         Some(p) => Manifest::load(p)
             .map(Some)
             .map_err(|e| StoreError::Manifest(e.to_string())),
-        None => Ok(None), // TODO(sim): run sim::simulate_pushes(preset "sample", work_dir)
+        None => Ok(None),
     }
 }
 
