@@ -282,7 +282,7 @@ fn evaluation_covers_every_method_and_writes_a_table() {
     // The unperturbed base capture is found in the index: "no reaction" replays the truth here
     // (these events are not real pushes), so its error is ~0 while retrieval's is not.
     let none = recoil::engine::eval::mean_mpjpe(&report, Method::NoReaction);
-    let ours = recoil::engine::eval::mean_mpjpe(&report, Method::Chain);
+    let ours = recoil::engine::eval::mean_mpjpe(&report, Method::Ours);
     assert!(
         none < 0.5 && ours > none,
         "no reaction {none} cm, ours {ours} cm"

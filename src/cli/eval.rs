@@ -12,6 +12,9 @@ use crate::engine::eval::{self, EvalOptions};
 use crate::engine::{Engine, EngineConfig, IndexHandle};
 use crate::store;
 
+/// Everything from this line on in an existing `--out` file is kept when it is rewritten.
+pub const NOTES_MARKER: &str = "<!-- notes: kept by recoil eval -->";
+
 #[derive(Debug, clap::Args)]
 pub struct Args {
     #[arg(long, env = "RECOIL_DB", default_value = DEFAULT_DB)]
@@ -31,6 +34,16 @@ pub struct Args {
     /// Name of the data set, for the report (default: the database's file name).
     #[arg(long)]
     pub dataset: Option<String>,
+    /// Override the pose-term weight of "ours" (engine.retrieval.pose_weight, per m²).
+    #[arg(long)]
+    pub pose_weight: Option<f32>,
+    /// Override the neighbour-strength cost of "ours" (engine.retrieval.neighbour_cost; a
+    /// negative value searches the located subset only).
+    #[arg(long, allow_negative_numbers = true)]
+    pub neighbour_cost: Option<f32>,
+    /// Override the number of pose neighbours voting the motion type (0: the classifier).
+    #[arg(long)]
+    pub motion_neighbours: Option<usize>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -53,10 +66,21 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         args.db.display()
     );
     eprintln!(
-        "evaluating {labelled} labelled events of {} clips…",
-        index.clips.len()
+        "evaluating {labelled} labelled events of {} clips ({} with an unperturbed twin)…",
+        index.clips.len(),
+        index.twins.iter().filter(|t| t.is_some()).count()
     );
-    let engine = Engine::new(Arc::new(IndexHandle::new(index)), EngineConfig::default());
+    let mut config = EngineConfig::default();
+    if let Some(w) = args.pose_weight {
+        config.retrieval.pose_weight = w;
+    }
+    if let Some(c) = args.neighbour_cost {
+        config.retrieval.neighbour_cost = (c >= 0.0).then_some(c);
+    }
+    if let Some(k) = args.motion_neighbours {
+        config.motion_neighbours = k;
+    }
+    let engine = Engine::new(Arc::new(IndexHandle::new(index)), config);
     let report = eval::evaluate(
         &engine,
         &EvalOptions {
@@ -74,7 +98,15 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         }
-        std::fs::write(out, &md).with_context(|| format!("writing {}", out.display()))?;
+        // Hand-written notes below the marker survive a regeneration.
+        let notes = std::fs::read_to_string(out)
+            .ok()
+            .and_then(|old| old.find(NOTES_MARKER).map(|i| old[i..].to_string()));
+        let doc = match notes {
+            Some(n) => format!("{md}\n{n}"),
+            None => md.clone(),
+        };
+        std::fs::write(out, doc).with_context(|| format!("writing {}", out.display()))?;
     }
     if let Some(j) = &args.json {
         std::fs::write(j, serde_json::to_string_pretty(&report)?)

@@ -1,7 +1,7 @@
 //! Command-line front end: one file per subcommand, each a thin shell around library calls.
 
 mod client;
-mod db;
+pub mod db;
 mod eval;
 mod ingest;
 mod inspect;

@@ -37,6 +37,22 @@ pub struct BlendConfig {
     pub crossfade: f32,
     /// Seconds of continuation returned after the push.
     pub duration: f32,
+    /// When to layer the retrieved reaction onto the character's own motion ([`layer`])
+    /// instead of replacing the motion by the retrieved clip (only events with an unperturbed
+    /// twin, [`crate::engine::Index::twins`], can be layered).
+    pub layer: Layering,
+}
+
+/// When [`layer`] is used.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Layering {
+    /// Always replace the motion (blend onto the retrieved clip).
+    Never,
+    /// When the character's nominal future is known: a playhead on a stored clip.
+    Playhead,
+    /// Also on an extrapolated future (streamed poses).
+    Always,
 }
 
 impl Default for BlendConfig {
@@ -46,6 +62,7 @@ impl Default for BlendConfig {
             half_life: 0.12,
             crossfade: 0.3,
             duration: 2.0,
+            layer: Layering::Playhead,
         }
     }
 }
@@ -192,3 +209,33 @@ pub fn crossfade(source: &Clip, target: &Clip, seconds: f32) -> Clip {
     }
     out
 }
+
+/// The reaction of a database event layered onto the character's own motion: `nominal` (the
+/// character's frames from the push on) plus the difference between the event's clip `pushed`
+/// and its unperturbed twin `twin` (both resampled from their push frames to the character's
+/// frame time, same skeleton kind). Local rotations get `pushed · twin⁻¹` pre-multiplied; the
+/// root's rotation and translation difference is turned from the event's heading into the
+/// character's (`turn`) and the translation scaled by `scale`. At the push the difference is
+/// zero, so the layered motion starts exactly on the character's pose: no transition needed.
+pub fn layer(nominal: &Clip, pushed: &Clip, twin: &Clip, turn: Quat, scale: f32) -> Clip {
+    let mut out = nominal.clone();
+    let j = nominal.joints();
+    let n = nominal.frames().min(pushed.frames()).min(twin.frames());
+    out.root_translation.truncate(n);
+    out.rotations.truncate(n * j);
+    for f in 0..n {
+        let d = pushed.root_translation[f] - twin.root_translation[f];
+        out.root_translation[f] += turn * (d * scale);
+        for k in 0..j {
+            let i = f * j + k;
+            let delta = pushed.rotations[i] * twin.rotations[i].inverse();
+            let delta = if k == 0 { turn * delta * turn.inverse() } else { delta };
+            out.rotations[i] = (delta * out.rotations[i]).normalize();
+        }
+    }
+    if let Some(t) = out.translations.as_mut() {
+        t.truncate(n * j);
+    }
+    out
+}
+

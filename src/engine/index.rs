@@ -82,6 +82,48 @@ pub struct Index {
     pub subsets: BTreeMap<(String, SubsetKey), Subset>,
     /// Skeletons by topology id (the first clip's bone lengths).
     pub skeletons: HashMap<String, Arc<Skeleton>>,
+    /// Pose features ([`super::features::pose_features`]) of every event at its push frame,
+    /// parallel to `events`.
+    pub pose_features: Vec<Vec<f32>>,
+    /// The unperturbed twin of every event, parallel to `events`: for a simulated push (group
+    /// `"<base clip>@…"`), the base capture and its frame at the push, when the base is in the
+    /// index ([`find_twin`]). The difference
+    /// between an event's clip and its twin is the reaction alone ([`super::blend::layer`]).
+    pub twins: Vec<Option<(usize, usize)>>,
+}
+
+/// The unperturbed twin of event `e` (see [`Index::twins`]): the frame of the base capture
+/// where the event clip's root path over the 10 frames before the push matches (within 1 cm on
+/// average: before the push a simulated window is its base capture).
+fn find_twin(
+    clips: &[ClipRecord],
+    by_name: &HashMap<&str, usize>,
+    e: &EventRecord,
+) -> Option<(usize, usize)> {
+    let (base, _) = e.group.rsplit_once('@')?;
+    let &b = by_name.get(base)?;
+    let (bc, ec) = (&clips[b].clip, &clips[e.clip].clip);
+    if b == e.clip
+        || clips[b].topology != clips[e.clip].topology
+        || (bc.frame_time - ec.frame_time).abs() > 1e-5
+        || e.frame < 10
+        || e.frame >= ec.frames()
+    {
+        return None;
+    }
+    let back = 10;
+    let (d, f) = (back..bc.frames())
+        .map(|f| {
+            let d: f32 = (0..=back)
+                .map(|k| {
+                    (bc.root_translation[f - k] - ec.root_translation[e.frame - k]).length()
+                })
+                .sum::<f32>()
+                / (back + 1) as f32;
+            (d, f)
+        })
+        .min_by(|a, b| a.0.total_cmp(&b.0))?;
+    (d < 0.01).then_some((b, f))
 }
 
 /// Momenta below this (kg·m²/s) count as zero: their direction is noise.
@@ -115,11 +157,37 @@ impl Index {
                 s.magnitudes.push(m);
             }
         }
+        let pose_features = {
+            use rayon::prelude::*;
+            events
+                .par_iter()
+                .map(|e| super::features::pose_features(&clips[e.clip].clip, e.frame))
+                .collect()
+        };
+        let twins = {
+            let labelled: std::collections::HashSet<usize> =
+                events.iter().filter(|e| e.labelled).map(|e| e.clip).collect();
+            let by_name: HashMap<&str, usize> = clips
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| !labelled.contains(i))
+                .map(|(i, c)| (c.name.as_str(), i))
+                .collect();
+            {
+                use rayon::prelude::*;
+                events
+                    .par_iter()
+                    .map(|e| if e.labelled { find_twin(&clips, &by_name, e) } else { None })
+                    .collect()
+            }
+        };
         Index {
             clips,
             events,
             subsets,
             skeletons,
+            pose_features,
+            twins,
         }
     }
 
@@ -151,7 +219,8 @@ impl Index {
             .events
             .iter()
             .map(|e| e.momenta.len() * 12 + std::mem::size_of::<EventRecord>())
-            .sum();
+            .sum::<usize>()
+            + self.pose_features.iter().map(|p| p.len() * 4 + 24).sum::<usize>();
         let clips: usize = self
             .clips
             .iter()

@@ -4,6 +4,7 @@
 
 pub mod blend;
 pub mod eval;
+pub mod features;
 pub mod index;
 pub mod predict;
 pub mod retrieve;
@@ -15,7 +16,7 @@ use std::time::Instant;
 use glam::{Quat, Vec3};
 use serde::{Deserialize, Serialize};
 
-pub use blend::{BlendConfig, BlendMethod};
+pub use blend::{BlendConfig, BlendMethod, Layering};
 pub use index::{Index, IndexHandle};
 pub use predict::{PredictConfig, PredictionModel};
 pub use session::{Playhead, Pose, Session};
@@ -51,6 +52,39 @@ pub struct EngineConfig {
     pub runner_ups: usize,
     /// Motion type assumed when the history is too short to classify.
     pub default_motion: MotionType,
+    /// The motion type of streamed poses is the majority of this many database events nearest
+    /// in pose features; 0 uses the analysis classifier on the history instead.
+    pub motion_neighbours: usize,
+    pub retrieval: RetrievalConfig,
+}
+
+/// How candidates are scored beyond the paper's eq. 8.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct RetrievalConfig {
+    /// Weight (per m²) of the pose term: score = eq. 8 − `pose_weight` · d², d the distance of
+    /// the pose features ([`features`]) at the push. 0 scores by eq. 8 alone, as the paper does.
+    pub pose_weight: f32,
+    /// When set, the subsets one strength level away (same motion, joint, direction) are
+    /// searched too, their events costing this much score. `None` searches the subset alone.
+    pub neighbour_cost: Option<f32>,
+}
+
+impl RetrievalConfig {
+    /// The paper's retrieval: eq. 8 over the located subset.
+    pub const PAPER: RetrievalConfig = RetrievalConfig {
+        pose_weight: 0.0,
+        neighbour_cost: None,
+    };
+}
+
+impl Default for RetrievalConfig {
+    fn default() -> Self {
+        Self {
+            pose_weight: 2.0,
+            neighbour_cost: Some(0.1),
+        }
+    }
 }
 
 impl Default for EngineConfig {
@@ -62,6 +96,8 @@ impl Default for EngineConfig {
             history_seconds: 2.0,
             runner_ups: 4,
             default_motion: MotionType::Walk,
+            motion_neighbours: 7,
+            retrieval: RetrievalConfig::default(),
         }
     }
 }

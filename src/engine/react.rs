@@ -3,7 +3,7 @@
 use std::time::Instant;
 
 use super::blend::{self, BlendMethod};
-use super::index::Index;
+use super::index::{Index, Subset};
 use super::predict::{self, Prediction, Push};
 use super::retrieve::{self, Candidate, Query};
 use super::session::{self, Session};
@@ -11,7 +11,7 @@ use super::{
     Engine, EngineError, ForceFrame, Perturbation, Reaction, Retrieval, StageTimings, heading_at,
     micros, subset_key, to_poses, validate_perturbation,
 };
-use crate::labels::MotionType;
+use crate::labels::{MotionType, SubsetKey};
 use crate::mocap::Clip;
 
 /// Where to search.
@@ -51,6 +51,8 @@ pub struct Options<'a> {
 pub(crate) struct Current {
     pub motion: Clip,
     pub p: usize,
+    /// The played clip's motion type: `Some` exactly when the session has a playhead (and so
+    /// the nominal future is the clip's own).
     pub known_type: Option<MotionType>,
 }
 
@@ -116,12 +118,58 @@ fn extend(motion: Clip, p: usize, horizon: f32, engine: &Engine) -> (Clip, usize
 /// The motion type of the history (up to the push): the analysis classifier on the last
 /// `history_seconds`; a history shorter than half a second says nothing, so a played clip's own
 /// type (or the configured default) is used.
-pub(crate) fn classify(engine: &Engine, cur: &Current) -> MotionType {
+pub(crate) fn classify(
+    engine: &Engine,
+    cur: &Current,
+    index: &Index,
+    topology: &str,
+    exclude: &(dyn Fn(usize) -> bool + Sync),
+) -> MotionType {
+    if let Some(t) = cur.known_type {
+        return t;
+    }
+    let k = engine.config.motion_neighbours;
+    if k > 0
+        && let Some(t) = neighbour_vote(index, topology, cur, k, exclude)
+    {
+        return t;
+    }
     let history = &cur.motion.slice(0, cur.p + 1);
     if history.duration() < 0.5 {
-        return cur.known_type.unwrap_or(engine.config.default_motion);
+        return engine.config.default_motion;
     }
     crate::analysis::motion::classify_window(history)
+}
+
+/// The motion type most of the `k` database events nearest in pose features
+/// ([`super::features`]) have; ties go to the type of the nearest. `None` when the skeleton kind
+/// has fewer than `k` events.
+fn neighbour_vote(
+    index: &Index,
+    topology: &str,
+    cur: &Current,
+    k: usize,
+    exclude: &(dyn Fn(usize) -> bool + Sync),
+) -> Option<MotionType> {
+    let q = super::features::pose_features(&cur.motion, cur.p);
+    let mut near: Vec<(f32, MotionType)> = index
+        .events
+        .iter()
+        .zip(&index.pose_features)
+        .enumerate()
+        .filter(|(i, (e, _))| !exclude(*i) && index.clips[e.clip].topology == topology)
+        .map(|(_, (e, f))| (super::features::distance2(&q, f), e.key.motion))
+        .filter(|(d, _)| d.is_finite())
+        .collect();
+    if near.len() < k {
+        return None;
+    }
+    near.select_nth_unstable_by(k - 1, |a, b| a.0.total_cmp(&b.0));
+    near.truncate(k);
+    near.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let count = |t: MotionType| near.iter().filter(|n| n.1 == t).count();
+    let top = near.iter().map(|n| count(n.1)).max()?;
+    near.iter().find(|n| count(n.1) == top).map(|n| n.1)
 }
 
 /// Answers one push.
@@ -135,8 +183,12 @@ pub fn react(
     let index = engine.index.load();
     let mut timings = StageTimings::default();
     let cur = current_motion(engine, session, &index)?;
+    let no_exclusion = |_: usize| false;
+    let exclude = opts.exclude.unwrap_or(&no_exclusion);
     let t = Instant::now();
-    let motion_type = opts.motion.unwrap_or_else(|| classify(engine, &cur));
+    let motion_type = opts
+        .motion
+        .unwrap_or_else(|| classify(engine, &cur, &index, &session.topology, exclude));
     timings.classify_us = micros(t);
 
     let t = Instant::now();
@@ -186,14 +238,42 @@ pub fn react(
             (want, &whole)
         }
     };
+
+    // The neighbouring strength levels, when configured (not for the whole-database search).
+    let rc = &engine.config.retrieval;
+    let neighbours: Vec<(SubsetKey, &Subset)> = match (opts.search, rc.neighbour_cost) {
+        (Search::Subset, Some(_)) => retrieve::neighbours(&index, &session.topology, key).collect(),
+        _ => Vec::new(),
+    };
     timings.locate_us = micros(t);
 
     let t = Instant::now();
     let query = Query::new(&prediction.momenta, weights(engine, session));
-    let no_exclusion = |_: usize| false;
-    let exclude = opts.exclude.unwrap_or(&no_exclusion);
+    let top = engine.config.runner_ups + 1;
     let ranked = match opts.pick {
-        Pick::Best => retrieve::scan(&query, subset, engine.config.runner_ups + 1, exclude),
+        Pick::Best if rc.pose_weight == 0.0 && neighbours.is_empty() => {
+            retrieve::scan(&query, subset, top, exclude)
+        }
+        Pick::Best => {
+            let q_pose = super::features::pose_features(&cur.motion, cur.p);
+            let pose_cost = |e: usize| {
+                if rc.pose_weight == 0.0 {
+                    return 0.0;
+                }
+                let d2 = super::features::distance2(&q_pose, &index.pose_features[e]);
+                // Features of another layout (should not happen within a topology) cost a lot
+                // but stay comparable.
+                rc.pose_weight * if d2.is_finite() { d2 } else { 100.0 }
+            };
+            let mut all = retrieve::scan_with(&query, subset, top, exclude, &pose_cost);
+            let cost = rc.neighbour_cost.unwrap_or(0.0);
+            for (_, s) in &neighbours {
+                all.extend(retrieve::scan_with(&query, s, top, exclude, &|e| {
+                    pose_cost(e) + cost
+                }));
+            }
+            retrieve::best_of(all, top)
+        }
         Pick::Random(seed) => random_pick(&query, subset, seed, exclude),
     };
     let best = *ranked
@@ -223,7 +303,7 @@ pub fn react(
         subset: key,
         fallback_from: (key != want && opts.search == Search::Subset).then_some(want),
         score: best.score,
-        candidates: subset.events.len(),
+        candidates: subset.events.len() + neighbours.iter().map(|(_, s)| s.events.len()).sum::<usize>(),
         runner_ups: ranked
             .iter()
             .skip(1)
@@ -286,6 +366,25 @@ pub(crate) fn continue_from(
     let rec = &index.clips[ev.clip];
     let dt = cur.motion.frame_time;
     let n = (engine.config.blend.duration / dt).ceil() as usize + 1;
+    let layered = match engine.config.blend.layer {
+        blend::Layering::Never => false,
+        blend::Layering::Playhead => cur.known_type.is_some(),
+        blend::Layering::Always => true,
+    };
+    if layered
+        && let Some((tc, tf)) = index.twins[event]
+    {
+        let twin = &index.clips[tc].clip;
+        let pushed = blend::resample_clip(&rec.clip, ev.frame as f32 * rec.clip.frame_time, dt, n);
+        let twin = blend::resample_clip(twin, tf as f32 * twin.frame_time, dt, n);
+        let turn = glam::Quat::from_rotation_y(
+            heading_at(&cur.motion, cur.p).yaw - heading_at(&rec.clip, ev.frame).yaw,
+        );
+        let scale =
+            blend::leg_length(&session.skeleton) / blend::leg_length(&rec.clip.skeleton).max(1e-3);
+        let nominal = cur.motion.slice(cur.p, cur.p + n);
+        return blend::layer(&nominal, &pushed, &twin, turn, scale);
+    }
     let mut target = blend::resample_clip(&rec.clip, ev.frame as f32 * rec.clip.frame_time, dt, n);
     target.skeleton = cur.motion.skeleton.clone();
     let scale =

@@ -109,14 +109,27 @@ pub fn scan(
     top: usize,
     exclude: &(dyn Fn(usize) -> bool + Sync),
 ) -> Vec<Candidate> {
+    scan_with(query, subset, top, exclude, &|_| 0.0)
+}
+
+/// [`scan`] with a penalty subtracted from each event's score (`penalty` takes the event's
+/// position in [`Index::events`]): the pose term and the neighbour-subset cost of
+/// [`crate::engine::react::Search::Neighbourhood`].
+pub fn scan_with(
+    query: &Query,
+    subset: &Subset,
+    top: usize,
+    exclude: &(dyn Fn(usize) -> bool + Sync),
+    penalty: &(dyn Fn(usize) -> f32 + Sync),
+) -> Vec<Candidate> {
     let score = |i: usize| {
         let event = subset.events[i];
         (!exclude(event)).then(|| Candidate {
             event,
-            score: query.score(subset, i),
+            score: query.score(subset, i) - penalty(event),
         })
     };
-    let mut all: Vec<Candidate> = if subset.events.len() >= PARALLEL_SCAN_MIN {
+    let all: Vec<Candidate> = if subset.events.len() >= PARALLEL_SCAN_MIN {
         (0..subset.events.len())
             .into_par_iter()
             .filter_map(score)
@@ -124,6 +137,11 @@ pub fn scan(
     } else {
         (0..subset.events.len()).filter_map(score).collect()
     };
+    best_of(all, top)
+}
+
+/// The best `top` candidates by score, ties broken by the lower event position.
+pub fn best_of(mut all: Vec<Candidate>, top: usize) -> Vec<Candidate> {
     let cmp =
         |a: &Candidate, b: &Candidate| b.score.total_cmp(&a.score).then(a.event.cmp(&b.event));
     if all.len() > top {
@@ -132,6 +150,25 @@ pub fn scan(
     }
     all.sort_by(cmp);
     all
+}
+
+/// The subsets next to `key` that [`crate::engine::react::Search::Neighbourhood`] also
+/// searches: same topology, motion type, exertion joint and direction, strength one level off.
+pub fn neighbours<'a>(
+    index: &'a Index,
+    topology: &'a str,
+    key: SubsetKey,
+) -> impl Iterator<Item = (SubsetKey, &'a Subset)> + 'a {
+    index
+        .subsets_of(topology)
+        .filter(move |(k, s)| {
+            !s.events.is_empty()
+                && k.motion == key.motion
+                && k.exertion == key.exertion
+                && k.direction == key.direction
+                && (k.strength.index() as i32 - key.strength.index() as i32).abs() == 1
+        })
+        .map(|(k, s)| (*k, s))
 }
 
 /// How far apart two subset keys are, for falling back to the nearest non-empty subset:

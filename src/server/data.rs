@@ -60,11 +60,20 @@ pub async fn load(config: &Config, progress: bool) -> anyhow::Result<Index> {
             db.display(),
             dir.display()
         );
+        // The labelled set: the sample push simulation, written beside the database.
+        let sim_dir = PathBuf::from(format!("{}.sim", db.display()));
+        let sim_manifest = {
+            let (dir, out) = (dir.clone(), sim_dir.clone());
+            tokio::task::spawn_blocking(move || crate::cli::db::simulate_sample(&dir, &out, 1))
+                .await
+                .context("the push simulation panicked")?
+                .context("simulating the sample pushes")?
+        };
         let opts = SampleOptions {
             mocap_dir: dir,
             db_path: db.clone(),
-            sim_manifest: None,
-            work_dir: None,
+            sim_manifest: Some(sim_manifest),
+            work_dir: Some(sim_dir),
             batch_size: 16,
         };
         let bar: Arc<dyn Progress> = if progress {

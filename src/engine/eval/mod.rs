@@ -17,10 +17,11 @@ use glam::Vec3;
 use rayon::prelude::*;
 use serde::Serialize;
 
+use super::blend::Layering;
 use super::react::{self, Options, Pick, Search};
 use super::{
-    BlendMethod, Engine, ForceFrame, Perturbation, Pose, PredictionModel, Session, StageTimings,
-    to_poses,
+    BlendMethod, Engine, ForceFrame, Perturbation, Pose, PredictionModel, RetrievalConfig, Session,
+    StageTimings, to_poses,
 };
 use crate::mocap::Clip;
 use crate::physics::body::BodyModel;
@@ -40,22 +41,34 @@ pub enum Method {
     WholeDatabase,
     /// The paper: subset + eq. 8 with ΔL at the struck joint only.
     Paper,
-    /// Ours: subset + eq. 8 with the chain prediction model (momentum through the pivot's
-    /// subtree, whole-body turn and root impulse).
+    /// Subset + eq. 8 with the chain prediction model (momentum through the pivot's subtree,
+    /// whole-body turn and root impulse).
     Chain,
-    /// Ours with a cross-fade instead of inertialization (to compare the transitions).
-    ChainCrossfade,
+    /// The chain prediction, eq. 8 plus the pose term, over the subset and its neighbouring
+    /// strength levels: the engine's default ([`crate::engine::RetrievalConfig::default`]).
+    Ours,
+    /// [`Method::Ours`] with a cross-fade instead of inertialization (to compare transitions).
+    OursCrossfade,
+    /// [`Method::Ours`] with the retrieved reaction layered onto the character's own motion
+    /// ([`crate::engine::blend::layer`]): the engine's default when the event has a twin.
+    OursLayered,
+    /// As [`Method::OursLayered`], the client playing the query's base capture (a playhead, as
+    /// in the paper), so the nominal motion is known instead of extrapolated.
+    OursLayeredPlayhead,
 }
 
 impl Method {
-    pub const ALL: [Method; 7] = [
+    pub const ALL: [Method; 10] = [
         Method::NoReaction,
         Method::RandomInSubset,
         Method::PoseNearest,
         Method::WholeDatabase,
         Method::Paper,
         Method::Chain,
-        Method::ChainCrossfade,
+        Method::Ours,
+        Method::OursCrossfade,
+        Method::OursLayered,
+        Method::OursLayeredPlayhead,
     ];
     pub fn name(self) -> &'static str {
         match self {
@@ -64,8 +77,11 @@ impl Method {
             Method::PoseNearest => "pose nearest neighbour",
             Method::WholeDatabase => "whole database (eq. 8, no subsets)",
             Method::Paper => "paper (subset + eq. 8, ΔL at struck joint)",
-            Method::Chain => "ours (subset + eq. 8, chain prediction)",
-            Method::ChainCrossfade => "ours, cross-fade blend",
+            Method::Chain => "subset + eq. 8, chain prediction",
+            Method::Ours => "ours (chain + eq. 8 + pose term, neighbour strengths)",
+            Method::OursCrossfade => "ours, cross-fade blend",
+            Method::OursLayered => "ours, reaction layered on the extrapolated motion",
+            Method::OursLayeredPlayhead => "ours, reaction layered, playhead on the base capture",
         }
     }
 }
@@ -75,8 +91,10 @@ impl Method {
 pub struct EvalOptions {
     /// Seconds compared after the push.
     pub window: f32,
-    /// Seconds of history given to the query.
+    /// Seconds of history given to the query (at most; less when the clip has less).
     pub history: f32,
+    /// Queries with less history than this (s) are skipped.
+    pub min_history: f32,
     /// At most this many queries (evenly spread over the labelled events); 0 = all.
     pub max_queries: usize,
     pub seed: u64,
@@ -87,6 +105,7 @@ impl Default for EvalOptions {
         Self {
             window: 1.5,
             history: 1.0,
+            min_history: 0.4,
             max_queries: 0,
             seed: 1,
         }
@@ -105,6 +124,16 @@ pub struct Outcome {
     pub skate_cm: f32,
     pub timings: StageTimings,
     pub total_us: u64,
+    /// Whether the motion type classified from the history was the query's (methods that
+    /// classify).
+    pub motion_ok: Option<bool>,
+}
+
+/// The ground truth's own figures on one query, for reference.
+#[derive(Clone, Debug, Serialize)]
+pub struct Reference {
+    pub smooth_ratio: f32,
+    pub skate_cm: f32,
 }
 
 /// Everything `recoil eval` reports.
@@ -115,6 +144,7 @@ pub struct EvalReport {
     pub events: usize,
     pub clips: usize,
     pub outcomes: Vec<Outcome>,
+    pub references: Vec<Reference>,
     pub window: f32,
 }
 
@@ -131,19 +161,20 @@ pub fn evaluate(engine: &Engine, opts: &EvalOptions) -> EvalReport {
     } else {
         labelled
     };
-    let pose_db = PoseFeatures::build(&index);
-    let results: Vec<Option<Vec<Outcome>>> = picked
+    let results: Vec<Option<(Vec<Outcome>, Reference)>> = picked
         .par_iter()
-        .map(|&q| evaluate_query(engine, &index, &pose_db, q, opts))
+        .map(|&q| evaluate_query(engine, &index, q, opts))
         .collect();
     let skipped = results.iter().filter(|r| r.is_none()).count();
-    let outcomes: Vec<Outcome> = results.into_iter().flatten().flatten().collect();
+    let (outcomes, references): (Vec<Vec<Outcome>>, Vec<Reference>) =
+        results.into_iter().flatten().unzip();
     EvalReport {
         queries: picked.len() - skipped,
         skipped,
         events: index.events.len(),
         clips: index.clips.len(),
-        outcomes,
+        outcomes: outcomes.into_iter().flatten().collect(),
+        references,
         window: opts.window,
     }
 }
@@ -151,18 +182,21 @@ pub fn evaluate(engine: &Engine, opts: &EvalOptions) -> EvalReport {
 fn evaluate_query(
     engine: &Engine,
     index: &super::Index,
-    pose_db: &PoseFeatures,
     q: usize,
     opts: &EvalOptions,
-) -> Option<Vec<Outcome>> {
+) -> Option<(Vec<Outcome>, Reference)> {
     let ev = &index.events[q];
     let rec = &index.clips[ev.clip];
     let clip = &rec.clip;
     let dt = clip.frame_time;
     let f = ev.frame;
     let n = (opts.window / dt).round() as usize + 1;
-    let hist = (opts.history / dt) as usize;
-    if f < hist.max(2) || f + n > clip.frames() || ev.force_heading.length() < 1e-6 {
+    let hist = ((opts.history / dt) as usize).min(f);
+    if (hist as f32) * dt < opts.min_history
+        || hist < 2
+        || f + n > clip.frames()
+        || ev.force_heading.length() < 1e-6
+    {
         return None;
     }
     let truth = clip.slice(f, f + n);
@@ -202,12 +236,13 @@ fn evaluate_query(
         let ctx = Ctx {
             engine,
             index,
-            pose_db,
+            query_clip: ev.clip,
+            twin: index.twins[q],
             session: &session,
             push: &push,
             exclude: &exclude,
         };
-        let (cont, event, timings) = run_method(&ctx, method, opts.seed ^ q as u64)?;
+        let (cont, event, timings, motion) = run_method(&ctx, method, opts.seed ^ q as u64)?;
         let total_us = t.elapsed().as_micros() as u64;
         let cont = cont.slice(0, n);
         let same_labels = match event {
@@ -236,34 +271,59 @@ fn evaluate_query(
             skate_cm: metrics::foot_skate_cm(&cont, &feet, ground, 0.05),
             timings,
             total_us,
+            motion_ok: motion.map(|m| m == ev.key.motion),
         });
     }
-    Some(out)
+    let reference = Reference {
+        smooth_ratio: metrics::peak_accel(
+            &before,
+            &truth,
+            &joints,
+            engine.config.blend.crossfade.max(0.3),
+        ) / p99,
+        skate_cm: metrics::foot_skate_cm(&truth, &feet, ground, 0.05),
+    };
+    Some((out, reference))
 }
 
 /// What every method of one query shares.
 struct Ctx<'a> {
     engine: &'a Engine,
     index: &'a super::Index,
-    pose_db: &'a PoseFeatures,
+    /// The query's own clip (never the "unperturbed" one).
+    query_clip: usize,
+    /// The query's unperturbed twin (base capture, frame), when known.
+    twin: Option<(usize, usize)>,
     session: &'a Session,
     push: &'a Perturbation,
     exclude: &'a (dyn Fn(usize) -> bool + Sync),
 }
 
-/// Runs one method; returns its continuation, the retrieved event (if any) and the timings.
-fn run_method(ctx: &Ctx, method: Method, seed: u64) -> Option<(Clip, Option<usize>, StageTimings)> {
+/// Runs one method; returns its continuation, the retrieved event (if any), the timings and the
+/// motion type it classified (if it did).
+fn run_method(
+    ctx: &Ctx,
+    method: Method,
+    seed: u64,
+) -> Option<(Clip, Option<usize>, StageTimings, Option<crate::labels::MotionType>)> {
     let Ctx {
         engine,
         index,
-        pose_db,
+        query_clip,
+        twin,
         session,
         push,
         exclude,
     } = *ctx;
-    let with_model = |model: PredictionModel| {
+    let with = |model: PredictionModel, retrieval: RetrievalConfig| {
         let mut config = engine.config.clone();
         config.predict.model = model;
+        config.retrieval = retrieval;
+        config.blend.layer = match method {
+            Method::OursLayered => Layering::Always,
+            Method::OursLayeredPlayhead => Layering::Playhead,
+            _ => Layering::Never,
+        };
         Engine {
             index: engine.index.clone(),
             config,
@@ -276,18 +336,20 @@ fn run_method(ctx: &Ctx, method: Method, seed: u64) -> Option<(Clip, Option<usiz
     let eng = match method {
         Method::NoReaction => {
             return Some((
-                no_reaction(engine, index, session)?,
+                no_reaction(engine, index, session, query_clip)?,
                 None,
                 StageTimings::default(),
+                None,
             ));
         }
         Method::PoseNearest => {
             let t = Instant::now();
-            let e = pose_db.nearest(index, session, exclude)?;
             let cur = react::current_motion(engine, session, index).ok()?;
+            let e = pose_nearest(index, session, &cur, exclude)?;
             let pred = dummy_prediction(&cur);
+            let replace = with(PredictionModel::Chain, RetrievalConfig::PAPER);
             let clip = react::continue_from(
-                engine,
+                &replace,
                 index,
                 session,
                 &cur,
@@ -299,22 +361,40 @@ fn run_method(ctx: &Ctx, method: Method, seed: u64) -> Option<(Clip, Option<usiz
                 retrieve_us: t.elapsed().as_micros() as u64,
                 ..Default::default()
             };
-            return Some((clip, Some(e), timings));
+            return Some((clip, Some(e), timings, None));
         }
         Method::RandomInSubset => {
             opts.pick = Pick::Random(seed);
-            with_model(PredictionModel::Chain)
+            with(PredictionModel::Chain, RetrievalConfig::PAPER)
         }
         Method::WholeDatabase => {
             opts.search = Search::Whole;
-            with_model(PredictionModel::Chain)
+            with(PredictionModel::Chain, RetrievalConfig::PAPER)
         }
-        Method::Paper => with_model(PredictionModel::Paper),
-        Method::Chain => with_model(PredictionModel::Chain),
-        Method::ChainCrossfade => {
+        Method::Paper => with(PredictionModel::Paper, RetrievalConfig::PAPER),
+        Method::Chain => with(PredictionModel::Chain, RetrievalConfig::PAPER),
+        Method::Ours => with(PredictionModel::Chain, engine.config.retrieval.clone()),
+        Method::OursCrossfade => {
             opts.blend = Some(BlendMethod::Crossfade);
-            with_model(PredictionModel::Chain)
+            with(PredictionModel::Chain, engine.config.retrieval.clone())
         }
+        Method::OursLayered | Method::OursLayeredPlayhead => {
+            with(PredictionModel::Chain, engine.config.retrieval.clone())
+        }
+    };
+    let played;
+    let session = match (method, twin) {
+        (Method::OursLayeredPlayhead, Some((clip, frame))) => {
+            played = Session {
+                playhead: Some(super::Playhead {
+                    clip,
+                    time: frame as f32 * index.clips[clip].clip.frame_time,
+                }),
+                ..session.clone()
+            };
+            &played
+        }
+        _ => session,
     };
     let r = react::react(&eng, session, push, &opts).ok()?;
     let event = index
@@ -325,6 +405,7 @@ fn run_method(ctx: &Ctx, method: Method, seed: u64) -> Option<(Clip, Option<usiz
         poses_to_clip(session, &r.continuation, r.frame_time),
         event,
         r.timings,
+        Some(r.motion),
     ))
 }
 
@@ -341,15 +422,27 @@ fn dummy_prediction(cur: &react::Current) -> super::predict::Prediction {
     }
 }
 
-/// The unperturbed motion after the push: the base capture's frames where the query's history
-/// matches a capture in the index (root within 5 cm over the history), else the extrapolation.
-fn no_reaction(engine: &Engine, index: &super::Index, session: &Session) -> Option<Clip> {
+/// The unperturbed motion after the push: the frames of an unlabelled capture (never the
+/// query's own clip, nor a simulated window) whose root matches the query's history within 5 cm,
+/// else the extrapolated nominal motion.
+fn no_reaction(
+    engine: &Engine,
+    index: &super::Index,
+    session: &Session,
+    query_clip: usize,
+) -> Option<Clip> {
     let cur = react::current_motion(engine, session, index).ok()?;
     let hist = &cur.motion.slice(0, cur.p + 1);
+    let mut simulated = vec![false; index.clips.len()];
+    for e in index.events.iter().filter(|e| e.labelled) {
+        simulated[e.clip] = true;
+    }
     let mut best: Option<(f32, usize, usize)> = None;
     for (ci, rec) in index.clips.iter().enumerate() {
         let c = &rec.clip;
-        if rec.topology != session.topology
+        if ci == query_clip
+            || simulated[ci]
+            || rec.topology != session.topology
             || (c.frame_time - hist.frame_time).abs() > 1e-5
             || c.frames() <= hist.frames()
         {
@@ -377,6 +470,23 @@ fn no_reaction(engine: &Engine, index: &super::Index, session: &Session) -> Opti
     })
 }
 
+/// The event whose pose features at its push frame are nearest the character's now, over every
+/// event of the skeleton kind (motion matching with no force at all).
+fn pose_nearest(
+    index: &super::Index,
+    session: &Session,
+    cur: &react::Current,
+    exclude: &(dyn Fn(usize) -> bool + Sync),
+) -> Option<usize> {
+    let q = super::features::pose_features(&cur.motion, cur.p);
+    (0..index.events.len())
+        .filter(|&e| !exclude(e) && index.clips[index.events[e].clip].topology == session.topology)
+        .map(|e| (e, super::features::distance2(&q, &index.pose_features[e])))
+        .filter(|(_, d)| d.is_finite())
+        .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)))
+        .map(|(e, _)| e)
+}
+
 fn poses_to_clip(session: &Session, poses: &[Pose], frame_time: f32) -> Clip {
     Clip {
         skeleton: session.skeleton.clone(),
@@ -388,80 +498,6 @@ fn poses_to_clip(session: &Session, poses: &[Pose], frame_time: f32) -> Clip {
             .collect(),
         translations: None,
     }
-}
-
-/// Motion-matching-style features at each event's push frame: positions of the feet, hands and
-/// head relative to the root and their velocities (× 0.1 s), root velocity, all in the heading
-/// frame.
-struct PoseFeatures {
-    features: Vec<Vec<f32>>,
-}
-
-impl PoseFeatures {
-    fn build(index: &super::Index) -> Self {
-        let features = index
-            .events
-            .par_iter()
-            .map(|e| features_at(&index.clips[e.clip].clip, e.frame))
-            .collect();
-        Self { features }
-    }
-
-    fn nearest(
-        &self,
-        index: &super::Index,
-        session: &Session,
-        exclude: &(dyn Fn(usize) -> bool + Sync),
-    ) -> Option<usize> {
-        let hist = super::session::history_clip(
-            &session.skeleton,
-            &session.history,
-            session.frame_time,
-            64,
-        )?;
-        let q = features_at(&hist, hist.frames() - 1);
-        (0..index.events.len())
-            .filter(|&e| {
-                !exclude(e) && index.clips[index.events[e].clip].topology == session.topology
-            })
-            .map(|e| {
-                (
-                    e,
-                    self.features[e]
-                        .iter()
-                        .zip(&q)
-                        .map(|(a, b)| (a - b).powi(2))
-                        .sum::<f32>(),
-                )
-            })
-            .min_by(|a, b| a.1.total_cmp(&b.1))
-            .map(|(e, _)| e)
-    }
-}
-
-fn features_at(clip: &Clip, f: usize) -> Vec<f32> {
-    use crate::mocap::names::Role;
-    let f = f.clamp(1, clip.frames().saturating_sub(1).max(1));
-    if clip.frames() < 2 {
-        return vec![];
-    }
-    let poses = crate::mocap::kinematics::forward_kinematics(&clip.slice(f - 1, f + 1));
-    let h = super::heading_at(clip, f);
-    let roles = crate::mocap::names::roles(&clip.skeleton);
-    let key: Vec<usize> = (0..clip.joints())
-        .filter(|&j| matches!(roles[j].0, Role::Foot | Role::Hand | Role::Head))
-        .collect();
-    let dt = clip.frame_time;
-    let mut out = Vec::new();
-    let root_v = (poses.position(1, 0) - poses.position(0, 0)) / dt;
-    out.extend(h.to_local_dir(root_v * 0.1).to_array());
-    for &j in &key {
-        let p = poses.position(1, j) - poses.position(1, 0);
-        let v = (poses.position(1, j) - poses.position(0, j)) / dt;
-        out.extend(h.to_local_dir(p).to_array());
-        out.extend(h.to_local_dir(v * 0.1).to_array());
-    }
-    out
 }
 
 /// Turns timed poses back into a clip (for tools and tests).

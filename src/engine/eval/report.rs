@@ -51,7 +51,7 @@ pub fn to_markdown(report: &EvalReport, dataset: &str) -> String {
     let _ = writeln!(s, "# recoil evaluation\n");
     let _ = writeln!(
         s,
-        "Data: {dataset}. {} clips, {} perturbation events; {} leave-one-out queries ({} skipped: too close to a clip's ends). Metrics over the {:.1} s after the push; the query itself and every clip made from the same base clip and push time are excluded from the candidates.\n",
+        "Data: {dataset}. {} clips, {} perturbation events; {} leave-one-out queries ({} skipped: less than 0.4 s of history or 1.5 s of future in the clip). Metrics over the {:.1} s after the push; the query itself and every clip made from the same base clip and push time are excluded from the candidates.\n",
         report.clips, report.events, report.queries, report.skipped, report.window
     );
     let _ = writeln!(
@@ -99,7 +99,7 @@ pub fn to_markdown(report: &EvalReport, dataset: &str) -> String {
         s,
         "\nStage times of the paper's method and ours (µs, mean): "
     );
-    for m in [Method::Paper, Method::Chain] {
+    for m in [Method::Paper, Method::Ours] {
         let os: Vec<&Outcome> = report.outcomes.iter().filter(|o| o.method == m).collect();
         let g = |h: fn(&Outcome) -> u64| mean(&os.iter().map(|o| h(o) as f32).collect::<Vec<_>>());
         let _ = writeln!(
@@ -111,6 +111,28 @@ pub fn to_markdown(report: &EvalReport, dataset: &str) -> String {
             g(|o| o.timings.locate_us),
             g(|o| o.timings.retrieve_us),
             g(|o| o.timings.blend_us)
+        );
+    }
+    let refs = &report.references;
+    let _ = writeln!(
+        s,
+        "\nThe ground truth itself, for reference: smoothness {:.2}, foot skate {:.1} cm.",
+        mean(&refs.iter().map(|r| r.smooth_ratio).collect::<Vec<_>>()),
+        mean(&refs.iter().map(|r| r.skate_cm).collect::<Vec<_>>())
+    );
+    let typed: Vec<bool> = report
+        .outcomes
+        .iter()
+        .filter(|o| o.method == Method::Ours)
+        .filter_map(|o| o.motion_ok)
+        .collect();
+    if !typed.is_empty() {
+        let _ = writeln!(
+            s,
+            "Motion type classified from the query's history: {:.0} % right ({} of {}).",
+            100.0 * typed.iter().filter(|&&b| b).count() as f32 / typed.len() as f32,
+            typed.iter().filter(|&&b| b).count(),
+            typed.len()
         );
     }
     let _ = writeln!(
