@@ -3,6 +3,9 @@
 //! over every subset; then the same on a 100× replicated index, against the whole-database scan.
 //!
 //! Besides criterion's means, prints p50/p99 (HDR histogram, bounded iterations).
+//!
+//! With `RECOIL_BENCH_DB=recoil.db` the index is the given database (the sample database of
+//! `recoil db build-sample`) instead, and the 100× index replicates its events in memory.
 
 use std::hint::black_box;
 use std::sync::Arc;
@@ -79,6 +82,32 @@ fn index(step: usize, replicate: usize) -> Index {
     Index::build(clips, events)
 }
 
+/// The database of `RECOIL_BENCH_DB`, when set.
+fn database_index() -> Option<Index> {
+    let path = std::env::var_os("RECOIL_BENCH_DB")?;
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    Some(rt.block_on(async {
+        let pool = recoil::store::open(std::path::Path::new(&path)).await.unwrap();
+        let index = recoil::store::load_index(&pool).await.unwrap();
+        pool.close().await;
+        index
+    }))
+}
+
+/// `idx` with every event `n` times (distinct groups).
+fn replicate(idx: &Index, n: usize) -> Index {
+    let mut events = Vec::with_capacity(idx.events.len() * n);
+    for r in 0..n {
+        for e in &idx.events {
+            let mut e = e.clone();
+            e.id = events.len() as i64;
+            e.group = format!("{}#{r}", e.group);
+            events.push(e);
+        }
+    }
+    Index::build(idx.clips.clone(), events)
+}
+
 fn percentiles(name: &str, mut f: impl FnMut(usize)) {
     let mut h = Histogram::<u64>::new(3).unwrap();
     let start = Instant::now();
@@ -112,9 +141,11 @@ fn push(i: usize) -> Perturbation {
 fn sessions(engine: &Engine) -> Vec<Session> {
     let idx = engine.index.load();
     (0..idx.clips.len())
+        .filter(|&c| idx.subsets_of(&idx.clips[c].topology).next().is_some())
         .map(|c| {
             let mut s = engine.session(&idx.clips[c].topology, 70.0, 1.78).unwrap();
-            s.set_playhead(c, 3.0, idx.clips.len()).unwrap();
+            let t = (idx.clips[c].clip.duration() * 0.5).min(3.0);
+            s.set_playhead(c, t, idx.clips.len()).unwrap();
             s
         })
         .collect()
@@ -126,15 +157,22 @@ fn bench(c: &mut Criterion) {
     if !std::env::args().any(|a| a == "--bench") {
         return;
     }
+    let from_db = database_index();
+    let source = if from_db.is_some() {
+        "the database of RECOIL_BENCH_DB"
+    } else {
+        "a synthetic sample-sized index of LAFAN1 captures"
+    };
     let engine = Engine::new(
-        Arc::new(IndexHandle::new(index(5, 1))),
+        Arc::new(IndexHandle::new(from_db.unwrap_or_else(|| index(5, 1)))),
         EngineConfig::default(),
     );
     let idx = engine.index.load();
     println!(
-        "sample-sized index: {} events in {} subsets",
+        "index: {source}: {} events in {} subsets, {} clips",
         idx.events.len(),
-        idx.subsets.len()
+        idx.subsets.len(),
+        idx.clips.len()
     );
     let sess = sessions(&engine);
     let weights = recoil::engine::retrieve::joint_weights(
@@ -148,6 +186,9 @@ fn bench(c: &mut Criterion) {
         2.5,
     );
     let joints = sess[0].skeleton.len();
+    let q_event = (0..idx.events.len())
+        .find(|&e| idx.clips[idx.events[e].clip].topology == sess[0].topology)
+        .unwrap();
     let query = |e: usize| {
         Query::new(
             &Samples {
@@ -159,8 +200,14 @@ fn bench(c: &mut Criterion) {
             weights.clone(),
         )
     };
-    let keys: Vec<_> = idx.subsets.keys().cloned().collect();
-    let q0 = query(0);
+    // Subsets of the first session's skeleton kind (the query's momenta are of that kind).
+    let keys: Vec<_> = idx
+        .subsets
+        .keys()
+        .filter(|(t, _)| *t == sess[0].topology)
+        .cloned()
+        .collect();
+    let q0 = query(q_event);
     c.bench_function("retrieve: eq. 8 over the located subset", |b| {
         let mut i = 0;
         b.iter(|| {
@@ -182,11 +229,21 @@ fn bench(c: &mut Criterion) {
             black_box(engine.react(&sess[i % sess.len()], &push(i)).unwrap())
         })
     });
-    percentiles("react (whole push), sample-sized index", |i| {
-        black_box(engine.react(&sess[i % sess.len()], &push(i)).unwrap());
+    let mut stage = Histogram::<u64>::new(3).unwrap();
+    percentiles("react (whole push)", |i| {
+        let r = engine.react(&sess[i % sess.len()], &push(i)).unwrap();
+        stage
+            .record(r.timings.locate_us + r.timings.retrieve_us)
+            .unwrap();
+        black_box(r);
     });
+    println!(
+        "react's locate + retrieve stages (engine defaults: pose term, neighbour strengths): p50={} µs p99={} µs",
+        stage.value_at_quantile(0.5),
+        stage.value_at_quantile(0.99)
+    );
 
-    let big = index(5, 100);
+    let big = replicate(&idx, 100);
     println!(
         "100x index: {} events in {} subsets",
         big.events.len(),

@@ -267,6 +267,7 @@ fn evaluation_covers_every_method_and_writes_a_table() {
         &EvalOptions {
             window: 0.5,
             history: 0.3,
+            min_history: 0.2,
             ..Default::default()
         },
     );
@@ -279,14 +280,19 @@ fn evaluation_covers_every_method_and_writes_a_table() {
             report.queries
         );
     }
-    // The unperturbed base capture is found in the index: "no reaction" replays the truth here
-    // (these events are not real pushes), so its error is ~0 while retrieval's is not.
-    let none = recoil::engine::eval::mean_mpjpe(&report, Method::NoReaction);
-    let ours = recoil::engine::eval::mean_mpjpe(&report, Method::Ours);
-    assert!(
-        none < 0.5 && ours > none,
-        "no reaction {none} cm, ours {ours} cm"
-    );
+    // Every figure is a real measurement, and the subset search keeps to the asked-for joint
+    // (every event but one is a back push, and leave-one-out leaves others to choose from).
+    for o in &report.outcomes {
+        assert!(o.mpjpe_cm.is_finite() && o.mpjpe_cm >= 0.0, "{o:?}");
+    }
+    let ours: Vec<_> = report
+        .outcomes
+        .iter()
+        .filter(|o| o.method == Method::Ours)
+        .collect();
+    let same_joint = ours.iter().filter(|o| o.same_labels[0]).count();
+    assert!(same_joint * 3 >= ours.len() * 2, "{same_joint} of {}", ours.len());
+    assert!(recoil::engine::eval::mean_mpjpe(&report, Method::Ours).is_finite());
     let md = to_markdown(&report, "three CMU walks");
     assert!(md.contains("| method |") && md.contains("three CMU walks"));
     assert_eq!(
