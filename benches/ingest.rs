@@ -90,7 +90,16 @@ fn bench_load(c: &mut Criterion) {
     let tmp = tempfile::tempdir().unwrap();
     let m = stand_in_labels(&d);
     let files = store::ingest::manifest_files(&m);
+    // RECOIL_BENCH_DB: measure a copy of that database (the sample of `recoil db build-sample`)
+    // instead of the stand-in one.
+    let given = std::env::var_os("RECOIL_BENCH_DB").map(std::path::PathBuf::from);
     let pool = rt.block_on(async {
+        if let Some(db) = &given {
+            let copy = tmp.path().join("given.db");
+            std::fs::copy(db, &copy).unwrap();
+            eprintln!("load_index on a copy of {}", db.display());
+            return store::open(&copy).await.unwrap();
+        }
         let pool = store::open(&tmp.path().join("sample.db")).await.unwrap();
         let o = IngestOptions {
             manifest: Some(m),
