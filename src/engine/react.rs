@@ -250,7 +250,9 @@ pub fn react(
     let t = Instant::now();
     let query = Query::new(&prediction.momenta, weights(engine, session));
     let top = engine.config.runner_ups + 1;
-    let ranked = match opts.pick {
+    // Layering needs an event with an unperturbed twin: prefer those, when there are any.
+    let needs_twin = |e: usize| exclude(e) || index.twins[e].is_none();
+    let rank = |exclude: &(dyn Fn(usize) -> bool + Sync)| match opts.pick {
         Pick::Best if rc.pose_weight == 0.0 && neighbours.is_empty() => {
             retrieve::scan(&query, subset, top, exclude)
         }
@@ -276,6 +278,14 @@ pub fn react(
         }
         Pick::Random(seed) => random_pick(&query, subset, seed, exclude),
     };
+    let mut ranked = if layering(engine, &cur) {
+        rank(&needs_twin)
+    } else {
+        Vec::new()
+    };
+    if ranked.is_empty() {
+        ranked = rank(exclude);
+    }
     let best = *ranked
         .first()
         .ok_or_else(|| EngineError::NoData(format!("subset {key} has no candidate left")))?;
@@ -352,6 +362,15 @@ fn random_pick(
     }]
 }
 
+/// Whether the reaction is layered onto the character's motion (events with a twin only).
+fn layering(engine: &Engine, cur: &Current) -> bool {
+    match engine.config.blend.layer {
+        blend::Layering::Never => false,
+        blend::Layering::Playhead => cur.known_type.is_some(),
+        blend::Layering::Always => true,
+    }
+}
+
 /// The blended continuation onto event `event` of the index.
 pub(crate) fn continue_from(
     engine: &Engine,
@@ -366,12 +385,7 @@ pub(crate) fn continue_from(
     let rec = &index.clips[ev.clip];
     let dt = cur.motion.frame_time;
     let n = (engine.config.blend.duration / dt).ceil() as usize + 1;
-    let layered = match engine.config.blend.layer {
-        blend::Layering::Never => false,
-        blend::Layering::Playhead => cur.known_type.is_some(),
-        blend::Layering::Always => true,
-    };
-    if layered
+    if layering(engine, cur)
         && let Some((tc, tf)) = index.twins[event]
     {
         let twin = &index.clips[tc].clip;

@@ -116,6 +116,8 @@ impl Default for EvalOptions {
 #[derive(Clone, Debug, Serialize)]
 pub struct Outcome {
     pub method: Method,
+    /// Database id of the query's event.
+    pub query: i64,
     pub mpjpe_cm: f32,
     pub root_cm: f32,
     /// Retrieved event has the query's exertion, strength, direction, motion type.
@@ -259,6 +261,7 @@ fn evaluate_query(
         };
         out.push(Outcome {
             method,
+            query: ev.id,
             mpjpe_cm: metrics::mpjpe_cm(&cont, &truth, &joints),
             root_cm: metrics::root_error_cm(&cont, &truth),
             same_labels,
