@@ -87,7 +87,9 @@ fn database_index() -> Option<Index> {
     let path = std::env::var_os("RECOIL_BENCH_DB")?;
     let rt = tokio::runtime::Runtime::new().unwrap();
     Some(rt.block_on(async {
-        let pool = recoil::store::open(std::path::Path::new(&path)).await.unwrap();
+        let pool = recoil::store::open(std::path::Path::new(&path))
+            .await
+            .unwrap();
         let index = recoil::store::load_index(&pool).await.unwrap();
         pool.close().await;
         index

@@ -74,7 +74,15 @@ fn eval_on_a_small_database_writes_the_table_and_eq8_beats_random() {
     let mocap_s = mocap.display().to_string();
     let (m_s, db_s) = (m.display().to_string(), db.display().to_string());
     recoil(
-        &["ingest", "--manifest", &m_s, "--root", &mocap_s, "--db", &db_s],
+        &[
+            "ingest",
+            "--manifest",
+            &m_s,
+            "--root",
+            &mocap_s,
+            "--db",
+            &db_s,
+        ],
         dir.path(),
     );
 
@@ -106,7 +114,10 @@ fn eval_on_a_small_database_writes_the_table_and_eq8_beats_random() {
     let md = std::fs::read_to_string(&out).unwrap();
     assert!(md.starts_with("# recoil evaluation"), "{md}");
     assert!(md.contains("CMU walks, one labelled subset"));
-    assert!(!md.contains("stale table") && md.ends_with("our notes\n"), "{md}");
+    assert!(
+        !md.contains("stale table") && md.ends_with("our notes\n"),
+        "{md}"
+    );
     let table: Vec<&str> = md.lines().filter(|l| l.starts_with('|')).collect();
     let columns = table[0].matches('|').count();
     assert!(table[0].starts_with("| method | queries | MPJPE cm (mean)"));
@@ -120,10 +131,15 @@ fn eval_on_a_small_database_writes_the_table_and_eq8_beats_random() {
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let queries = report["queries"].as_u64().unwrap() as usize;
-    assert!(queries * 10 >= labelled * 8, "{queries} of {labelled} queries ran");
+    assert!(
+        queries * 10 >= labelled * 8,
+        "{queries} of {labelled} queries ran"
+    );
     let mut sums: HashMap<String, (f64, usize)> = HashMap::new();
     for o in report["outcomes"].as_array().unwrap() {
-        let e = sums.entry(o["method"].as_str().unwrap().to_string()).or_default();
+        let e = sums
+            .entry(o["method"].as_str().unwrap().to_string())
+            .or_default();
         e.0 += o["mpjpe_cm"].as_f64().unwrap();
         e.1 += 1;
     }

@@ -291,7 +291,11 @@ fn evaluation_covers_every_method_and_writes_a_table() {
         .filter(|o| o.method == Method::Ours)
         .collect();
     let same_joint = ours.iter().filter(|o| o.same_labels[0]).count();
-    assert!(same_joint * 3 >= ours.len() * 2, "{same_joint} of {}", ours.len());
+    assert!(
+        same_joint * 3 >= ours.len() * 2,
+        "{same_joint} of {}",
+        ours.len()
+    );
     assert!(recoil::engine::eval::mean_mpjpe(&report, Method::Ours).is_finite());
     let md = to_markdown(&report, "three CMU walks");
     assert!(md.contains("| method |") && md.contains("three CMU walks"));
@@ -301,4 +305,84 @@ fn evaluation_covers_every_method_and_writes_a_table() {
             .count(),
         Method::ALL.len()
     );
+}
+
+#[test]
+fn layering_adds_only_the_reaction_to_the_characters_motion() {
+    use glam::Quat;
+    use recoil::engine::blend::layer;
+    let twin = load("cmu/walk/07_01.bvh").slice(0, 120);
+    let nominal = load("cmu/walk/07_02.bvh").slice(0, 120);
+    let j = twin.joints();
+    // The "pushed" clip: the twin plus a growing lean of joint 3 and a root drift to +X.
+    let mut pushed = twin.clone();
+    for f in 0..pushed.frames() {
+        let s = f as f32 / 119.0;
+        pushed.root_translation[f] += Vec3::new(0.2 * s, 0.0, 0.0);
+        let q = &mut pushed.rotations[f * j + 3];
+        *q = (Quat::from_rotation_z(0.5 * s) * *q).normalize();
+    }
+    let turn = Quat::from_rotation_y(std::f32::consts::FRAC_PI_2);
+    // No reaction: the character's motion comes back unchanged.
+    let same = layer(&nominal, &twin, &twin, turn, 1.0);
+    for f in 0..nominal.frames() {
+        assert!((same.root_translation[f] - nominal.root_translation[f]).length() < 1e-5);
+        for k in 0..j {
+            assert!(quat_angle(same.rotations[f * j + k], nominal.rotations[f * j + k]) < 1e-3);
+        }
+    }
+    // The reaction: starts on the character's pose, the lean lands on joint 3 only, the drift is
+    // turned into the character's heading (+X → −Z for a quarter turn) and scaled.
+    let out = layer(&nominal, &pushed, &twin, turn, 0.5);
+    assert!((out.root_translation[0] - nominal.root_translation[0]).length() < 1e-5);
+    let drift = out.root_translation[119] - nominal.root_translation[119];
+    assert!(
+        (drift - Vec3::new(0.0, 0.0, -0.1)).length() < 1e-4,
+        "{drift}"
+    );
+    let lean = quat_angle(out.rotations[119 * j + 3], nominal.rotations[119 * j + 3]);
+    assert!((lean - 0.5).abs() < 1e-3, "{lean}");
+    assert!(quat_angle(out.rotations[119 * j + 4], nominal.rotations[119 * j + 4]) < 1e-3);
+}
+
+#[test]
+fn a_simulated_window_finds_its_base_capture_as_twin() {
+    let base = load("cmu/walk/07_01.bvh");
+    let window = base.slice(20, 200);
+    let topology = base.skeleton.topology_id();
+    let body = BodyModel::default_for(&base.skeleton);
+    let rec = |id: i64, name: &str, clip: Clip| ClipRecord {
+        id,
+        name: name.into(),
+        topology: topology.clone(),
+        motion: MotionType::Walk,
+        clip: Arc::new(clip),
+        mass: 70.0,
+        height: 1.78,
+    };
+    let momenta = event_momenta(&body, &window, 50);
+    let event = |clip: usize, frame: usize, group: &str| EventRecord {
+        id: clip as i64,
+        clip,
+        frame,
+        key: key(Exertion::Back, Strength::B, Direction::Front),
+        force_heading: Vec3::new(0.0, 0.0, -200.0),
+        impulse: 20.0,
+        labelled: true,
+        group: group.into(),
+        momenta: momenta.clone(),
+    };
+    let index = Index::build(
+        vec![
+            rec(1, "07_01", base.clone()),
+            rec(2, "07_01_f70_back_b_front", window.clone()),
+            rec(3, "07_02_f70_back_b_front", window),
+        ],
+        vec![
+            event(1, 50, "07_01@0.417"),
+            // Its base is not in the index: no twin.
+            event(2, 50, "07_02@0.417"),
+        ],
+    );
+    assert_eq!(index.twins, vec![Some((0, 70)), None]);
 }

@@ -229,7 +229,11 @@ pub fn layer(nominal: &Clip, pushed: &Clip, twin: &Clip, turn: Quat, scale: f32)
         for k in 0..j {
             let i = f * j + k;
             let delta = pushed.rotations[i] * twin.rotations[i].inverse();
-            let delta = if k == 0 { turn * delta * turn.inverse() } else { delta };
+            let delta = if k == 0 {
+                turn * delta * turn.inverse()
+            } else {
+                delta
+            };
             out.rotations[i] = (delta * out.rotations[i]).normalize();
         }
     }
@@ -238,4 +242,3 @@ pub fn layer(nominal: &Clip, pushed: &Clip, twin: &Clip, turn: Quat, scale: f32)
     }
     out
 }
-

@@ -23,7 +23,8 @@ pub fn pose_features(clip: &Clip, f: usize) -> Vec<f32> {
     let root_v = (poses.position(1, 0) - poses.position(0, 0)) / dt;
     let mut out = Vec::with_capacity(3 + 6 * 5);
     out.extend(h.to_local_dir(root_v * VELOCITY_HORIZON).to_array());
-    for j in (0..clip.joints()).filter(|&j| matches!(roles[j].0, Role::Foot | Role::Hand | Role::Head))
+    for j in
+        (0..clip.joints()).filter(|&j| matches!(roles[j].0, Role::Foot | Role::Hand | Role::Head))
     {
         let p = poses.position(1, j) - poses.position(1, 0);
         let v = (poses.position(1, j) - poses.position(0, j)) / dt;

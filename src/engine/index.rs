@@ -115,9 +115,7 @@ fn find_twin(
     let (d, f) = (back..bc.frames())
         .map(|f| {
             let d: f32 = (0..=back)
-                .map(|k| {
-                    (bc.root_translation[f - k] - ec.root_translation[e.frame - k]).length()
-                })
+                .map(|k| (bc.root_translation[f - k] - ec.root_translation[e.frame - k]).length())
                 .sum::<f32>()
                 / (back + 1) as f32;
             (d, f)
@@ -165,8 +163,11 @@ impl Index {
                 .collect()
         };
         let twins = {
-            let labelled: std::collections::HashSet<usize> =
-                events.iter().filter(|e| e.labelled).map(|e| e.clip).collect();
+            let labelled: std::collections::HashSet<usize> = events
+                .iter()
+                .filter(|e| e.labelled)
+                .map(|e| e.clip)
+                .collect();
             let by_name: HashMap<&str, usize> = clips
                 .iter()
                 .enumerate()
@@ -177,7 +178,13 @@ impl Index {
                 use rayon::prelude::*;
                 events
                     .par_iter()
-                    .map(|e| if e.labelled { find_twin(&clips, &by_name, e) } else { None })
+                    .map(|e| {
+                        if e.labelled {
+                            find_twin(&clips, &by_name, e)
+                        } else {
+                            None
+                        }
+                    })
                     .collect()
             }
         };
@@ -220,7 +227,11 @@ impl Index {
             .iter()
             .map(|e| e.momenta.len() * 12 + std::mem::size_of::<EventRecord>())
             .sum::<usize>()
-            + self.pose_features.iter().map(|p| p.len() * 4 + 24).sum::<usize>();
+            + self
+                .pose_features
+                .iter()
+                .map(|p| p.len() * 4 + 24)
+                .sum::<usize>();
         let clips: usize = self
             .clips
             .iter()

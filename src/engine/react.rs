@@ -313,7 +313,11 @@ pub fn react(
         subset: key,
         fallback_from: (key != want && opts.search == Search::Subset).then_some(want),
         score: best.score,
-        candidates: subset.events.len() + neighbours.iter().map(|(_, s)| s.events.len()).sum::<usize>(),
+        candidates: subset.events.len()
+            + neighbours
+                .iter()
+                .map(|(_, s)| s.events.len())
+                .sum::<usize>(),
         runner_ups: ranked
             .iter()
             .skip(1)

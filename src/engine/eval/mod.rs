@@ -308,7 +308,12 @@ fn run_method(
     ctx: &Ctx,
     method: Method,
     seed: u64,
-) -> Option<(Clip, Option<usize>, StageTimings, Option<crate::labels::MotionType>)> {
+) -> Option<(
+    Clip,
+    Option<usize>,
+    StageTimings,
+    Option<crate::labels::MotionType>,
+)> {
     let Ctx {
         engine,
         index,
