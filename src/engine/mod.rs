@@ -146,6 +146,9 @@ pub struct Retrieval {
     pub candidates: usize,
     /// Next best (event id, score).
     pub runner_ups: Vec<(i64, f32)>,
+    /// The reaction was layered onto the character's own motion ([`blend::layer`]) rather than
+    /// blended onto the retrieved clip.
+    pub layered: bool,
 }
 
 /// The answer to a push.

@@ -323,6 +323,7 @@ pub fn react(
             .skip(1)
             .map(|c| (index.events[c.event].id, c.score))
             .collect(),
+        layered: layering(engine, &cur) && index.twins[best.event].is_some(),
     };
     let t0 = session.current().map_or(0.0, |p| p.time);
     Ok(Reaction {

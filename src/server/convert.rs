@@ -267,6 +267,7 @@ pub fn pb_retrieval(
         clip_name: q.clip_name.clone(),
         db_event_id: q.event_id,
         subset: Some(pb_key(&q.subset)),
+        layered: q.layered,
         fallback: q.fallback_from.is_some(),
         requested: Some(pb_key(q.fallback_from.as_ref().unwrap_or(&q.subset))),
         score: q.score,
