@@ -137,7 +137,8 @@ pub struct Retrieval {
     pub event_id: i64,
     /// Frame of the retrieved clip where its push lands.
     pub event_frame: usize,
-    /// The subset searched.
+    /// The subset located (with `retrieval.neighbour_cost` set, its neighbours one strength
+    /// level away were searched too).
     pub subset: SubsetKey,
     /// The subset asked for, when it was empty and `subset` is its nearest neighbour.
     pub fallback_from: Option<SubsetKey>,

@@ -252,12 +252,16 @@ pub fn react(
     let top = engine.config.runner_ups + 1;
     // Layering needs an event with an unperturbed twin: prefer those, when there are any.
     let needs_twin = |e: usize| exclude(e) || index.twins[e].is_none();
+    let q_pose = if rc.pose_weight > 0.0 {
+        super::features::pose_features(&cur.motion, cur.p)
+    } else {
+        Vec::new()
+    };
     let rank = |exclude: &(dyn Fn(usize) -> bool + Sync)| match opts.pick {
         Pick::Best if rc.pose_weight == 0.0 && neighbours.is_empty() => {
             retrieve::scan(&query, subset, top, exclude)
         }
         Pick::Best => {
-            let q_pose = super::features::pose_features(&cur.motion, cur.p);
             let pose_cost = |e: usize| {
                 if rc.pose_weight == 0.0 {
                     return 0.0;
