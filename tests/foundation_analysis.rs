@@ -187,10 +187,12 @@ fn a_synthetic_shove_is_found_with_its_frame_and_direction() {
     assert_eq!(det.len(), 1, "{det:?}");
     let d = det[0];
     let centre = k + (ramp / 2.0 / c.frame_time) as usize;
+    // The push lands at its start (the onset), the acceleration peaks in its middle.
+    assert!(d.frame.abs_diff(k) <= 2, "onset {} vs {k}", d.frame);
     assert!(
-        d.frame.abs_diff(centre) <= 6,
-        "frame {} vs {centre}",
-        d.frame
+        d.peak_frame.abs_diff(centre) <= 6,
+        "peak {} vs {centre}",
+        d.peak_frame
     );
     assert_eq!(d.direction, Direction::Right, "{d:?}");
     assert!(
@@ -204,7 +206,7 @@ fn a_synthetic_shove_is_found_with_its_frame_and_direction() {
     let n = (1.5 / c.frame_time) as usize;
     let w = c.slice(centre - n / 2, centre + n / 2);
     let got = analysis::detect_window(&w, &body, &cfg, noise).expect("window detection");
-    assert!(got.frame.abs_diff(n / 2) <= 6, "{got:?}");
+    assert!(got.frame.abs_diff(n / 2 - (centre - k)) <= 2, "{got:?}");
     assert!(
         analysis::detect_window(
             &clean.slice(centre - n / 2, centre + n / 2),

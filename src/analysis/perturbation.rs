@@ -13,7 +13,9 @@
 //!    [`DetectorConfig::min_accel`] (an absolute floor: a short clip of steady walking has a
 //!    tiny MAD), at least [`DetectorConfig::refractory`] seconds after the previous one (a push
 //!    and the recovery steps it causes count once).
-//! 4. Features over the peak (above half its height, widened by the smoothing, at most
+//! 4. The push lands at the peak's onset: its steepest rise within the run above half its height
+//!    before it (for a short push smoothed by the Gaussian, its start; the peak is its middle).
+//! 5. Features over the peak (above half its height, widened by the smoothing, at most
 //!    ±[`DetectorConfig::window`] s): Δv of the COM, in the heading
 //!    frame of the peak frame (→ [`Direction`]); the impulse m·|Δv_xz| (N·s, → [`Strength`]); the
 //!    struck segment: of the exertion joints (back, waist, shoulders), the one whose own velocity
@@ -96,10 +98,13 @@ pub struct NoiseLevel {
 /// One detected perturbation and its estimated force features.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Detection {
-    /// Frame of the peak horizontal COM acceleration.
+    /// Frame where the push lands: the onset of the acceleration peak (its steepest rise, in the
+    /// run of frames above half the peak's height before it).
     pub frame: usize,
     /// Its time (s) from the clip's first frame.
     pub time: f32,
+    /// Frame of the peak horizontal COM acceleration (the middle of a short push).
+    pub peak_frame: usize,
     /// Robust z-score of the peak against the clip's noise.
     pub score: f32,
     /// Horizontal COM acceleration at the peak (m/s²).
@@ -265,9 +270,17 @@ fn features_at(
     let delta_v = heading.to_local_dir(dv_world);
     let impulse = body.total_mass * horizontal(dv_world).length();
     let duration = (left + right + 1) as f32 * dt;
+    // The steepest rise before the peak: for a push smoothed by the Gaussian, its start.
+    let onset = (f - left..=f)
+        .max_by(|&i, &j| {
+            let rise = |k: usize| s.com_accel[k] - s.com_accel[k.saturating_sub(1)];
+            rise(i).total_cmp(&rise(j)).then(j.cmp(&i))
+        })
+        .unwrap_or(f);
     Detection {
-        frame: f,
-        time: f as f32 * dt,
+        frame: onset,
+        time: onset as f32 * dt,
+        peak_frame: f,
         score: (s.accel[f] - noise.median) / noise.sigma,
         accel: s.com_accel[f],
         statistic: s.accel[f],
