@@ -254,12 +254,10 @@ pub fn event_momenta(
     clip: &Clip,
     frame: usize,
 ) -> Vec<Vec3> {
-    use crate::physics::momentum::{SAMPLE_INTERVAL, clip_momenta, resample};
-    let (_, local, _) = clip_momenta(body, clip);
-    resample(
-        &local,
-        clip.joints(),
-        clip.frame_time,
+    use crate::physics::momentum::{SAMPLE_INTERVAL, sampled_momenta};
+    sampled_momenta(
+        body,
+        clip,
         frame as f32 * clip.frame_time,
         SAMPLE_INTERVAL,
         SAMPLES_PER_MATCH,

@@ -168,9 +168,8 @@ pub fn predict(
             };
         }
     }
-    let (_, local, _) = momentum::clip_momenta(body, &out);
     let t0 = (p - start) as f32 * dt;
-    let momenta = momentum::resample(&local, n, dt, t0, SAMPLE_INTERVAL, SAMPLES_PER_MATCH);
+    let momenta = momentum::sampled_momenta(body, &out, t0, SAMPLE_INTERVAL, SAMPLES_PER_MATCH);
     let frames = out.slice(p - start, out.frames());
     Prediction {
         frames,

@@ -198,6 +198,48 @@ pub fn clip_momenta(
     (poses, local, headings)
 }
 
+/// Heading-frame joint momenta of `clip` sampled every `interval` seconds from `start` (at most
+/// `max` samples): the same values as [`resample`] of [`clip_momenta`]'s, computed only on the
+/// frames the samples need (each sample's two frames and their neighbours), so a short query
+/// does not pay for the kinematics of every frame.
+pub fn sampled_momenta(
+    body: &BodyModel,
+    clip: &crate::mocap::Clip,
+    start: f32,
+    interval: f32,
+    max: usize,
+) -> Samples {
+    let (frames, joints, dt) = (clip.frames(), clip.joints(), clip.frame_time);
+    let mut values = Vec::new();
+    if frames > 0 && interval > 0.0 && dt > 0.0 {
+        let last = (frames - 1) as f32 * dt;
+        for s in 0..max {
+            let t = start + s as f32 * interval;
+            if t > last + 1e-4 || t < -1e-4 {
+                break;
+            }
+            let x = (t / dt).clamp(0.0, (frames - 1) as f32);
+            let (f0, a) = (x.floor() as usize, x.fract());
+            let f1 = (f0 + 1).min(frames - 1);
+            // Central differences at f0 and f1 need f0 − 1 and f1 + 1; at the clip's ends the
+            // slice ends there too, so the one-sided differences are the whole clip's.
+            let lo = f0.saturating_sub(1);
+            let hi = (f1 + 2).min(frames);
+            let (_, local, _) = clip_momenta(body, &clip.slice(lo, hi));
+            let (r0, r1) = ((f0 - lo) * joints, (f1 - lo) * joints);
+            for j in 0..joints {
+                values.push(local[r0 + j].lerp(local[r1 + j], a));
+            }
+        }
+    }
+    Samples {
+        interval,
+        start,
+        joints,
+        values,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
