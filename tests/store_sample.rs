@@ -1,6 +1,6 @@
 //! The sample database from the shared captures (all of `mocap::data_dir()`, with
-//! config/mocap-sample.toml and the analysis detector), plus a labelled set through the
-//! simulated-set hook; built twice to show it tops up idempotently.
+//! config/mocap-sample.toml and the analysis detector), plus a real simulated labelled set;
+//! built twice to show it tops up idempotently.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -13,31 +13,22 @@ fn data() -> PathBuf {
 }
 
 #[tokio::test]
-async fn the_sample_database_holds_every_shared_capture_and_the_hooked_labelled_set() {
+async fn the_sample_database_holds_every_shared_capture_and_a_simulated_labelled_set() {
     let (d, tmp) = (data(), tempfile::tempdir().unwrap());
-    // Stand-in for `simulate-pushes --preset sample` output (BVH windows + one manifest): a
-    // window of a real walk, written as BVH, with one labelled push.
-    let mut base = recoil::mocap::bvh::read_file(d.join("cmu/walk/07_01.bvh")).unwrap();
-    base.apply(&recoil::mocap::LoadOptions {
-        scale: recoil::mocap::Scale::Fixed(0.01),
-        fps: None,
-        skip_frames: 1,
-    });
-    let window = tmp.path().join("07_01_w0.bvh");
-    std::fs::write(
-        &window,
-        recoil::mocap::bvh::to_string(&base.slice(20, 200), 0.01),
-    )
-    .unwrap();
-    let sim = tmp.path().join("sim.toml");
-    std::fs::write(
-        &sim,
-        "[[clip]]\npath = \"07_01_w0.bvh\"\nmotion = \"walk\"\nscale = 0.01\n\
-         source = \"cmu/walk/07_01.bvh\"\n[[clip.perturbation]]\nframe = 50\n\
-         exertion = \"right_shoulder\"\nstrength = \"b\"\ndirection = \"left\"\n\
-         force = [-200.0, 0.0, 0.0]\nduration = 0.1\nimpulse = 20.0\n",
-    )
-    .unwrap();
+    // A real simulated set: six pushes of `recoil simulate-pushes --preset sample`, spread over
+    // the plan (BVH windows + one manifest).
+    let out = tmp.path().join("sim");
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_recoil"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(["simulate-pushes", "--input"])
+        .arg(&d)
+        .arg("--out")
+        .arg(&out)
+        .args(["--preset", "sample", "--seed", "5", "--limit", "6"])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let sim = out.join("manifest.toml");
     let opts = SampleOptions {
         mocap_dir: d.clone(),
         db_path: tmp.path().join("sample.db"),
@@ -56,9 +47,9 @@ async fn the_sample_database_holds_every_shared_capture_and_the_hooked_labelled_
         "every capture the manifest lists"
     );
     let sim = s.simulated.as_ref().unwrap();
-    assert_eq!((sim.ingested, sim.events), (1, 1), "{sim:?}");
+    assert_eq!((sim.ingested, sim.events), (6, 6), "{sim:?}");
     assert_eq!(s.db.skeletons.len(), 3, "CMU Daz, CMU ASF, LAFAN1");
-    assert_eq!(s.db.clips as usize, m.clips.len() + 1);
+    assert_eq!(s.db.clips as usize, m.clips.len() + 6);
     let detected: i64 = s.db.subsets.iter().map(|x| x.events - x.labelled).sum();
     assert!(
         detected > 0,
@@ -77,10 +68,21 @@ async fn the_sample_database_holds_every_shared_capture_and_the_hooked_labelled_
 
     let pool = store::open(&opts.db_path).await.unwrap();
     let (index, stats) = store::load_index_with_stats(&pool).await.unwrap();
-    assert_eq!(index.clips.len(), m.clips.len() + 1);
+    assert_eq!(index.clips.len(), m.clips.len() + 6);
     assert_eq!(stats.events as i64, s.db.events);
-    let labelled: Vec<_> = index.events.iter().filter(|e| e.labelled).collect();
-    assert_eq!(labelled.len(), 1);
-    assert_eq!(labelled[0].group, format!("07_01@{:.3}", 50.0 / 120.0));
+    let labelled: Vec<usize> = (0..index.events.len())
+        .filter(|&e| index.events[e].labelled)
+        .collect();
+    assert_eq!(labelled.len(), 6);
     assert!(index.events.iter().all(|e| !e.momenta.is_empty()));
+    // Every simulated window finds the capture it was made from, at the push: its group names
+    // the base clip, and the base's frames before the push are the window's.
+    for &e in &labelled {
+        let ev = &index.events[e];
+        let (base, _) = ev.group.rsplit_once('@').unwrap();
+        let (tc, tf) = index.twins[e].unwrap_or_else(|| panic!("no twin for {}", ev.group));
+        assert_eq!(index.clips[tc].name, base);
+        let (w, b) = (&index.clips[ev.clip].clip, &index.clips[tc].clip);
+        assert!((w.root_translation[ev.frame] - b.root_translation[tf]).length() < 0.01);
+    }
 }
