@@ -6,7 +6,6 @@ use tokio_stream::wrappers::ReceiverStream;
 use tonic::transport::Channel;
 use tonic::{Status, Streaming};
 
-use super::convert::pb_vec3;
 use super::proto as pb;
 use super::proto::client_message::Msg as In;
 use super::proto::server_message::Msg as Out;
@@ -118,20 +117,7 @@ impl SessionClient {
 
 /// Frame `f` of a clip as a pose at `time` seconds.
 pub fn pose_of(clip: &Clip, f: usize, time: f64) -> pb::Pose {
-    pb::Pose {
-        time,
-        root: Some(pb_vec3(clip.root_translation[f])),
-        rotations: clip
-            .frame_rotations(f)
-            .iter()
-            .map(|q| pb::Quat {
-                x: q.x,
-                y: q.y,
-                z: q.z,
-                w: q.w,
-            })
-            .collect(),
-    }
+    super::convert::pb_clip_pose(clip, f, time)
 }
 
 /// A perturbation message.

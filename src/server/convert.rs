@@ -113,11 +113,15 @@ fn quat(q: &pb::Quat, j: usize) -> Result<Quat, Status> {
 }
 
 pub fn pb_pose(p: &Pose) -> pb::Pose {
+    pb_pose_of(p.time, p.root, &p.rotations)
+}
+
+/// A pose message from its parts (time s, root translation m, local rotations).
+pub fn pb_pose_of(time: f64, root: Vec3, rotations: &[Quat]) -> pb::Pose {
     pb::Pose {
-        time: p.time,
-        root: Some(pb_vec3(p.root)),
-        rotations: p
-            .rotations
+        time,
+        root: Some(pb_vec3(root)),
+        rotations: rotations
             .iter()
             .map(|q| pb::Quat {
                 x: q.x,
@@ -127,6 +131,11 @@ pub fn pb_pose(p: &Pose) -> pb::Pose {
             })
             .collect(),
     }
+}
+
+/// Frame `f` of a clip as a pose message at `time` seconds.
+pub fn pb_clip_pose(clip: &crate::mocap::Clip, f: usize, time: f64) -> pb::Pose {
+    pb_pose_of(time, clip.root_translation[f], clip.frame_rotations(f))
 }
 
 pub fn exertion(e: i32) -> Option<Exertion> {

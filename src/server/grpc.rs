@@ -114,20 +114,7 @@ impl pb::recoil_server::Recoil for Service {
                     }
                 }
                 let poses = (start..(start + chunk).min(last + 1))
-                    .map(|f| pb::Pose {
-                        time: f as f64 * ft,
-                        root: Some(convert::pb_vec3(clip.root_translation[f])),
-                        rotations: clip
-                            .frame_rotations(f)
-                            .iter()
-                            .map(|q| pb::Quat {
-                                x: q.x,
-                                y: q.y,
-                                z: q.z,
-                                w: q.w,
-                            })
-                            .collect(),
-                    })
+                    .map(|f| convert::pb_clip_pose(&clip, f, f as f64 * ft))
                     .collect();
                 let msg = pb::ClipFrames {
                     clip_id,
