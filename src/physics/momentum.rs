@@ -91,21 +91,9 @@ pub fn resample(
 ) -> Samples {
     let frames = values.len().checked_div(joints).unwrap_or(0);
     let mut out = Vec::new();
-    if frames > 0 && interval > 0.0 && dt > 0.0 {
-        let last = (frames - 1) as f32 * dt;
-        let mut s = 0;
-        while s < max {
-            let t = start + s as f32 * interval;
-            if t > last + 1e-4 || t < -1e-4 {
-                break;
-            }
-            let x = (t / dt).clamp(0.0, (frames - 1) as f32);
-            let (f0, a) = (x.floor() as usize, x.fract());
-            let f1 = (f0 + 1).min(frames - 1);
-            for j in 0..joints {
-                out.push(values[f0 * joints + j].lerp(values[f1 * joints + j], a));
-            }
-            s += 1;
+    for (f0, f1, a) in sample_frames(frames, dt, start, interval, max) {
+        for j in 0..joints {
+            out.push(values[f0 * joints + j].lerp(values[f1 * joints + j], a));
         }
     }
     Samples {
@@ -114,6 +102,28 @@ pub fn resample(
         joints,
         values: out,
     }
+}
+
+/// Where each sample of a series of `frames` frames (frame time `dt`) falls, every `interval`
+/// seconds from `start`, as long as the series lasts (at most `max`): the two frames it lies
+/// between and the weight of the second.
+fn sample_frames(
+    frames: usize,
+    dt: f32,
+    start: f32,
+    interval: f32,
+    max: usize,
+) -> impl Iterator<Item = (usize, usize, f32)> {
+    let ok = frames > 0 && interval > 0.0 && dt > 0.0;
+    let last = frames.saturating_sub(1) as f32 * dt;
+    (0..if ok { max } else { 0 })
+        .map(move |s| start + s as f32 * interval)
+        .take_while(move |&t| t <= last + 1e-4 && t >= -1e-4)
+        .map(move |t| {
+            let x = (t / dt).clamp(0.0, (frames - 1) as f32);
+            let f0 = x.floor() as usize;
+            (f0, (f0 + 1).min(frames - 1), x.fract())
+        })
 }
 
 /// Whole-body quantities per frame, for physics checks and the perturbation detector.
@@ -211,25 +221,15 @@ pub fn sampled_momenta(
 ) -> Samples {
     let (frames, joints, dt) = (clip.frames(), clip.joints(), clip.frame_time);
     let mut values = Vec::new();
-    if frames > 0 && interval > 0.0 && dt > 0.0 {
-        let last = (frames - 1) as f32 * dt;
-        for s in 0..max {
-            let t = start + s as f32 * interval;
-            if t > last + 1e-4 || t < -1e-4 {
-                break;
-            }
-            let x = (t / dt).clamp(0.0, (frames - 1) as f32);
-            let (f0, a) = (x.floor() as usize, x.fract());
-            let f1 = (f0 + 1).min(frames - 1);
-            // Central differences at f0 and f1 need f0 − 1 and f1 + 1; at the clip's ends the
-            // slice ends there too, so the one-sided differences are the whole clip's.
-            let lo = f0.saturating_sub(1);
-            let hi = (f1 + 2).min(frames);
-            let (_, local, _) = clip_momenta(body, &clip.slice(lo, hi));
-            let (r0, r1) = ((f0 - lo) * joints, (f1 - lo) * joints);
-            for j in 0..joints {
-                values.push(local[r0 + j].lerp(local[r1 + j], a));
-            }
+    for (f0, f1, a) in sample_frames(frames, dt, start, interval, max) {
+        // Central differences at f0 and f1 need f0 − 1 and f1 + 1; at the clip's ends the slice
+        // ends there too, so the one-sided differences are the whole clip's.
+        let lo = f0.saturating_sub(1);
+        let hi = (f1 + 2).min(frames);
+        let (_, local, _) = clip_momenta(body, &clip.slice(lo, hi));
+        let (r0, r1) = ((f0 - lo) * joints, (f1 - lo) * joints);
+        for j in 0..joints {
+            values.push(local[r0 + j].lerp(local[r1 + j], a));
         }
     }
     Samples {
