@@ -92,6 +92,12 @@ pub struct Index {
     pub twins: Vec<Option<(usize, usize)>>,
 }
 
+/// What decides an event's twin: its clip, frame and base clip name (labelled events only).
+fn twin_key(e: &EventRecord) -> Option<(usize, usize, &str)> {
+    let (base, _) = e.group.rsplit_once('@')?;
+    e.labelled.then_some((e.clip, e.frame, base))
+}
+
 /// The unperturbed twin of event `e` (see [`Index::twins`]): the frame of the base capture
 /// where the event clip's root path over the 10 frames before the push matches (within 1 cm on
 /// average: before the push a simulated window is its base capture).
@@ -174,19 +180,30 @@ impl Index {
                 .filter(|(i, _)| !labelled.contains(i))
                 .map(|(i, c)| (c.name.as_str(), i))
                 .collect();
-            {
-                use rayon::prelude::*;
-                events
-                    .par_iter()
-                    .map(|e| {
-                        if e.labelled {
-                            find_twin(&clips, &by_name, e)
-                        } else {
-                            None
-                        }
-                    })
-                    .collect()
+            // One search per (clip, frame, base): replicated or repeated events share it.
+            use rayon::prelude::*;
+            let mut unique: Vec<usize> = Vec::new();
+            let mut seen = std::collections::HashSet::new();
+            for (i, e) in events.iter().enumerate() {
+                if let Some(k) = twin_key(e)
+                    && seen.insert(k)
+                {
+                    unique.push(i);
+                }
             }
+            let found: HashMap<_, _> = unique
+                .par_iter()
+                .filter_map(|&i| {
+                    Some((
+                        twin_key(&events[i])?,
+                        find_twin(&clips, &by_name, &events[i]),
+                    ))
+                })
+                .collect();
+            events
+                .iter()
+                .map(|e| twin_key(e).and_then(|k| found.get(&k).copied().flatten()))
+                .collect()
         };
         Index {
             clips,
@@ -215,23 +232,25 @@ impl Index {
         SAMPLES_PER_MATCH * joints * (std::mem::size_of::<Vec3>() + std::mem::size_of::<f32>())
     }
 
-    /// Rough total of the index's heap bytes: packed subsets, event momenta, clip frames.
-    pub fn heap_bytes(&self) -> usize {
-        let subsets: usize = self
+    /// Heap bytes held for the events: their packed subset data, own momenta, groups and pose
+    /// features.
+    pub fn event_bytes(&self) -> usize {
+        let packed: usize = self
             .subsets
             .values()
             .map(|s| s.directions.len() * 12 + s.magnitudes.len() * 4 + s.events.len() * 8)
             .sum();
-        let events: usize = self
+        let own: usize = self
             .events
             .iter()
-            .map(|e| e.momenta.len() * 12 + std::mem::size_of::<EventRecord>())
-            .sum::<usize>()
-            + self
-                .pose_features
-                .iter()
-                .map(|p| p.len() * 4 + 24)
-                .sum::<usize>();
+            .map(|e| e.momenta.len() * 12 + e.group.len() + std::mem::size_of::<EventRecord>())
+            .sum();
+        let pose: usize = self.pose_features.iter().map(|p| p.len() * 4 + 24).sum();
+        packed + own + pose
+    }
+
+    /// Rough total of the index's heap bytes: [`Index::event_bytes`] and clip frames.
+    pub fn heap_bytes(&self) -> usize {
         let clips: usize = self
             .clips
             .iter()
@@ -241,7 +260,7 @@ impl Index {
                     + c.clip.translations.as_ref().map_or(0, |t| t.len() * 12)
             })
             .sum();
-        subsets + events + clips
+        self.event_bytes() + clips
     }
 }
 

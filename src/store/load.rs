@@ -91,16 +91,6 @@ pub async fn load_index_with_stats(pool: &SqlitePool) -> Result<(Index, LoadStat
     let fetched = start.elapsed();
     let index = blocking(move || build(clips, events)).await??;
     let n = index.events.len();
-    let packed: usize = index
-        .subsets
-        .values()
-        .map(|s| s.directions.len() * 12 + s.magnitudes.len() * 4 + s.events.len() * 8)
-        .sum();
-    let own: usize = index
-        .events
-        .iter()
-        .map(|e| e.momenta.len() * 12 + e.group.len() + std::mem::size_of::<EventRecord>())
-        .sum();
     let stats = LoadStats {
         clips: index.clips.len(),
         events: n,
@@ -111,7 +101,7 @@ pub async fn load_index_with_stats(pool: &SqlitePool) -> Result<(Index, LoadStat
         bytes_per_event: if n == 0 {
             0.0
         } else {
-            (packed + own) as f64 / n as f64
+            index.event_bytes() as f64 / n as f64
         },
     };
     tracing::info!(
