@@ -64,6 +64,7 @@ fn fk_momentum(c: &mut Criterion<CpuTime>) {
         scale: Scale::Fixed(0.01),
         fps: None,
         skip_frames: 1,
+        ..Default::default()
     });
     assert_eq!(clip.joints(), 43);
     let body = BodyModel::default_for(&clip.skeleton);

@@ -17,6 +17,7 @@ fn load(rel: &str, skip: usize) -> Clip {
         scale: Scale::Fixed(0.01),
         fps: None,
         skip_frames: skip,
+        ..Default::default()
     });
     c
 }

@@ -41,6 +41,7 @@ fn manifest(mocap: &Path) -> (String, usize) {
             scale: Scale::Fixed(0.01),
             fps: None,
             skip_frames: 1,
+            ..Default::default()
         });
         let dt = clip.frame_time;
         let rel = path.strip_prefix(mocap).unwrap().display().to_string();

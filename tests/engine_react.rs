@@ -18,6 +18,7 @@ fn load(rel: &str) -> Clip {
         scale: Scale::Fixed(0.01),
         fps: None,
         skip_frames: 1,
+        ..Default::default()
     });
     c
 }

@@ -48,6 +48,20 @@ fn motion_type_is_at_least_90_percent_right_with_a_confusion_table() {
         let r = table[t.index()];
         eprintln!("{:12} {:5} {:5} {:5}", t.as_str(), r[0], r[1], r[2]);
     }
+    let mut families: std::collections::BTreeMap<String, (usize, usize)> = Default::default();
+    for (path, truth) in &clips {
+        let family = path.split('/').next().unwrap().to_string();
+        let got = analysis::classify(&common::load(&m, path));
+        let e = families.entry(family).or_default();
+        e.0 += (got == *truth) as usize;
+        e.1 += 1;
+    }
+    for (f, (r, n)) in &families {
+        eprintln!(
+            "family {f:14} {r}/{n} = {:.0} %",
+            *r as f32 / *n as f32 * 100.0
+        );
+    }
     let right: usize = (0..3).map(|i| table[i][i]).sum();
     let acc = right as f32 / clips.len() as f32;
     eprintln!("accuracy {right}/{} = {:.1} %", clips.len(), acc * 100.0);

@@ -19,6 +19,21 @@ pub fn manifest() -> Manifest {
     m
 }
 
+/// The capture families: every folder of the mocap folder that has a SOURCES.md, sorted.
+pub fn families() -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(mocap())
+        .unwrap()
+        .filter_map(|e| {
+            let p = e.unwrap().path();
+            p.join("SOURCES.md")
+                .is_file()
+                .then(|| p.file_name().unwrap().to_string_lossy().into_owned())
+        })
+        .collect();
+    v.sort();
+    v
+}
+
 /// Every BVH file under the mocap folder, sorted, as paths relative to it.
 pub fn all_bvh() -> Vec<PathBuf> {
     fn walk(dir: &Path, out: &mut Vec<PathBuf>) {

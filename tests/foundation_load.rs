@@ -13,9 +13,9 @@ use recoil::mocap::{bvh, kinematics::quat_angle};
 /// the columns headed `frames (duration)` and `skeleton` (`43 joints / 132 ch`).
 fn sources_tables() -> BTreeMap<String, (usize, usize)> {
     let mut out = BTreeMap::new();
-    for folder in ["cmu", "lafan1"] {
+    for folder in common::families() {
         let text =
-            std::fs::read_to_string(common::mocap().join(folder).join("SOURCES.md")).unwrap();
+            std::fs::read_to_string(common::mocap().join(&folder).join("SOURCES.md")).unwrap();
         let mut cols: Option<(usize, usize)> = None;
         for line in text.lines().filter(|l| l.starts_with('|')) {
             let cells: Vec<&str> = line.trim_matches('|').split('|').map(str::trim).collect();

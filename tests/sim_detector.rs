@@ -15,6 +15,7 @@ fn load(rel: &str) -> Clip {
         scale: Scale::Fixed(0.01),
         fps: None,
         skip_frames: 0,
+        ..Default::default()
     });
     c
 }

@@ -14,6 +14,7 @@ fn load(rel: &str, skip: usize, scale: f32) -> Clip {
         scale: Scale::Fixed(scale),
         fps: None,
         skip_frames: skip,
+        ..Default::default()
     });
     c
 }

@@ -13,6 +13,7 @@ fn load(rel: &str, skip: usize, fps: Option<f32>, scale: f32) -> Clip {
         scale: Scale::Fixed(scale),
         fps,
         skip_frames: skip,
+        ..Default::default()
     });
     c
 }

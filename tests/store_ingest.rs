@@ -169,6 +169,7 @@ async fn ingest_reopen_and_compare_with_memory() {
         scale: Scale::Auto,
         fps: None,
         skip_frames: 1,
+        ..Default::default()
     });
     assert_eq!(cmu.clip.frames(), clip.frames());
     assert_eq!(

@@ -39,13 +39,18 @@ async fn the_sample_database_holds_every_shared_capture_and_a_simulated_labelled
     let s = store::sample::build(&opts, Arc::new(NoProgress))
         .await
         .unwrap();
-    let m = store::sample::sample_manifest(&d).unwrap();
+    let all = store::sample::sample_manifest(&d).unwrap();
+    let m = store::sample::ingestable(all.clone());
     assert!(s.real.ok(), "{:?}", s.real.failed);
     assert_eq!(
         s.real.ingested,
         m.clips.len(),
-        "every capture the manifest lists"
+        "every capture the manifest lists that is present and not held out"
     );
+    // The held-out families stay out: their skeletons are ones the database does not hold.
+    let held_out = all.clips.iter().filter(|c| c.held_out).count();
+    assert!(held_out >= 14, "{held_out} held-out entries");
+    assert!(m.clips.iter().all(|c| !c.held_out));
     let sim = s.simulated.as_ref().unwrap();
     assert_eq!((sim.ingested, sim.events), (6, 6), "{sim:?}");
     assert_eq!(s.db.skeletons.len(), 3, "CMU Daz, CMU ASF, LAFAN1");

@@ -10,9 +10,17 @@
 //! - root bob: the spread (5th–95th percentile) of the root height after removing its 1 s moving
 //!   average, over the leg length — running bounces more than walking.
 //!
-//! Decision for one window ([`classify_features`]): jump if the rise exceeds [`JUMP_RISE`]; else
-//! run if the bob exceeds [`RUN_BOB`]; else walk. The thresholds are midpoints between the class
-//! distributions measured on the shared captures (see each constant); no clip is tuned on its own.
+//! - Froude number of the horizontal speed, v²/(g·l): the gait-change speed of bodies of any
+//!   size (a child's 1.1 m/s is an adult's 1.6 m/s);
+//! - flight and double-support shares from the feet of the solved roles (reported, not used:
+//!   with one floor per window they misread uneven ground and crouches, e.g. CMU 131_01).
+//!
+//! Decision for one window ([`classify_features`]): jump if the rise exceeds [`JUMP_RISE`] or the
+//! body bounces in place ([`IN_PLACE_SPEED`], [`HOP_BOB`]); else run if the bob exceeds
+//! [`RUN_BOB`] or the Froude number [`RUN_FROUDE`]; else walk. Every length is over the leg
+//! length of the solved roles, so no constant belongs to one skeleton; the thresholds are
+//! midpoints between the class distributions measured on the shared captures (see each
+//! constant); no clip is tuned on its own.
 //!
 //! Arm swing, the paper's first cue, is computed and reported but does not decide: on the shared
 //! captures it overlaps between walking and running (CMU walks 26–69°, CMU runs 50–70°; LAFAN1
@@ -42,6 +50,19 @@ pub const JUMP_RISE: f32 = 0.24;
 /// CMU walks (≤ 0.049; 07_12 excepted, see the report) and the CMU runs (≥ 0.101), rounded.
 /// LAFAN1 walking windows reach 0.09 now and then, which the clip vote absorbs.
 pub const RUN_BOB: f32 = 0.075;
+/// Froude number above which locomotion is a run. People change from walking to running at
+/// Fr ≈ 0.4–0.5 (Alexander's dynamic similarity); the fastest walks of the shared captures
+/// reach 0.31 (CMU 08_01) and a grounded adult jog 0.40, so the threshold sits between.
+pub const RUN_FROUDE: f32 = 0.36;
+/// Below this speed (leg lengths per second) a body is in place (a walk's slowest windows are
+/// ~0.6; standing, hopping and skipping rope stay under 0.3).
+pub const IN_PLACE_SPEED: f32 = 0.5;
+/// Root bob (leg lengths) of bouncing on the spot: rope skipping and jumping jacks bob 0.2–0.3
+/// leg lengths, standing and turning on the spot under 0.05.
+pub const HOP_BOB: f32 = 0.15;
+/// A foot is down when its lowest point is within this share of the leg length of its floor
+/// (~5 cm on an adult, ~3 cm on a child).
+pub const CONTACT_SHARE: f32 = 0.06;
 /// Window length (s) of the clip vote.
 pub const WINDOW_S: f32 = 2.0;
 /// Hop (s) between windows of the clip vote.
@@ -64,25 +85,85 @@ pub struct MotionFeatures {
     pub root_rise: f32,
     /// Spread of the detrended root height, over the leg length.
     pub root_bob: f32,
-    /// Median horizontal root speed in leg lengths per second (reported, not used to decide).
+    /// Median horizontal root speed in leg lengths per second.
     pub speed: f32,
+    /// Froude number v²/(g·l) of that speed (l the leg length): the dimensionless speed at
+    /// which bodies of any size change gait.
+    pub froude: f32,
+    /// Share of frames with no foot on the ground (see [`flight_share`]).
+    pub flight: f32,
+    /// Share of frames with both feet down (see [`double_support_share`]).
+    pub double_support: f32,
     /// Leg length (m) the lengths were divided by.
     pub leg_length: f32,
 }
 
-/// Leg length (m) of a skeleton: thigh plus shin bone (the offsets of the shin and foot joints),
-/// the mean of both sides; `None` when the names do not say which joints those are.
+/// Leg length (m) of a skeleton from its solved roles ([`crate::mocap::roles::leg_length`]).
 pub fn leg_length(skel: &crate::mocap::Skeleton) -> Option<f32> {
-    let side = |s: Side| {
-        let shin = names::find(skel, Role::Shin, s)?;
-        let foot = names::find(skel, Role::Foot, s)?;
-        Some(skel.offsets[shin].length() + skel.offsets[foot].length())
+    crate::mocap::roles::leg_length(skel)
+}
+
+/// Lowest point (m, world Y) of each foot per frame: the foot and toe joints of the solved
+/// roles and their End Sites. `[left, right]`, empty for a foot the roles do not find.
+pub fn foot_heights(clip: &Clip, poses: &GlobalPoses) -> [Vec<f32>; 2] {
+    let skel = &clip.skeleton;
+    let roles = names::roles(skel);
+    let side = |s: Side| -> Vec<f32> {
+        let joints: Vec<usize> = (0..skel.len())
+            .filter(|&j| roles[j].1 == s && matches!(roles[j].0, Role::Foot | Role::Toe))
+            .collect();
+        if joints.is_empty() {
+            return Vec::new();
+        }
+        (0..poses.frames())
+            .map(|f| {
+                joints
+                    .iter()
+                    .flat_map(|&j| {
+                        let p = poses.position(f, j);
+                        let q = poses.orientation(f, j);
+                        std::iter::once(p.y).chain(
+                            skel.end_sites
+                                .iter()
+                                .filter(move |(k, _)| *k == j)
+                                .map(move |(_, o)| (p + q * *o).y),
+                        )
+                    })
+                    .fold(f32::MAX, f32::min)
+            })
+            .collect()
     };
-    match (side(Side::Left), side(Side::Right)) {
-        (Some(a), Some(b)) => Some(0.5 * (a + b)),
-        (a, b) => a.or(b),
+    [side(Side::Left), side(Side::Right)]
+}
+
+/// Share of frames with no foot on the ground: both feet's lowest points more than
+/// `threshold` (m) above the floor (the 2nd percentile of both feet's lowest points).
+pub fn flight_share(feet: &[Vec<f32>; 2], threshold: f32) -> f32 {
+    let (l, r) = (&feet[0], &feet[1]);
+    if l.is_empty() || r.is_empty() || l.len() != r.len() {
+        return 0.0;
     }
-    .filter(|l| *l > 0.0)
+    let both: Vec<f32> = l.iter().zip(r).map(|(a, b)| a.min(*b)).collect();
+    let floor = quantile(&both, 0.02);
+    let flying = both.iter().filter(|&&h| h > floor + threshold).count();
+    flying as f32 / both.len() as f32
+}
+
+/// Share of frames with both feet on the ground (each foot's lowest point within `threshold`
+/// m of that foot's own floor, its 5th percentile): walking has double support every step,
+/// running and flight none.
+pub fn double_support_share(feet: &[Vec<f32>; 2], threshold: f32) -> f32 {
+    let (l, r) = (&feet[0], &feet[1]);
+    if l.is_empty() || r.is_empty() || l.len() != r.len() {
+        return 0.0;
+    }
+    let (fl, fr) = (quantile(l, 0.05), quantile(r, 0.05));
+    let both = l
+        .iter()
+        .zip(r)
+        .filter(|(a, b)| **a < fl + threshold && **b < fr + threshold)
+        .count();
+    both as f32 / l.len() as f32
 }
 
 /// Computes the features of a clip (metres). Clips shorter than 3 frames give zeros.
@@ -99,7 +180,9 @@ pub fn features_from_poses(
     headings: &[Heading],
 ) -> MotionFeatures {
     let frames = poses.frames();
-    let root_y: Vec<f32> = (0..frames).map(|f| poses.position(f, 0).y).collect();
+    // The pelvis, not joint 0: a placeholder root may sit on the ground.
+    let pelvis = crate::mocap::roles::solve(&clip.skeleton).pelvis;
+    let root_y: Vec<f32> = (0..frames).map(|f| poses.position(f, pelvis).y).collect();
     let leg = leg_length(&clip.skeleton)
         .unwrap_or_else(|| 0.5 * quantile(&root_y, 0.5).max(1e-3))
         .max(1e-3);
@@ -109,6 +192,9 @@ pub fn features_from_poses(
             root_rise: 0.0,
             root_bob: 0.0,
             speed: 0.0,
+            froude: 0.0,
+            flight: 0.0,
+            double_support: 0.0,
             leg_length: leg,
         };
     }
@@ -121,16 +207,20 @@ pub fn features_from_poses(
     let root_bob = (quantile(&detrended, 0.95) - quantile(&detrended, 0.05)) / leg;
     let speeds: Vec<f32> = (1..frames)
         .map(|f| {
-            let d = poses.position(f, 0) - poses.position(f - 1, 0);
+            let d = poses.position(f, pelvis) - poses.position(f - 1, pelvis);
             Vec3::new(d.x, 0.0, d.z).length() / dt
         })
         .collect();
     let speed = quantile(&speeds, 0.5) / leg;
+    let feet = foot_heights(clip, poses);
     MotionFeatures {
         arm_swing_deg: arm_swing(clip, poses, headings),
         root_rise,
         root_bob,
         speed,
+        froude: speed * speed * leg / super::support::G,
+        flight: flight_share(&feet, CONTACT_SHARE * leg),
+        double_support: double_support_share(&feet, CONTACT_SHARE * leg),
         leg_length: leg,
     }
 }
@@ -159,9 +249,10 @@ fn arm_swing(clip: &Clip, poses: &GlobalPoses, headings: &[Heading]) -> f32 {
 
 /// The motion type a set of features says (see the module documentation).
 pub fn classify_features(f: &MotionFeatures) -> MotionType {
-    if f.root_rise > JUMP_RISE {
+    let bouncing_in_place = f.speed < IN_PLACE_SPEED && f.root_bob > HOP_BOB;
+    if f.root_rise > JUMP_RISE || bouncing_in_place {
         MotionType::Jump
-    } else if f.root_bob > RUN_BOB {
+    } else if f.root_bob > RUN_BOB || f.froude > RUN_FROUDE {
         MotionType::Run
     } else {
         MotionType::Walk

@@ -13,7 +13,8 @@ use crate::analysis::{self, Detection, MotionFeatures};
 use crate::labels::MotionType;
 use crate::mocap::clip::{ScaleEstimate, estimate_scale};
 use crate::mocap::manifest::Manifest;
-use crate::mocap::names::{self, Role};
+use crate::mocap::roles;
+use crate::mocap::up::{UpAxis, detect_up, make_y_up};
 use crate::mocap::{Clip, LoadOptions, Scale, bvh};
 use crate::physics::body::BodyModel;
 
@@ -48,10 +49,18 @@ pub struct Report {
     pub depth: u32,
     pub channels: usize,
     pub topology_id: String,
-    /// Joint name → role, for the joints a naming rule knows.
-    pub mapped: Vec<(String, String)>,
-    /// Names no rule knows.
-    pub unmapped: Vec<String>,
+    /// The file's up axis (as read or detected) and the detection's confidence.
+    pub up_axis: String,
+    pub up_confidence: f32,
+    /// Every joint's solved role (from the structure; the name as a hint) and confidence.
+    pub roles: Vec<JointRole>,
+    /// Joints that drive no body segment (placeholder roots, twist bones, props, helpers).
+    pub extras: Vec<String>,
+    /// Mean confidence of the mapping (1 = every name agrees with the structure).
+    pub role_confidence: f32,
+    /// Share of the core roles found (pelvis, spine, head, both legs and arms).
+    pub role_coverage: f32,
+    pub role_warnings: Vec<String>,
     pub frames: usize,
     pub fps: f32,
     pub duration_s: f32,
@@ -67,6 +76,16 @@ pub struct Report {
     pub motion_features: MotionFeatures,
     pub body_mass_kg: f32,
     pub perturbations: Vec<Detection>,
+}
+
+/// One joint's solved role.
+#[derive(Debug, Serialize)]
+pub struct JointRole {
+    pub name: String,
+    pub role: String,
+    pub side: String,
+    /// 1 = the name agrees, 0.75 = the name says nothing, 0.5 = the name says otherwise.
+    pub confidence: f32,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -138,13 +157,21 @@ pub fn inspect(path: &Path, args: &Args, manifest: Option<&Manifest>) -> anyhow:
     } else {
         0
     };
-    // The estimate in file units, before any scale is applied.
-    let scale_estimate = estimate_scale(&clip);
+    // The estimate in file units, before any scale is applied (on a Y-up copy).
+    let detected = detect_up(&clip);
+    if opts.up == UpAxis::Auto {
+        opts.up = detected.up;
+    }
+    let mut upright = clip.clone();
+    make_y_up(&mut upright, opts.up);
+    let scale_estimate = estimate_scale(&upright);
+    let up = (opts.up, detected.confidence);
     let scale = clip.apply(&opts);
     let body = BodyModel::new(&clip.skeleton, mass, height);
     Ok(report(
         path,
         &clip,
+        up,
         skipped,
         rest,
         scale,
@@ -158,6 +185,7 @@ pub fn inspect(path: &Path, args: &Args, manifest: Option<&Manifest>) -> anyhow:
 fn report(
     path: &Path,
     clip: &Clip,
+    up: (UpAxis, f32),
     skipped_frames: usize,
     starts_with_rest_pose: bool,
     scale: f32,
@@ -166,23 +194,36 @@ fn report(
     body: &BodyModel,
 ) -> Report {
     let skel = &clip.skeleton;
-    let roles = names::roles(skel);
-    let (mut mapped, mut unmapped) = (Vec::new(), Vec::new());
-    for (name, (role, side)) in skel.names.iter().zip(&roles) {
-        if *role == Role::Unknown {
-            unmapped.push(name.clone());
-        } else {
-            mapped.push((name.clone(), format!("{role:?}/{side:?}")));
-        }
-    }
+    let map = roles::solve(skel);
+    let joint_roles: Vec<JointRole> = skel
+        .names
+        .iter()
+        .zip(map.roles.iter().zip(&map.confidence))
+        .map(|(name, ((role, side), c))| JointRole {
+            name: name.clone(),
+            role: format!("{role:?}"),
+            side: format!("{side:?}"),
+            confidence: *c,
+        })
+        .collect();
+    let extras = joint_roles
+        .iter()
+        .filter(|r| r.role == "Extra")
+        .map(|r| r.name.clone())
+        .collect();
     Report {
         path: path.to_path_buf(),
         joints: skel.len(),
         depth: skel.depths().into_iter().max().unwrap_or(0),
         channels: skel.channel_count(),
         topology_id: skel.topology_id(),
-        mapped,
-        unmapped,
+        up_axis: up.0.as_str().into(),
+        up_confidence: up.1,
+        roles: joint_roles,
+        extras,
+        role_confidence: map.overall_confidence(),
+        role_coverage: map.core_coverage(),
+        role_warnings: map.warnings.clone(),
         frames: clip.frames(),
         fps: clip.fps(),
         duration_s: clip.duration(),
@@ -207,15 +248,32 @@ fn print_text(o: &mut impl Write, r: &Report) {
     );
     let _ = writeln!(
         o,
-        "  roles: {} mapped, {} unmapped{}",
-        r.mapped.len(),
-        r.unmapped.len(),
-        if r.unmapped.is_empty() {
+        "  up axis: {} (detection confidence {:.2})",
+        r.up_axis, r.up_confidence
+    );
+    let _ = writeln!(
+        o,
+        "  roles: core coverage {:.0} %, confidence {:.2}, {} extra{}",
+        r.role_coverage * 100.0,
+        r.role_confidence,
+        r.extras.len(),
+        if r.extras.is_empty() {
             String::new()
         } else {
-            format!(" ({})", r.unmapped.join(", "))
+            format!(" ({})", r.extras.join(", "))
         }
     );
+    for j in &r.roles {
+        let flag = if j.confidence < 0.6 {
+            "  (name says otherwise)"
+        } else {
+            ""
+        };
+        let _ = writeln!(o, "    {:<24} {}/{}{}", j.name, j.role, j.side, flag);
+    }
+    for w in &r.role_warnings {
+        let _ = writeln!(o, "  warning: {w}");
+    }
     let _ = writeln!(
         o,
         "  motion: {} frames at {:.2} fps = {:.2} s (skipped {}; frame 0 rest pose: {})",

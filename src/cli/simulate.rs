@@ -202,6 +202,10 @@ fn load_bases(manifest: &Path, input: &Path) -> anyhow::Result<Vec<Base>> {
     for entry in m.clips.iter() {
         let Some(motion) = entry.motion else { continue };
         let path = m.resolve(entry);
+        // Held-out families are evaluation input, and a partial copy may lack a capture.
+        if entry.held_out || !path.is_file() {
+            continue;
+        }
         let mut clip = bvh::read_file(&path)?;
         clip.apply(&m.load_options(entry));
         let (mass, height) = m.subject(entry);
@@ -326,6 +330,9 @@ fn entry(base: &Base, job: &Job, r: &SimResult, rel: PathBuf) -> ClipEntry {
         fps: Some(r.clip.fps()),
         skip_frames: Some(0),
         scale: Some(0.01),
+        // The windows are written Y-up whatever the base capture's file was.
+        up: Some(crate::mocap::up::UpAxis::Y),
+        held_out: false,
         subject_mass: Some(base.body.total_mass),
         subject_height: Some(base.body.height),
         source: Some(base.rel.clone()),

@@ -15,7 +15,6 @@
 use glam::{Quat, Vec3};
 
 use crate::mocap::kinematics::{self, Heading, HeadingRule};
-use crate::mocap::names::{self, Role};
 use crate::mocap::{Clip, Skeleton};
 
 /// Transition kind.
@@ -67,26 +66,11 @@ impl Default for BlendConfig {
     }
 }
 
-/// Sum of thigh and shin bone lengths (m), a measure of body size; falls back to the root's
-/// height in the rest pose when there are no legs by name.
+/// Leg length (m, hip to knee to ankle; see [`crate::mocap::roles::leg_length`]), a measure of
+/// body size; a quarter of all bone lengths when no leg is found.
 pub fn leg_length(skel: &Skeleton) -> f32 {
-    let roles = names::roles(skel);
-    let bones = skel.bone_lengths();
-    let children = skel.children();
-    let mut len = 0.0;
-    let mut count = 0;
-    for j in 0..skel.len() {
-        if matches!(roles[j].0, Role::Thigh | Role::Shin) {
-            // A joint's bone goes to its child: take the longest child's offset.
-            len += children[j].iter().map(|&c| bones[c]).fold(0.0, f32::max);
-            count += 1;
-        }
-    }
-    if count >= 2 {
-        len / (count as f32 / 2.0)
-    } else {
-        bones.iter().sum::<f32>() / 4.0
-    }
+    crate::mocap::roles::leg_length(skel)
+        .unwrap_or_else(|| skel.bone_lengths().iter().sum::<f32>() / 4.0)
 }
 
 /// Samples a clip at `n` times `t0 + k·dt` (s), slerping between frames; past the end the last

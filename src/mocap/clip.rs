@@ -30,6 +30,9 @@ pub struct LoadOptions {
     /// Number of leading frames to drop (1 for files that start with an added T-pose).
     #[serde(default)]
     pub skip_frames: usize,
+    /// The file's up axis; the clip is converted to Y-up at load (see [`super::up`]).
+    #[serde(default)]
+    pub up: super::up::UpAxis,
 }
 
 /// A motion: skeleton plus frames. Lengths in metres once scaled, times in seconds.
@@ -123,8 +126,8 @@ impl Clip {
         }
     }
 
-    /// Applies load options: frame rate, skipped frames, then the unit scale. Returns the
-    /// scale factor used.
+    /// Applies load options: frame rate, skipped frames, the up axis (to Y-up), then the unit
+    /// scale. Returns the scale factor used.
     pub fn apply(&mut self, opts: &LoadOptions) -> f32 {
         if let Some(fps) = opts.fps.filter(|f| f.is_finite() && *f > 0.0) {
             self.frame_time = 1.0 / fps;
@@ -132,6 +135,8 @@ impl Clip {
         if opts.skip_frames > 0 && opts.skip_frames < self.frames() {
             self.skip_frames(opts.skip_frames);
         }
+        super::up::make_y_up(self, opts.up);
+        super::roles::ensure_reference(self);
         let s = match opts.scale {
             Scale::Fixed(s) => s,
             Scale::Auto => estimate_scale(self).factor,
@@ -196,15 +201,22 @@ pub struct ScaleEstimate {
 /// Typical span, in metres, from the lowest to the highest joint of an upright adult in motion
 /// (toe to head joint, so a little less than the body height).
 const TYPICAL_SPAN_M: f32 = 1.6;
+/// Spans (m) a human body in motion can have: a small child (~0.9 m tall, span ~0.75 m) to a
+/// tall adult (~2.05 m, span ~1.9 m).
+const PLAUSIBLE_SPAN_M: (f32, f32) = (0.75, 1.9);
 
-/// Estimates the factor from file units to metres.
+/// Estimates the factor from file units to metres (the clip must be Y-up already).
 ///
 /// The rest pose cannot be trusted (some exporters lay every bone along one axis), so the
 /// estimate uses the poses themselves: the vertical span of the joints (highest minus lowest)
 /// per frame, at the 90th percentile over the clip so crouches and jumps do not pull it down.
-/// For an adult of 1.5–2.0 m that span is about 1.35–1.85 m. Of the [`KNOWN_UNITS`], the one
-/// whose span lands nearest to [`TYPICAL_SPAN_M`] (in ratio) is taken if it gives a span
-/// within 1.1–2.2 m; otherwise the factor is fitted to give exactly the typical span.
+/// Height alone cannot pick a unit — a child of 1.1 m in inches spans about as many units as
+/// an adult in CMU's ASF units would at 2.1 m — so of the [`KNOWN_UNITS`] the ones that give a
+/// plausible span ([`PLAUSIBLE_SPAN_M`], children included) are kept, and of those the one
+/// nearest (in ratio) to [`TYPICAL_SPAN_M`]; inches and ASF units differ by 2.2×, so only a
+/// toddler of 0.75–0.86 m span in inches is ambiguous (it would read as a tall adult in ASF
+/// units, and does).
+/// When no unit is plausible the factor is fitted to give exactly the typical span.
 pub fn estimate_scale(clip: &Clip) -> ScaleEstimate {
     let span = vertical_span_p90(clip);
     if !(span.is_finite() && span > 0.0) {
@@ -214,15 +226,15 @@ pub fn estimate_scale(clip: &Clip) -> ScaleEstimate {
             height_m: span,
         };
     }
+    let (lo, hi) = PLAUSIBLE_SPAN_M;
     let best = KNOWN_UNITS
         .iter()
+        .filter(|&&(_, f)| (lo..=hi).contains(&(span * f)))
         .map(|&(u, f)| (u, f, (span * f / TYPICAL_SPAN_M).ln().abs()))
-        .min_by(|a, b| a.2.total_cmp(&b.2))
-        .expect("non-empty unit table");
-    let (unit, factor) = if (1.1..=2.2).contains(&(span * best.1)) {
-        (best.0, best.1)
-    } else {
-        ("fitted", TYPICAL_SPAN_M / span)
+        .min_by(|a, b| a.2.total_cmp(&b.2));
+    let (unit, factor) = match best {
+        Some((u, f, _)) => (u, f),
+        None => ("fitted", TYPICAL_SPAN_M / span),
     };
     ScaleEstimate {
         factor,
@@ -268,6 +280,7 @@ mod tests {
             offsets: vec![Vec3::Y; n],
             end_sites: vec![],
             channels: vec![vec![Channel::Xrotation]; n],
+            reference: None,
         };
         let rot = |a: &[f32]| {
             a.iter()

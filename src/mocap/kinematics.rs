@@ -69,6 +69,26 @@ pub fn pose_into(
 
 /// Global positions of frame `f`.
 pub fn frame_positions(clip: &Clip, f: usize) -> Vec<Vec3> {
+    frame_pose(clip, f).0
+}
+
+/// Global positions and orientations of the rest pose (identity rotations, root at the origin).
+pub fn frame_pose_rest(skel: &Skeleton) -> (Vec<Vec3>, Vec<Quat>) {
+    let n = skel.len();
+    let (mut pos, mut rot) = (vec![Vec3::ZERO; n], vec![Quat::IDENTITY; n]);
+    pose_into(
+        skel,
+        Vec3::ZERO,
+        &vec![Quat::IDENTITY; n],
+        None,
+        &mut pos,
+        &mut rot,
+    );
+    (pos, rot)
+}
+
+/// Global positions and orientations of frame `f`.
+pub fn frame_pose(clip: &Clip, f: usize) -> (Vec<Vec3>, Vec<Quat>) {
     let n = clip.joints();
     let mut pos = vec![Vec3::ZERO; n];
     let mut rot = vec![Quat::IDENTITY; n];
@@ -81,7 +101,7 @@ pub fn frame_positions(clip: &Clip, f: usize) -> Vec<Vec3> {
         &mut pos,
         &mut rot,
     );
-    pos
+    (pos, rot)
 }
 
 /// Global poses of every frame of a clip.

@@ -15,6 +15,8 @@
 //! fps = 120.0                  # overrides the file's Frame Time
 //! skip_frames = 0              # leading frames to drop (1 for an added T-pose)
 //! scale = 0.05644              # metres per file unit; absent = estimated
+//! up = "z"                     # the file's up axis (y, z, x, neg_y, ...); absent = detected
+//! held_out = true              # not ingested by `db build-sample` (evaluation input)
 //! source = "cmu/jump/13_11.bvh" # the base capture this clip was made from (simulated clips)
 //!
 //! [[clip.perturbation]]
@@ -33,6 +35,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::clip::{LoadOptions, Scale};
+use super::up::UpAxis;
 use crate::labels::{Direction, Exertion, MotionType, Strength};
 
 /// Defaults shared by every clip of a manifest.
@@ -80,6 +83,13 @@ pub struct ClipEntry {
     pub skip_frames: Option<usize>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub scale: Option<f32>,
+    /// Kept out of databases built from this manifest as a whole (`recoil db build-sample`):
+    /// evaluation input, not retrieval data.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub held_out: bool,
+    /// The file's up axis (`y`, `z`, ...); absent = detected at load.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub up: Option<UpAxis>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub subject_mass: Option<f32>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -207,6 +217,7 @@ impl Manifest {
             scale: entry.scale.map_or(Scale::Auto, Scale::Fixed),
             fps: entry.fps.or(self.defaults.fps),
             skip_frames: entry.skip_frames.or(self.defaults.skip_frames).unwrap_or(0),
+            up: entry.up.unwrap_or_default(),
         }
     }
 

@@ -8,7 +8,10 @@ pub mod clip;
 pub mod kinematics;
 pub mod manifest;
 pub mod names;
+pub mod retarget;
+pub mod roles;
 pub mod skeleton;
+pub mod up;
 
 pub use clip::{Clip, LoadOptions, Scale};
 pub use skeleton::{Channel, Skeleton};

@@ -72,6 +72,12 @@ pub struct Skeleton {
     pub end_sites: Vec<(usize, Vec3)>,
     /// Channels per joint, in file order.
     pub channels: Vec<Vec<Channel>>,
+    /// Local rotations of a standing reference pose, when the rest pose (all rotations
+    /// identity) is not one: some exporters lay every bone along its local X axis, so the
+    /// offsets alone draw a line, not a body. Roles and retargeting read the body from this
+    /// pose; the motion itself is unchanged.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference: Option<Vec<glam::Quat>>,
 }
 
 impl Skeleton {
@@ -173,6 +179,7 @@ mod tests {
             offsets: vec![Vec3::ZERO, Vec3::Y, Vec3::X * 2.0],
             end_sites: vec![],
             channels: vec![vec![Channel::Xrotation]; 3],
+            reference: None,
         }
     }
 

@@ -55,7 +55,7 @@ fn table(role: Role) -> Option<Table> {
         Role::Thigh => t(14.16, 40.95, 32.9, 32.9, 14.9),
         Role::Shin => t(4.33, 44.59, 25.5, 24.9, 10.3),
         Role::Foot | Role::Toe => t(1.37, 44.15, 25.7, 24.5, 12.4),
-        Role::Finger | Role::Eye | Role::Unknown => return None,
+        Role::Finger | Role::Eye | Role::Extra | Role::Unknown => return None,
     })
 }
 
@@ -243,7 +243,7 @@ fn distal_bones(skel: &Skeleton, roles: &[(Role, Side)]) -> Vec<Vec3> {
             let real: Vec<usize> = children[j]
                 .iter()
                 .copied()
-                .filter(|&c| !matches!(roles[c].0, Role::Finger | Role::Eye))
+                .filter(|&c| !matches!(roles[c].0, Role::Finger | Role::Eye | Role::Extra))
                 .collect();
             let pick = |cands: &[usize]| {
                 cands.iter().copied().max_by(|&a, &b| {
@@ -363,13 +363,18 @@ mod tests {
     }
 
     #[test]
-    fn unknown_names_fall_back_to_bone_length() {
+    fn meaningless_names_map_from_the_structure() {
+        // Roles come from the skeleton's shape: j0…jN get the same segments as the names.
+        let named = BodyModel::default_for(&cmu());
         let mut s = cmu();
         for (i, n) in s.names.iter_mut().enumerate() {
             *n = format!("j{i}");
         }
         let b = BodyModel::default_for(&s);
-        assert!(b.fallback);
+        assert!(!b.fallback);
+        for (x, y) in b.segments.iter().zip(&named.segments) {
+            assert!((x.mass - y.mass).abs() < 1e-4, "{x:?} vs {y:?}");
+        }
         let sum: f32 = b.segments.iter().map(|x| x.mass).sum();
         assert!((sum - 70.0).abs() < 1e-2);
     }

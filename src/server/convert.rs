@@ -387,5 +387,6 @@ pub fn skeleton_from_pb(s: &pb::Skeleton) -> Result<Skeleton, String> {
         offsets,
         end_sites: vec![],
         channels: crate::mocap::bvh::standard_layout(n),
+        reference: None,
     })
 }

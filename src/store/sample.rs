@@ -12,7 +12,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use super::ingest::{IngestOptions, IngestReport, Progress, collect_files, ingest};
+use super::ingest::{IngestOptions, IngestReport, Progress, ingest};
 use super::{DbStats, StoreError, open, stats};
 use crate::mocap::manifest::Manifest;
 
@@ -63,6 +63,21 @@ pub fn sample_manifest(mocap_dir: &Path) -> Result<Manifest, StoreError> {
     Ok(m)
 }
 
+/// The entries of the sample manifest that go into the database: not held out (evaluation
+/// families) and present on disk. A capture missing from the folder is left out with a
+/// warning, so a partial copy of the shared captures still builds.
+pub fn ingestable(mut m: Manifest) -> Manifest {
+    let root = m.clone();
+    m.clips.retain(|e| {
+        let present = root.resolve(e).is_file();
+        if !present && !e.held_out {
+            tracing::warn!(path = %e.path.display(), "sample capture missing; left out");
+        }
+        present && !e.held_out
+    });
+    m
+}
+
 /// The simulated labelled set's manifest, when one was given.
 pub fn simulated_set(opts: &SampleOptions) -> Result<Option<Manifest>, StoreError> {
     match &opts.sim_manifest {
@@ -79,8 +94,8 @@ pub async fn build(
     progress: Arc<dyn Progress>,
 ) -> Result<SampleStats, StoreError> {
     let pool = open(&opts.db_path).await?;
-    let manifest = sample_manifest(&opts.mocap_dir)?;
-    let files = collect_files(std::slice::from_ref(&opts.mocap_dir))?;
+    let manifest = ingestable(sample_manifest(&opts.mocap_dir)?);
+    let files = super::ingest::manifest_files(&manifest);
     let base = IngestOptions {
         manifest: Some(manifest),
         batch_size: opts.batch_size,

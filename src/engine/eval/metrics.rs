@@ -156,6 +156,7 @@ mod tests {
             ],
             end_sites: vec![(3, Vec3::new(0.0, 0.0, 0.1))],
             channels: vec![vec![]; 4],
+            reference: None,
         };
         let mut rotations = Vec::new();
         for f in 0..frames {

@@ -51,6 +51,7 @@ pub fn parse_str(text: &str) -> Result<Clip, BvhError> {
         offsets: Vec::new(),
         end_sites: Vec::new(),
         channels: Vec::new(),
+        reference: None,
     };
     lex.expect_word("HIERARCHY")?;
     let (tok, line) = lex.token("ROOT")?;

@@ -94,7 +94,7 @@ fn torque_limit(role: Role) -> f32 {
         Role::UpperArm | Role::Clavicle => 150.0,
         Role::Forearm | Role::Neck => 80.0,
         Role::Head | Role::Toe => 50.0,
-        Role::Hand | Role::Finger | Role::Eye | Role::Unknown => 30.0,
+        Role::Hand | Role::Finger | Role::Eye | Role::Extra | Role::Unknown => 30.0,
     }
 }
 

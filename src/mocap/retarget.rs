@@ -1,0 +1,279 @@
+//! Retargeting poses between two skeletons through their solved roles.
+//!
+//! Both skeletons are read in their reference pose ([`roles::reference_pose`]: the rest pose,
+//! or a standing frame when the rest pose lays the bones on one axis), Y-up. Joints are paired
+//! role to role (same role and side; within a role, in chain order, so a three-joint spine
+//! drives a two-joint one proportionally). A pair gets one constant rotation M with
+//! `G_target = G_source · M` for the global orientations:
+//!
+//! `M = R_s⁻¹ · Q · F · R_t`, where R are the joints' reference orientations, F turns the
+//! target's reference facing onto the source's, and Q is the smallest rotation taking the
+//! target's (turned) reference bone direction onto the source's. So in the reference pose
+//! every target bone points where the source bone points (T-pose, A-pose and arms-down rests,
+//! and differing local axis conventions, all reduce to that), and from there the target follows
+//! the source's world-space rotation of each bone. Joints with no partner (fingers, twist bones,
+//! helpers) keep their reference local rotation, or — going back to the source — the source's
+//! last streamed local rotation.
+//!
+//! The pelvis goes where the pelvis is: the target skeleton is expected at the source's size
+//! (scale it so the leg lengths agree), so root translations carry over one to one.
+
+use std::sync::Arc;
+
+use glam::{Quat, Vec3};
+use serde::Serialize;
+
+use super::kinematics;
+use super::names::{Role, Side};
+use super::roles::{self, RoleMap};
+use super::skeleton::Skeleton;
+
+/// A role-to-role mapping from a source skeleton onto a target skeleton.
+#[derive(Clone, Debug)]
+pub struct Retarget {
+    pub source: Arc<Skeleton>,
+    pub target: Arc<Skeleton>,
+    /// Per target joint: the source joint driving it and M (G_t = G_s · M).
+    to_target: Vec<Option<(usize, Quat)>>,
+    /// Per source joint: the target joint driving it and M' (G_s = G_t · M').
+    to_source: Vec<Option<(usize, Quat)>>,
+    source_ref: Vec<Quat>,
+    target_ref: Vec<Quat>,
+    source_pelvis: usize,
+    target_pelvis: usize,
+    /// (source joint, target joint) names, for reports.
+    pub pairs: Vec<(String, String)>,
+    /// Share of the target's massive joints (not fingers, eyes or extras) that have a source.
+    pub coverage: f32,
+    pub warnings: Vec<String>,
+}
+
+/// Roles worth pairing: everything that carries a body segment.
+fn pairable(r: Role) -> bool {
+    !matches!(r, Role::Finger | Role::Eye | Role::Extra | Role::Unknown)
+}
+
+/// Joints of each (role, side), in index (depth-first, so chain) order.
+fn groups(map: &RoleMap) -> Vec<((Role, Side), Vec<usize>)> {
+    let mut out: Vec<((Role, Side), Vec<usize>)> = Vec::new();
+    for (j, &r) in map.roles.iter().enumerate() {
+        if !pairable(r.0) {
+            continue;
+        }
+        match out.iter_mut().find(|g| g.0 == r) {
+            Some(g) => g.1.push(j),
+            None => out.push((r, vec![j])),
+        }
+    }
+    out
+}
+
+/// Position `k` of `n` mapped to one of `m` (proportionally along a chain).
+fn spread(k: usize, n: usize, m: usize) -> usize {
+    if n <= 1 || m <= 1 {
+        return 0;
+    }
+    ((k as f32 * (m - 1) as f32 / (n - 1) as f32).round() as usize).min(m - 1)
+}
+
+/// Reference-pose bone direction of each joint (unit, world): towards its farthest-reaching
+/// child, else its End Site, else its parent's direction.
+fn bone_dirs(skel: &Skeleton, pos: &[Vec3], rot: &[Quat]) -> Vec<Vec3> {
+    let children = skel.children();
+    let mut dirs = vec![Vec3::Y; skel.len()];
+    for j in 0..skel.len() {
+        let child = children[j]
+            .iter()
+            .map(|&c| pos[c] - pos[j])
+            .max_by(|a, b| a.length().total_cmp(&b.length()));
+        let end = skel
+            .end_sites
+            .iter()
+            .find(|(k, _)| *k == j)
+            .map(|(_, o)| rot[j] * *o);
+        let d = child.filter(|d| d.length() > 1e-6).or(end);
+        dirs[j] = match (d.and_then(|d| d.try_normalize()), skel.parents[j]) {
+            (Some(d), _) => d,
+            (None, Some(p)) => dirs[p],
+            (None, None) => Vec3::Y,
+        };
+    }
+    dirs
+}
+
+impl Retarget {
+    /// Pairs `source` onto `target` by their solved roles.
+    pub fn new(source: Arc<Skeleton>, target: Arc<Skeleton>) -> Self {
+        let (sm, tm) = (roles::solve(&source), roles::solve(&target));
+        let (sp, sr) = roles::reference_pose(&source);
+        let (tp, tr) = roles::reference_pose(&target);
+        let (sd, td) = (bone_dirs(&source, &sp, &sr), bone_dirs(&target, &tp, &tr));
+        let facing = |m: &RoleMap| {
+            if m.forward.length() > 0.5 {
+                m.forward
+            } else {
+                Vec3::Z
+            }
+        };
+        let f = Quat::from_rotation_arc(facing(&tm), facing(&sm));
+        let m_of = |s: usize, t: usize| {
+            let q = Quat::from_rotation_arc(f * td[t], sd[s]);
+            (sr[s].conjugate() * q * f * tr[t]).normalize()
+        };
+        let (sg, tg) = (groups(&sm), groups(&tm));
+        let mut to_target = vec![None; target.len()];
+        let mut to_source = vec![None; source.len()];
+        let mut pairs = Vec::new();
+        for (key, tj) in &tg {
+            let Some((_, sj)) = sg.iter().find(|g| g.0 == *key) else {
+                continue;
+            };
+            for (k, &t) in tj.iter().enumerate() {
+                let s = sj[spread(k, tj.len(), sj.len())];
+                to_target[t] = Some((s, m_of(s, t)));
+                pairs.push((source.names[s].clone(), target.names[t].clone()));
+            }
+            for (k, &s) in sj.iter().enumerate() {
+                let t = tj[spread(k, sj.len(), tj.len())];
+                to_source[s] = Some((t, m_of(s, t).conjugate()));
+            }
+        }
+        // The pelvis always pairs, whatever else is missing.
+        to_target[tm.pelvis] = Some((sm.pelvis, m_of(sm.pelvis, tm.pelvis)));
+        to_source[sm.pelvis] = Some((tm.pelvis, m_of(sm.pelvis, tm.pelvis).conjugate()));
+        let massive: Vec<usize> = (0..target.len())
+            .filter(|&j| pairable(tm.roles[j].0))
+            .collect();
+        let covered = massive.iter().filter(|&&j| to_target[j].is_some()).count();
+        let coverage = covered as f32 / massive.len().max(1) as f32;
+        let mut warnings: Vec<String> = sm.warnings.clone();
+        for (key, _) in &tg {
+            if !sg.iter().any(|g| g.0 == *key) {
+                warnings.push(format!(
+                    "the client skeleton has no {:?}/{:?}; the database's keeps its reference pose",
+                    key.0, key.1
+                ));
+            }
+        }
+        Self {
+            source_ref: source
+                .reference
+                .clone()
+                .unwrap_or_else(|| vec![Quat::IDENTITY; source.len()]),
+            target_ref: target
+                .reference
+                .clone()
+                .unwrap_or_else(|| vec![Quat::IDENTITY; target.len()]),
+            source,
+            target,
+            to_target,
+            to_source,
+            source_pelvis: sm.pelvis,
+            target_pelvis: tm.pelvis,
+            pairs,
+            coverage,
+            warnings,
+        }
+    }
+
+    /// A source pose (root translation, local rotations) as a target pose.
+    pub fn to_target(&self, root: Vec3, local: &[Quat]) -> (Vec3, Vec<Quat>) {
+        let (sp, sg) = pose(&self.source, root, local);
+        let tg = map_globals(&self.target, &self.to_target, &sg, &self.target_ref, None);
+        let root = place_root(
+            &self.target,
+            self.target_pelvis,
+            sp[self.source_pelvis],
+            &tg,
+        );
+        (root, to_local(&self.target, &tg))
+    }
+
+    /// A target pose as a source pose. Source joints with no partner take their local rotation
+    /// from `keep` (the client's last streamed pose) when given, else the reference.
+    pub fn to_source(
+        &self,
+        root: Vec3,
+        local: &[Quat],
+        keep: Option<&[Quat]>,
+    ) -> (Vec3, Vec<Quat>) {
+        let (tp, tg) = pose(&self.target, root, local);
+        let sg = map_globals(&self.source, &self.to_source, &tg, &self.source_ref, keep);
+        let root = place_root(
+            &self.source,
+            self.source_pelvis,
+            tp[self.target_pelvis],
+            &sg,
+        );
+        (root, to_local(&self.source, &sg))
+    }
+}
+
+/// Global positions and orientations of one pose.
+fn pose(skel: &Skeleton, root: Vec3, local: &[Quat]) -> (Vec<Vec3>, Vec<Quat>) {
+    let n = skel.len();
+    let (mut p, mut r) = (vec![Vec3::ZERO; n], vec![Quat::IDENTITY; n]);
+    kinematics::pose_into(skel, root, local, None, &mut p, &mut r);
+    (p, r)
+}
+
+/// Global orientations of `skel` from the other skeleton's globals through the pairs; joints
+/// without a partner follow their parent with `keep`'s or the reference's local rotation.
+fn map_globals(
+    skel: &Skeleton,
+    pairs: &[Option<(usize, Quat)>],
+    other: &[Quat],
+    reference: &[Quat],
+    keep: Option<&[Quat]>,
+) -> Vec<Quat> {
+    let mut g = vec![Quat::IDENTITY; skel.len()];
+    for j in 0..skel.len() {
+        g[j] = match (pairs[j], skel.parents[j]) {
+            (Some((o, m)), _) => (other[o] * m).normalize(),
+            (None, parent) => {
+                let l = keep.and_then(|k| k.get(j).copied()).unwrap_or(reference[j]);
+                parent.map_or(l, |p| g[p] * l)
+            }
+        };
+    }
+    g
+}
+
+/// Root translation that puts the pelvis at `pelvis_pos` given the global orientations.
+fn place_root(skel: &Skeleton, pelvis: usize, pelvis_pos: Vec3, g: &[Quat]) -> Vec3 {
+    let mut offset = Vec3::ZERO;
+    let mut j = pelvis;
+    while let Some(p) = skel.parents[j] {
+        offset += g[p] * skel.offsets[j];
+        j = p;
+    }
+    pelvis_pos - offset
+}
+
+/// Local rotations from global orientations.
+fn to_local(skel: &Skeleton, g: &[Quat]) -> Vec<Quat> {
+    (0..skel.len())
+        .map(|j| match skel.parents[j] {
+            Some(p) => (g[p].conjugate() * g[j]).normalize(),
+            None => g[j],
+        })
+        .collect()
+}
+
+/// What a mapping covers, for `Opened`, `ResolveSkeleton` and `inspect`.
+#[derive(Clone, Debug, Serialize)]
+pub struct MappingReport {
+    pub coverage: f32,
+    pub pairs: Vec<(String, String)>,
+    pub warnings: Vec<String>,
+}
+
+impl From<&Retarget> for MappingReport {
+    fn from(r: &Retarget) -> Self {
+        Self {
+            coverage: r.coverage,
+            pairs: r.pairs.clone(),
+            warnings: r.warnings.clone(),
+        }
+    }
+}
