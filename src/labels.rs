@@ -71,6 +71,21 @@ label_enum!(
     }
 );
 
+label_enum!(
+    /// What a simulated push did to the body (the physical reaction's outcome).
+    Outcome {
+        /// Balance kept with ankle and hip torques: no step away from the captured footsteps.
+        Sway = "sway",
+        /// One or two recovery steps placed from the momentum, then back on the capture.
+        Step = "step",
+        /// More than two recovery steps, a large trunk tilt, or no recovery within the window,
+        /// without falling.
+        Stumble = "stumble",
+        /// The pelvis dropped or the trunk tipped over: the body is on the ground.
+        Fall = "fall",
+    }
+);
+
 /// Impulse (N·s) below which a push is not a perturbation worth a reaction.
 pub const MIN_IMPULSE: f32 = 3.0;
 /// Impulse (N·s) above which a request is rejected as absurd: ~5 m/s of velocity change for

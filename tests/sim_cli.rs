@@ -31,6 +31,8 @@ fn writes_windows_and_one_manifest() {
         assert!(label.frame > 0);
         assert!((clip.frames() - label.frame) as f32 * clip.frame_time >= 1.5);
         assert!(entry.source.is_some() && entry.motion.is_some());
+        // Every pushed window is labelled with what the push did, and the label reads back.
+        assert!(entry.outcome.is_some(), "{}: no outcome", entry.path.display());
         let f = glam::Vec3::from(label.force);
         assert!((f.length() * label.duration - label.impulse).abs() < 1e-3 * label.impulse);
         assert_eq!(recoil::labels::Direction::of_force(f), label.direction);
@@ -41,4 +43,18 @@ fn writes_windows_and_one_manifest() {
         assert!(capture.exists(), "{}", capture.display());
     }
     assert!(out.path().join("detector.md").exists());
+    // The outcome summary counts every window once.
+    let summary = std::fs::read_to_string(out.path().join("outcomes.md")).unwrap();
+    let counted: usize = summary
+        .lines()
+        .filter(|l| l.starts_with("| strength "))
+        .map(|l| l.split('|').nth(2).unwrap().trim().parse::<usize>().unwrap())
+        .sum();
+    assert_eq!(counted, 4, "{summary}");
+    // The manifest's outcomes survive a write and a read.
+    let text = std::fs::read_to_string(out.path().join("manifest.toml")).unwrap();
+    assert!(text.contains("outcome = "), "no outcome in the manifest");
+    let again = Manifest::from_toml(&Manifest::from_toml(&text).unwrap().to_toml()).unwrap();
+    let outcomes = |m: &Manifest| m.clips.iter().map(|c| c.outcome).collect::<Vec<_>>();
+    assert_eq!(outcomes(&again), outcomes(&m));
 }

@@ -115,3 +115,74 @@ fn stronger_pushes_deviate_more_and_recover() {
         last = peak;
     }
 }
+
+/// A firm push on a walk: once it lands nothing holds the body, so the COM leaves the
+/// captured path by at least 20 cm, and the root spring stays off until the body has
+/// recovered by itself (or for good after a fall).
+#[test]
+fn strength_c_push_on_a_walk_is_physical() {
+    let clip = load("lafan1/segments/walk1_subject1_walk2.bvh", 0, 0.01);
+    let body = BodyModel::default_for(&clip.skeleton);
+    let cfg = SimConfig::default();
+    for (ex, dir) in [
+        (Exertion::Back, Direction::Back),
+        (Exertion::LeftShoulder, Direction::Left),
+    ] {
+        let j = Strength::C.nominal_impulse();
+        let r = simulate_push(&clip, &body, &push(90, ex, j, dir), &cfg).unwrap();
+        let p = r.push_frame_in_window;
+        let capture = clip.slice(r.window_start, r.window_start + r.clip.frames());
+        let cap_com = metrics::com_path(&capture, &body);
+        let peak = metrics::peak_horizontal_deviation(&r.com, &cap_com, p);
+        let free_until = r.recovered_frame.or(r.fell_frame.map(|_| r.support.len() - 1));
+        eprintln!(
+            "{ex} {dir}: outcome {:?}, peak COM deviation {:.1} cm, recovered at {:?}, fell at {:?}, \
+             {} landings ({} recovery steps), support at the end {:.2}",
+            r.outcome,
+            peak * 100.0,
+            r.recovered_frame,
+            r.fell_frame,
+            r.footsteps.len(),
+            r.footsteps.iter().filter(|s| s.recovery).count(),
+            r.support.last().unwrap()
+        );
+        assert!(r.outcome.is_some(), "{ex} {dir}: no outcome");
+        assert!(peak >= 0.20, "{ex} {dir}: peak COM deviation {peak} m");
+        assert!(r.support[..p].iter().all(|s| *s == 1.0), "support before the push");
+        let end = free_until.unwrap_or(r.support.len() - 1);
+        assert!(end > p, "{ex} {dir}: recovered at the push");
+        for f in p + 1..=end {
+            assert_eq!(r.support[f], 0.0, "{ex} {dir}: root spring acting at frame {f}");
+        }
+        if r.recovered_frame.is_some() {
+            assert!(r.fell_frame.is_none());
+            assert_eq!(*r.support.last().unwrap(), 1.0, "support not restored");
+        }
+        assert!(r.clip.rotations.iter().all(|q| q.is_finite()));
+    }
+}
+
+/// The outcome follows the strength: a nudge is balanced without falling, a shove far beyond
+/// strength C knocks the walker over.
+#[test]
+fn a_nudge_is_kept_and_a_huge_shove_falls() {
+    use recoil::labels::Outcome;
+    let clip = load("lafan1/segments/walk1_subject1_walk2.bvh", 0, 0.01);
+    let body = BodyModel::default_for(&clip.skeleton);
+    let cfg = SimConfig::default();
+    let nudge = push(90, Exertion::Back, Strength::A.nominal_impulse(), Direction::Back);
+    let r = simulate_push(&clip, &body, &nudge, &cfg).unwrap();
+    eprintln!("nudge: {:?}, recovered at {:?}", r.outcome, r.recovered_frame);
+    assert!(
+        matches!(r.outcome, Some(Outcome::Sway | Outcome::Step)),
+        "nudge: {:?}",
+        r.outcome
+    );
+    let shove = push(90, Exertion::Back, 150.0, Direction::Left);
+    let r = simulate_push(&clip, &body, &shove, &cfg).unwrap();
+    eprintln!("shove: {:?}, fell at {:?}", r.outcome, r.fell_frame);
+    assert_eq!(r.outcome, Some(Outcome::Fall));
+    assert!(r.fell_frame.is_some());
+    let p = r.push_frame_in_window;
+    assert!(r.support[p + 1..].iter().all(|s| *s == 0.0), "a fallen body is held");
+}

@@ -7,6 +7,8 @@
 //! (against the noise level of the whole base clip) is written to `--out/detector.md`.
 
 mod plot;
+mod plot_path;
+mod summary;
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -43,8 +45,9 @@ pub struct Args {
     /// Also write the capture window beside each result (`*_capture.bvh`, 1 m to the side).
     #[arg(long)]
     pub side_by_side: bool,
-    /// Also write a PNG (COM deviation and per-joint momentum) for the first strength-C push
-    /// of every motion type × exertion.
+    /// Also write PNGs (COM deviation, COM path and footsteps seen from above, per-joint
+    /// momentum) for the first strength-C push of every motion type × exertion, and for the
+    /// first walk of every outcome (`plots/walk_<outcome>.png`).
     #[arg(long)]
     pub plot: bool,
     /// At most this many pushes (0 = the whole preset), taken evenly from the plan.
@@ -104,7 +107,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .expect("static template"),
     );
     let plotted = plot_choice(&jobs, &bases, args.plot);
-    let results: Vec<anyhow::Result<(ClipEntry, [Outcome; 2], f32, f32)>> = jobs
+    let results: Vec<anyhow::Result<JobResult>> = jobs
         .par_iter()
         .enumerate()
         .map(|(i, job)| {
@@ -117,13 +120,15 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let mut manifest = Manifest::default();
     let (mut outcomes, mut sensitive_outcomes) = (Vec::new(), Vec::new());
     let (mut sim_seconds, mut max_sink) = (0.0, 0.0f32);
+    let mut reactions = Vec::new();
     for r in results {
-        let (entry, [o, s], secs, sink) = r?;
-        max_sink = max_sink.max(sink);
-        manifest.clips.push(entry);
-        outcomes.push(o);
-        sensitive_outcomes.push(s);
-        sim_seconds += secs;
+        let r = r?;
+        max_sink = max_sink.max(r.max_sink);
+        manifest.clips.push(r.entry);
+        outcomes.push(r.detector[0]);
+        sensitive_outcomes.push(r.detector[1]);
+        sim_seconds += r.seconds;
+        reactions.push(r.reaction);
     }
     let path = args.out.join("manifest.toml");
     std::fs::write(&path, manifest.to_toml())
@@ -139,6 +144,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         breakdown(&sensitive_outcomes, &motions),
     );
     std::fs::write(args.out.join("detector.md"), &report)?;
+    let reaction_report = summary::to_markdown(&reactions);
+    std::fs::write(args.out.join("outcomes.md"), &reaction_report)?;
+    if args.plot {
+        plot_outcomes(&jobs, &bases, &reactions, &cfg, &args.out)?;
+    }
     let wall = started.elapsed().as_secs_f32();
     println!(
         "{} pushes on {} base clips, {:.0} s simulated in {:.1} s wall ({:.1}× real time, {} threads)",
@@ -151,6 +161,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     );
     println!(
         "deepest any body part went into the ground: {:.2} cm\nmanifest: {}\n\n\
+         reactions (outcomes.md):\n{reaction_report}\n\
          detector on the simulated windows:\n{report}",
         max_sink * 100.0,
         path.display()
@@ -247,13 +258,24 @@ fn stem(base: &Base, job: &Job) -> String {
     )
 }
 
+/// What one simulated push gives the run.
+struct JobResult {
+    entry: ClipEntry,
+    /// The default and the sensitive detector's reading.
+    detector: [Outcome; 2],
+    /// Seconds simulated and the deepest sink (m).
+    seconds: f32,
+    max_sink: f32,
+    reaction: summary::Reaction,
+}
+
 fn run_job(
     base: &Base,
     job: &Job,
     cfg: &SimConfig,
     args: &Args,
     plot_it: bool,
-) -> anyhow::Result<(ClipEntry, [Outcome; 2], f32, f32)> {
+) -> anyhow::Result<JobResult> {
     let r = simulate_push(&base.clip, &base.body, &job.push, cfg)
         .with_context(|| format!("{}: push at frame {}", base.rel.display(), job.push.frame))?;
     let rel = PathBuf::from(base.motion.as_str()).join(format!("{}.bvh", stem(base, job)));
@@ -294,8 +316,51 @@ fn run_job(
             push_frames,
         ),
     ];
-    let entry = entry(base, job, &r, rel);
-    Ok((entry, outcomes, r.clip.duration(), r.max_sink))
+    let reaction = summary::Reaction::of(base.motion, job.strength, &r, &capture, &base.body);
+    Ok(JobResult {
+        entry: entry(base, job, &r, rel),
+        detector: outcomes,
+        seconds: r.clip.duration(),
+        max_sink: r.max_sink,
+        reaction,
+    })
+}
+
+/// For the first walk of every outcome: simulates it again (deterministic) and plots it to
+/// `out/plots/walk_<outcome>.png`.
+fn plot_outcomes(
+    jobs: &[Job],
+    bases: &[Base],
+    reactions: &[summary::Reaction],
+    cfg: &SimConfig,
+    out: &Path,
+) -> anyhow::Result<()> {
+    let dir = out.join("plots");
+    std::fs::create_dir_all(&dir)?;
+    for o in crate::labels::Outcome::ALL {
+        let Some(i) = (0..jobs.len())
+            .find(|&i| bases[jobs[i].clip].motion == MotionType::Walk && reactions[i].outcome == Some(*o))
+        else {
+            continue;
+        };
+        let (job, base) = (&jobs[i], &bases[jobs[i].clip]);
+        let r = simulate_push(&base.clip, &base.body, &job.push, cfg)?;
+        let capture = base
+            .clip
+            .slice(r.window_start, r.window_start + r.clip.frames());
+        let file = dir.join(format!("walk_{o}.png"));
+        plot::write(&file, &capture, &r, &base.body)?;
+        eprintln!(
+            "plot {}: {} {} {} {}, peak COM deviation {:.0} cm",
+            file.display(),
+            stem(base, job),
+            job.push.impulse,
+            job.push.exertion,
+            job.direction,
+            reactions[i].peak_deviation * 100.0
+        );
+    }
+    Ok(())
 }
 
 /// The capture window, moved 1 m to the body's left (heading frame at the push), so a viewer
@@ -329,6 +394,7 @@ fn entry(base: &Base, job: &Job, r: &SimResult, rel: PathBuf) -> ClipEntry {
         subject_mass: Some(base.body.total_mass),
         subject_height: Some(base.body.height),
         source: Some(base.rel.clone()),
+        outcome: r.outcome,
         perturbations: vec![PerturbationLabel {
             frame: r.push_frame_in_window,
             exertion: job.push.exertion,

@@ -16,6 +16,7 @@
 //! skip_frames = 0              # leading frames to drop (1 for an added T-pose)
 //! scale = 0.05644              # metres per file unit; absent = estimated
 //! source = "cmu/jump/13_11.bvh" # the base capture this clip was made from (simulated clips)
+//! outcome = "step"             # what its push did: sway | step | stumble | fall (simulated)
 //!
 //! [[clip.perturbation]]
 //! frame = 120                  # frame of the clip (after skip_frames) where the push lands
@@ -33,7 +34,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::clip::{LoadOptions, Scale};
-use crate::labels::{Direction, Exertion, MotionType, Strength};
+use crate::labels::{Direction, Exertion, MotionType, Outcome, Strength};
 
 /// Defaults shared by every clip of a manifest.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -86,6 +87,10 @@ pub struct ClipEntry {
     pub subject_height: Option<f32>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub source: Option<PathBuf>,
+    /// What the clip's push did to the body (a simulated window holds one push); absent in
+    /// manifests written before outcomes were labelled, and for captures.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub outcome: Option<Outcome>,
     #[serde(
         default,
         rename = "perturbation",
@@ -261,6 +266,7 @@ mod tests {
             (p.exertion, p.strength, p.direction),
             (Exertion::Back, Strength::B, Direction::Front)
         );
+        assert_eq!(m.clips[0].outcome, Some(Outcome::Step));
         let back = Manifest::from_toml(&m.to_toml()).unwrap();
         assert_eq!(back, m);
     }

@@ -1,6 +1,11 @@
 //! A PNG of one simulated push, drawn without text (no fonts are available to plotters here):
 //! top, the COM deviation from the capture (heading frame at the push: red = sideways X,
-//! blue = forward Z, green = vertical Y, m); bottom, per-joint angular momentum magnitude
+//! blue = forward Z, green = vertical Y, m); middle, the ground seen from above in the heading
+//! frame of the push (right = the body's left, +X; up = forward, +Z; equal scales, one dot
+//! every 0.5 m): the simulated COM path (thick black, red from the push on) beside the captured
+//! one (thin grey), the push (black cross), and every foot landing after it (filled: left blue,
+//! right magenta; a recovery step has a black ring) with the captured foot at the same instant
+//! (hollow, same colour); bottom, per-joint angular momentum magnitude
 //! (kg·m²/s) of the root (black), the struck joint (red; a struck root stays black), the left
 //! (blue) and right (magenta) upper arms (a struck arm is red): thick = simulated, thin =
 //! capture. Grey vertical lines: the push's start and end; black horizontal line: zero.
@@ -18,7 +23,7 @@ use crate::physics::body::BodyModel;
 use crate::physics::momentum;
 use crate::physics::sim::SimResult;
 
-const SIZE: (u32, u32) = (900, 700);
+const SIZE: (u32, u32) = (900, 1100);
 
 pub fn write(path: &Path, capture: &Clip, r: &SimResult, body: &BodyModel) -> anyhow::Result<()> {
     draw(path, capture, r, body)
@@ -34,7 +39,8 @@ fn draw(
 ) -> Result<(), Box<dyn std::error::Error>> {
     let root = BitMapBackend::new(path, SIZE).into_drawing_area();
     root.fill(&WHITE)?;
-    let (top, bottom) = root.split_vertically(SIZE.1 / 2);
+    let (top, rest) = root.split_vertically(SIZE.1 / 4);
+    let (middle, bottom) = rest.split_vertically(SIZE.1 / 2);
     let dt = r.clip.frame_time;
     let t: Vec<f32> = (0..r.clip.frames()).map(|f| f as f32 * dt).collect();
     let t_push = r.push_frame_in_window as f32 * dt;
@@ -66,6 +72,7 @@ fn draw(
         }
         Ok(())
     })?;
+    super::plot_path::draw(&middle, capture, &cap_poses, (&cap_com, &h), r)?;
     // Per-joint momentum magnitudes.
     let (_, sim_l, _) = momentum::clip_momenta(body, &r.clip);
     let (_, cap_l, _) = momentum::clip_momenta(body, capture);

@@ -48,3 +48,22 @@ pub fn peak_deviation(a: &[Vec3], b: &[Vec3], from: usize) -> f32 {
         .map(|(x, y)| (*x - *y).length())
         .fold(0.0, f32::max)
 }
+
+/// Whole-body COM (m) of a clip at every frame, from the body model's segments.
+pub fn com_path(clip: &Clip, body: &crate::physics::body::BodyModel) -> Vec<Vec3> {
+    let poses = kinematics::forward_kinematics(clip);
+    crate::physics::momentum::whole_body(body, &poses, clip.frame_time).com
+}
+
+/// Largest horizontal distance (m) between two COM trajectories from frame `from` on: how far
+/// a push moved the body off its captured path over the ground.
+pub fn peak_horizontal_deviation(a: &[Vec3], b: &[Vec3], from: usize) -> f32 {
+    a.iter()
+        .zip(b)
+        .skip(from)
+        .map(|(x, y)| {
+            let d = *x - *y;
+            (d.x * d.x + d.z * d.z).sqrt()
+        })
+        .fold(0.0, f32::max)
+}

@@ -17,19 +17,25 @@
 //! Everything is pure: clips in, clips out, deterministic (rapier is deterministic for the
 //! same inputs on one machine; nothing here is random).
 
+mod balance;
+mod control;
 pub mod evaluate;
 pub mod metrics;
+pub mod outcome;
 pub mod plan;
+mod record;
 mod reference;
 mod rig;
 mod run;
 
 use glam::{Quat, Vec3};
 
-use crate::labels::{Direction, Exertion, Strength};
+use crate::labels::{Direction, Exertion, Outcome, Strength};
 use crate::mocap::Clip;
 use crate::physics::body::BodyModel;
 
+pub use balance::{capture_point, pendulum_omega, placement_rotation};
+pub use outcome::{Footstep, Phase};
 pub use reference::GRAVITY;
 
 /// A push to simulate.
@@ -117,8 +123,76 @@ pub struct SimConfig {
     /// Root spring (horizontal, angular) gain factor during the reaction delay.
     pub reaction_gain: f32,
     /// Joint motor stiffness factor during the reaction delay (Zordan & Hodgins lower the
-    /// tracking gains at impact so the struck parts give way, then restore them).
+    /// tracking gains at impact so the struck parts give way, then restore them). With
+    /// `balance`, the legs keep their stiffness (they carry the body).
     pub joint_reaction_gain: f32,
+    /// Physical reactions: from the push on, no root spring and no feed-forward wrench until
+    /// the body has recovered by itself (see [`BalanceConfig`]). None: the root spring holds
+    /// the body throughout, weakened for the reaction delay (the older, assisted reaction).
+    pub balance: Option<BalanceConfig>,
+}
+
+/// The balance controller and the outcome rules of a physical reaction (SI units, radians).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BalanceConfig {
+    /// Fraction of the capture-point error (m) the swing foot's landing moves by.
+    pub placement_gain: f32,
+    /// Largest turn (rad) of the swing thigh away from the captured one.
+    pub max_swing: f32,
+    /// Ankle lean per metre of capture-point error (tan of the lean angle per m), and its
+    /// limit (rad).
+    pub ankle_gain: f32,
+    pub max_ankle: f32,
+    /// A foot touches when its lowest point is under `contact_on` (m) over the ground and
+    /// leaves when over `contact_off`.
+    pub contact_on: f32,
+    pub contact_off: f32,
+    /// Least time (s) on its own after the push ends before the body may count as recovered.
+    pub min_free: f32,
+    /// Recovered: COM velocity (m/s) and capture-point error (m) relative to the capture
+    /// under these, trunk tilt beyond the capture's under `recover_tilt` (rad).
+    pub recover_dv: f32,
+    pub recover_cp: f32,
+    pub recover_tilt: f32,
+    /// Seconds over which the root spring, the feed-forward wrench and the capture's targets
+    /// come back once recovered.
+    pub rejoin_time: f32,
+    /// A fall: pelvis under this fraction of the captured pelvis height, or the trunk tilted
+    /// past `fall_tilt` (rad) from the vertical.
+    pub fall_height: f32,
+    pub fall_tilt: f32,
+    /// A stumble: trunk tilt beyond the capture's past this (rad), or more recovery steps
+    /// than `stumble_steps`, or no recovery within the window.
+    pub stumble_tilt: f32,
+    pub stumble_steps: usize,
+    /// A landing moved by more than this (m) is a recovery step.
+    pub step_shift: f32,
+    /// Joint stiffness factor once fallen.
+    pub fallen_joint_gain: f32,
+}
+
+impl Default for BalanceConfig {
+    fn default() -> Self {
+        BalanceConfig {
+            placement_gain: 1.0,
+            max_swing: 0.6,
+            ankle_gain: 1.5,
+            max_ankle: 0.25,
+            contact_on: 0.025,
+            contact_off: 0.045,
+            min_free: 0.3,
+            recover_dv: 0.3,
+            recover_cp: 0.1,
+            recover_tilt: 0.26,
+            rejoin_time: 0.5,
+            fall_height: 0.6,
+            fall_tilt: 1.05,
+            stumble_tilt: 0.52,
+            stumble_steps: 2,
+            step_shift: 0.05,
+            fallen_joint_gain: 0.3,
+        }
+    }
 }
 
 impl Default for SimConfig {
@@ -149,6 +223,7 @@ impl Default for SimConfig {
             reaction_ramp: 0.35,
             reaction_gain: 0.1,
             joint_reaction_gain: 0.1,
+            balance: Some(BalanceConfig::default()),
         }
     }
 }
@@ -181,6 +256,16 @@ pub struct SimResult {
     /// Physics steps taken and the step (s).
     pub steps: usize,
     pub dt: f32,
+    /// What the push did (None: the reaction was assisted, or there was no push).
+    pub outcome: Option<Outcome>,
+    /// Scale (0–1) of the root spring and the feed-forward wrench at every window frame, read
+    /// back from the spring's motors: 0 = nothing external acts on the body.
+    pub support: Vec<f32>,
+    /// Feet landing after the push.
+    pub footsteps: Vec<Footstep>,
+    /// Window frames where the body had recovered by itself and where it fell.
+    pub recovered_frame: Option<usize>,
+    pub fell_frame: Option<usize>,
 }
 
 /// Why a push could not be simulated.

@@ -41,6 +41,9 @@ pub(crate) struct Reference {
     pub force: Vec<Vec3>,
     /// External torque (N·m) about the COM the capture implies: dL/dt.
     pub torque: Vec<Vec3>,
+    /// The capture's whole-body COM (m) and COM velocity (m/s) per frame.
+    pub com: Vec<Vec3>,
+    pub com_vel: Vec<Vec3>,
     /// Height (m) of the ground plane: the lowest capsule bottom of the range, less
     /// [`GROUND_MARGIN`], so the captured motion itself never goes through it.
     pub ground_y: f32,
@@ -100,6 +103,8 @@ impl Reference {
             root_omega,
             force,
             torque: dl,
+            com: wb.com,
+            com_vel: wb.com_velocity,
             ground_y,
         }
     }

@@ -3,6 +3,8 @@
 
 use glam::{Quat, Vec3};
 
+use super::control::Control;
+use super::record::Recorder;
 use super::reference::Reference;
 use super::rig::{self, InitialState, Rig, pose};
 use super::{PushSpec, SimConfig, SimError, SimResult, gq, gv, rv};
@@ -17,6 +19,15 @@ struct ActivePush {
     end: f32,
     joint: usize,
     force: Vec3,
+}
+
+/// What the loop needs besides the rig.
+struct Window<'a> {
+    reference: &'a Reference,
+    push: ActivePush,
+    cfg: &'a SimConfig,
+    /// The balance controller of a physical reaction (None: assisted throughout).
+    control: Option<Control>,
 }
 
 /// Simulates frames `[start, end)` of a clip with one push, and records them.
@@ -39,43 +50,41 @@ pub(super) fn simulate_window(
         reference.poses.frame_orientations(pf),
     );
     let force_heading = push.direction.normalize_or_zero() * (push.impulse / push.duration);
-    let force_world = heading.to_world_dir(force_heading);
     let t0 = pf as f32 * clip.frame_time;
     let active = ActivePush {
         start: t0,
         end: t0 + push.duration,
         joint,
-        force: force_world,
+        force: heading.to_world_dir(force_heading),
+    };
+    let control = cfg.balance.filter(|_| push.impulse > 0.0).and_then(|b| {
+        let rest = reference.poses.frame_positions(0);
+        Control::new(skel, body, (&sim, rest), b, (active.start, active.end))
+    });
+    let mut w = Window {
+        reference: &reference,
+        push: active,
+        cfg,
+        control,
     };
     let substeps = (clip.frame_time * cfg.rate_hz - 1e-3).ceil().max(1.0) as usize;
     let dt = clip.frame_time / substeps as f32;
     rig.world.integration_parameters.dt = dt;
     let mut rec = Recorder::new(&reference, &sim, &skel.parents, body, &rig);
-    rec.record(&reference, &rig, 0);
+    rec.record(&reference, &rig, cfg, 0);
     for f in 0..reference.frames - 1 {
         for s in 0..substeps {
-            let t = f as f32 * clip.frame_time + s as f32 * dt;
-            step(&mut rig, &reference, &active, t, dt, cfg);
+            step(&mut rig, &mut w, f as f32 * clip.frame_time + s as f32 * dt, dt);
         }
-        if !rec.record(&reference, &rig, f + 1) {
+        if !rec.record(&reference, &rig, cfg, f + 1) {
             return Err(SimError::Diverged { frame: f + 1 });
         }
     }
-    Ok(SimResult {
-        clip: rec.to_clip(clip, &reference),
-        window_start: start,
-        push_frame_in_window: pf,
-        push_duration: push.duration,
-        force_heading,
-        force_world,
-        joint,
-        com_velocity: rec.com_velocity,
-        com: rec.com,
-        ground_y: reference.ground_y,
-        max_sink: rec.max_sink,
-        steps: (reference.frames - 1) * substeps,
-        dt,
-    })
+    let mut r = rec.finish(clip, &reference, pf, w.control.as_ref().map(|c| &c.monitor));
+    r.push_duration = push.duration;
+    (r.force_heading, r.force_world, r.joint) = (force_heading, w.push.force, joint);
+    (r.window_start, r.steps, r.dt) = (start, (reference.frames - 1) * substeps, dt);
+    Ok(r)
 }
 
 /// The capture's targets for the range and the body built at its first frame.
@@ -135,20 +144,36 @@ fn reaction_gain(t: f32, push: &ActivePush, cfg: &SimConfig, low: f32) -> f32 {
 }
 
 /// One physics step from `t` to `t + dt`.
-fn step(rig: &mut Rig, reference: &Reference, push: &ActivePush, t: f32, dt: f32, cfg: &SimConfig) {
+fn step(rig: &mut Rig, w: &mut Window, t: f32, dt: f32) {
+    let (reference, push, cfg) = (w.reference, &w.push, w.cfg);
     let tn = t + dt;
     let pushed = push.force != Vec3::ZERO && t + 1e-6 >= push.start - dt * 0.5;
-    let joint_gain = if pushed {
+    let react = if pushed {
         reaction_gain(t, push, cfg, cfg.joint_reaction_gain)
     } else {
         1.0
     };
-    set_joint_targets(rig, reference, tn, joint_gain);
-    set_root_targets(rig, reference, tn);
-    if pushed {
-        rig::set_root_gains(rig, reaction_gain(t, push, cfg, cfg.reaction_gain), cfg);
+    match &mut w.control {
+        Some(c) => {
+            c.monitor.advance(t);
+            let (legs, slack) = (&c.legs.is_leg, c.monitor.joint_gain());
+            let gain = |j: usize| if legs[j] { slack } else { react * slack };
+            set_joint_targets(rig, reference, tn, gain);
+            set_root_targets(rig, reference, tn, c.monitor.offset);
+            let support = c.monitor.support(t);
+            rig::set_support(rig, support, cfg);
+            apply_feed_forward(rig, reference, t + 0.5 * dt, support);
+            c.step(rig, reference, tn, dt);
+        }
+        None => {
+            set_joint_targets(rig, reference, tn, |_| react);
+            set_root_targets(rig, reference, tn, Vec3::ZERO);
+            if pushed {
+                rig::set_root_gains(rig, reaction_gain(t, push, cfg, cfg.reaction_gain), cfg);
+            }
+            apply_feed_forward(rig, reference, t + 0.5 * dt, 1.0);
+        }
     }
-    apply_feed_forward(rig, reference, t + 0.5 * dt);
     if t + 1e-6 >= push.start && t + 1e-6 < push.end {
         let dur = (push.end - push.start).max(dt);
         // Spread J over the whole steps the push covers so the total is exact.
@@ -164,13 +189,14 @@ fn step(rig: &mut Rig, reference: &Reference, push: &ActivePush, t: f32, dt: f32
     rig.world.step();
 }
 
-/// Joint motor targets at time `t`, gains scaled by `g` (stiffness × g, damping × √g: the same
-/// damping ratio, a lower frequency).
-fn set_joint_targets(rig: &mut Rig, reference: &Reference, t: f32, g: f32) {
+/// Joint motor targets at time `t`, gains of joint `j` scaled by `g(j)` (stiffness × g,
+/// damping × √g: the same damping ratio, a lower frequency).
+fn set_joint_targets(rig: &mut Rig, reference: &Reference, t: f32, g: impl Fn(usize) -> f32) {
     let (f, _) = reference.at(t);
     let n = reference.joints;
     for j in 0..n {
         let Some(h) = rig.joints[j] else { continue };
+        let g = g(j);
         let (target, offset) = reference.chain_at(t, j);
         let w = reference.rel_omega[f * n + j];
         let Some(joint) = rig.world.impulse_joints.get_mut(h, false) else {
@@ -189,8 +215,11 @@ fn set_joint_targets(rig: &mut Rig, reference: &Reference, t: f32, g: f32) {
     }
 }
 
-fn set_root_targets(rig: &mut Rig, reference: &Reference, t: f32) {
+/// The anchor at the captured root moved by `offset` (m), the angular spring's frame at the
+/// captured pelvis orientation, at time `t`.
+fn set_root_targets(rig: &mut Rig, reference: &Reference, t: f32, offset: Vec3) {
     let (p, q) = reference.root_at(t);
+    let p = p + offset;
     if let Some(a) = rig.world.bodies.get_mut(rig.anchor) {
         a.set_next_kinematic_position(pose(p, Quat::IDENTITY));
     }
@@ -212,11 +241,11 @@ fn set_root_targets(rig: &mut Rig, reference: &Reference, t: f32) {
     }
 }
 
-/// The capture's implied external wrench on the pelvis: force m (a_com − g) and a torque that
-/// makes the wrench about the whole-body COM equal dL/dt.
-fn apply_feed_forward(rig: &mut Rig, reference: &Reference, t: f32) {
-    let force = reference.lerp_at(&reference.force, t);
-    let torque = reference.lerp_at(&reference.torque, t);
+/// The capture's implied external wrench on the pelvis, scaled by `scale` (0–1): force
+/// m (a_com − g) and a torque that makes the wrench about the whole-body COM equal dL/dt.
+fn apply_feed_forward(rig: &mut Rig, reference: &Reference, t: f32, scale: f32) {
+    let force = reference.lerp_at(&reference.force, t) * scale;
+    let torque = reference.lerp_at(&reference.torque, t) * scale;
     let com = sim_com(rig).0;
     let Some(h) = rig.bodies[0] else { return };
     let Some(rb) = rig.world.bodies.get_mut(h) else {
@@ -230,7 +259,7 @@ fn apply_feed_forward(rig: &mut Rig, reference: &Reference, t: f32) {
 }
 
 /// Whole-body COM and COM velocity of the simulated bodies.
-fn sim_com(rig: &Rig) -> (Vec3, Vec3) {
+pub(super) fn sim_com(rig: &Rig) -> (Vec3, Vec3) {
     let (mut c, mut v, mut m) = (Vec3::ZERO, Vec3::ZERO, 0.0);
     for (j, h) in rig.bodies.iter().enumerate() {
         let Some(rb) = h.and_then(|h| rig.world.bodies.get(h)) else {
@@ -244,94 +273,3 @@ fn sim_com(rig: &Rig) -> (Vec3, Vec3) {
     if m > 0.0 { (c / m, v / m) } else { (c, v) }
 }
 
-/// Collects the simulated frames.
-struct Recorder<'a> {
-    sim: &'a [bool],
-    parents: &'a [Option<usize>],
-    body: &'a BodyModel,
-    joints: usize,
-    root: Vec<Vec3>,
-    local: Vec<Quat>,
-    com: Vec<Vec3>,
-    com_velocity: Vec<Vec3>,
-    max_sink: f32,
-    radius: Vec<f32>,
-    ground_y: f32,
-}
-
-impl<'a> Recorder<'a> {
-    fn new(
-        reference: &Reference,
-        sim: &'a [bool],
-        parents: &'a [Option<usize>],
-        body: &'a BodyModel,
-        rig: &Rig,
-    ) -> Self {
-        Recorder {
-            sim,
-            parents,
-            body,
-            joints: reference.joints,
-            root: Vec::with_capacity(reference.frames),
-            local: Vec::with_capacity(reference.frames * reference.joints),
-            com: Vec::new(),
-            com_velocity: Vec::new(),
-            max_sink: 0.0,
-            radius: rig.radius.clone(),
-            ground_y: reference.ground_y,
-        }
-    }
-
-    /// Records window frame `f`; false when the state is no longer finite.
-    fn record(&mut self, reference: &Reference, rig: &Rig, f: usize) -> bool {
-        let n = self.joints;
-        let mut global = vec![Quat::IDENTITY; n];
-        let mut ok = true;
-        for j in 0..n {
-            let body = if self.sim[j] {
-                rig.bodies[j].and_then(|h| rig.world.bodies.get(h))
-            } else {
-                None
-            };
-            let local = match (body, self.parents[j]) {
-                (Some(rb), parent) => {
-                    let q = gq(*rb.rotation()).normalize();
-                    global[j] = q;
-                    let p = gv(rb.translation());
-                    ok &= p.is_finite() && q.is_finite();
-                    if j == 0 {
-                        self.root.push(p);
-                    }
-                    let seg = &self.body.segments[j];
-                    let end = p + q * seg.bone;
-                    let low = p.y.min(end.y) - self.radius[j];
-                    self.max_sink = self.max_sink.max(self.ground_y - low);
-                    match parent {
-                        Some(pj) => global[pj].conjugate() * q,
-                        None => q,
-                    }
-                }
-                (None, parent) => {
-                    let l = reference.local[f * n + j];
-                    global[j] = parent.map_or(l, |pj| global[pj] * l);
-                    l
-                }
-            };
-            self.local.push(local);
-        }
-        let (c, v) = sim_com(rig);
-        self.com.push(c);
-        self.com_velocity.push(v);
-        ok && c.is_finite() && v.is_finite() && v.length() < 50.0
-    }
-
-    fn to_clip(&self, base: &Clip, reference: &Reference) -> Clip {
-        Clip {
-            skeleton: base.skeleton.clone(),
-            frame_time: base.frame_time,
-            root_translation: self.root.clone(),
-            rotations: self.local.clone(),
-            translations: reference.translations.clone(),
-        }
-    }
-}
