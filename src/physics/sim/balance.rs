@@ -216,22 +216,55 @@ pub(crate) fn apply(
     let lean = placement_rotation(fb.error * cfg.ankle_gain, 1.0, cfg.max_ankle);
     for (side, leg) in legs.legs.iter().enumerate() {
         if fb.contact[side] {
+            // A stance leg carries the whole body: its motors get at least the stiffness of
+            // the body turning about each joint (the capture's gains are set for the limb).
+            let (mass, own) = (rig.total_mass, rig.joint_pd.clone());
+            let stance = |j: usize| {
+                let (k, c) = stance_pd(cfg, s, mass, j);
+                (k.max(own[j].0), c.max(own[j].1))
+            };
             let parent_des = desired_parent(reference, rig, leg.hip, pelvis_ref, t);
             let target = parent_des.conjugate() * s.rot[leg.hip];
-            let w_rel = s.angvel[leg.hip] - reference.root_omega[f];
-            let vel = s.rot[leg.hip].conjugate() * w_rel;
-            set_target(rig, reference, leg.hip, target, Some(vel), (t, weight));
+            // The capture's relative rate stays the velocity target: the stance thigh turns
+            // under the pelvis as it does in the capture.
+            let hip = Override { target, vel: None, pd: Some(stance(leg.hip)) };
+            set_target(rig, reference, leg.hip, hip, (t, weight));
+            let (knee_ref, _) = reference.chain_at(t, leg.knee);
+            let knee = Override { target: knee_ref, vel: None, pd: Some(stance(leg.knee)) };
+            set_target(rig, reference, leg.knee, knee, (t, weight));
             let shin = s.rot[leg.knee];
             let lean_local = shin.conjugate() * lean.conjugate() * shin;
             let (ankle_ref, _) = reference.chain_at(t, leg.ankle);
-            set_target(rig, reference, leg.ankle, lean_local * ankle_ref, None, (t, weight));
+            let ankle = Override {
+                target: lean_local * ankle_ref,
+                vel: None,
+                pd: Some(stance(leg.ankle)),
+            };
+            set_target(rig, reference, leg.ankle, ankle, (t, weight));
         } else {
             let thigh_ref = reference.poses.orientation(f, leg.hip);
             let parent = s.rot[parent_body(rig, leg.hip)];
             let target = parent.conjugate() * place * thigh_ref;
-            set_target(rig, reference, leg.hip, target, None, (t, weight));
+            let swing = Override { target, vel: None, pd: None };
+            set_target(rig, reference, leg.hip, swing, (t, weight));
         }
     }
+}
+
+/// (stiffness N·m/rad, damping N·m·s/rad) of a stance joint: the whole body's inertia about
+/// the joint, m |c − p|², at the stance frequency.
+fn stance_pd(cfg: &BalanceConfig, s: &BodyState, mass: f32, j: usize) -> (f32, f32) {
+    let inertia = mass * (s.com - s.pos[j]).length_squared().max(0.01);
+    let w = cfg.stance_omega;
+    (w * w * inertia, 2.0 * w * inertia)
+}
+
+/// A joint's new motor settings: target rotation relative to the body parent, optionally a
+/// relative velocity target (child frame, rad/s) and gains.
+struct Override {
+    target: Quat,
+    vel: Option<Vec3>,
+    pd: Option<(f32, f32)>,
 }
 
 /// The nearest ancestor of `j` with a body.
@@ -257,39 +290,31 @@ fn desired_parent(reference: &Reference, rig: &Rig, hip: usize, pelvis: Quat, t:
         .fold(pelvis, |q, &b| q * reference.chain_at(t, b).0)
 }
 
-/// Sets joint `j`'s target rotation (relative to its body parent), slerped from the one the
-/// capture set by `weight`, and optionally its relative velocity target (child frame, rad/s).
-fn set_target(
-    rig: &mut Rig,
-    reference: &Reference,
-    j: usize,
-    target: Quat,
-    vel: Option<Vec3>,
-    (t, weight): (f32, f32),
-) {
+/// Sets joint `j`'s motor to an override, each part blended from what the capture set by
+/// `weight` (rotations slerped, velocities and gains interpolated).
+fn set_target(rig: &mut Rig, reference: &Reference, j: usize, o: Override, (t, weight): (f32, f32)) {
     let Some(h) = rig.joints[j] else { return };
+    let w = weight.min(1.0);
     let (captured, offset) = reference.chain_at(t, j);
-    let mut target = target.normalize();
+    let mut target = o.target.normalize();
     if target.dot(captured) < 0.0 {
         target = -target;
     }
-    let q = captured.slerp(target, weight.min(1.0));
     let Some(joint) = rig.world.impulse_joints.get_mut(h, false) else {
         return;
     };
     let d = &mut joint.data;
-    d.set_local_frame1(pose(offset, q));
-    let Some(v) = vel else { return };
-    for (axis, x) in [
-        (JointAxis::AngX, v.x),
-        (JointAxis::AngY, v.y),
-        (JointAxis::AngZ, v.z),
-    ] {
+    d.set_local_frame1(pose(offset, captured.slerp(target, w)));
+    let v = o.vel.map(|v| [v.x, v.y, v.z]);
+    for (k, axis) in [JointAxis::AngX, JointAxis::AngY, JointAxis::AngZ].into_iter().enumerate() {
         let Some(m) = d.motor(axis).copied() else {
             continue;
         };
-        let x = m.target_vel + (x - m.target_vel) * weight;
-        d.set_motor(axis, 0.0, x, m.stiffness, m.damping);
+        let vel = v.map_or(m.target_vel, |v| m.target_vel + (v[k] - m.target_vel) * w);
+        let (ks, cs) = o.pd.map_or((m.stiffness, m.damping), |(ks, cs)| {
+            (m.stiffness + (ks - m.stiffness) * w, m.damping + (cs - m.damping) * w)
+        });
+        d.set_motor(axis, 0.0, vel, ks, cs);
     }
 }
 

@@ -101,7 +101,7 @@ fn foot_low(rig: &Rig, s: &BodyState, bodies: &[(usize, Vec3)], ground_y: f32) -
         .filter(|&&(j, _)| touching(j))
         .map(|&(j, bone)| {
             let (p, q) = (s.pos[j], s.rot[j]);
-            p.y.min((p + q * bone).y) - rig.radius[j] - ground_y
+            (p + q * rig.sole[j]).y.min((p + q * bone).y) - rig.radius[j] - ground_y
         })
         .fold(f32::INFINITY, f32::min)
 }

@@ -143,6 +143,8 @@ pub struct BalanceConfig {
     /// limit (rad).
     pub ankle_gain: f32,
     pub max_ankle: f32,
+    /// Natural frequency (rad/s) of a stance leg's joints, which carry the whole body.
+    pub stance_omega: f32,
     /// A foot touches when its lowest point is under `contact_on` (m) over the ground and
     /// leaves when over `contact_off`.
     pub contact_on: f32,
@@ -178,6 +180,7 @@ impl Default for BalanceConfig {
             max_swing: 0.6,
             ankle_gain: 1.5,
             max_ankle: 0.25,
+            stance_omega: 20.0,
             contact_on: 0.025,
             contact_off: 0.045,
             min_free: 0.3,

@@ -22,6 +22,7 @@ pub(super) struct Recorder<'a> {
     com_velocity: Vec<Vec3>,
     max_sink: f32,
     radius: Vec<f32>,
+    sole: Vec<Vec3>,
     ground_y: f32,
     support: Vec<f32>,
 }
@@ -45,6 +46,7 @@ impl<'a> Recorder<'a> {
             com_velocity: Vec::new(),
             max_sink: 0.0,
             radius: rig.radius.clone(),
+            sole: rig.sole.clone(),
             ground_y: reference.ground_y,
             support: Vec::with_capacity(reference.frames),
         }
@@ -73,7 +75,7 @@ impl<'a> Recorder<'a> {
                     }
                     let seg = &self.body.segments[j];
                     let end = p + q * seg.bone;
-                    let low = p.y.min(end.y) - self.radius[j];
+                    let low = (p + q * self.sole[j]).y.min(end.y) - self.radius[j];
                     self.max_sink = self.max_sink.max(self.ground_y - low);
                     match parent {
                         Some(pj) => global[pj].conjugate() * q,

@@ -44,6 +44,9 @@ pub(crate) struct Reference {
     /// The capture's whole-body COM (m) and COM velocity (m/s) per frame.
     pub com: Vec<Vec3>,
     pub com_vel: Vec<Vec3>,
+    /// Where each body's collider starts in the body's frame (m): the joint itself, except for
+    /// a foot, whose collider is a sole from under the heel to the ball (see [`soles`]).
+    pub sole: Vec<Vec3>,
     /// Height (m) of the ground plane: the lowest capsule bottom of the range, less
     /// [`GROUND_MARGIN`], so the captured motion itself never goes through it.
     pub ground_y: f32,
@@ -89,7 +92,8 @@ impl Reference {
         let dl = smooth(&kinematics::differentiate(&wb.angular_momentum, 1, dt), k);
         let m = model.total_mass;
         let force = acc.iter().map(|a| (*a + Vec3::Y * GRAVITY) * m).collect();
-        let ground_y = ground_height(model, &poses, radius);
+        let sole = soles(&range.skeleton, model, &poses);
+        let ground_y = ground_height(model, &poses, radius, &sole);
         Reference {
             frame_time: dt,
             frames,
@@ -103,6 +107,7 @@ impl Reference {
             root_omega,
             force,
             torque: dl,
+            sole,
             com: wb.com,
             com_vel: wb.com_velocity,
             ground_y,
@@ -222,15 +227,15 @@ fn smooth(v: &[Vec3], k: usize) -> Vec<Vec3> {
 }
 
 /// Lowest point of every segment capsule over the range, less the margin.
-fn ground_height(model: &BodyModel, poses: &GlobalPoses, radius: &[f32]) -> f32 {
+fn ground_height(model: &BodyModel, poses: &GlobalPoses, radius: &[f32], sole: &[Vec3]) -> f32 {
     let lows: Vec<f32> = (0..poses.frames())
         .map(|f| {
             (0..poses.joints)
                 .filter(|&j| radius[j] > 0.0)
                 .map(|j| {
-                    let p = poses.position(f, j);
-                    let end = p + poses.orientation(f, j) * model.segments[j].bone;
-                    p.y.min(end.y) - radius[j]
+                    let (p, q) = (poses.position(f, j), poses.orientation(f, j));
+                    let (a, b) = (p + q * sole[j], p + q * model.segments[j].bone);
+                    a.y.min(b.y) - radius[j]
                 })
                 .fold(f32::INFINITY, f32::min)
         })
@@ -240,4 +245,33 @@ fn ground_height(model: &BodyModel, poses: &GlobalPoses, radius: &[f32]) -> f32 
         return 0.0;
     }
     lows.into_iter().fold(f32::INFINITY, f32::min) - GROUND_MARGIN
+}
+
+/// Most a heel (m) is put under the ankle.
+const MAX_HEEL_DROP: f32 = 0.12;
+
+/// The start of every body's collider in its own frame: zero, except for feet. A capsule
+/// from the ankle to the ball of the foot has no heel, so a foot the capture holds flat
+/// would stand on its toes and the body would sink once nothing holds it up. A foot's
+/// collider starts under the ankle instead, at the ball's height in the frame where the
+/// ankle is lowest (the foot flat), so the sole lies flat on the ground where the capture's
+/// foot does.
+fn soles(skel: &crate::mocap::Skeleton, model: &BodyModel, poses: &GlobalPoses) -> Vec<Vec3> {
+    let roles = crate::mocap::names::roles(skel);
+    let mut out = vec![Vec3::ZERO; skel.len()];
+    for j in 0..skel.len() {
+        if roles[j].0 != crate::mocap::names::Role::Foot || model.segments[j].mass <= 0.0 {
+            continue;
+        }
+        let Some(flat) = (0..poses.frames()).min_by(|&a, &b| {
+            poses.position(a, j).y.total_cmp(&poses.position(b, j).y)
+        }) else {
+            continue;
+        };
+        let (p, q) = (poses.position(flat, j), poses.orientation(flat, j));
+        let ball = p + q * model.segments[j].bone;
+        let drop = (p.y - ball.y).clamp(0.0, MAX_HEEL_DROP);
+        out[j] = q.conjugate() * (Vec3::NEG_Y * drop);
+    }
+    out
 }

@@ -42,8 +42,12 @@ pub(crate) struct Rig {
     pub max_torque: Vec<f32>,
     /// Capsule radius (m) per joint (0 without a body).
     pub radius: Vec<f32>,
+    /// Start of each body's capsule in its frame (m); it ends at the bone's end.
+    pub sole: Vec<Vec3>,
     /// Mass (kg) of each joint's body (0 without a body).
     pub mass: Vec<f32>,
+    /// Mass (kg) of the whole body.
+    pub total_mass: f32,
     /// Centre of mass of each body in its own frame (m).
     pub local_com: Vec<Vec3>,
     /// Full (stiffness N·m/rad, damping N·m·s/rad) of each joint's motor.
@@ -107,6 +111,8 @@ pub(crate) struct InitialState<'a> {
     pub orientations: &'a [Quat],
     pub linvel: &'a [Vec3],
     pub angvel: &'a [Vec3],
+    /// Start of each body's collider in its frame (see `Reference::sole`).
+    pub sole: &'a [Vec3],
 }
 
 /// Builds the world: bodies at the capture's first pose with its velocities, joints, root
@@ -139,7 +145,9 @@ pub(crate) fn build(
             .map(|r| torque_limit(r.0) * mass_scale * cfg.gains.torque_scale)
             .collect(),
         radius: vec![0.0; n],
+        sole: init.sole.to_vec(),
         mass: vec![0.0; n],
+        total_mass: model.total_mass,
         local_com: vec![Vec3::ZERO; n],
         joint_pd: vec![(0.0, 0.0); n],
     };
@@ -221,7 +229,7 @@ fn add_segment(rig: &mut Rig, seg: &Segment, j: usize, init: &InitialState) {
         .build();
     let h = rig.world.bodies.insert(rb);
     let shape = if len > 1e-4 {
-        ColliderBuilder::capsule_from_endpoints(rv(Vec3::ZERO), rv(seg.bone), r)
+        ColliderBuilder::capsule_from_endpoints(rv(init.sole[j]), rv(seg.bone), r)
     } else {
         ColliderBuilder::ball(r)
     };

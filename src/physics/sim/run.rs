@@ -122,6 +122,7 @@ fn prepare(
         orientations: reference.poses.frame_orientations(0),
         linvel: &linvel,
         angvel: &angvel,
+        sole: &reference.sole,
     };
     let n = skel.len();
     let chain = &reference.chain_off[..n];
