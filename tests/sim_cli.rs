@@ -17,7 +17,7 @@ fn writes_windows_and_one_manifest() {
         .arg("--out")
         .arg(out.path())
         .args(["--preset", "sample", "--seed", "3", "--limit", "4"])
-        .args(["--side-by-side", "--plot"])
+        .args(["--side-by-side", "--plot", "--physical"])
         .status()
         .unwrap();
     assert!(status.success());
@@ -32,7 +32,11 @@ fn writes_windows_and_one_manifest() {
         assert!((clip.frames() - label.frame) as f32 * clip.frame_time >= 1.5);
         assert!(entry.source.is_some() && entry.motion.is_some());
         // Every pushed window is labelled with what the push did, and the label reads back.
-        assert!(entry.outcome.is_some(), "{}: no outcome", entry.path.display());
+        assert!(
+            entry.outcome.is_some(),
+            "{}: no outcome",
+            entry.path.display()
+        );
         let f = glam::Vec3::from(label.force);
         assert!((f.length() * label.duration - label.impulse).abs() < 1e-3 * label.impulse);
         assert_eq!(recoil::labels::Direction::of_force(f), label.direction);
@@ -48,7 +52,14 @@ fn writes_windows_and_one_manifest() {
     let counted: usize = summary
         .lines()
         .filter(|l| l.starts_with("| strength "))
-        .map(|l| l.split('|').nth(2).unwrap().trim().parse::<usize>().unwrap())
+        .map(|l| {
+            l.split('|')
+                .nth(2)
+                .unwrap()
+                .trim()
+                .parse::<usize>()
+                .unwrap()
+        })
         .sum();
     assert_eq!(counted, 4, "{summary}");
     // The manifest's outcomes survive a write and a read.

@@ -19,8 +19,13 @@ fn trace() {
     }
     let get = |k: &str, d: &str| kv.get(k).cloned().unwrap_or(d.to_string());
     let dir = recoil::mocap::data_dir().unwrap();
-    let mut clip = bvh::read_file(dir.join(get("clip", "lafan1/segments/walk1_subject1_walk2.bvh"))).unwrap();
-    clip.apply(&LoadOptions { scale: Scale::Fixed(get("scale", "0.01").parse().unwrap()), fps: None, skip_frames: get("skip", "0").parse().unwrap() });
+    let mut clip =
+        bvh::read_file(dir.join(get("clip", "lafan1/segments/walk1_subject1_walk2.bvh"))).unwrap();
+    clip.apply(&LoadOptions {
+        scale: Scale::Fixed(get("scale", "0.01").parse().unwrap()),
+        fps: None,
+        skip_frames: get("skip", "0").parse().unwrap(),
+    });
     let body = BodyModel::default_for(&clip.skeleton);
     let mut cfg = SimConfig::default();
     let off = kv.contains_key("off");
@@ -54,22 +59,41 @@ fn trace() {
     let sp = kinematics::forward_kinematics(&r.clip);
     let cp = kinematics::forward_kinematics(&capture);
     let neck = names::find(&clip.skeleton, Role::Neck, Side::Center).unwrap();
-    let feet = [Side::Left, Side::Right].map(|s| names::find(&clip.skeleton, Role::Foot, s).unwrap());
+    let feet =
+        [Side::Left, Side::Right].map(|s| names::find(&clip.skeleton, Role::Foot, s).unwrap());
     let tilt = |p: &kinematics::GlobalPoses, f| {
         let d = (p.position(f, neck) - p.position(f, 0)).normalize();
         d.y.acos().to_degrees()
     };
     let pf = r.push_frame_in_window;
-    eprintln!("outcome {:?} recovered {:?} fell {:?} push frame {pf}", r.outcome, r.recovered_frame, r.fell_frame);
-    for s in &r.footsteps { eprintln!("  step t {:.2} side {} shift {:.2} recovery {}", s.time, s.side, s.shift, s.recovery); }
+    eprintln!(
+        "outcome {:?} recovered {:?} fell {:?} push frame {pf}",
+        r.outcome, r.recovered_frame, r.fell_frame
+    );
+    for s in &r.footsteps {
+        eprintln!(
+            "  step t {:.2} side {} shift {:.2} recovery {}",
+            s.time, s.side, s.shift, s.recovery
+        );
+    }
     for f in (pf.saturating_sub(3)..r.clip.frames()).step_by(2) {
         let d = r.com[f] - cap_com[f];
         let fy = |p: &kinematics::GlobalPoses| feet.map(|j| p.position(f, j).y - r.ground_y);
         let (sf, cf) = (fy(&sp), fy(&cp));
         eprintln!(
             "f {f:3} sup {:.2} pelvis {:.2}/{:.2} tilt {:4.0}/{:4.0} dev {:5.2} {:5.2} {:5.2} feet {:.2} {:.2} / {:.2} {:.2} dv {:.2}",
-            r.support[f], sp.position(f, 0).y - r.ground_y, cp.position(f, 0).y - r.ground_y,
-            tilt(&sp, f), tilt(&cp, f), d.x, d.y, d.z, sf[0], sf[1], cf[0], cf[1],
+            r.support[f],
+            sp.position(f, 0).y - r.ground_y,
+            cp.position(f, 0).y - r.ground_y,
+            tilt(&sp, f),
+            tilt(&cp, f),
+            d.x,
+            d.y,
+            d.z,
+            sf[0],
+            sf[1],
+            cf[0],
+            cf[1],
             (r.com_velocity[f] - Vec3::ZERO).length()
         );
     }

@@ -50,6 +50,11 @@ pub struct Args {
     /// first walk of every outcome (`plots/walk_<outcome>.png`).
     #[arg(long)]
     pub plot: bool,
+    /// Physical reactions: from the push on, no root spring and no feed-forward wrench until the
+    /// body has recovered by itself; every window is labelled with its outcome (sway, step,
+    /// stumble, fall). Without it the root spring holds the body throughout.
+    #[arg(long)]
+    pub physical: bool,
     /// At most this many pushes (0 = the whole preset), taken evenly from the plan.
     #[arg(long, default_value_t = 0)]
     pub limit: usize,
@@ -74,7 +79,11 @@ struct Base {
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
     let bases = load_bases(&args.manifest, &args.input)?;
-    let cfg = SimConfig::default();
+    let cfg = if args.physical {
+        SimConfig::physical()
+    } else {
+        SimConfig::default()
+    };
     let descr: Vec<BaseClip> = bases
         .iter()
         .map(|b| BaseClip {
@@ -338,9 +347,9 @@ fn plot_outcomes(
     let dir = out.join("plots");
     std::fs::create_dir_all(&dir)?;
     for o in crate::labels::Outcome::ALL {
-        let Some(i) = (0..jobs.len())
-            .find(|&i| bases[jobs[i].clip].motion == MotionType::Walk && reactions[i].outcome == Some(*o))
-        else {
+        let Some(i) = (0..jobs.len()).find(|&i| {
+            bases[jobs[i].clip].motion == MotionType::Walk && reactions[i].outcome == Some(*o)
+        }) else {
             continue;
         };
         let (job, base) = (&jobs[i], &bases[jobs[i].clip]);

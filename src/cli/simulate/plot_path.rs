@@ -50,7 +50,9 @@ pub fn draw(
     let (w, _) = area.dim_in_pixel();
     let (_, ph) = area.dim_in_pixel();
     let aspect = w as f32 / ph.max(1) as f32;
-    let half_z = ((hi.1 - lo.1) * 0.55).max((hi.0 - lo.0) * 0.55 / aspect).max(0.3);
+    let half_z = ((hi.1 - lo.1) * 0.55)
+        .max((hi.0 - lo.0) * 0.55 / aspect)
+        .max(0.3);
     let half_x = half_z * aspect;
     // Seen from above with forward up: the body's left (+X) is on the screen's left.
     let mut c = ChartBuilder::on(area)
@@ -58,15 +60,25 @@ pub fn draw(
         .build_cartesian_2d((cx + half_x)..(cx - half_x), (cz - half_z)..(cz + half_z))?;
     let grey = RGBColor(170, 170, 170);
     c.draw_series(LineSeries::new(cap.iter().copied(), grey.stroke_width(1)))?;
-    c.draw_series(LineSeries::new(sim[..=pf].iter().copied(), BLACK.stroke_width(3)))?;
-    c.draw_series(LineSeries::new(sim[pf..].iter().copied(), RED.stroke_width(3)))?;
+    c.draw_series(LineSeries::new(
+        sim[..=pf].iter().copied(),
+        BLACK.stroke_width(3),
+    ))?;
+    c.draw_series(LineSeries::new(
+        sim[pf..].iter().copied(),
+        RED.stroke_width(3),
+    ))?;
     let dots = (((cx - half_x) / 0.5).ceil() as i32..=((cx + half_x) / 0.5).floor() as i32)
         .flat_map(|i| {
             (((cz - half_z) / 0.5).ceil() as i32..=((cz + half_z) / 0.5).floor() as i32)
                 .map(move |k| (i as f32 * 0.5, k as f32 * 0.5))
         });
     c.draw_series(dots.map(|p| Circle::new(p, 2, grey.filled())))?;
-    c.draw_series(std::iter::once(Cross::new((0.0, 0.0), 8, BLACK.stroke_width(2))))?;
+    c.draw_series(std::iter::once(Cross::new(
+        (0.0, 0.0),
+        8,
+        BLACK.stroke_width(2),
+    )))?;
     for (at, captured, side, recovery) in steps {
         let col = if side == 0 { BLUE } else { MAGENTA };
         if let Some(p) = captured {

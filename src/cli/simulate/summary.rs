@@ -115,8 +115,14 @@ mod tests {
             r(Strength::A, Some(Outcome::Sway), 0.02),
         ];
         let md = to_markdown(&all);
-        assert!(md.contains("| strength c | 2 | 0 | 1 | 0 | 1 | 0 | 30 | 50 | 50 | 1.0 |"), "{md}");
-        assert!(md.contains("| strength a | 1 | 1 | 0 | 0 | 0 | 0 | 2 | 2 | 2 | 1.0 |"), "{md}");
+        assert!(
+            md.contains("| strength c | 2 | 0 | 1 | 0 | 1 | 0 | 30 | 50 | 50 | 1.0 |"),
+            "{md}"
+        );
+        assert!(
+            md.contains("| strength a | 1 | 1 | 0 | 0 | 0 | 0 | 2 | 2 | 2 | 1.0 |"),
+            "{md}"
+        );
         assert!(!md.contains("run"));
     }
 }

@@ -73,7 +73,8 @@ impl Legs {
             .or_else(|| body(Role::UpperSpine))
             .or_else(|| body(Role::LowerSpine))?;
         let l = legs[0];
-        let leg_length = (rest[l.hip] - rest[l.knee]).length() + (rest[l.knee] - rest[l.ankle]).length();
+        let leg_length =
+            (rest[l.hip] - rest[l.knee]).length() + (rest[l.knee] - rest[l.ankle]).length();
         Some(Legs {
             legs,
             is_leg,
@@ -227,10 +228,18 @@ pub(crate) fn apply(
             let target = parent_des.conjugate() * s.rot[leg.hip];
             // The capture's relative rate stays the velocity target: the stance thigh turns
             // under the pelvis as it does in the capture.
-            let hip = Override { target, vel: None, pd: Some(stance(leg.hip)) };
+            let hip = Override {
+                target,
+                vel: None,
+                pd: Some(stance(leg.hip)),
+            };
             set_target(rig, reference, leg.hip, hip, (t, weight));
             let (knee_ref, _) = reference.chain_at(t, leg.knee);
-            let knee = Override { target: knee_ref, vel: None, pd: Some(stance(leg.knee)) };
+            let knee = Override {
+                target: knee_ref,
+                vel: None,
+                pd: Some(stance(leg.knee)),
+            };
             set_target(rig, reference, leg.knee, knee, (t, weight));
             let shin = s.rot[leg.knee];
             let lean_local = shin.conjugate() * lean.conjugate() * shin;
@@ -245,7 +254,11 @@ pub(crate) fn apply(
             let thigh_ref = reference.poses.orientation(f, leg.hip);
             let parent = s.rot[parent_body(rig, leg.hip)];
             let target = parent.conjugate() * place * thigh_ref;
-            let swing = Override { target, vel: None, pd: None };
+            let swing = Override {
+                target,
+                vel: None,
+                pd: None,
+            };
             set_target(rig, reference, leg.hip, swing, (t, weight));
         }
     }
@@ -292,7 +305,13 @@ fn desired_parent(reference: &Reference, rig: &Rig, hip: usize, pelvis: Quat, t:
 
 /// Sets joint `j`'s motor to an override, each part blended from what the capture set by
 /// `weight` (rotations slerped, velocities and gains interpolated).
-fn set_target(rig: &mut Rig, reference: &Reference, j: usize, o: Override, (t, weight): (f32, f32)) {
+fn set_target(
+    rig: &mut Rig,
+    reference: &Reference,
+    j: usize,
+    o: Override,
+    (t, weight): (f32, f32),
+) {
     let Some(h) = rig.joints[j] else { return };
     let w = weight.min(1.0);
     let (captured, offset) = reference.chain_at(t, j);
@@ -306,13 +325,19 @@ fn set_target(rig: &mut Rig, reference: &Reference, j: usize, o: Override, (t, w
     let d = &mut joint.data;
     d.set_local_frame1(pose(offset, captured.slerp(target, w)));
     let v = o.vel.map(|v| [v.x, v.y, v.z]);
-    for (k, axis) in [JointAxis::AngX, JointAxis::AngY, JointAxis::AngZ].into_iter().enumerate() {
+    for (k, axis) in [JointAxis::AngX, JointAxis::AngY, JointAxis::AngZ]
+        .into_iter()
+        .enumerate()
+    {
         let Some(m) = d.motor(axis).copied() else {
             continue;
         };
         let vel = v.map_or(m.target_vel, |v| m.target_vel + (v[k] - m.target_vel) * w);
         let (ks, cs) = o.pd.map_or((m.stiffness, m.damping), |(ks, cs)| {
-            (m.stiffness + (ks - m.stiffness) * w, m.damping + (cs - m.damping) * w)
+            (
+                m.stiffness + (ks - m.stiffness) * w,
+                m.damping + (cs - m.damping) * w,
+            )
         });
         d.set_motor(axis, 0.0, vel, ks, cs);
     }
@@ -341,7 +366,10 @@ mod tests {
             assert!((moved.length() - 0.9 * (shift.length() / 0.9).atan().sin()).abs() < 1e-4);
         }
         let q = placement_rotation(Vec3::X * 10.0, 0.9, 0.5);
-        assert!((q.angle_between(Quat::IDENTITY) - 0.5).abs() < 1e-4, "not clamped");
+        assert!(
+            (q.angle_between(Quat::IDENTITY) - 0.5).abs() < 1e-4,
+            "not clamped"
+        );
     }
 
     #[test]

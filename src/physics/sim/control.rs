@@ -57,7 +57,10 @@ impl Control {
             return;
         }
         let s = BodyState::read(rig);
-        let lows = self.feet.each_ref().map(|bodies| foot_low(rig, &s, bodies, reference.ground_y));
+        let lows = self
+            .feet
+            .each_ref()
+            .map(|bodies| foot_low(rig, &s, bodies, reference.ground_y));
         let contact = self.monitor.contacts(lows, dt);
         let fb = balance::feedback(&s, reference, &self.legs, t, contact);
         let (f, _) = reference.at(t);

@@ -226,7 +226,18 @@ impl Default for SimConfig {
             reaction_ramp: 0.35,
             reaction_gain: 0.1,
             joint_reaction_gain: 0.1,
+            balance: None,
+        }
+    }
+}
+
+impl SimConfig {
+    /// The default settings with physical reactions: nothing holds the body from the push on
+    /// until it has recovered by itself, and every window gets an outcome.
+    pub fn physical() -> SimConfig {
+        SimConfig {
             balance: Some(BalanceConfig::default()),
+            ..SimConfig::default()
         }
     }
 }

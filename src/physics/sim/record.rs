@@ -2,10 +2,10 @@
 
 use glam::{Quat, Vec3};
 
+use super::outcome::Monitor;
 use super::reference::Reference;
 use super::rig::Rig;
 use super::run::sim_com;
-use super::outcome::Monitor;
 use super::{SimConfig, SimResult, gq, gv};
 use crate::mocap::Clip;
 use crate::physics::body::BodyModel;

@@ -263,9 +263,9 @@ fn soles(skel: &crate::mocap::Skeleton, model: &BodyModel, poses: &GlobalPoses) 
         if roles[j].0 != crate::mocap::names::Role::Foot || model.segments[j].mass <= 0.0 {
             continue;
         }
-        let Some(flat) = (0..poses.frames()).min_by(|&a, &b| {
-            poses.position(a, j).y.total_cmp(&poses.position(b, j).y)
-        }) else {
+        let Some(flat) = (0..poses.frames())
+            .min_by(|&a, &b| poses.position(a, j).y.total_cmp(&poses.position(b, j).y))
+        else {
             continue;
         };
         let (p, q) = (poses.position(flat, j), poses.orientation(flat, j));

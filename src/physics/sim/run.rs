@@ -74,7 +74,12 @@ pub(super) fn simulate_window(
     rec.record(&reference, &rig, cfg, 0);
     for f in 0..reference.frames - 1 {
         for s in 0..substeps {
-            step(&mut rig, &mut w, f as f32 * clip.frame_time + s as f32 * dt, dt);
+            step(
+                &mut rig,
+                &mut w,
+                f as f32 * clip.frame_time + s as f32 * dt,
+                dt,
+            );
         }
         if !rec.record(&reference, &rig, cfg, f + 1) {
             return Err(SimError::Diverged { frame: f + 1 });
@@ -273,4 +278,3 @@ pub(super) fn sim_com(rig: &Rig) -> (Vec3, Vec3) {
     }
     if m > 0.0 { (c / m, v / m) } else { (c, v) }
 }
-
