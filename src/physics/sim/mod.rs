@@ -27,6 +27,7 @@ mod record;
 mod reference;
 mod rig;
 mod run;
+mod support;
 
 use glam::{Quat, Vec3};
 

@@ -54,7 +54,7 @@ impl<'a> Recorder<'a> {
 
     /// Records window frame `f`; false when the state is no longer finite.
     pub fn record(&mut self, reference: &Reference, rig: &Rig, cfg: &SimConfig, f: usize) -> bool {
-        self.support.push(super::rig::support_level(rig, cfg));
+        self.support.push(super::support::support_level(rig, cfg));
         let n = self.joints;
         let mut global = vec![Quat::IDENTITY; n];
         let mut ok = true;

@@ -167,7 +167,7 @@ fn step(rig: &mut Rig, w: &mut Window, t: f32, dt: f32) {
             set_joint_targets(rig, reference, tn, gain);
             set_root_targets(rig, reference, tn, c.monitor.offset);
             let support = c.monitor.support(t);
-            rig::set_support(rig, support, cfg);
+            super::support::set_support(rig, support, cfg);
             apply_feed_forward(rig, reference, t + 0.5 * dt, support);
             c.step(rig, reference, tn, dt);
         }
