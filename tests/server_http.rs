@@ -61,6 +61,7 @@ async fn graceful_shutdown_closes_open_streams_with_a_clear_status() {
     let open = pb::Open {
         topology: rec.topology.clone(),
         pacing: pb::Pacing::RealTime as i32,
+        skeleton: None,
         ..Default::default()
     };
     let (mut idle, _) = SessionClient::open(&mut c, open.clone()).await.unwrap();

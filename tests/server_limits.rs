@@ -38,6 +38,7 @@ async fn fixture() -> Fixture {
         mass: 70.0,
         height: 1.7,
         pacing: pb::Pacing::RealTime as i32,
+        skeleton: None,
     };
     let clip = index.clips[0].clip.clone();
     Fixture {

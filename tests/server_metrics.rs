@@ -27,6 +27,7 @@ async fn metrics_change_as_sessions_run() {
     let open = pb::Open {
         topology: index.clips[0].topology.clone(),
         pacing: pb::Pacing::AsFastAsPossible as i32,
+        skeleton: None,
         ..Default::default()
     };
     let (mut session, _) = SessionClient::open(&mut c, open).await.unwrap();

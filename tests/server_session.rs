@@ -125,6 +125,7 @@ async fn full_session_joins_the_current_motion() {
         mass: 72.0,
         height: 1.8,
         pacing: pb::Pacing::AsFastAsPossible as i32,
+        skeleton: None,
     };
     let (mut session, opened) = SessionClient::open(&mut c, open).await.unwrap();
     assert_eq!(opened.joints as usize, walk.clip.joints());
@@ -216,6 +217,7 @@ async fn playhead_session_with_real_time_pacing() {
         mass: 0.0,
         height: 0.0,
         pacing: pb::Pacing::RealTime as i32,
+        skeleton: None,
     };
     let (mut session, _) = SessionClient::open(&mut c, open).await.unwrap();
     session

@@ -40,6 +40,7 @@ fn open(topology: &str) -> pb::Open {
         mass: 70.0,
         height: 1.75,
         pacing: pb::Pacing::AsFastAsPossible as i32,
+        skeleton: None,
     }
 }
 
@@ -456,6 +457,7 @@ async fn random_garbage_does_not_crash_the_server() {
                     mass: wild(&mut rng),
                     height: wild(&mut rng),
                     pacing: rng.random_range(-1..4),
+                    skeleton: None,
                 }),
             };
             msgs.push(m);

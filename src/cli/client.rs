@@ -54,6 +54,48 @@ pub struct Args {
     /// JSON summary output ("-" = stdout).
     #[arg(long, default_value = "-")]
     pub summary: String,
+    /// Show how this BVH file's skeleton (any naming, up axis and unit: detected) maps onto the
+    /// server's database (ResolveSkeleton), then stop.
+    #[arg(long)]
+    pub skeleton: Option<PathBuf>,
+}
+
+/// Prints the mapping the server gives a BVH file's skeleton.
+async fn resolve(c: &mut client::RecoilClient, path: &std::path::Path) -> anyhow::Result<()> {
+    let mut clip = bvh::read_file(path).map_err(|e| anyhow::anyhow!("{e}"))?;
+    clip.apply(&crate::mocap::LoadOptions::default());
+    let req = pb::ResolveSkeletonRequest {
+        skeleton: Some(client::client_skeleton(&clip.skeleton)),
+    };
+    let m = c.resolve_skeleton(req).await?.into_inner();
+    println!(
+        "{}: maps onto kind {} (coverage {:.0} %, role confidence {:.2}, hash {})",
+        path.display(),
+        m.topology,
+        m.coverage * 100.0,
+        m.confidence,
+        m.skeleton_hash
+    );
+    for r in &m.roles {
+        let to = m
+            .pairs
+            .iter()
+            .filter(|p| p.client_joint == r.joint)
+            .map(|p| p.database_joint.as_str())
+            .collect::<Vec<_>>()
+            .join(", ");
+        println!(
+            "  {:<24} {}/{} -> {}",
+            r.joint,
+            r.role,
+            r.side,
+            if to.is_empty() { "-" } else { &to }
+        );
+    }
+    for w in &m.warnings {
+        println!("  warning: {w}");
+    }
+    Ok(())
 }
 
 fn parse_force(s: &str) -> anyhow::Result<[f32; 3]> {
@@ -87,6 +129,9 @@ async fn play(args: Args) -> anyhow::Result<()> {
     let mut c = client::connect(&args.addr)
         .await
         .with_context(|| format!("connecting to {}", args.addr))?;
+    if let Some(path) = &args.skeleton {
+        return resolve(&mut c, path).await;
+    }
     let clips = c
         .list_clips(pb::ListClipsRequest::default())
         .await?
@@ -122,6 +167,7 @@ async fn play(args: Args) -> anyhow::Result<()> {
     let open = pb::Open {
         topology: info.topology.clone(),
         pacing: pb::Pacing::AsFastAsPossible as i32,
+        skeleton: None,
         ..Default::default()
     };
     let (mut session, opened) = SessionClient::open(&mut c, open).await?;

@@ -197,6 +197,7 @@ async fn one_session(
     let open = pb::Open {
         topology: info.topology.clone(),
         pacing: pb::Pacing::AsFastAsPossible as i32,
+        skeleton: None,
         ..Default::default()
     };
     let (mut s, _) = SessionClient::open(&mut c, open).await?;

@@ -182,6 +182,15 @@ impl Engine {
         Self { index, config }
     }
 
+    /// The body height (m) at which a kind's session skeleton has legs `leg` m long (its
+    /// reference subject's height scaled by the leg ratio); `None` for an unknown kind.
+    pub fn height_for_leg(&self, topology: &str, leg: f32) -> Option<f32> {
+        let index = self.index.load();
+        let rec = index.clips.iter().find(|c| c.topology == topology)?;
+        let own = blend::leg_length(&rec.clip.skeleton).max(1e-3);
+        Some(rec.height.max(0.5) * leg / own)
+    }
+
     /// Opens a session for a skeleton kind and a body (kg, m).
     pub fn session(&self, topology: &str, mass: f32, height: f32) -> Result<Session, EngineError> {
         if !(mass.is_finite() && (20.0..=300.0).contains(&mass)) {

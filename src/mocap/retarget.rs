@@ -2,8 +2,9 @@
 //!
 //! Both skeletons are read in their reference pose ([`roles::reference_pose`]: the rest pose,
 //! or a standing frame when the rest pose lays the bones on one axis), Y-up. Joints are paired
-//! role to role (same role and side; within a role, in chain order, so a three-joint spine
-//! drives a two-joint one proportionally). A pair gets one constant rotation M with
+//! role to role (same role and side; within a role in chain order, aligned at the chain's end:
+//! a four-joint spine's last joint pairs with a two-joint spine's last, and the extra joints of
+//! the longer chain keep their local rotation). A pair gets one constant rotation M with
 //! `G_target = G_source · M` for the global orientations:
 //!
 //! `M = R_s⁻¹ · Q · F · R_t`, where R are the joints' reference orientations, F turns the
@@ -68,14 +69,6 @@ fn groups(map: &RoleMap) -> Vec<((Role, Side), Vec<usize>)> {
     out
 }
 
-/// Position `k` of `n` mapped to one of `m` (proportionally along a chain).
-fn spread(k: usize, n: usize, m: usize) -> usize {
-    if n <= 1 || m <= 1 {
-        return 0;
-    }
-    ((k as f32 * (m - 1) as f32 / (n - 1) as f32).round() as usize).min(m - 1)
-}
-
 /// Reference-pose bone direction of each joint (unit, world): towards its farthest-reaching
 /// child, else its End Site, else its parent's direction.
 fn bone_dirs(skel: &Skeleton, pos: &[Vec3], rot: &[Quat]) -> Vec<Vec3> {
@@ -128,17 +121,24 @@ impl Retarget {
             let Some((_, sj)) = sg.iter().find(|g| g.0 == *key) else {
                 continue;
             };
-            for (k, &t) in tj.iter().enumerate() {
-                let s = sj[spread(k, tj.len(), sj.len())];
+            // End-aligned along the chain: the last joints pair (they carry the chain's end
+            // orientation); the longer side's extra first joints keep their local rotation.
+            let n = tj.len().min(sj.len());
+            for k in 0..n {
+                let t = tj[tj.len() - n + k];
+                let s = sj[sj.len() - n + k];
                 to_target[t] = Some((s, m_of(s, t)));
-                pairs.push((source.names[s].clone(), target.names[t].clone()));
-            }
-            for (k, &s) in sj.iter().enumerate() {
-                let t = tj[spread(k, sj.len(), tj.len())];
                 to_source[s] = Some((t, m_of(s, t).conjugate()));
+                pairs.push((source.names[s].clone(), target.names[t].clone()));
             }
         }
         // The pelvis always pairs, whatever else is missing.
+        if to_target[tm.pelvis].is_none() {
+            pairs.push((
+                source.names[sm.pelvis].clone(),
+                target.names[tm.pelvis].clone(),
+            ));
+        }
         to_target[tm.pelvis] = Some((sm.pelvis, m_of(sm.pelvis, tm.pelvis)));
         to_source[sm.pelvis] = Some((tm.pelvis, m_of(sm.pelvis, tm.pelvis).conjugate()));
         let massive: Vec<usize> = (0..target.len())
@@ -174,6 +174,15 @@ impl Retarget {
             coverage,
             warnings,
         }
+    }
+
+    /// The target joint a source joint is paired with, if any.
+    pub fn target_of(&self, source_joint: usize) -> Option<usize> {
+        self.to_source
+            .get(source_joint)
+            .copied()
+            .flatten()
+            .map(|p| p.0)
     }
 
     /// A source pose (root translation, local rotations) as a target pose.
@@ -275,5 +284,92 @@ impl From<&Retarget> for MappingReport {
             pairs: r.pairs.clone(),
             warnings: r.warnings.clone(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mocap::Channel;
+
+    /// A stick figure in metres; `spine` joints between the pelvis and the chest, bones along
+    /// `axis` in the rest pose when `axis` is not Y (then a standing reference is given).
+    fn figure(spine: usize, names: &str) -> Skeleton {
+        let mut names_v = vec![format!("{names}pelvis")];
+        let mut parents = vec![None];
+        let mut offsets = vec![Vec3::ZERO];
+        let mut add = |name: &str, parent: usize, off: Vec3| {
+            names_v.push(format!("{names}{name}"));
+            parents.push(Some(parent));
+            offsets.push(off);
+            names_v.len() - 1
+        };
+        for (side, x) in [("l", 0.1), ("r", -0.1)] {
+            let h = add(&format!("{side}hip"), 0, Vec3::new(x, -0.05, 0.0));
+            let k = add(&format!("{side}knee"), h, Vec3::new(0.0, -0.42, 0.0));
+            let a = add(&format!("{side}ankle"), k, Vec3::new(0.0, -0.42, 0.0));
+            add(&format!("{side}toe"), a, Vec3::new(0.0, -0.06, 0.14));
+        }
+        let mut top = 0;
+        for i in 0..spine {
+            top = add(
+                &format!("spine{i}"),
+                top,
+                Vec3::new(0.0, 0.5 / spine as f32, 0.0),
+            );
+        }
+        let n = add("neck", top, Vec3::new(0.0, 0.1, 0.0));
+        add("head", n, Vec3::new(0.0, 0.12, 0.0));
+        for (side, x) in [("l", 1.0), ("r", -1.0)] {
+            let c = add(&format!("{side}clav"), top, Vec3::new(0.03 * x, 0.05, 0.0));
+            let s = add(&format!("{side}arm"), c, Vec3::new(0.15 * x, 0.0, 0.0));
+            let e = add(&format!("{side}elbow"), s, Vec3::new(0.28 * x, 0.0, 0.0));
+            let w = add(&format!("{side}wrist"), e, Vec3::new(0.25 * x, 0.0, 0.0));
+            add(&format!("{side}fingers"), w, Vec3::new(0.08 * x, 0.0, 0.0));
+        }
+        let n = names_v.len();
+        Skeleton {
+            names: names_v,
+            parents,
+            offsets,
+            end_sites: vec![],
+            channels: vec![vec![Channel::Xrotation]; n],
+            reference: None,
+        }
+    }
+
+    #[test]
+    fn a_pose_goes_there_and_back() {
+        // Source with a four-joint spine onto a target with two, and back: the pairs recover
+        // the source's globals exactly, the rest come back from `keep`.
+        let (src, tgt) = (Arc::new(figure(4, "a_")), Arc::new(figure(2, "b_")));
+        let r = Retarget::new(src.clone(), tgt.clone());
+        assert!(r.coverage > 0.99, "{} {:?}", r.coverage, r.warnings);
+        let local: Vec<Quat> = (0..src.len())
+            .map(|j| Quat::from_euler(glam::EulerRot::XYZ, 0.1 * j as f32, -0.05 * j as f32, 0.2))
+            .collect();
+        let root = Vec3::new(0.3, 0.9, -1.0);
+        let (tr, tl) = r.to_target(root, &local);
+        let (sr, sl) = r.to_source(tr, &tl, Some(&local));
+        assert!((sr - root).length() < 1e-4, "{sr} vs {root}");
+        let (a, _) = pose(&src, root, &local);
+        let (b, _) = pose(&src, sr, &sl);
+        for (j, (x, y)) in a.iter().zip(&b).enumerate() {
+            assert!(
+                (*x - *y).length() < 1e-3,
+                "joint {}: {x} vs {y}",
+                src.names[j]
+            );
+        }
+        // In the target, the bones point where the source's do (a T-pose maps to a T-pose).
+        let (sp, _) = pose(&src, root, &vec![Quat::IDENTITY; src.len()]);
+        let (t0, tl0) = r.to_target(root, &vec![Quat::IDENTITY; src.len()]);
+        let (tp, _) = pose(&tgt, t0, &tl0);
+        let dir = |p: &[Vec3], s: &Skeleton, a: &str, b: &str| {
+            (p[s.index_of(b).unwrap()] - p[s.index_of(a).unwrap()]).normalize()
+        };
+        let d1 = dir(&sp, &src, "a_larm", "a_lelbow");
+        let d2 = dir(&tp, &tgt, "b_larm", "b_lelbow");
+        assert!(d1.dot(d2) > 0.999, "{d1} vs {d2}");
     }
 }

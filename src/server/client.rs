@@ -165,3 +165,35 @@ pub fn to_clip(
     }
     clip
 }
+
+/// A skeleton (metres, Y-up) as the `Open.skeleton` / `ResolveSkeleton` message, with its
+/// standing reference pose when it has one.
+pub fn client_skeleton(skel: &crate::mocap::Skeleton) -> pb::ClientSkeleton {
+    pb::ClientSkeleton {
+        joints: skel
+            .names
+            .iter()
+            .enumerate()
+            .map(|(i, n)| pb::Joint {
+                name: n.clone(),
+                parent: skel.parents[i].map_or(-1, |p| p as i32),
+                offset: Some(pb::Vec3 {
+                    x: skel.offsets[i].x,
+                    y: skel.offsets[i].y,
+                    z: skel.offsets[i].z,
+                }),
+            })
+            .collect(),
+        reference: skel
+            .reference
+            .iter()
+            .flatten()
+            .map(|q| pb::Quat {
+                x: q.x,
+                y: q.y,
+                z: q.z,
+                w: q.w,
+            })
+            .collect(),
+    }
+}

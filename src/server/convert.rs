@@ -97,7 +97,7 @@ pub fn pose(p: &pb::Pose, joints: usize, prev_time: Option<f64>) -> Result<Pose,
     })
 }
 
-fn quat(q: &pb::Quat, j: usize) -> Result<Quat, Status> {
+pub(crate) fn quat(q: &pb::Quat, j: usize) -> Result<Quat, Status> {
     let q = Quat::from_xyzw(q.x, q.y, q.z, q.w);
     if !q.is_finite() {
         return Err(invalid(format!("pose.rotations[{j}] is not finite")));

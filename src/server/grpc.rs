@@ -140,4 +140,21 @@ impl pb::recoil_server::Recoil for Service {
         tokio::spawn(session::run(self.shared.clone(), inbound, tx));
         Ok(Response::new(Box::pin(ReceiverStream::new(rx))))
     }
+
+    async fn resolve_skeleton(
+        &self,
+        req: Request<pb::ResolveSkeletonRequest>,
+    ) -> Result<Response<pb::SkeletonMapping>, Status> {
+        let s = req
+            .into_inner()
+            .skeleton
+            .ok_or_else(|| Status::invalid_argument("skeleton is missing"))?;
+        let shared = self.shared.clone();
+        // Mapping solves roles against every kind: off the reactor.
+        let r =
+            tokio::task::spawn_blocking(move || shared.skeletons.resolve(&s, &shared.index.load()))
+                .await
+                .map_err(|e| Status::internal(format!("resolve task failed: {e}")))??;
+        Ok(Response::new(r.mapping.clone()))
+    }
 }

@@ -13,6 +13,7 @@ mod grpc;
 mod http;
 pub mod limits;
 mod session;
+pub mod skeletons;
 pub mod telemetry;
 pub mod testing;
 
@@ -49,6 +50,8 @@ pub struct Shared {
     pub(crate) shutdown: watch::Receiver<bool>,
     pub(crate) ready: AtomicBool,
     pub(crate) metrics: metrics_exporter_prometheus::PrometheusHandle,
+    /// Client skeletons mapped onto the database, by hash.
+    pub(crate) skeletons: skeletons::Resolver,
 }
 
 impl Shared {
@@ -88,6 +91,7 @@ impl Server {
             shutdown: stop_rx,
             ready: AtomicBool::new(true),
             metrics: telemetry::handle(),
+            skeletons: Default::default(),
         });
         Self {
             shared,

@@ -21,6 +21,7 @@ use super::limits::{Bucket, Slot};
 use super::proto as pb;
 use super::proto::client_message::Msg as In;
 use super::proto::server_message::Msg as Out;
+use super::skeletons::Resolved;
 use crate::engine::{EngineError, Perturbation, Reaction, Session};
 use crate::mocap::Skeleton;
 
@@ -64,7 +65,10 @@ enum Motion {
 struct Driver {
     shared: Arc<Shared>,
     tx: Tx,
+    /// The database kind's skeleton the engine works on.
     skel: Arc<Skeleton>,
+    /// Set when the client brought its own skeleton: poses in and frames out are retargeted.
+    client: Option<ClientSide>,
     topology: String,
     session: Arc<Mutex<Session>>,
     fast: bool,
@@ -76,6 +80,17 @@ struct Driver {
     poses: Bucket,
     events: Bucket,
     _slot: Slot,
+}
+
+/// A session opened with the client's own skeleton.
+struct ClientSide {
+    resolved: Arc<Resolved>,
+    /// The client's last streamed local rotations: joints the database kind does not drive
+    /// keep them in the frames sent back.
+    last: Option<Vec<glam::Quat>>,
+    /// Floor height (m) under the client's streamed feet: frames sent back are raised so no
+    /// foot goes below it.
+    floor: Option<f32>,
 }
 
 /// Runs one Session stream to its end.
@@ -123,18 +138,7 @@ async fn open(
         Ok(Ok(Some(_))) => return Err(Status::invalid_argument("the first message must be open")),
     };
     let (mass, height) = convert::body(&open)?;
-    let skel = shared
-        .index
-        .load()
-        .skeletons
-        .get(&open.topology)
-        .cloned()
-        .ok_or_else(|| {
-            Status::not_found(format!(
-                "open.topology {:?} is not a skeleton kind of the database",
-                open.topology
-            ))
-        })?;
+    let (topology, skel, client, height) = kind_of(shared, &open, height)?;
     let slot = shared.registry.acquire().ok_or_else(|| {
         Status::resource_exhausted(format!(
             "the server holds its maximum of {} sessions",
@@ -143,16 +147,17 @@ async fn open(
     })?;
     let session = shared
         .engine
-        .session(&open.topology, mass, height)
+        .session(&topology, mass, height)
         .map_err(convert::engine_status)?;
     let opened = pb::Opened {
         session_id: format!("s{}", slot.id),
-        joints: skel.len() as u32,
+        joints: client.as_ref().map_or(skel.len(), |c| c.client.len()) as u32,
         max_poses_per_second: limits.max_poses_per_second as f32,
         max_events_per_second: limits.max_events_per_second as f32,
         idle_timeout: limits.idle_timeout as f32,
+        mapping: client.as_ref().map(|c| c.mapping.clone()),
     };
-    tracing::debug!(session = slot.id, topology = %open.topology, mass, height, "session opened");
+    tracing::debug!(session = slot.id, %topology, mass, height, client_skeleton = client.is_some(), "session opened");
     if tx
         .send(Ok(pb::ServerMessage {
             msg: Some(Out::Opened(opened)),
@@ -166,7 +171,12 @@ async fn open(
         shared: shared.clone(),
         tx: tx.clone(),
         skel,
-        topology: open.topology.clone(),
+        client: client.map(|resolved| ClientSide {
+            resolved,
+            last: None,
+            floor: None,
+        }),
+        topology,
         session: Arc::new(Mutex::new(session)),
         fast: open.pacing == pb::Pacing::AsFastAsPossible as i32,
         last_time: None,
@@ -177,6 +187,54 @@ async fn open(
         events: Bucket::new(limits.max_events_per_second),
         _slot: slot,
     }))
+}
+
+/// The database kind a session works on: the named topology, or the kind a client skeleton
+/// maps onto (then the body height defaults to what the client's legs imply).
+#[allow(clippy::type_complexity)]
+fn kind_of(
+    shared: &Arc<Shared>,
+    open: &pb::Open,
+    height: f32,
+) -> Result<(String, Arc<Skeleton>, Option<Arc<Resolved>>, f32), Status> {
+    let index = shared.index.load();
+    match (&open.skeleton, open.topology.is_empty()) {
+        (Some(_), false) => Err(Status::invalid_argument(
+            "open: set either topology or skeleton, not both",
+        )),
+        (None, true) => Err(Status::invalid_argument(
+            "open: topology (a skeleton kind) or skeleton (the client's own) is required",
+        )),
+        (Some(s), true) => {
+            let r = shared.skeletons.resolve(s, &index)?;
+            let skel = index.skeletons.get(&r.topology).cloned().ok_or_else(|| {
+                Status::not_found(format!("skeleton kind {:?} is gone", r.topology))
+            })?;
+            let height = if open.height == 0.0 {
+                shared
+                    .engine
+                    .height_for_leg(&r.topology, r.leg)
+                    .unwrap_or(height)
+                    .clamp(0.5, 2.5)
+            } else {
+                height
+            };
+            Ok((r.topology.clone(), skel, Some(r), height))
+        }
+        (None, false) => {
+            let skel = index
+                .skeletons
+                .get(&open.topology)
+                .cloned()
+                .ok_or_else(|| {
+                    Status::not_found(format!(
+                        "open.topology {:?} is not a skeleton kind of the database",
+                        open.topology
+                    ))
+                })?;
+            Ok((open.topology.clone(), skel, None, height))
+        }
+    }
 }
 
 /// Resolves when the job finishes; never when there is none.
@@ -255,11 +313,22 @@ impl Driver {
                 if !self.poses.take(now) {
                     return Err(self.rate_error("poses", self.shared.limits.max_poses_per_second));
                 }
-                let pose = convert::pose(&p, self.skel.len(), self.last_time)?;
+                let joints = self
+                    .client
+                    .as_ref()
+                    .map_or(self.skel.len(), |c| c.resolved.client.len());
+                let mut pose = convert::pose(&p, joints, self.last_time)?;
                 self.last_time = Some(pose.time);
+                if let Some(c) = &mut self.client {
+                    pose = c.pose_in(pose);
+                }
                 metrics::counter!("recoil_poses_total").increment(1);
                 self.apply(Motion::Pose(pose), busy)
             }
+            Some(In::Playhead(_)) if self.client.is_some() => Err(Status::invalid_argument(
+                "playhead: a session with a client skeleton streams poses (the database clips \
+                 are another skeleton)",
+            )),
             Some(In::Playhead(p)) => {
                 if !self.poses.take(now) {
                     return Err(
@@ -275,7 +344,10 @@ impl Driver {
                         self.rate_error("perturbations", self.shared.limits.max_events_per_second)
                     );
                 }
-                let pert = convert::perturbation(&p, &self.skel)?;
+                let pert = match &self.client {
+                    Some(c) => convert::perturbation(&c.translate_joint(&p)?, &self.skel)?,
+                    None => convert::perturbation(&p, &self.skel)?,
+                };
                 if !self.has_motion {
                     return Err(Status::invalid_argument(
                         "perturb sent before any pose or playhead",
@@ -382,7 +454,7 @@ impl Driver {
         let predicted = pb::Predicted {
             event_id: j.event_id,
             frame_time: r.frame_time,
-            poses: r.predicted.iter().map(convert::pb_pose).collect(),
+            poses: self.frames_out(&r.predicted),
         };
         let retrieval = convert::pb_retrieval(
             j.event_id,
@@ -406,10 +478,21 @@ impl Driver {
             event_id: j.event_id,
             received: Some(j.received),
             frame_time: r.frame_time,
-            poses: r.continuation.iter().map(convert::pb_pose).collect(),
+            poses: self.frames_out(&r.continuation),
             next: 0,
             started: Instant::now(),
             fast: self.fast,
+        }
+    }
+
+    /// Reply frames in the client's skeleton (retargeted when it brought its own).
+    fn frames_out(&self, poses: &[crate::engine::Pose]) -> Vec<pb::Pose> {
+        match &self.client {
+            None => poses.iter().map(convert::pb_pose).collect(),
+            Some(c) => poses
+                .iter()
+                .map(|p| convert::pb_pose(&c.pose_out(p)))
+                .collect(),
         }
     }
 
@@ -458,4 +541,64 @@ impl Driver {
             }))
             .await;
     }
+}
+
+impl ClientSide {
+    /// A client pose as a pose of the database kind; remembers the client's rotations and the
+    /// floor under its feet.
+    fn pose_in(&mut self, pose: crate::engine::Pose) -> crate::engine::Pose {
+        let r = &self.resolved.retarget;
+        let lowest = lowest_foot(&self.resolved, pose.root, &pose.rotations);
+        self.floor = Some(self.floor.map_or(lowest, |f| f.min(lowest)));
+        let (root, rotations) = r.to_target(pose.root, &pose.rotations);
+        self.last = Some(pose.rotations);
+        crate::engine::Pose {
+            time: pose.time,
+            root,
+            rotations,
+        }
+    }
+
+    /// A reply pose of the database kind in the client's skeleton, raised where a foot would
+    /// go below the floor the client's feet stood on.
+    fn pose_out(&self, pose: &crate::engine::Pose) -> crate::engine::Pose {
+        let r = &self.resolved.retarget;
+        let (mut root, rotations) = r.to_source(pose.root, &pose.rotations, self.last.as_deref());
+        if let Some(floor) = self.floor {
+            let lowest = lowest_foot(&self.resolved, root, &rotations);
+            if lowest < floor {
+                root.y += floor - lowest;
+            }
+        }
+        crate::engine::Pose {
+            time: pose.time,
+            root,
+            rotations,
+        }
+    }
+
+    /// `perturb.joint` names a client joint: the database joint it is paired with.
+    fn translate_joint(&self, p: &pb::Perturb) -> Result<pb::Perturb, Status> {
+        use pb::perturb::Target;
+        let mut p = p.clone();
+        if let Some(Target::Joint(name)) = &p.target {
+            let db = self.resolved.database_joint(name).ok_or_else(|| {
+                Status::invalid_argument(format!(
+                    "perturb.joint {name:?} is not a joint of the client skeleton that maps \
+                     onto the database"
+                ))
+            })?;
+            p.target = Some(Target::Joint(db));
+        }
+        Ok(p)
+    }
+}
+
+/// Lowest point (m) of the client's feet (foot and toe joints) in a pose.
+fn lowest_foot(r: &Resolved, root: glam::Vec3, rotations: &[glam::Quat]) -> f32 {
+    let skel = &r.client;
+    let n = skel.len();
+    let (mut pos, mut rot) = (vec![glam::Vec3::ZERO; n], vec![glam::Quat::IDENTITY; n]);
+    crate::mocap::kinematics::pose_into(skel, root, rotations, None, &mut pos, &mut rot);
+    r.feet.iter().map(|&j| pos[j].y).fold(f32::MAX, f32::min)
 }
