@@ -264,7 +264,7 @@ fn summary(
         "frame": args.frame, "duration_s": args.duration,
         "predicted_frames": r.predicted.as_ref().map_or(0, |p| p.poses.len()),
         "continuation_frames": r.continuation.len(),
-        "retrieved": { "clip_id": q.clip_id, "clip": q.clip_name, "event_id": q.db_event_id, "score": q.score,
+        "retrieved": { "clip_id": q.clip_id, "clip": q.clip_name, "event_id": q.db_event_id, "score": q.score, "cost": q.cost,
             "fallback": q.fallback, "layered": q.layered, "subset": q.subset.map(key_json), "requested": q.requested.map(key_json),
             "timings_us": q.timings.map(|t| serde_json::json!({ "predict": t.predict_us, "locate": t.locate_us,
                 "retrieve": t.retrieve_us, "blend": t.blend_us, "total": t.total_us })) },

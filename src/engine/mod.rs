@@ -3,10 +3,13 @@
 //! [`Engine::react`] off the reactor.
 
 pub mod blend;
+mod continuation;
 pub mod eval;
 pub mod features;
 pub mod index;
+pub mod nominal;
 pub mod predict;
+pub mod response;
 pub mod retrieve;
 pub mod session;
 
@@ -19,6 +22,7 @@ use serde::{Deserialize, Serialize};
 pub use blend::{BlendConfig, BlendMethod, Layering};
 pub use index::{Index, IndexHandle};
 pub use predict::{PredictConfig, PredictionModel};
+pub use response::ResponseConfig;
 pub use session::{Playhead, Pose, Session};
 
 use crate::labels::{Direction, Exertion, MAX_IMPULSE, MotionType, Strength, SubsetKey};
@@ -44,6 +48,8 @@ pub enum EngineError {
 pub struct EngineConfig {
     pub predict: PredictConfig,
     pub blend: BlendConfig,
+    /// Where the push sends the body ([`response`]).
+    pub response: ResponseConfig,
     /// σ of the Gaussian joint weights over hierarchy depth.
     pub weight_sigma: f32,
     /// Seconds of pose history a session keeps.
@@ -62,11 +68,13 @@ pub struct EngineConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct RetrievalConfig {
-    /// Weight (per m²) of the pose term: score = eq. 8 − `pose_weight` · d², d the distance of
-    /// the pose features ([`features`]) at the push. 0 scores by eq. 8 alone, as the paper does.
+    /// Weight (per m²) of the pose term: candidates rank by eq. 8 − `pose_weight` · d², d the
+    /// distance of the pose features ([`features`]) at the push (the term is reported as
+    /// [`Retrieval::cost`], apart from the eq. 8 score). 0 ranks by eq. 8 alone, as the paper
+    /// does.
     pub pose_weight: f32,
     /// When set, the subsets one strength level away (same motion, joint, direction) are
-    /// searched too, their events costing this much score. `None` searches the subset alone.
+    /// searched too, their events costing this much (added to [`Retrieval::cost`]). `None` searches the subset alone.
     pub neighbour_cost: Option<f32>,
 }
 
@@ -92,6 +100,7 @@ impl Default for EngineConfig {
         Self {
             predict: PredictConfig::default(),
             blend: BlendConfig::default(),
+            response: ResponseConfig::default(),
             weight_sigma: 2.5,
             history_seconds: 2.0,
             runner_ups: 4,
@@ -142,14 +151,27 @@ pub struct Retrieval {
     pub subset: SubsetKey,
     /// The subset asked for, when it was empty and `subset` is its nearest neighbour.
     pub fallback_from: Option<SubsetKey>,
+    /// The similarity S of eq. 8 between the predicted and the retrieved momenta, in [−1, 1].
     pub score: f32,
+    /// The extra costs [`RetrievalConfig`] adds (pose term, neighbour-subset cost), ≥ 0;
+    /// candidates rank by `score − cost`.
+    pub cost: f32,
     /// Candidates searched.
     pub candidates: usize,
-    /// Next best (event id, score).
-    pub runner_ups: Vec<(i64, f32)>,
+    /// The next best candidates, best first.
+    pub runner_ups: Vec<RunnerUp>,
     /// The reaction was layered onto the character's own motion ([`blend::layer`]) rather than
     /// blended onto the retrieved clip.
     pub layered: bool,
+}
+
+/// A candidate that came close: database event id, eq. 8 similarity S in [−1, 1] and extra
+/// cost (as in [`Retrieval`]).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct RunnerUp {
+    pub event_id: i64,
+    pub score: f32,
+    pub cost: f32,
 }
 
 /// The answer to a push.

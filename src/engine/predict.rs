@@ -2,8 +2,9 @@
 //! frames that follow it.
 //!
 //! The nominal motion is what the character would have done without the push: the rest of a
-//! database clip when the client plays one, else an extrapolation of the newest pose (every
-//! joint keeps turning at its current local angular velocity, decaying with
+//! database clip when the client plays one, else the last locomotion cycle of the history
+//! repeated ([`super::nominal`]), else an extrapolation of the newest pose (every joint keeps
+//! turning at its current local angular velocity, decaying with
 //! [`PredictConfig::nominal_decay`]; the root keeps its horizontal velocity).
 //!
 //! On top of it the push adds, decaying with [`PredictConfig::decay`] as balance recovers:
@@ -45,6 +46,9 @@ pub struct PredictConfig {
     pub root_decay: f32,
     /// Time constant (s) of the decay of the extrapolated joint velocities.
     pub nominal_decay: f32,
+    /// The nominal future of streamed poses repeats the last locomotion cycle when the history
+    /// has one ([`super::nominal`]); false (or no cycle) extrapolates constant velocities.
+    pub periodic_nominal: bool,
 }
 
 impl Default for PredictConfig {
@@ -55,6 +59,7 @@ impl Default for PredictConfig {
             decay: 0.35,
             root_decay: 0.5,
             nominal_decay: 0.3,
+            periodic_nominal: true,
         }
     }
 }

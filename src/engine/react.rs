@@ -2,9 +2,11 @@
 
 use std::time::Instant;
 
-use super::blend::{self, BlendMethod};
+use super::blend::BlendMethod;
+use super::continuation;
+use super::nominal;
 use super::index::{Index, Subset};
-use super::predict::{self, Prediction, Push};
+use super::predict::{self, Push};
 use super::retrieve::{self, Candidate, Query};
 use super::session::{self, Session};
 use super::{
@@ -103,11 +105,24 @@ pub(crate) fn current_motion(
     })
 }
 
+/// `motion` with at least `horizon` seconds after frame `p`: a stored clip's own future, else
+/// the last locomotion cycle repeated ([`nominal::periodic`], when
+/// [`super::PredictConfig::periodic_nominal`] and the history has a cycle), else constant
+/// velocities ([`predict::extrapolate`]).
 fn extend(motion: Clip, p: usize, horizon: f32, engine: &Engine) -> (Clip, usize) {
     let need = (horizon / motion.frame_time).ceil() as usize + 1;
-    let have = motion.frames() - 1 - p;
+    let last = motion.frames() - 1;
+    let have = last - p;
     if have >= need {
         return (motion, p);
+    }
+    if engine.config.predict.periodic_nominal
+        && let Some(lag) = nominal::find_period(&motion, last)
+    {
+        let turn = heading_at(&motion, last).yaw - heading_at(&motion, last - lag).yaw;
+        let turn = (turn + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU)
+            - std::f32::consts::PI;
+        return (nominal::periodic(&motion, last, need - have, lag, turn), p);
     }
     (
         predict::extrapolate(&motion, need - have, engine.config.predict.nominal_decay),
@@ -204,15 +219,16 @@ pub fn react(
         ))
     })?;
     let body = &session.body;
+    let world_push = Push {
+        joint,
+        force: force_world,
+        duration: push.duration,
+    };
     let prediction = predict::predict(
         &cur.motion,
         cur.p,
         body,
-        &Push {
-            joint,
-            force: force_world,
-            duration: push.duration,
-        },
+        &world_push,
         &engine.config.predict,
     );
     timings.predict_us = micros(t);
@@ -282,7 +298,7 @@ pub fn react(
         }
         Pick::Random(seed) => random_pick(&query, subset, seed, exclude),
     };
-    let mut ranked = if layering(engine, &cur) {
+    let mut ranked = if continuation::layering(engine, &cur) {
         rank(&needs_twin)
     } else {
         Vec::new()
@@ -296,7 +312,7 @@ pub fn react(
     timings.retrieve_us = micros(t);
 
     let t = Instant::now();
-    let continuation = continue_from(
+    let continuation = continuation::continue_from(
         engine,
         &index,
         session,
@@ -304,6 +320,7 @@ pub fn react(
         &prediction,
         best.event,
         opts.blend.unwrap_or(engine.config.blend.method),
+        Some(&world_push),
     );
     timings.blend_us = micros(t);
 
@@ -317,6 +334,7 @@ pub fn react(
         subset: key,
         fallback_from: (key != want && opts.search == Search::Subset).then_some(want),
         score: best.score,
+        cost: best.cost,
         candidates: subset.events.len()
             + neighbours
                 .iter()
@@ -325,9 +343,13 @@ pub fn react(
         runner_ups: ranked
             .iter()
             .skip(1)
-            .map(|c| (index.events[c.event].id, c.score))
+            .map(|c| super::RunnerUp {
+                event_id: index.events[c.event].id,
+                score: c.score,
+                cost: c.cost,
+            })
             .collect(),
-        layered: layering(engine, &cur) && index.twins[best.event].is_some(),
+        layered: continuation::layering(engine, &cur) && index.twins[best.event].is_some(),
     };
     let t0 = session.current().map_or(0.0, |p| p.time);
     Ok(Reaction {
@@ -368,66 +390,6 @@ fn random_pick(
     vec![Candidate {
         event: subset.events[i],
         score: query.score(subset, i),
+        cost: 0.0,
     }]
-}
-
-/// Whether the reaction is layered onto the character's motion (events with a twin only).
-fn layering(engine: &Engine, cur: &Current) -> bool {
-    match engine.config.blend.layer {
-        blend::Layering::Never => false,
-        blend::Layering::Playhead => cur.known_type.is_some(),
-        blend::Layering::Always => true,
-    }
-}
-
-/// The blended continuation onto event `event` of the index.
-pub(crate) fn continue_from(
-    engine: &Engine,
-    index: &Index,
-    session: &Session,
-    cur: &Current,
-    prediction: &Prediction,
-    event: usize,
-    method: BlendMethod,
-) -> Clip {
-    let ev = &index.events[event];
-    let rec = &index.clips[ev.clip];
-    let dt = cur.motion.frame_time;
-    let n = (engine.config.blend.duration / dt).ceil() as usize + 1;
-    if layering(engine, cur)
-        && let Some((tc, tf)) = index.twins[event]
-    {
-        let twin = &index.clips[tc].clip;
-        let pushed = blend::resample_clip(&rec.clip, ev.frame as f32 * rec.clip.frame_time, dt, n);
-        let twin = blend::resample_clip(twin, tf as f32 * twin.frame_time, dt, n);
-        let turn = glam::Quat::from_rotation_y(
-            heading_at(&cur.motion, cur.p).yaw - heading_at(&rec.clip, ev.frame).yaw,
-        );
-        let scale =
-            blend::leg_length(&session.skeleton) / blend::leg_length(&rec.clip.skeleton).max(1e-3);
-        let nominal = cur.motion.slice(cur.p, cur.p + n);
-        return blend::layer(&nominal, &pushed, &twin, turn, scale);
-    }
-    let mut target = blend::resample_clip(&rec.clip, ev.frame as f32 * rec.clip.frame_time, dt, n);
-    target.skeleton = cur.motion.skeleton.clone();
-    let scale =
-        blend::leg_length(&session.skeleton) / blend::leg_length(&rec.clip.skeleton).max(1e-3);
-    blend::align(&mut target, heading_at(&cur.motion, cur.p), scale);
-    match method {
-        BlendMethod::Inertialize => {
-            let pf = cur.p.saturating_sub(1);
-            let prev = (
-                cur.motion.frame_rotations(pf),
-                cur.motion.root_translation[pf],
-            );
-            let now = (
-                cur.motion.frame_rotations(cur.p),
-                cur.motion.root_translation[cur.p],
-            );
-            blend::inertialize(prev, now, &target, engine.config.blend.half_life)
-        }
-        BlendMethod::Crossfade => {
-            blend::crossfade(&prediction.frames, &target, engine.config.blend.crossfade)
-        }
-    }
 }

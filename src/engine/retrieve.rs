@@ -98,11 +98,22 @@ impl Query {
 pub struct Candidate {
     /// Position in [`Index::events`].
     pub event: usize,
+    /// The similarity S of eq. 8, in [−1, 1] (higher is closer).
     pub score: f32,
+    /// Extra costs beyond eq. 8 (the pose term, the neighbour-subset cost), ≥ 0; 0 for the
+    /// paper's retrieval. Candidates rank by [`Candidate::rank`].
+    pub cost: f32,
 }
 
-/// Scores every event of a subset (skipping those `exclude` rejects) and returns the best
-/// `top` by score, ties broken by the lower event position (deterministic).
+impl Candidate {
+    /// What candidates are ranked by: S − cost (higher is better).
+    pub fn rank(&self) -> f32 {
+        self.score - self.cost
+    }
+}
+
+/// Scores every event of a subset (skipping those `exclude` rejects) by eq. 8 alone and returns
+/// the best `top` by score, ties broken by the lower event position (deterministic).
 pub fn scan(
     query: &Query,
     subset: &Subset,
@@ -112,21 +123,23 @@ pub fn scan(
     scan_with(query, subset, top, exclude, &|_| 0.0)
 }
 
-/// [`scan`] with a penalty subtracted from each event's score (`penalty` takes the event's
-/// position in [`Index::events`]): the pose term and the neighbour-subset cost of
-/// [`crate::engine::react::Search::Neighbourhood`].
+/// [`scan`] with an extra cost per event (`cost` takes the event's position in
+/// [`Index::events`]; the pose term and the neighbour-subset cost of
+/// [`crate::engine::RetrievalConfig`]), kept apart from the eq. 8 score and subtracted from it
+/// only for ranking.
 pub fn scan_with(
     query: &Query,
     subset: &Subset,
     top: usize,
     exclude: &(dyn Fn(usize) -> bool + Sync),
-    penalty: &(dyn Fn(usize) -> f32 + Sync),
+    cost: &(dyn Fn(usize) -> f32 + Sync),
 ) -> Vec<Candidate> {
     let score = |i: usize| {
         let event = subset.events[i];
         (!exclude(event)).then(|| Candidate {
             event,
-            score: query.score(subset, i) - penalty(event),
+            score: query.score(subset, i),
+            cost: cost(event),
         })
     };
     let all: Vec<Candidate> = if subset.events.len() >= PARALLEL_SCAN_MIN {
@@ -140,10 +153,13 @@ pub fn scan_with(
     best_of(all, top)
 }
 
-/// The best `top` candidates by score, ties broken by the lower event position.
+/// The best `top` candidates by [`Candidate::rank`], ties broken by the lower event position.
 pub fn best_of(mut all: Vec<Candidate>, top: usize) -> Vec<Candidate> {
-    let cmp =
-        |a: &Candidate, b: &Candidate| b.score.total_cmp(&a.score).then(a.event.cmp(&b.event));
+    let cmp = |a: &Candidate, b: &Candidate| {
+        b.rank()
+            .total_cmp(&a.rank())
+            .then(a.event.cmp(&b.event))
+    };
     if all.len() > top {
         all.select_nth_unstable_by(top, cmp);
         all.truncate(top);
@@ -152,8 +168,8 @@ pub fn best_of(mut all: Vec<Candidate>, top: usize) -> Vec<Candidate> {
     all
 }
 
-/// The subsets next to `key` that [`crate::engine::react::Search::Neighbourhood`] also
-/// searches: same topology, motion type, exertion joint and direction, strength one level off.
+/// The subsets next to `key` that retrieval also searches when
+/// [`crate::engine::RetrievalConfig::neighbour_cost`] is set: same topology, motion type, exertion joint and direction, strength one level off.
 pub fn neighbours<'a>(
     index: &'a Index,
     topology: &'a str,
@@ -268,6 +284,35 @@ mod tests {
         );
         assert!(key_distance(&want, &near) < key_distance(&want, &far));
         assert_eq!(key_distance(&want, &want), 0);
+    }
+
+    #[test]
+    fn costs_rank_but_leave_the_eq8_score_alone() {
+        use glam::Vec3;
+        let n = SAMPLES_PER_MATCH;
+        let momenta = Samples {
+            interval: 1.0 / 6.0,
+            start: 0.0,
+            joints: 1,
+            values: vec![Vec3::X; n],
+        };
+        let q = Query::new(&momenta, vec![1.0]);
+        // Event 0 agrees everywhere (S = 1), event 1 is opposite (S = −1).
+        let mut s = Subset {
+            events: vec![0, 1],
+            joints: 1,
+            ..Default::default()
+        };
+        for d in [Vec3::X, Vec3::NEG_X] {
+            s.directions.extend(std::iter::repeat_n(d, n));
+            s.magnitudes.extend(std::iter::repeat_n(1.0, n));
+        }
+        let top = scan_with(&q, &s, 2, &|_| false, &|e| if e == 0 { 2.5 } else { 0.0 });
+        // Ranked by S − cost: −1 − 0 beats 1 − 2.5, but each keeps its own S and cost.
+        assert_eq!(top[0].event, 1);
+        assert!((top[0].score + 1.0).abs() < 1e-6 && top[0].cost == 0.0);
+        assert!((top[1].score - 1.0).abs() < 1e-6 && top[1].cost == 2.5);
+        assert!(top.iter().all(|c| (-1.0..=1.0 + 1e-6).contains(&c.score)));
     }
 
     #[test]

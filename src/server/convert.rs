@@ -280,17 +280,19 @@ pub fn pb_retrieval(
         fallback: q.fallback_from.is_some(),
         requested: Some(pb_key(q.fallback_from.as_ref().unwrap_or(&q.subset))),
         score: q.score,
+        cost: q.cost,
         runner_ups: q
             .runner_ups
             .iter()
-            .map(|&(id, score)| pb::Candidate {
+            .map(|u| pb::Candidate {
                 clip_id: index
                     .events
                     .iter()
-                    .find(|e| e.id == id)
+                    .find(|e| e.id == u.event_id)
                     .map_or(0, |e| index.clips[e.clip].id),
-                db_event_id: id,
-                score,
+                db_event_id: u.event_id,
+                score: u.score,
+                cost: u.cost,
             })
             .collect(),
         timings: Some(pb::StageTimings {

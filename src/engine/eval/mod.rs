@@ -327,6 +327,8 @@ fn run_method(
         let mut config = engine.config.clone();
         config.predict.model = model;
         config.retrieval = retrieval;
+        // The paper as it is: the retrieved clip's own path, not steered by the force.
+        config.response.enabled = method != Method::Paper;
         config.blend.layer = match method {
             Method::OursLayered => Layering::Always,
             Method::OursLayeredPlayhead => Layering::Playhead,
@@ -356,7 +358,7 @@ fn run_method(
             let e = pose_nearest(index, session, &cur, exclude)?;
             let pred = dummy_prediction(&cur);
             let replace = with(PredictionModel::Chain, RetrievalConfig::PAPER);
-            let clip = react::continue_from(
+            let clip = super::continuation::continue_from(
                 &replace,
                 index,
                 session,
@@ -364,6 +366,7 @@ fn run_method(
                 &pred,
                 e,
                 engine.config.blend.method,
+                None,
             );
             let timings = StageTimings {
                 retrieve_us: t.elapsed().as_micros() as u64,

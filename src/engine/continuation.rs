@@ -1,0 +1,126 @@
+//! The continuation of a push: the retrieved reaction put onto the character's motion, then its
+//! centre of mass sent where the push sends it ([`super::response`]).
+//!
+//! The pose comes from the retrieved event: layered onto the character's own motion when the
+//! event has an unperturbed twin and layering applies ([`blend::layer`]), else its clip aligned
+//! and blended from the current pose ([`blend::align`], [`blend::inertialize`] or
+//! [`blend::crossfade`]). Where the body goes comes from the push: the continuation's COM is
+//! the nominal future's plus the impulse's displacement plus, when the twin is known, the
+//! retrieved reaction's own deviation across its push ([`response::across_deviation`]).
+
+use glam::Quat;
+
+use super::blend::{self, BlendMethod};
+use super::index::Index;
+use super::predict::{Prediction, Push};
+use super::react::Current;
+use super::response;
+use super::session::Session;
+use super::{Engine, heading_at};
+use crate::mocap::Clip;
+
+/// Whether the reaction is layered onto the character's motion (events with a twin only).
+pub(crate) fn layering(engine: &Engine, cur: &Current) -> bool {
+    match engine.config.blend.layer {
+        blend::Layering::Never => false,
+        blend::Layering::Playhead => cur.known_type.is_some(),
+        blend::Layering::Always => true,
+    }
+}
+
+/// The continuation onto event `event` of the index, from the push on, at the character's
+/// frame time. With `push` given (world force) and [`response::ResponseConfig::enabled`], its
+/// COM is steered by the push; without, the retrieved clip's own path is kept (the paper's
+/// blending, and baselines that know no force).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn continue_from(
+    engine: &Engine,
+    index: &Index,
+    session: &Session,
+    cur: &Current,
+    prediction: &Prediction,
+    event: usize,
+    method: BlendMethod,
+    push: Option<&Push>,
+) -> Clip {
+    let ev = &index.events[event];
+    let rec = &index.clips[ev.clip];
+    let dt = cur.motion.frame_time;
+    let n = (engine.config.blend.duration / dt).ceil() as usize + 1;
+    let scale =
+        blend::leg_length(&session.skeleton) / blend::leg_length(&rec.clip.skeleton).max(1e-3);
+    let event_heading = heading_at(&rec.clip, ev.frame);
+    let turn = Quat::from_rotation_y(heading_at(&cur.motion, cur.p).yaw - event_heading.yaw);
+    let t_event = ev.frame as f32 * rec.clip.frame_time;
+    let twin = index.twins[event];
+    let mut out = match twin {
+        Some((tc, tf)) if layering(engine, cur) => {
+            let twin = &index.clips[tc].clip;
+            let pushed = blend::resample_clip(&rec.clip, t_event, dt, n);
+            let twin = blend::resample_clip(twin, tf as f32 * twin.frame_time, dt, n);
+            let nominal = cur.motion.slice(cur.p, cur.p + n);
+            blend::layer(&nominal, &pushed, &twin, turn, scale)
+        }
+        _ => blended(engine, cur, prediction, rec, t_event, n, scale, method),
+    };
+    let cfg = &engine.config.response;
+    let Some(push) = push.filter(|_| cfg.enabled) else {
+        return out;
+    };
+    let impulse = push.force * push.duration;
+    let mass = session.body.total_mass;
+    let mut target = response::com_path(&session.body, &cur.motion.slice(cur.p, cur.p + n));
+    let offsets = cfg.offsets(impulse, mass, push.duration, dt, target.len());
+    for (t, o) in target.iter_mut().zip(&offsets) {
+        *t += *o;
+    }
+    if let Some((tc, tf)) = twin.filter(|_| cfg.twin_deviation) {
+        let twin = &index.clips[tc].clip;
+        let pushed_root = response::resample_root(&rec.clip, t_event, dt, n);
+        let twin_root = response::resample_root(twin, tf as f32 * twin.frame_time, dt, n);
+        let event_dir = event_heading.to_world_dir(ev.force_heading);
+        let dev =
+            response::across_deviation(&pushed_root, &twin_root, event_dir, impulse, scale);
+        for (t, d) in target.iter_mut().zip(&dev) {
+            *t += *d;
+        }
+    }
+    response::steer(&mut out, &session.body, &target);
+    out
+}
+
+/// The retrieved clip from its push frame, aligned onto the character and blended from its
+/// current pose.
+#[allow(clippy::too_many_arguments)]
+fn blended(
+    engine: &Engine,
+    cur: &Current,
+    prediction: &Prediction,
+    rec: &super::index::ClipRecord,
+    t_event: f32,
+    n: usize,
+    scale: f32,
+    method: BlendMethod,
+) -> Clip {
+    let dt = cur.motion.frame_time;
+    let mut target = blend::resample_clip(&rec.clip, t_event, dt, n);
+    target.skeleton = cur.motion.skeleton.clone();
+    blend::align(&mut target, heading_at(&cur.motion, cur.p), scale);
+    match method {
+        BlendMethod::Inertialize => {
+            let pf = cur.p.saturating_sub(1);
+            let prev = (
+                cur.motion.frame_rotations(pf),
+                cur.motion.root_translation[pf],
+            );
+            let now = (
+                cur.motion.frame_rotations(cur.p),
+                cur.motion.root_translation[cur.p],
+            );
+            blend::inertialize(prev, now, &target, engine.config.blend.half_life)
+        }
+        BlendMethod::Crossfade => {
+            blend::crossfade(&prediction.frames, &target, engine.config.blend.crossfade)
+        }
+    }
+}

@@ -1,0 +1,173 @@
+//! The nominal future of streamed poses: what the character would do if nobody pushed it.
+//!
+//! Locomotion repeats: a walk or run cycle (two steps) lasts 0.5–1.6 s. When the history holds a
+//! cycle and its last frames recur one period earlier ([`find_period`]), the future is the last
+//! cycle again ([`periodic`]): local joint rotations and root height one period back, the root's
+//! horizontal steps and facing those of one period back turned by what the character turned
+//! over that period. The cycle never repeats exactly: the small mismatch at the seam (the
+//! current pose against the pose one period back) is carried as an offset that fades out with a
+//! critically damped decay of [`SEAM_TIME`], so the future starts on the current pose.
+//! Without a period (standing up, a turn on the spot, too little history) the caller falls back
+//! to [`super::predict::extrapolate`] (constant velocities).
+
+use glam::{Quat, Vec3};
+
+use crate::mocap::Clip;
+
+/// Shortest and longest cycle (s) looked for.
+pub const PERIOD_RANGE: (f32, f32) = (0.5, 1.6);
+/// Seconds of the newest history compared with one period earlier.
+pub const WINDOW: f32 = 0.25;
+/// A period counts when the compared frames' joints differ by at most this much on average
+/// (1 − |q·q'|, ≈ θ²/8: 0.002 is ≈ 7°).
+pub const MAX_MISMATCH: f32 = 0.002;
+/// Time constant (s) of the fading of the seam offset.
+pub const SEAM_TIME: f32 = 0.1;
+/// The coarse period search looks at about this many frames per second.
+const COARSE_RATE: f32 = 30.0;
+
+/// Mean joint mismatch (1 − |q·q'|, non-root joints) between the frames of `clip` in the
+/// window ending at `p` and the frames `lag` earlier, sampled every `step` frames.
+fn mismatch(clip: &Clip, p: usize, lag: usize, window: usize, step: usize) -> f32 {
+    let j = clip.joints();
+    let (mut sum, mut n) = (0.0, 0usize);
+    for k in (0..=window).step_by(step.max(1)) {
+        let (a, b) = (clip.frame_rotations(p - k), clip.frame_rotations(p - k - lag));
+        for i in 1..j {
+            sum += 1.0 - a[i].dot(b[i]).abs();
+        }
+        n += j - 1;
+    }
+    if n == 0 { f32::INFINITY } else { sum / n as f32 }
+}
+
+/// The locomotion period at frame `p` of `clip` (frames), if the history before `p` repeats:
+/// the lag in [`PERIOD_RANGE`] with the least [`mismatch`] over [`WINDOW`], searched coarsely
+/// then refined frame by frame, accepted under [`MAX_MISMATCH`].
+pub fn find_period(clip: &Clip, p: usize) -> Option<usize> {
+    let dt = clip.frame_time;
+    let window = (WINDOW / dt).round() as usize;
+    let lo = (PERIOD_RANGE.0 / dt).round() as usize;
+    let hi = ((PERIOD_RANGE.1 / dt).round() as usize).min(p.checked_sub(window + 1)?);
+    if clip.joints() < 2 || lo > hi {
+        return None;
+    }
+    let step = ((1.0 / (COARSE_RATE * dt)).round() as usize).max(1);
+    let best = |lags: &mut dyn Iterator<Item = usize>, s: usize| {
+        lags.map(|l| (mismatch(clip, p, l, window, s), l))
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+    };
+    let (_, coarse) = best(&mut (lo..=hi).step_by(step), step)?;
+    let around = coarse.saturating_sub(step).max(lo)..=(coarse + step).min(hi);
+    let (err, lag) = best(&mut around.into_iter(), 1)?;
+    (err <= MAX_MISMATCH).then_some(lag)
+}
+
+/// Critically damped fade from 1 at t = 0 to 0.
+fn fade(t: f32) -> f32 {
+    let x = t / SEAM_TIME;
+    (1.0 + x) * (-x).exp()
+}
+
+/// `motion` (whose frame `p` is now) with the frames after `p` replaced by `frames` frames of
+/// the last cycle repeated ([`find_period`]); `None` without a period. `yaw_turn` is the
+/// heading turn (rad, about +Y) over one period.
+pub fn periodic(motion: &Clip, p: usize, frames: usize, lag: usize, yaw_turn: f32) -> Clip {
+    let mut out = motion.slice(0, p + 1);
+    let j = motion.joints();
+    let dt = motion.frame_time;
+    let turn = Quat::from_rotation_y(yaw_turn);
+    // Seam offsets: the current pose against the one a period back (turned).
+    let (now, back) = (motion.frame_rotations(p), motion.frame_rotations(p - lag));
+    let seam: Vec<Vec3> = (0..j)
+        .map(|i| {
+            let b = if i == 0 { turn * back[0] } else { back[i] };
+            let mut d = now[i] * b.conjugate();
+            if d.w < 0.0 {
+                d = -d;
+            }
+            d.to_scaled_axis()
+        })
+        .collect();
+    let height = motion.root_translation[p].y - motion.root_translation[p - lag].y;
+    out.root_translation.reserve(frames);
+    out.rotations.reserve(frames * j);
+    for k in 1..=frames {
+        let (g, s) = (p + k, p + k - lag);
+        let w = fade(k as f32 * dt);
+        let step = turn * (out.root_translation[s] - out.root_translation[s - 1]).with_y(0.0);
+        let mut r = out.root_translation[g - 1] + step;
+        r.y = out.root_translation[s].y + height * w;
+        out.root_translation.push(r);
+        for i in 0..j {
+            let src = out.rotations[s * j + i];
+            let src = if i == 0 { turn * src } else { src };
+            out.rotations
+                .push((Quat::from_scaled_axis(seam[i] * w) * src).normalize());
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mocap::Skeleton;
+    use std::sync::Arc;
+
+    /// A two-joint "walker": joint 1 swings with period `period` s, the root goes +Z at 1 m/s
+    /// with a lateral sway of the same period.
+    fn walker(period: f32, frames: usize, dt: f32) -> Clip {
+        let skel = Skeleton {
+            names: vec!["hip".into(), "leg".into()],
+            parents: vec![None, Some(0)],
+            offsets: vec![Vec3::ZERO, Vec3::new(0.0, -0.9, 0.0)],
+            end_sites: vec![],
+            channels: vec![vec![], vec![]],
+        };
+        let mut clip = Clip {
+            skeleton: Arc::new(skel),
+            frame_time: dt,
+            root_translation: Vec::new(),
+            rotations: Vec::new(),
+            translations: None,
+        };
+        for f in 0..frames {
+            let ph = std::f32::consts::TAU * f as f32 * dt / period;
+            clip.root_translation
+                .push(Vec3::new(0.03 * ph.sin(), 0.9, f as f32 * dt));
+            clip.rotations.push(Quat::IDENTITY);
+            clip.rotations.push(Quat::from_rotation_x(0.4 * ph.sin()));
+        }
+        clip
+    }
+
+    #[test]
+    fn a_cycle_is_found_and_repeated() {
+        let dt = 1.0 / 30.0;
+        let clip = walker(1.1, 120, dt);
+        let p = 70;
+        let lag = find_period(&clip, p).expect("a period");
+        assert!((lag as f32 * dt - 1.1).abs() < 0.05, "lag {lag}");
+        let out = periodic(&clip, p, 40, lag, 0.0);
+        assert_eq!(out.frames(), p + 41);
+        for f in p..p + 41 {
+            let e = (out.root_translation[f] - clip.root_translation[f]).length();
+            assert!(e < 0.02, "frame {f}: root off by {e} m");
+            let a = out.frame_rotations(f)[1].angle_between(clip.frame_rotations(f)[1]);
+            assert!(a < 0.05, "frame {f}: leg off by {a} rad");
+        }
+    }
+
+    #[test]
+    fn no_period_without_a_cycle_in_the_history() {
+        let dt = 1.0 / 30.0;
+        let mut clip = walker(1.1, 80, dt);
+        // The leg only ever swings further: nothing repeats.
+        for f in 0..80 {
+            clip.rotations[f * 2 + 1] = Quat::from_rotation_x(0.02 * f as f32);
+        }
+        assert_eq!(find_period(&clip, 79), None);
+        assert_eq!(find_period(&walker(1.1, 21, dt), 20), None, "too short");
+    }
+}

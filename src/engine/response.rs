@@ -1,0 +1,198 @@
+//! The physically implied part of a reaction: where the push sends the centre of mass.
+//!
+//! A push of horizontal impulse J (N·s) on a body of mass m changes the velocity of its centre
+//! of mass (COM) by Δv = J/m along the push, whatever joint it lands on (Newton's second law;
+//! the vertical part is taken by the legs and ignored). The body does not keep that velocity:
+//! once its balance response starts (ankle and hip torques, a recovery step) the velocity
+//! relative to the nominal motion decays. Relative to the nominal motion, along the push:
+//! - while the force acts (0 ≤ t < Δt): v = Δv·t/Δt (a constant force),
+//! - until the balance response starts (t < t_r = max([`ResponseConfig::latency`], Δt)): v = Δv,
+//! - then v = Δv·exp(−(t − t_r)/τ), τ = [`ResponseConfig::recovery`],
+//!
+//! so the COM ends Δv·(t_r − Δt/2 + τ) further along the push than it would have been
+//! (≈ 0.25 m for a 40 N·s shove on 70 kg with the defaults), and 0.2 s after the push its
+//! relative velocity is still ≈ Δv.
+//!
+//! The continuation's COM follows the nominal future plus that displacement, plus the retrieved
+//! reaction's own sideways deviation from its unperturbed twin when the twin is known
+//! ([`across_deviation`]): the retrieved clip shapes the pose, the force decides where the body
+//! goes ([`steer`]).
+
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+
+use crate::mocap::Clip;
+use crate::mocap::kinematics;
+use crate::physics::body::BodyModel;
+
+/// Parameters of the push response.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ResponseConfig {
+    /// Steer the continuation's COM by the push; false keeps the retrieved clip's own path
+    /// (the paper's blending).
+    pub enabled: bool,
+    /// Seconds from the start of the push until the balance response slows the body (human
+    /// postural responses start 0.1–0.15 s after a perturbation).
+    pub latency: f32,
+    /// Time constant (s) of the decay of the push's extra COM velocity once balance responds.
+    pub recovery: f32,
+    /// Add the retrieved reaction's deviation from its unperturbed twin across its push (the
+    /// part along its push is replaced by this push's physics).
+    pub twin_deviation: bool,
+}
+
+impl Default for ResponseConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            latency: 0.15,
+            recovery: 0.35,
+            twin_deviation: true,
+        }
+    }
+}
+
+impl ResponseConfig {
+    /// Relative COM displacement (m) along the push at `t` seconds after it starts, for a
+    /// velocity change `dv` (m/s) delivered over `duration` seconds.
+    pub fn displacement(&self, t: f32, dv: f32, duration: f32) -> f32 {
+        let d = duration.max(1e-4);
+        let tr = self.latency.max(d);
+        let tau = self.recovery.max(1e-3);
+        if t <= 0.0 {
+            0.0
+        } else if t < d {
+            dv * t * t / (2.0 * d)
+        } else if t < tr {
+            dv * (d / 2.0 + (t - d))
+        } else {
+            dv * (tr - d / 2.0 + tau * (1.0 - (-(t - tr) / tau).exp()))
+        }
+    }
+
+    /// The horizontal COM offsets (m, world) of a push of `impulse` (N·s, world) lasting
+    /// `duration` s on a body of `mass` kg, at `n` frames `dt` apart from the push.
+    pub fn offsets(&self, impulse: Vec3, mass: f32, duration: f32, dt: f32, n: usize) -> Vec<Vec3> {
+        let j = impulse.with_y(0.0);
+        let dv = j.length() / mass.max(1.0);
+        let dir = j.normalize_or_zero();
+        (0..n)
+            .map(|f| dir * self.displacement(f as f32 * dt, dv, duration))
+            .collect()
+    }
+}
+
+/// Whole-body COM (m, world) of every frame of `clip`.
+pub fn com_path(body: &BodyModel, clip: &Clip) -> Vec<Vec3> {
+    let poses = kinematics::forward_kinematics(clip);
+    (0..clip.frames())
+        .map(|f| body.com(poses.frame_positions(f), poses.frame_orientations(f)))
+        .collect()
+}
+
+/// Moves the root of every frame of `out` horizontally so that its COM lands on
+/// `target[f]` horizontally (the root's height, and so the feet, stay as they are). Frames past
+/// the end of `target` keep its last shift.
+pub fn steer(out: &mut Clip, body: &BodyModel, target: &[Vec3]) {
+    if target.is_empty() {
+        return;
+    }
+    let com = com_path(body, out);
+    let mut shift = Vec3::ZERO;
+    for (f, c) in com.iter().enumerate() {
+        if let Some(t) = target.get(f) {
+            shift = (*t - *c).with_y(0.0);
+        }
+        out.root_translation[f] += shift;
+    }
+}
+
+/// The root position of `clip` at `n` times `t0 + k·dt` (s), linearly interpolated; past the
+/// end the last frame is held.
+pub fn resample_root(clip: &Clip, t0: f32, dt: f32, n: usize) -> Vec<Vec3> {
+    let last = clip.frames().saturating_sub(1);
+    (0..n)
+        .map(|k| {
+            let x = ((t0 + k as f32 * dt) / clip.frame_time).clamp(0.0, last as f32);
+            let (f0, w) = (x.floor() as usize, x.fract());
+            let f1 = (f0 + 1).min(last);
+            clip.root_translation[f0].lerp(clip.root_translation[f1], w)
+        })
+        .collect()
+}
+
+/// A retrieved reaction's own deviation from its unperturbed twin, across its push, carried over
+/// to this push. `pushed` and `twin` are root paths from the push on (the event's world frame),
+/// `event_dir` the event's push direction in that frame, `push_dir` this push's direction in the
+/// character's world, `scale` the ratio of body sizes; the result is in the character's world. The part along the event's push is left
+/// out (this push's physics replaces it); the sideways part keeps its side relative to the push
+/// (to the push's left stays to its left). Horizontal, zero at the push.
+pub fn across_deviation(
+    pushed: &[Vec3],
+    twin: &[Vec3],
+    event_dir: Vec3,
+    push_dir: Vec3,
+    scale: f32,
+) -> Vec<Vec3> {
+    let e = event_dir.with_y(0.0).normalize_or_zero();
+    let q = push_dir.with_y(0.0).normalize_or_zero();
+    let (e_left, q_left) = (Vec3::Y.cross(e), Vec3::Y.cross(q));
+    let start = match (pushed.first(), twin.first()) {
+        (Some(a), Some(b)) => *a - *b,
+        _ => return Vec::new(),
+    };
+    pushed
+        .iter()
+        .zip(twin)
+        .map(|(a, b)| q_left * ((*a - *b - start).dot(e_left) * scale))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_velocity_change_is_the_impulse_over_the_mass_then_it_decays() {
+        let cfg = ResponseConfig::default();
+        let (dv, d) = (0.5, 0.1);
+        let v = |t: f32| {
+            let h = 1e-3;
+            (cfg.displacement(t + h, dv, d) - cfg.displacement(t - h, dv, d)) / (2.0 * h)
+        };
+        assert!((v(0.05) - dv / 2.0).abs() < 1e-2, "{}", v(0.05));
+        assert!((v(0.12) - dv).abs() < 1e-2, "{}", v(0.12));
+        assert!(v(0.2) > 0.8 * dv && v(0.2) < dv, "{}", v(0.2));
+        assert!(v(2.0) < 0.02 * dv, "{}", v(2.0));
+        // Continuous, monotone, settling at Δv·(t_r − Δt/2 + τ).
+        let end = dv * (0.15 - 0.05 + 0.35);
+        assert!((cfg.displacement(10.0, dv, d) - end).abs() < 1e-4);
+        let mut prev = 0.0;
+        for k in 0..300 {
+            let x = cfg.displacement(k as f32 * 0.01, dv, d);
+            assert!(x >= prev && x - prev < 0.01, "at {k}: {prev} → {x}");
+            prev = x;
+        }
+    }
+
+    #[test]
+    fn offsets_are_horizontal_along_the_impulse() {
+        let cfg = ResponseConfig::default();
+        let o = cfg.offsets(Vec3::new(0.0, -50.0, 20.0), 70.0, 0.1, 1.0 / 30.0, 31);
+        assert_eq!(o[0], Vec3::ZERO);
+        assert!(o[30].z > 0.05 && o[30].x == 0.0 && o[30].y == 0.0, "{}", o[30]);
+    }
+
+    #[test]
+    fn a_deviation_keeps_its_side_of_the_push() {
+        // The event pushed towards +X and drifted 10 cm to +Z: to its push's right (its left
+        // is up × +X = −Z). This push goes towards +Z, whose right is −X (its left, up × +Z, is
+        // +X); along the event's push (0.3 m) nothing is kept; scaled by 2.
+        let pushed = [Vec3::ZERO, Vec3::new(0.3, 0.0, 0.1)];
+        let twin = [Vec3::ZERO, Vec3::ZERO];
+        let d = across_deviation(&pushed, &twin, Vec3::X, Vec3::Z, 2.0);
+        assert_eq!(d[0], Vec3::ZERO);
+        assert!((d[1] - Vec3::new(-0.2, 0.0, 0.0)).length() < 1e-6, "{}", d[1]);
+    }
+}
