@@ -15,7 +15,10 @@ use recoil::server::testing::{TestServer, small_index};
 
 /// The client's scene: the capture turned about +Y and moved.
 fn scene(clip: &Clip) -> Clip {
-    let (turn, shift) = (Quat::from_rotation_y(100f32.to_radians()), Vec3::new(5.0, 0.0, -3.0));
+    let (turn, shift) = (
+        Quat::from_rotation_y(100f32.to_radians()),
+        Vec3::new(5.0, 0.0, -3.0),
+    );
     let mut out = clip.clone();
     let j = clip.joints();
     for f in 0..clip.frames() {
@@ -70,7 +73,10 @@ async fn pushes_move_the_body_along_the_force_in_the_clients_world() {
     }
     let (fwd, left) = forward_left(&walk, p);
     let travel = (walk.root_translation[p] - walk.root_translation[p - 30]).with_y(0.0);
-    assert!(fwd.dot(travel.normalize()) > 0.8, "the walker faces its way");
+    assert!(
+        fwd.dot(travel.normalize()) > 0.8,
+        "the walker faces its way"
+    );
     let body = BodyModel::default_for(&walk.skeleton);
     // From behind (+Z heading = forward), in front, the right (+X = its left) and the left.
     let cases = [

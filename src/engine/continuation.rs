@@ -69,7 +69,11 @@ pub(crate) fn continue_from(
     };
     let impulse = push.force * push.duration;
     let mass = session.body.total_mass;
-    let mut target = response::com_path(&session.body, &cur.motion.slice(cur.p, cur.p + n));
+    // COM as the client sees it: the session's skeleton and body.
+    let mut nominal = cur.motion.slice(cur.p, cur.p + n);
+    nominal.skeleton = session.skeleton.clone();
+    out.skeleton = session.skeleton.clone();
+    let mut target = response::com_path(&session.body, &nominal);
     let offsets = cfg.offsets(impulse, mass, push.duration, dt, target.len());
     for (t, o) in target.iter_mut().zip(&offsets) {
         *t += *o;
@@ -79,8 +83,7 @@ pub(crate) fn continue_from(
         let pushed_root = response::resample_root(&rec.clip, t_event, dt, n);
         let twin_root = response::resample_root(twin, tf as f32 * twin.frame_time, dt, n);
         let event_dir = event_heading.to_world_dir(ev.force_heading);
-        let dev =
-            response::across_deviation(&pushed_root, &twin_root, event_dir, impulse, scale);
+        let dev = response::across_deviation(&pushed_root, &twin_root, event_dir, impulse, scale);
         for (t, d) in target.iter_mut().zip(&dev) {
             *t += *d;
         }

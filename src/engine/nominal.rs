@@ -32,19 +32,32 @@ fn mismatch(clip: &Clip, p: usize, lag: usize, window: usize, step: usize) -> f3
     let j = clip.joints();
     let (mut sum, mut n) = (0.0, 0usize);
     for k in (0..=window).step_by(step.max(1)) {
-        let (a, b) = (clip.frame_rotations(p - k), clip.frame_rotations(p - k - lag));
+        let (a, b) = (
+            clip.frame_rotations(p - k),
+            clip.frame_rotations(p - k - lag),
+        );
         for i in 1..j {
             sum += 1.0 - a[i].dot(b[i]).abs();
         }
         n += j - 1;
     }
-    if n == 0 { f32::INFINITY } else { sum / n as f32 }
+    if n == 0 {
+        f32::INFINITY
+    } else {
+        sum / n as f32
+    }
 }
 
 /// The locomotion period at frame `p` of `clip` (frames), if the history before `p` repeats:
-/// the lag in [`PERIOD_RANGE`] with the least [`mismatch`] over [`WINDOW`], searched coarsely
-/// then refined frame by frame, accepted under [`MAX_MISMATCH`].
+/// [`best_period`] accepted under [`MAX_MISMATCH`].
 pub fn find_period(clip: &Clip, p: usize) -> Option<usize> {
+    best_period(clip, p).and_then(|(lag, err)| (err <= MAX_MISMATCH).then_some(lag))
+}
+
+/// The lag (frames) in [`PERIOD_RANGE`] with the least mean joint mismatch (1 − |q·q'|) between
+/// the [`WINDOW`] before frame `p` and the frames one lag earlier, searched coarsely then refined
+/// frame by frame, and that mismatch; `None` when the history is shorter than the range.
+pub fn best_period(clip: &Clip, p: usize) -> Option<(usize, f32)> {
     let dt = clip.frame_time;
     let window = (WINDOW / dt).round() as usize;
     let lo = (PERIOD_RANGE.0 / dt).round() as usize;
@@ -60,7 +73,7 @@ pub fn find_period(clip: &Clip, p: usize) -> Option<usize> {
     let (_, coarse) = best(&mut (lo..=hi).step_by(step), step)?;
     let around = coarse.saturating_sub(step).max(lo)..=(coarse + step).min(hi);
     let (err, lag) = best(&mut around.into_iter(), 1)?;
-    (err <= MAX_MISMATCH).then_some(lag)
+    Some((lag, err))
 }
 
 /// Critically damped fade from 1 at t = 0 to 0.

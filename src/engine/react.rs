@@ -4,8 +4,8 @@ use std::time::Instant;
 
 use super::blend::BlendMethod;
 use super::continuation;
-use super::nominal;
 use super::index::{Index, Subset};
+use super::nominal;
 use super::predict::{self, Push};
 use super::retrieve::{self, Candidate, Query};
 use super::session::{self, Session};
@@ -120,8 +120,8 @@ fn extend(motion: Clip, p: usize, horizon: f32, engine: &Engine) -> (Clip, usize
         && let Some(lag) = nominal::find_period(&motion, last)
     {
         let turn = heading_at(&motion, last).yaw - heading_at(&motion, last - lag).yaw;
-        let turn = (turn + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU)
-            - std::f32::consts::PI;
+        let turn =
+            (turn + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU) - std::f32::consts::PI;
         return (nominal::periodic(&motion, last, need - have, lag, turn), p);
     }
     (

@@ -181,7 +181,11 @@ mod tests {
         let cfg = ResponseConfig::default();
         let o = cfg.offsets(Vec3::new(0.0, -50.0, 20.0), 70.0, 0.1, 1.0 / 30.0, 31);
         assert_eq!(o[0], Vec3::ZERO);
-        assert!(o[30].z > 0.05 && o[30].x == 0.0 && o[30].y == 0.0, "{}", o[30]);
+        assert!(
+            o[30].z > 0.05 && o[30].x == 0.0 && o[30].y == 0.0,
+            "{}",
+            o[30]
+        );
     }
 
     #[test]
@@ -193,6 +197,10 @@ mod tests {
         let twin = [Vec3::ZERO, Vec3::ZERO];
         let d = across_deviation(&pushed, &twin, Vec3::X, Vec3::Z, 2.0);
         assert_eq!(d[0], Vec3::ZERO);
-        assert!((d[1] - Vec3::new(-0.2, 0.0, 0.0)).length() < 1e-6, "{}", d[1]);
+        assert!(
+            (d[1] - Vec3::new(-0.2, 0.0, 0.0)).length() < 1e-6,
+            "{}",
+            d[1]
+        );
     }
 }

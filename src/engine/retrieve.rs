@@ -155,11 +155,8 @@ pub fn scan_with(
 
 /// The best `top` candidates by [`Candidate::rank`], ties broken by the lower event position.
 pub fn best_of(mut all: Vec<Candidate>, top: usize) -> Vec<Candidate> {
-    let cmp = |a: &Candidate, b: &Candidate| {
-        b.rank()
-            .total_cmp(&a.rank())
-            .then(a.event.cmp(&b.event))
-    };
+    let cmp =
+        |a: &Candidate, b: &Candidate| b.rank().total_cmp(&a.rank()).then(a.event.cmp(&b.event));
     if all.len() > top {
         all.select_nth_unstable_by(top, cmp);
         all.truncate(top);
