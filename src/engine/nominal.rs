@@ -19,8 +19,9 @@ pub const PERIOD_RANGE: (f32, f32) = (0.5, 1.6);
 /// Seconds of the newest history compared with one period earlier.
 pub const WINDOW: f32 = 0.25;
 /// A period counts when the compared frames' joints differ by at most this much on average
-/// (1 − |q·q'|, ≈ θ²/8: 0.002 is ≈ 7°).
-pub const MAX_MISMATCH: f32 = 0.002;
+/// (1 − |q·q'| ≈ θ²/8: 0.001 is ≈ 5°). Looser lets in the turns and changes of gait of LAFAN1's
+/// takes, where repeating the last cycle guesses no better than constant velocities.
+pub const MAX_MISMATCH: f32 = 0.001;
 /// Time constant (s) of the fading of the seam offset.
 pub const SEAM_TIME: f32 = 0.1;
 /// The coarse period search looks at about this many frames per second.
@@ -74,6 +75,14 @@ pub fn best_period(clip: &Clip, p: usize) -> Option<(usize, f32)> {
     let around = coarse.saturating_sub(step).max(lo)..=(coarse + step).min(hi);
     let (err, lag) = best(&mut around.into_iter(), 1)?;
     Some((lag, err))
+}
+
+/// The heading turn (rad about +Y, in (−π, π]) from frame `p − lag` to frame `p`: what the
+/// character turned over one cycle.
+pub fn cycle_turn(clip: &Clip, p: usize, lag: usize) -> f32 {
+    use std::f32::consts::{PI, TAU};
+    let turn = super::heading_at(clip, p).yaw - super::heading_at(clip, p - lag).yaw;
+    (turn + PI).rem_euclid(TAU) - PI
 }
 
 /// Critically damped fade from 1 at t = 0 to 0.

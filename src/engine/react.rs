@@ -119,9 +119,7 @@ fn extend(motion: Clip, p: usize, horizon: f32, engine: &Engine) -> (Clip, usize
     if engine.config.predict.periodic_nominal
         && let Some(lag) = nominal::find_period(&motion, last)
     {
-        let turn = heading_at(&motion, last).yaw - heading_at(&motion, last - lag).yaw;
-        let turn =
-            (turn + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU) - std::f32::consts::PI;
+        let turn = nominal::cycle_turn(&motion, last, lag);
         return (nominal::periodic(&motion, last, need - have, lag, turn), p);
     }
     (
