@@ -8,16 +8,17 @@
 //! the nominal future's plus the impulse's displacement plus, when the twin is known, the
 //! retrieved reaction's own deviation across its push ([`response::across_deviation`]).
 
-use glam::Quat;
+use glam::{Quat, Vec3};
 
 use super::blend::{self, BlendMethod};
-use super::index::Index;
+use super::index::{ClipRecord, EventRecord, Index};
 use super::predict::{Prediction, Push};
 use super::react::Current;
 use super::response;
 use super::session::Session;
 use super::{Engine, heading_at};
 use crate::mocap::Clip;
+use crate::mocap::kinematics::Heading;
 
 /// Whether the reaction is layered onto the character's motion (events with a twin only).
 pub(crate) fn layering(engine: &Engine, cur: &Current) -> bool {
@@ -26,6 +27,21 @@ pub(crate) fn layering(engine: &Engine, cur: &Current) -> bool {
         blend::Layering::Playhead => cur.known_type.is_some(),
         blend::Layering::Always => true,
     }
+}
+
+/// The retrieved event as the continuation uses it.
+struct Retrieved<'a> {
+    rec: &'a ClipRecord,
+    ev: &'a EventRecord,
+    /// Seconds into its clip where its push lands.
+    t_event: f32,
+    /// Its unperturbed twin (clip position, frame), when known.
+    twin: Option<(usize, usize)>,
+    /// Turn from its heading into the character's, and the ratio of body sizes.
+    turn: Quat,
+    scale: f32,
+    /// Its heading at the push.
+    heading: Heading,
 }
 
 /// The continuation onto event `event` of the index, from the push on, at the character's
@@ -43,72 +59,94 @@ pub(crate) fn continue_from(
     method: BlendMethod,
     push: Option<&Push>,
 ) -> Clip {
-    let ev = &index.events[event];
+    let (ev, dt) = (&index.events[event], cur.motion.frame_time);
     let rec = &index.clips[ev.clip];
-    let dt = cur.motion.frame_time;
     let n = (engine.config.blend.duration / dt).ceil() as usize + 1;
-    let scale =
-        blend::leg_length(&session.skeleton) / blend::leg_length(&rec.clip.skeleton).max(1e-3);
-    let event_heading = heading_at(&rec.clip, ev.frame);
-    let turn = Quat::from_rotation_y(heading_at(&cur.motion, cur.p).yaw - event_heading.yaw);
-    let t_event = ev.frame as f32 * rec.clip.frame_time;
-    let twin = index.twins[event];
-    let mut out = match twin {
+    let heading = heading_at(&rec.clip, ev.frame);
+    let r = Retrieved {
+        rec,
+        ev,
+        t_event: ev.frame as f32 * rec.clip.frame_time,
+        twin: index.twins[event],
+        turn: Quat::from_rotation_y(heading_at(&cur.motion, cur.p).yaw - heading.yaw),
+        scale: blend::leg_length(&session.skeleton)
+            / blend::leg_length(&rec.clip.skeleton).max(1e-3),
+        heading,
+    };
+    let mut out = match r.twin {
         Some((tc, tf)) if layering(engine, cur) => {
             let twin = &index.clips[tc].clip;
-            let pushed = blend::resample_clip(&rec.clip, t_event, dt, n);
+            let pushed = blend::resample_clip(&rec.clip, r.t_event, dt, n);
             let twin = blend::resample_clip(twin, tf as f32 * twin.frame_time, dt, n);
             let nominal = cur.motion.slice(cur.p, cur.p + n);
-            blend::layer(&nominal, &pushed, &twin, turn, scale)
+            blend::layer(&nominal, &pushed, &twin, r.turn, r.scale)
         }
-        _ => blended(engine, cur, prediction, rec, t_event, n, scale, method),
+        _ => blended(engine, cur, prediction, &r, n, method),
     };
+    if let Some(push) = push.filter(|_| engine.config.response.enabled) {
+        // COM as the client sees it: the session's skeleton and body.
+        out.skeleton = session.skeleton.clone();
+        let target = com_target(engine, index, session, cur, &r, push, n);
+        response::steer(&mut out, &session.body, &target);
+    }
+    out
+}
+
+/// Where the push sends the COM (world, m), frame by frame from the push: the nominal future's
+/// COM, plus the impulse's displacement, plus the retrieved reaction's sideways deviation from
+/// its twin when known and configured.
+fn com_target(
+    engine: &Engine,
+    index: &Index,
+    session: &Session,
+    cur: &Current,
+    r: &Retrieved,
+    push: &Push,
+    n: usize,
+) -> Vec<Vec3> {
     let cfg = &engine.config.response;
-    let Some(push) = push.filter(|_| cfg.enabled) else {
-        return out;
-    };
+    let dt = cur.motion.frame_time;
     let impulse = push.force * push.duration;
-    let mass = session.body.total_mass;
-    // COM as the client sees it: the session's skeleton and body.
     let mut nominal = cur.motion.slice(cur.p, cur.p + n);
     nominal.skeleton = session.skeleton.clone();
-    out.skeleton = session.skeleton.clone();
     let mut target = response::com_path(&session.body, &nominal);
-    let offsets = cfg.offsets(impulse, mass, push.duration, dt, target.len());
+    let offsets = cfg.offsets(
+        impulse,
+        session.body.total_mass,
+        push.duration,
+        dt,
+        target.len(),
+    );
     for (t, o) in target.iter_mut().zip(&offsets) {
         *t += *o;
     }
-    if let Some((tc, tf)) = twin.filter(|_| cfg.twin_deviation) {
+    if let Some((tc, tf)) = r.twin.filter(|_| cfg.twin_deviation) {
         let twin = &index.clips[tc].clip;
-        let pushed_root = response::resample_root(&rec.clip, t_event, dt, n);
-        let twin_root = response::resample_root(twin, tf as f32 * twin.frame_time, dt, n);
-        let event_dir = event_heading.to_world_dir(ev.force_heading);
-        let dev = response::across_deviation(&pushed_root, &twin_root, event_dir, impulse, scale);
+        let pushed = response::resample_root(&r.rec.clip, r.t_event, dt, n);
+        let twin = response::resample_root(twin, tf as f32 * twin.frame_time, dt, n);
+        let event_dir = r.heading.to_world_dir(r.ev.force_heading);
+        let dev = response::across_deviation(&pushed, &twin, event_dir, impulse, r.scale);
         for (t, d) in target.iter_mut().zip(&dev) {
             *t += *d;
         }
     }
-    response::steer(&mut out, &session.body, &target);
-    out
+    target
 }
 
 /// The retrieved clip from its push frame, aligned onto the character and blended from its
 /// current pose.
-#[allow(clippy::too_many_arguments)]
 fn blended(
     engine: &Engine,
     cur: &Current,
     prediction: &Prediction,
-    rec: &super::index::ClipRecord,
-    t_event: f32,
+    r: &Retrieved,
     n: usize,
-    scale: f32,
     method: BlendMethod,
 ) -> Clip {
     let dt = cur.motion.frame_time;
-    let mut target = blend::resample_clip(&rec.clip, t_event, dt, n);
+    let mut target = blend::resample_clip(&r.rec.clip, r.t_event, dt, n);
     target.skeleton = cur.motion.skeleton.clone();
-    blend::align(&mut target, heading_at(&cur.motion, cur.p), scale);
+    blend::align(&mut target, heading_at(&cur.motion, cur.p), r.scale);
     match method {
         BlendMethod::Inertialize => {
             let pf = cur.p.saturating_sub(1);
