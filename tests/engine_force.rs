@@ -146,11 +146,7 @@ enum Mode {
 struct Case {
     motion: MotionType,
     mode: Mode,
-    direction: Direction,
-    strength: Strength,
-    frame: ForceFrame,
-    /// Push time (s into the clip).
-    time: f32,
+    spec: Spec,
     /// What the force did to the COM after 0.5 s (m), along it and across it: against the
     /// capture's own future when played, half the difference from the reversed push when
     /// streamed.
@@ -180,14 +176,7 @@ fn forward_left(clip: &Clip, f: usize) -> (Vec3, Vec3) {
 fn com_path(session: &Session, clip: &Clip) -> Vec<Vec3> {
     let mut clip = clip.clone();
     clip.skeleton = session.skeleton.clone();
-    let poses = kinematics::forward_kinematics(&clip);
-    (0..clip.frames())
-        .map(|f| {
-            session
-                .body
-                .com(poses.frame_positions(f), poses.frame_orientations(f))
-        })
-        .collect()
+    recoil::engine::response::com_path(&session.body, &clip)
 }
 
 /// A session on the held-out clip (position `pos` in the index) at frame `p`.
@@ -291,10 +280,7 @@ fn push_case(
     Case {
         motion,
         mode,
-        direction: k.direction,
-        strength: k.strength,
-        frame: k.frame,
-        time: k.time,
+        spec: k,
         along: d.dot(dir),
         across: d.dot(Vec3::Y.cross(dir)),
         dv_ratio: dv / (impulse / s.body.total_mass),
@@ -341,20 +327,20 @@ fn summary(cases: &[Case]) -> (f32, f32) {
 }
 
 fn print(c: &Case) {
+    let k = &c.spec;
     eprintln!(
         "{:?} {:?} {:?} {:?} {:?} t={:.1}s: along {:+.1} cm, across {:+.1} cm, Δv/(J/m) {:.2}, \
-         vs capture {:+.1} cm, facing·travel {:.2}, S {:.2} cost {:.2}",
-        c.mode,
-        c.motion,
-        c.direction,
-        c.strength,
-        c.frame,
-        c.time,
+         vs capture {:+.1} cm, S {:.2} cost {:.2}",
+        (c.mode, c.motion),
+        k.direction,
+        k.strength,
+        k.frame,
+        k.exertion,
+        k.time,
         c.along * 100.0,
         c.across * 100.0,
         c.dv_ratio,
         c.along_capture * 100.0,
-        c.facing_vs_travel,
         c.scores[0].0,
         c.scores[0].1
     );

@@ -5,6 +5,7 @@
 //! so on; `Retrieval.score` is eq. 8's S in [−1, 1] with the extra costs apart.
 
 use glam::{Quat, Vec3};
+use recoil::engine::response::com_path;
 use recoil::mocap::{Clip, kinematics};
 use recoil::physics::body::BodyModel;
 use recoil::server::client::{self, SessionClient};
@@ -37,13 +38,6 @@ fn forward_left(clip: &Clip, f: usize) -> (Vec3, Vec3) {
         .with_y(0.0)
         .normalize();
     (fwd, Vec3::Y.cross(fwd))
-}
-
-fn com_path(body: &BodyModel, clip: &Clip) -> Vec<Vec3> {
-    let poses = kinematics::forward_kinematics(clip);
-    (0..clip.frames())
-        .map(|f| body.com(poses.frame_positions(f), poses.frame_orientations(f)))
-        .collect()
 }
 
 #[tokio::test]
