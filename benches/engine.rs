@@ -244,6 +244,14 @@ fn bench(c: &mut Criterion) {
         stage.value_at_quantile(0.5),
         stage.value_at_quantile(0.99)
     );
+    // What the push response (COM steered by the impulse, periodic nominal) costs.
+    let mut plain = engine.config.clone();
+    plain.response.enabled = false;
+    plain.predict.periodic_nominal = false;
+    let plain = Engine::new(engine.index.clone(), plain);
+    percentiles("react (whole push), push response off", |i| {
+        black_box(plain.react(&sess[i % sess.len()], &push(i)).unwrap());
+    });
 
     let big = replicate(&idx, 100);
     println!(

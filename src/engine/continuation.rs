@@ -109,7 +109,8 @@ fn com_target(
     let impulse = push.force * push.duration;
     let mut nominal = cur.motion.slice(cur.p, cur.p + n);
     nominal.skeleton = session.skeleton.clone();
-    let mut target = response::com_path(&session.body, &nominal);
+    let step = response::sample_step(dt);
+    let mut target = response::com_path_sampled(&session.body, &nominal, step);
     let offsets = cfg.offsets(
         impulse,
         session.body.total_mass,

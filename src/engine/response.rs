@@ -85,10 +85,53 @@ impl ResponseConfig {
 
 /// Whole-body COM (m, world) of every frame of `clip`.
 pub fn com_path(body: &BodyModel, clip: &Clip) -> Vec<Vec3> {
-    let poses = kinematics::forward_kinematics(clip);
-    (0..clip.frames())
-        .map(|f| body.com(poses.frame_positions(f), poses.frame_orientations(f)))
-        .collect()
+    com_path_sampled(body, clip, 1)
+}
+
+/// Frames per second the engine computes the COM at ([`com_path_sampled`]): between samples
+/// the COM's offset from the root changes smoothly.
+pub const COM_RATE: f32 = 30.0;
+
+/// [`com_path`] with the pose's COM computed every `step` frames (and at the last); between
+/// them the COM's offset from the root is interpolated linearly and added to the frame's own
+/// root. Exact at the sampled frames.
+pub fn com_path_sampled(body: &BodyModel, clip: &Clip, step: usize) -> Vec<Vec3> {
+    let (n, j) = (clip.frames(), clip.joints());
+    let step = step.max(1);
+    let (mut pos, mut rot) = (vec![Vec3::ZERO; j], vec![glam::Quat::IDENTITY; j]);
+    let mut offset = |f: usize| {
+        let root = clip.root_translation[f];
+        kinematics::pose_into(
+            &clip.skeleton,
+            root,
+            clip.frame_rotations(f),
+            None,
+            &mut pos,
+            &mut rot,
+        );
+        body.com(&pos, &rot) - root
+    };
+    let mut out = Vec::with_capacity(n);
+    let mut f0 = 0;
+    let mut o0 = if n > 0 { offset(0) } else { Vec3::ZERO };
+    while f0 + 1 < n {
+        let f1 = (f0 + step).min(n - 1);
+        let o1 = offset(f1);
+        for f in f0..f1 {
+            let w = (f - f0) as f32 / (f1 - f0) as f32;
+            out.push(clip.root_translation[f] + o0.lerp(o1, w));
+        }
+        (f0, o0) = (f1, o1);
+    }
+    if n > 0 {
+        out.push(clip.root_translation[n - 1] + o0);
+    }
+    out
+}
+
+/// Frames between COM samples at [`COM_RATE`] for a frame time (s).
+pub fn sample_step(frame_time: f32) -> usize {
+    ((1.0 / (COM_RATE * frame_time.max(1e-4))).round() as usize).max(1)
 }
 
 /// Moves the root of every frame of `out` horizontally so that its COM lands on
@@ -98,7 +141,7 @@ pub fn steer(out: &mut Clip, body: &BodyModel, target: &[Vec3]) {
     if target.is_empty() {
         return;
     }
-    let com = com_path(body, out);
+    let com = com_path_sampled(body, out, sample_step(out.frame_time));
     let mut shift = Vec3::ZERO;
     for (f, c) in com.iter().enumerate() {
         if let Some(t) = target.get(f) {
@@ -173,6 +216,46 @@ mod tests {
             let x = cfg.displacement(k as f32 * 0.01, dv, d);
             assert!(x >= prev && x - prev < 0.01, "at {k}: {prev} → {x}");
             prev = x;
+        }
+    }
+
+    #[test]
+    fn sampled_com_is_exact_at_samples_and_close_between() {
+        use crate::mocap::{Clip, Skeleton};
+        use glam::Quat;
+        let skel = Skeleton {
+            names: vec!["hip".into(), "leg".into()],
+            parents: vec![None, Some(0)],
+            offsets: vec![Vec3::ZERO, Vec3::new(0.0, -0.9, 0.0)],
+            end_sites: vec![(1, Vec3::new(0.0, -0.1, 0.0))],
+            channels: vec![vec![], vec![]],
+        };
+        let body = BodyModel::default_for(&skel);
+        let n = 50;
+        let clip = Clip {
+            skeleton: std::sync::Arc::new(skel),
+            frame_time: 1.0 / 120.0,
+            root_translation: (0..n)
+                .map(|f| Vec3::new(0.0, 1.0, f as f32 * 0.01))
+                .collect(),
+            rotations: (0..n)
+                .flat_map(|f| [Quat::IDENTITY, Quat::from_rotation_x(0.01 * f as f32)])
+                .collect(),
+            translations: None,
+        };
+        let exact = com_path(&body, &clip);
+        let step = sample_step(clip.frame_time);
+        assert_eq!(step, 4);
+        let fast = com_path_sampled(&body, &clip, step);
+        assert_eq!(fast.len(), n);
+        for f in 0..n {
+            let e = (fast[f] - exact[f]).length();
+            let tol = if f % step == 0 || f == n - 1 {
+                1e-6
+            } else {
+                1e-3
+            };
+            assert!(e <= tol, "frame {f}: {e} m");
         }
     }
 
