@@ -7,6 +7,12 @@
 //! [`blend::crossfade`]). Where the body goes comes from the push: the continuation's COM is
 //! the nominal future's plus the impulse's displacement plus, when the twin is known, the
 //! retrieved reaction's own deviation across its push ([`response::across_deviation`]).
+//!
+//! The cost: when the pose is blended onto a retrieved clip (no twin, or no layering, as for
+//! streamed poses by default), its legs step at the retrieved clip's pace while the root goes
+//! where the character and the push go, so the feet can slide until a contact fix pins them
+//! (on the held-out LAFAN1 streams of `tests/engine_force.rs`, 2.5 m of foot travel in contact
+//! over 1.5 s against 0.95 m before; layered continuations stay at the capture's own level).
 
 use glam::{Quat, Vec3};
 
