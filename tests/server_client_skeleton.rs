@@ -96,8 +96,8 @@ async fn push_once(s: &TestServer, walk: &Clip, force_heading: Vec3) -> (f32, f3
     assert!(opened.mapping.is_some());
     let skel = &walk.skeleton;
     let step = (1.0 / 30.0 / walk.frame_time).round() as usize;
-    let start = walk.frames() / 3;
     let n = 60;
+    let start = straight_stretch(walk, n * step + (0.6 / walk.frame_time) as usize);
     let mut last = None;
     let mut floor = f32::MAX;
     let feet: Vec<usize> = ["LeftFoot", "RightFoot", "LeftToeBase", "RightToeBase"]
@@ -168,6 +168,24 @@ async fn push_once(s: &TestServer, walk: &Clip, force_heading: Vec3) -> (f32, f3
         })
         .fold(f32::MIN, f32::max);
     (along, join, depth)
+}
+
+/// First frame of the straightest stretch of `len` frames (net root displacement over path
+/// length): the walk goes back and forth across its capture volume, and a push is judged
+/// against where the walk itself goes, so the push lands mid-stride, not mid-turn.
+fn straight_stretch(walk: &Clip, len: usize) -> usize {
+    let flat = |v: Vec3| Vec3::new(v.x, 0.0, v.z);
+    let r = &walk.root_translation;
+    (0..walk.frames().saturating_sub(len + 1))
+        .step_by(10)
+        .max_by(|&a, &b| {
+            let score = |s: usize| {
+                let path: f32 = (s..s + len).map(|f| flat(r[f + 1] - r[f]).length()).sum();
+                flat(r[s + len] - r[s]).length() / path.max(1e-6)
+            };
+            score(a).total_cmp(&score(b))
+        })
+        .unwrap_or(0)
 }
 
 #[tokio::test]

@@ -55,6 +55,7 @@ async fn pushes_move_the_body_along_the_force_in_the_clients_world() {
         mass: 70.0,
         height: 1.78,
         pacing: pb::Pacing::AsFastAsPossible as i32,
+        skeleton: None,
     };
     let (mut session, _) = SessionClient::open(&mut c, open).await.unwrap();
     // 1.6 s of the walk at 30 poses/s; the push lands on the last.

@@ -146,6 +146,7 @@ mod tests {
             offsets: vec![Vec3::ZERO, Vec3::new(0.0, -0.9, 0.0)],
             end_sites: vec![],
             channels: vec![vec![], vec![]],
+            reference: None,
         };
         let mut clip = Clip {
             skeleton: Arc::new(skel),

@@ -229,6 +229,7 @@ mod tests {
             offsets: vec![Vec3::ZERO, Vec3::new(0.0, -0.9, 0.0)],
             end_sites: vec![(1, Vec3::new(0.0, -0.1, 0.0))],
             channels: vec![vec![], vec![]],
+            reference: None,
         };
         let body = BodyModel::default_for(&skel);
         let n = 50;

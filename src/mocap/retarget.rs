@@ -69,13 +69,25 @@ fn groups(map: &RoleMap) -> Vec<((Role, Side), Vec<usize>)> {
     out
 }
 
-/// Reference-pose bone direction of each joint (unit, world): towards its farthest-reaching
-/// child, else its End Site, else its parent's direction.
-fn bone_dirs(skel: &Skeleton, pos: &[Vec3], rot: &[Quat]) -> Vec<Vec3> {
+/// Reference-pose bone direction of each joint (unit, world): towards its child along the body
+/// (a centre joint's centre child — the pelvis's spine, not a hip; a limb joint's child of the
+/// same side that is not a helper), else its End Site, else its parent's direction.
+fn bone_dirs(skel: &Skeleton, map: &RoleMap, pos: &[Vec3], rot: &[Quat]) -> Vec<Vec3> {
     let children = skel.children();
     let mut dirs = vec![Vec3::Y; skel.len()];
     for j in 0..skel.len() {
-        let child = children[j]
+        let (_, side) = map.roles[j];
+        let along: Vec<usize> = children[j]
+            .iter()
+            .copied()
+            .filter(|&c| map.roles[c].1 == side && pairable(map.roles[c].0))
+            .collect();
+        let cands = if along.is_empty() {
+            &children[j]
+        } else {
+            &along
+        };
+        let child = cands
             .iter()
             .map(|&c| pos[c] - pos[j])
             .max_by(|a, b| a.length().total_cmp(&b.length()));
@@ -100,7 +112,10 @@ impl Retarget {
         let (sm, tm) = (roles::solve(&source), roles::solve(&target));
         let (sp, sr) = roles::reference_pose(&source);
         let (tp, tr) = roles::reference_pose(&target);
-        let (sd, td) = (bone_dirs(&source, &sp, &sr), bone_dirs(&target, &tp, &tr));
+        let (sd, td) = (
+            bone_dirs(&source, &sm, &sp, &sr),
+            bone_dirs(&target, &tm, &tp, &tr),
+        );
         let facing = |m: &RoleMap| {
             if m.forward.length() > 0.5 {
                 m.forward
