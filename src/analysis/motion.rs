@@ -94,6 +94,11 @@ pub struct MotionFeatures {
     pub flight: f32,
     /// Share of frames with both feet down (see [`double_support_share`]).
     pub double_support: f32,
+    /// Longest flight phase (s): consecutive frames with no foot down, floor per window
+    /// ([`super::gait::contacts`]).
+    pub longest_flight_s: f32,
+    /// Number of flight phases in the window.
+    pub flights: usize,
     /// Leg length (m) the lengths were divided by.
     pub leg_length: f32,
 }
@@ -195,6 +200,8 @@ pub fn features_from_poses(
             froude: 0.0,
             flight: 0.0,
             double_support: 0.0,
+            longest_flight_s: 0.0,
+            flights: 0,
             leg_length: leg,
         };
     }
@@ -213,6 +220,7 @@ pub fn features_from_poses(
         .collect();
     let speed = quantile(&speeds, 0.5) / leg;
     let feet = foot_heights(clip, poses);
+    let contacts = super::gait::contacts(&feet, dt, leg);
     MotionFeatures {
         arm_swing_deg: arm_swing(clip, poses, headings),
         root_rise,
@@ -221,6 +229,8 @@ pub fn features_from_poses(
         froude: speed * speed * leg / super::support::G,
         flight: flight_share(&feet, CONTACT_SHARE * leg),
         double_support: double_support_share(&feet, CONTACT_SHARE * leg),
+        longest_flight_s: contacts.longest_flight_s,
+        flights: contacts.flights,
         leg_length: leg,
     }
 }
