@@ -22,43 +22,109 @@ pub const FLOOR_QUANTILE: f32 = 0.02;
 pub struct Contacts {
     /// Share of frames with no foot down.
     pub flight: f32,
-    /// Longest run of consecutive frames with no foot down (s).
+    /// Longest ballistic flight phase (s): consecutive frames with no foot down in which the
+    /// pelvis falls freely.
     pub longest_flight_s: f32,
-    /// Number of separate flight phases.
+    /// Number of separate ballistic flight phases.
     pub flights: usize,
     /// Share of frames with both feet down.
     pub double_support: f32,
+    /// Pelvis vertical acceleration (m/s²) over the longest ballistic flight phase (0 if none).
+    pub flight_accel: f32,
 }
 
-/// Contacts of a window from the lowest point of each foot per frame (`[left, right]`, m),
-/// frame time `dt` (s) and leg length `leg` (m). Missing or mismatched feet give zeros.
-pub fn contacts(feet: &[Vec<f32>; 2], dt: f32, leg: f32) -> Contacts {
+/// Contacts of a window from the lowest point of each foot per frame (`[left, right]`, m), the
+/// pelvis height per frame (m), frame time `dt` (s) and leg length `leg` (m). Only ballistic
+/// flight phases count in [`Contacts::longest_flight_s`] and [`Contacts::flights`] (see
+/// [`ballistic`]). Missing or mismatched feet give zeros.
+pub fn contacts(feet: &[Vec<f32>; 2], pelvis_y: &[f32], dt: f32, leg: f32) -> Contacts {
     let (l, r) = (&feet[0], &feet[1]);
-    if l.is_empty() || l.len() != r.len() {
+    if l.is_empty() || l.len() != r.len() || pelvis_y.len() != l.len() {
         return Contacts::default();
     }
     let lower: Vec<f32> = l.iter().zip(r).map(|(a, b)| a.min(*b)).collect();
     let floor = quantile(&lower, FLOOR_QUANTILE);
     let up = floor + CONTACT_SHARE * leg;
-    let (mut flying, mut both, mut run, mut longest, mut flights) = (0, 0, 0usize, 0usize, 0);
-    for (a, b) in l.iter().zip(r) {
-        if *a > up && *b > up {
-            flying += 1;
-            run += 1;
-            if run == 1 {
-                flights += 1;
+    let flying: Vec<bool> = lower.iter().map(|&h| h > up).collect();
+    let both = l
+        .iter()
+        .zip(r)
+        .filter(|(a, b)| **a <= up && **b <= up)
+        .count();
+    let mut out = Contacts {
+        flight: flying.iter().filter(|&&x| x).count() as f32 / l.len() as f32,
+        double_support: both as f32 / l.len() as f32,
+        ..Contacts::default()
+    };
+    let mut f = 0;
+    while f < flying.len() {
+        if !flying[f] {
+            f += 1;
+            continue;
+        }
+        let e = (f..flying.len())
+            .find(|&k| !flying[k])
+            .unwrap_or(flying.len());
+        let accel = vertical_acceleration(pelvis_y, f, e, dt);
+        if ballistic(accel) {
+            out.flights += 1;
+            if (e - f) as f32 * dt > out.longest_flight_s {
+                out.longest_flight_s = (e - f) as f32 * dt;
+                out.flight_accel = accel;
             }
-            longest = longest.max(run);
-        } else {
-            run = 0;
-            both += (*a <= up && *b <= up) as usize;
+        }
+        f = e;
+    }
+    out
+}
+
+/// Whether a flight phase whose pelvis had vertical acceleration `accel` (m/s²) was one: in
+/// flight nothing but gravity acts on the body, so its centre of mass falls at g. The pelvis
+/// follows the centre of mass to within the legs' swing; more than half of g downwards is taken
+/// as free fall. Stepping onto a raised surface (both feet above the window's floor, the body
+/// held up) has ~0.
+pub fn ballistic(accel: f32) -> bool {
+    accel < -0.5 * super::support::G
+}
+
+/// Vertical acceleration (m/s², the second derivative of a least-squares parabola) of the
+/// pelvis over frames `a..b` and one frame either side (take-off and landing); NaN with fewer
+/// than three frames.
+fn vertical_acceleration(y: &[f32], a: usize, b: usize, dt: f32) -> f32 {
+    let (s, e) = (a.saturating_sub(1), (b + 1).min(y.len()));
+    let n = e - s;
+    if n < 3 {
+        return f32::NAN;
+    }
+    // Centred time keeps the normal equations well conditioned.
+    let mid = 0.5 * (n - 1) as f64;
+    let (mut m, mut v) = ([[0.0f64; 3]; 3], [0.0f64; 3]);
+    for (i, &yi) in y[s..e].iter().enumerate() {
+        let t = (i as f64 - mid) * dt as f64;
+        let basis = [1.0, t, t * t];
+        for r in 0..3 {
+            for c in 0..3 {
+                m[r][c] += basis[r] * basis[c];
+            }
+            v[r] += basis[r] * yi as f64;
         }
     }
-    let n = l.len() as f32;
-    Contacts {
-        flight: flying as f32 / n,
-        longest_flight_s: longest as f32 * dt,
-        flights,
-        double_support: both as f32 / n,
-    }
+    (2.0 * solve3(m, v)[2]) as f32
+}
+
+/// Solves the 3×3 system `m x = v` by Cramer's rule (NaN when singular).
+fn solve3(m: [[f64; 3]; 3], v: [f64; 3]) -> [f64; 3] {
+    let det = |m: &[[f64; 3]; 3]| {
+        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+    };
+    let d = det(&m);
+    std::array::from_fn(|k| {
+        let mut mk = m;
+        for r in 0..3 {
+            mk[r][k] = v[r];
+        }
+        det(&mk) / d
+    })
 }

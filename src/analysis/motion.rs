@@ -46,20 +46,20 @@ use crate::mocap::names::{self, Role, Side};
 /// rise of any 2 s running or walking window of the shared captures (0.17, LAFAN1
 /// obstacles2_subject2_run) and the lowest rise of a CMU jump clip (0.305, 13_11), rounded.
 pub const JUMP_RISE: f32 = 0.24;
-/// Root bob (over leg length) above which a non-jump window is a run: midpoint between the
-/// CMU walks (≤ 0.049; 07_12 excepted, see the report) and the CMU runs (≥ 0.101), rounded.
-/// LAFAN1 walking windows reach 0.09 now and then, which the clip vote absorbs.
-pub const RUN_BOB: f32 = 0.075;
-/// Froude number above which locomotion is a run. People change from walking to running at
-/// Fr ≈ 0.4–0.5 (Alexander's dynamic similarity); the fastest walks of the shared captures
-/// reach 0.31 (CMU 08_01) and a grounded adult jog 0.40, so the threshold sits between.
-pub const RUN_FROUDE: f32 = 0.36;
+/// Froude number at and above which locomotion is a run: people change from walking to running
+/// at Fr ≈ 0.5 (Alexander's dynamic similarity; walking is an inverted pendulum, which the
+/// ground can no longer hold down above Fr = 1, and people switch well before).
+pub const RUN_FROUDE: f32 = 0.5;
+/// Shortest ballistic flight phase (s) that makes a window a run (or a jump in place): 2 frames
+/// at 30 Hz. Walking never has one; a jog's flight lasts 0.05–0.15 s.
+pub const MIN_FLIGHT_S: f32 = 0.05;
+/// Ballistic flight (s) at and above which a window is a jump: a flight of T s lifts the centre
+/// of mass by g·T²/8, 11 cm at 0.3 s, which running does not reach (its flights are ≤ 0.2 s,
+/// 5 cm); a vertical or long jump flies 0.3–0.7 s.
+pub const JUMP_FLIGHT_S: f32 = 0.3;
 /// Below this speed (leg lengths per second) a body is in place (a walk's slowest windows are
 /// ~0.6; standing, hopping and skipping rope stay under 0.3).
 pub const IN_PLACE_SPEED: f32 = 0.5;
-/// Root bob (leg lengths) of bouncing on the spot: rope skipping and jumping jacks bob 0.2–0.3
-/// leg lengths, standing and turning on the spot under 0.05.
-pub const HOP_BOB: f32 = 0.15;
 /// A foot is down when its lowest point is within this share of the leg length of its floor
 /// (~5 cm on an adult, ~3 cm on a child).
 pub const CONTACT_SHARE: f32 = 0.06;
@@ -97,8 +97,10 @@ pub struct MotionFeatures {
     /// Longest flight phase (s): consecutive frames with no foot down, floor per window
     /// ([`super::gait::contacts`]).
     pub longest_flight_s: f32,
-    /// Number of flight phases in the window.
+    /// Number of ballistic flight phases in the window.
     pub flights: usize,
+    /// Pelvis vertical acceleration (m/s²) over the longest ballistic flight.
+    pub flight_accel: f32,
     /// Leg length (m) the lengths were divided by.
     pub leg_length: f32,
 }
@@ -202,6 +204,7 @@ pub fn features_from_poses(
             double_support: 0.0,
             longest_flight_s: 0.0,
             flights: 0,
+            flight_accel: 0.0,
             leg_length: leg,
         };
     }
@@ -220,7 +223,7 @@ pub fn features_from_poses(
         .collect();
     let speed = quantile(&speeds, 0.5) / leg;
     let feet = foot_heights(clip, poses);
-    let contacts = super::gait::contacts(&feet, dt, leg);
+    let contacts = super::gait::contacts(&feet, &root_y, dt, leg);
     MotionFeatures {
         arm_swing_deg: arm_swing(clip, poses, headings),
         root_rise,
@@ -231,6 +234,7 @@ pub fn features_from_poses(
         double_support: double_support_share(&feet, CONTACT_SHARE * leg),
         longest_flight_s: contacts.longest_flight_s,
         flights: contacts.flights,
+        flight_accel: contacts.flight_accel,
         leg_length: leg,
     }
 }
@@ -259,10 +263,11 @@ fn arm_swing(clip: &Clip, poses: &GlobalPoses, headings: &[Heading]) -> f32 {
 
 /// The motion type a set of features says (see the module documentation).
 pub fn classify_features(f: &MotionFeatures) -> MotionType {
-    let bouncing_in_place = f.speed < IN_PLACE_SPEED && f.root_bob > HOP_BOB;
-    if f.root_rise > JUMP_RISE || bouncing_in_place {
+    let flies = f.longest_flight_s >= MIN_FLIGHT_S;
+    let in_place = f.speed < IN_PLACE_SPEED;
+    if f.root_rise > JUMP_RISE || f.longest_flight_s >= JUMP_FLIGHT_S || (flies && in_place) {
         MotionType::Jump
-    } else if f.root_bob > RUN_BOB || f.froude > RUN_FROUDE {
+    } else if flies || f.froude >= RUN_FROUDE {
         MotionType::Run
     } else {
         MotionType::Walk

@@ -214,12 +214,12 @@ pub fn dump(rows: &[Row]) {
         return;
     };
     let mut s = String::from(
-        "family,clip,label,hz,start,truth,got,rise,bob,speed,froude,flight,ds,longest,flights,arm\n",
+        "family,clip,label,hz,start,truth,got,rise,bob,speed,froude,flight,ds,longest,flights,arm,accel\n",
     );
     for r in rows {
         let f = &r.features;
         s += &format!(
-            "{},{},{},{},{:.2},{},{},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{},{:.1}\n",
+            "{},{},{},{},{:.2},{},{},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{},{:.1},{:.2}\n",
             r.family,
             r.clip,
             r.label.as_str(),
@@ -235,7 +235,8 @@ pub fn dump(rows: &[Row]) {
             f.double_support,
             f.longest_flight_s,
             f.flights,
-            f.arm_swing_deg
+            f.arm_swing_deg,
+            f.flight_accel
         );
     }
     std::fs::write(path, s).unwrap();
