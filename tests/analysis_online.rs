@@ -2,10 +2,12 @@
 //! out over every labelled walk, run and jump of the shared captures, at the clip's own rate and
 //! resampled to 30 Hz; reported per family and per motion type.
 //!
-//! Leave one clip out: the classifier has no fitted parameter (its thresholds are physical
-//! constants, see `src/analysis/motion.rs`), so no clip's windows ever informed the rule that
-//! classifies them; `thresholds_are_not_tuned_to_any_clip` checks that the accuracy holds when
-//! every constant moves by ±15 %, so no clip sits on a threshold that was placed for it.
+//! Leave one clip out: the window rule's thresholds are physical constants (see
+//! `src/analysis/motion.rs`), not fitted to these clips, so no clip's windows informed the rule
+//! that classifies them. The one constant placed from data, `JUMP_RISE` (between CMU and LAFAN1
+//! 2 s windows), is dropped in `thresholds_are_not_tuned_to_any_clip`, which also checks that
+//! the accuracy holds when every constant moves by ±15 %: no clip sits on a threshold placed
+//! for it.
 //!
 //! Window ground truth (from the whole clip, which the classifier never sees):
 //! - a window of a walk clip is a walk;
@@ -24,24 +26,44 @@
 mod common;
 mod online;
 
+use std::sync::OnceLock;
+
+use recoil::analysis::{Thresholds, classify_features_with};
 use recoil::labels::MotionType;
 
-/// Evaluation of every labelled clip, both rates; one row per window.
-fn rows() -> Vec<online::Row> {
-    let m = common::manifest();
-    let mut out = Vec::new();
-    for (path, label) in online::labelled(&m) {
-        let clip = common::load(&m, &path);
-        out.extend(online::evaluate(&path, label, &clip));
-    }
-    out
+/// Evaluation of every labelled clip, both rates; one row per window (computed once).
+fn rows() -> &'static [online::Row] {
+    static ROWS: OnceLock<Vec<online::Row>> = OnceLock::new();
+    ROWS.get_or_init(|| {
+        let m = common::manifest();
+        let mut out = Vec::new();
+        for (path, label) in online::labelled(&m) {
+            let clip = common::load(&m, &path);
+            out.extend(online::evaluate(&path, label, &clip));
+        }
+        out
+    })
 }
+
+/// Accuracy reached over all windows (both rates); measured 97.0 %.
+const ACCURACY: f32 = 0.96;
+/// Accuracy reached on each motion type and on each rate; measured ≥ 93 %.
+const PER_TYPE: f32 = 0.9;
 
 #[test]
 fn streamed_one_second_windows_are_right_per_family_and_type() {
     let rows = rows();
-    online::dump(&rows);
-    let table = online::report(&rows, |r| r.got);
+    online::dump(rows);
+    for hz in [30, 120] {
+        let at: Vec<online::Row> = rows.iter().filter(|r| r.hz == hz).cloned().collect();
+        eprintln!("\n{hz} Hz streams:");
+        let t = online::report(&at, |r| r.got);
+        let acc = t.right as f32 / t.total as f32;
+        eprintln!("{hz} Hz: {}/{} = {:.1} %", t.right, t.total, acc * 100.0);
+        assert!(acc >= PER_TYPE, "{hz} Hz: {acc}");
+    }
+    eprintln!("\nall windows (own rate and 30 Hz):");
+    let table = online::report(rows, |r| r.got);
     let acc = table.right as f32 / table.total as f32;
     eprintln!(
         "overall {}/{} = {:.1} %",
@@ -57,7 +79,48 @@ fn streamed_one_second_windows_are_right_per_family_and_type() {
     }
 }
 
-/// Accuracy reached over all windows (both rates).
-const ACCURACY: f32 = 0.95;
-/// Accuracy reached on each motion type.
-const PER_TYPE: f32 = 0.9;
+#[test]
+fn thresholds_are_not_tuned_to_any_clip() {
+    let rows = rows();
+    let base = Thresholds::default();
+    let accuracy = |t: &Thresholds| {
+        let right = rows
+            .iter()
+            .filter(|r| classify_features_with(&r.features, t) == r.truth)
+            .count();
+        right as f32 / rows.len() as f32
+    };
+    let mut variants = vec![(
+        "no rise rule".to_string(),
+        Thresholds {
+            jump_rise: f32::INFINITY,
+            ..base
+        },
+    )];
+    for k in [0.85, 1.15] {
+        let mut each = [base; 5];
+        each[0].jump_rise *= k;
+        each[1].jump_flight_s *= k;
+        each[2].min_flight_s *= k;
+        each[3].in_place_speed *= k;
+        each[4].run_froude *= k;
+        let names = [
+            "jump_rise",
+            "jump_flight_s",
+            "min_flight_s",
+            "in_place",
+            "froude",
+        ];
+        variants.extend(
+            names
+                .iter()
+                .zip(each)
+                .map(|(n, t)| (format!("{n} x{k}"), t)),
+        );
+    }
+    for (name, t) in &variants {
+        let acc = accuracy(t);
+        eprintln!("{name:22} {:.1} %", acc * 100.0);
+        assert!(acc >= 0.95, "{name}: {acc}");
+    }
+}

@@ -8,7 +8,10 @@ pub mod perturbation;
 pub mod signal;
 pub mod support;
 
-pub use motion::{MotionFeatures, classify, classify_features, classify_window, features};
+pub use motion::{
+    MotionFeatures, Thresholds, classify, classify_features, classify_features_with,
+    classify_window, features,
+};
 pub use perturbation::{
     Detection, DetectorConfig, NoiseLevel, Statistic, detect, detect_window, detect_with,
 };

@@ -12,20 +12,26 @@
 //!
 //! - Froude number of the horizontal speed, v²/(g·l): the gait-change speed of bodies of any
 //!   size (a child's 1.1 m/s is an adult's 1.6 m/s);
-//! - flight and double-support shares from the feet of the solved roles (reported, not used:
-//!   with one floor per window they misread uneven ground and crouches, e.g. CMU 131_01).
+//! - ballistic flight phases ([`super::gait::contacts`]): frames with no foot within 6 % of the
+//!   leg length of the window's floor, counted only when the pelvis falls freely through them
+//!   (vertical acceleration below −g/2): stepping onto a raised surface lifts both feet above
+//!   the window's floor too, but the body is held up (CMU 131_01, 131_02).
 //!
-//! Decision for one window ([`classify_features`]): jump if the rise exceeds [`JUMP_RISE`] or the
-//! body bounces in place ([`IN_PLACE_SPEED`], [`HOP_BOB`]); else run if the bob exceeds
-//! [`RUN_BOB`] or the Froude number [`RUN_FROUDE`]; else walk. Every length is over the leg
-//! length of the solved roles, so no constant belongs to one skeleton; the thresholds are
-//! midpoints between the class distributions measured on the shared captures (see each
-//! constant); no clip is tuned on its own.
+//! Decision for one window ([`classify_features`]), built to work on 1 s, which sees one or two
+//! steps: jump if the rise exceeds [`JUMP_RISE`], or a flight lasts [`JUMP_FLIGHT_S`], or the
+//! body flies at all while in place ([`IN_PLACE_SPEED`]: hopping, rope skipping); else run if it
+//! flies at all ([`MIN_FLIGHT_S`]: walking never does) or its Froude number reaches
+//! [`RUN_FROUDE`]; else walk. Every length is over the leg length of the solved roles. Every
+//! threshold but [`JUMP_RISE`] is a physical constant (see each), not fitted to the shared
+//! captures, so evaluating on them is leave-one-clip-out by construction; [`JUMP_RISE`] was
+//! placed between CMU and LAFAN1 class distributions, and tests/analysis_online.rs shows the
+//! windows do not depend on it (each constant scaled by ±15 %, and the rise rule dropped).
 //!
 //! Arm swing, the paper's first cue, is computed and reported but does not decide: on the shared
 //! captures it overlaps between walking and running (CMU walks 26–69°, CMU runs 50–70°; LAFAN1
-//! walking windows 15–79°, running windows 30–185°), while the root's vertical bob separates
-//! them with a margin (CMU walks ≤ 0.05 leg lengths, runs ≥ 0.10).
+//! walking windows 15–79°, running windows 30–185°). The root bob (reported) no longer decides
+//! either: over 1 s windows fast walks and step-ups bob as much as jogs (walk windows reach
+//! 0.16 leg lengths at the 95th percentile, jogs start at 0.05).
 //!
 //! A whole clip ([`classify`]) is cut into windows of [`WINDOW_S`] (hop [`HOP_S`]); it is a jump
 //! if at least [`JUMP_SHARE`] of its windows are, else a run if at least [`RUN_SHARE`] of them
@@ -72,7 +78,7 @@ pub const HOP_S: f32 = 0.5;
 /// obstacle does not become a jump.
 pub const JUMP_SHARE: f32 = 0.25;
 /// Share of run windows (after jumps) that makes a clip a run: the LAFAN1 walking takes have at
-/// most 16 % of their windows over [`RUN_BOB`] (walk2_subject1: 12 of 77), the running takes at
+/// most 16 % of their windows classified run (walk2_subject1: 12 of 77, with the former bob rule), the running takes at
 /// least 34 % (obstacles2_subject2_run, which walks for its first 18 s: 20 of 59).
 pub const RUN_SHARE: f32 = 0.3;
 
@@ -261,13 +267,46 @@ fn arm_swing(clip: &Clip, poses: &GlobalPoses, headings: &[Heading]) -> f32 {
         .fold(0.0, f32::max)
 }
 
+/// The decision thresholds of [`classify_features_with`]; [`Thresholds::default`] holds the
+/// physical constants of this module. Scaling them shows how close the captures sit to them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Thresholds {
+    /// [`JUMP_RISE`] (leg lengths).
+    pub jump_rise: f32,
+    /// [`JUMP_FLIGHT_S`] (s).
+    pub jump_flight_s: f32,
+    /// [`MIN_FLIGHT_S`] (s).
+    pub min_flight_s: f32,
+    /// [`IN_PLACE_SPEED`] (leg lengths per second).
+    pub in_place_speed: f32,
+    /// [`RUN_FROUDE`].
+    pub run_froude: f32,
+}
+
+impl Default for Thresholds {
+    fn default() -> Self {
+        Self {
+            jump_rise: JUMP_RISE,
+            jump_flight_s: JUMP_FLIGHT_S,
+            min_flight_s: MIN_FLIGHT_S,
+            in_place_speed: IN_PLACE_SPEED,
+            run_froude: RUN_FROUDE,
+        }
+    }
+}
+
 /// The motion type a set of features says (see the module documentation).
 pub fn classify_features(f: &MotionFeatures) -> MotionType {
-    let flies = f.longest_flight_s >= MIN_FLIGHT_S;
-    let in_place = f.speed < IN_PLACE_SPEED;
-    if f.root_rise > JUMP_RISE || f.longest_flight_s >= JUMP_FLIGHT_S || (flies && in_place) {
+    classify_features_with(f, &Thresholds::default())
+}
+
+/// [`classify_features`] with other thresholds.
+pub fn classify_features_with(f: &MotionFeatures, t: &Thresholds) -> MotionType {
+    let flies = f.longest_flight_s >= t.min_flight_s;
+    let in_place = f.speed < t.in_place_speed;
+    if f.root_rise > t.jump_rise || f.longest_flight_s >= t.jump_flight_s || (flies && in_place) {
         MotionType::Jump
-    } else if flies || f.froude >= RUN_FROUDE {
+    } else if flies || f.froude >= t.run_froude {
         MotionType::Run
     } else {
         MotionType::Walk
