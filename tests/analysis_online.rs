@@ -124,3 +124,50 @@ fn thresholds_are_not_tuned_to_any_clip() {
         assert!(acc >= 0.95, "{name}: {acc}");
     }
 }
+
+/// Cost of one `classify_window` on 1 s of the 43-joint CMU skeleton at 120 Hz. Run in release:
+/// `cargo test --release --test analysis_online -- --ignored --nocapture classify_window_cost`.
+#[test]
+#[ignore = "timing; run in release"]
+fn classify_window_cost() {
+    let m = common::manifest();
+    let clip = common::load(&m, "cmu/walk/07_01.bvh");
+    let n = (1.0 / clip.frame_time).round() as usize;
+    let w = clip.slice(0, n);
+    eprintln!("{} joints, {} frames", w.joints(), w.frames());
+    let reps = 2000;
+    let t = std::time::Instant::now();
+    for _ in 0..reps {
+        std::hint::black_box(recoil::analysis::classify_window(std::hint::black_box(&w)));
+    }
+    let us = t.elapsed().as_secs_f64() * 1e6 / reps as f64;
+    eprintln!("classify_window: {us:.1} µs per 1 s window");
+    let time = |name: &str, f: &dyn Fn()| {
+        let t = std::time::Instant::now();
+        for _ in 0..reps {
+            f();
+        }
+        let us = t.elapsed().as_secs_f64() * 1e6 / reps as f64;
+        eprintln!("  {name}: {us:.1} µs");
+    };
+    use recoil::mocap::{kinematics, names, roles};
+    let p = kinematics::forward_kinematics(&w);
+    time("fk", &|| {
+        std::hint::black_box(kinematics::forward_kinematics(&w));
+    });
+    time("headings", &|| {
+        std::hint::black_box(kinematics::headings(&w.skeleton, &p));
+    });
+    time("roles::solve", &|| {
+        std::hint::black_box(roles::solve(&w.skeleton));
+    });
+    time("names::roles", &|| {
+        std::hint::black_box(names::roles(&w.skeleton));
+    });
+    time("leg_length", &|| {
+        std::hint::black_box(roles::leg_length(&w.skeleton));
+    });
+    time("foot_heights", &|| {
+        std::hint::black_box(recoil::analysis::motion::foot_heights(&w, &p));
+    });
+}
