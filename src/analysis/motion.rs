@@ -314,9 +314,10 @@ pub fn classify_features_with(f: &MotionFeatures, t: &Thresholds) -> MotionType 
 }
 
 /// The motion type of one window of pose history (metres; any frame rate): its features
-/// decide directly, with no vote. This is what the engine calls on its recent frames.
+/// ([`super::window::window_features`], the cheap path) decide directly, with no vote. This is
+/// what the engine calls on its recent frames.
 pub fn classify_window(window: &Clip) -> MotionType {
-    classify_features(&features(window))
+    classify_features(&super::window::window_features(window))
 }
 
 /// Per-window classification of a clip: (start frame, features, type) for windows of

@@ -136,7 +136,13 @@ pub fn evaluate(path: &str, label: MotionType, clip: &Clip) -> Vec<Row> {
         let mut end = w;
         while end <= s.frames() {
             let win = s.slice(end - w, end);
-            let features = motion::features(&win);
+            let features = recoil::analysis::window::window_features(&win);
+            let got = motion::classify_window(&win);
+            let full = motion::classify_features(&motion::features(&win));
+            assert_eq!(
+                got, full,
+                "{path} at {end}: the cheap path decides as the full one"
+            );
             let (a, b) = ((end - w) * k, ((end - 1) * k + 1).min(clip.frames()));
             out.push(Row {
                 family: family.clone(),
@@ -145,7 +151,7 @@ pub fn evaluate(path: &str, label: MotionType, clip: &Clip) -> Vec<Row> {
                 hz: (1.0 / s.frame_time).round() as u32,
                 start_s: (end - w) as f32 * s.frame_time,
                 truth: truth(label, &flight[a..b], &speed[a..b], leg),
-                got: motion::classify_features(&features),
+                got,
                 features,
             });
             end += hop;

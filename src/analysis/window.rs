@@ -1,0 +1,161 @@
+//! The online motion type: [`window_features`] of a short window of poses, computed cheaply
+//! enough to run on every push (1 s of a 43-joint skeleton at 120 Hz in a few tens of µs).
+//!
+//! Only what [`super::motion::classify_features`] decides on is computed: forward kinematics of
+//! the pelvis and the legs only (not the arms nor the heading), and the skeleton's roles and leg
+//! length solved once per skeleton (a small per-thread cache keyed by the skeleton's `Arc`).
+//! The decision features equal those of [`super::motion::features`]; arm swing and root bob,
+//! which do not decide, are NaN.
+
+use std::cell::RefCell;
+use std::sync::{Arc, Weak};
+
+use glam::{Quat, Vec2, Vec3};
+
+use super::motion::MotionFeatures;
+use super::signal::quantile;
+use crate::mocap::names::{Role, Side};
+use crate::mocap::{Clip, Skeleton, roles};
+
+/// What the online classifier needs of a skeleton.
+struct Body {
+    pelvis: usize,
+    /// Leg length (m) of the solved roles; `None` when no leg is found.
+    leg: Option<f32>,
+    /// Joints whose global pose is needed, with their ancestors, in increasing order (parents
+    /// come before children in a [`Skeleton`]).
+    joints: Vec<usize>,
+    /// Points of each foot (`[left, right]`): joint and offset in its frame (zero for the joint
+    /// itself, else an End Site).
+    feet: [Vec<(usize, Vec3)>; 2],
+}
+
+impl Body {
+    fn of(skel: &Skeleton) -> Self {
+        let map = roles::solve(skel);
+        let side = |s: Side| -> Vec<(usize, Vec3)> {
+            let js = (0..skel.len()).filter(|&j| {
+                map.roles[j].1 == s && matches!(map.roles[j].0, Role::Foot | Role::Toe)
+            });
+            js.flat_map(|j| {
+                std::iter::once((j, Vec3::ZERO))
+                    .chain(skel.end_sites.iter().filter(move |(k, _)| *k == j).copied())
+            })
+            .collect()
+        };
+        let feet = [side(Side::Left), side(Side::Right)];
+        let mut needed = vec![false; skel.len()];
+        for &j in feet.iter().flatten().map(|(j, _)| j).chain([&map.pelvis]) {
+            let mut k = Some(j);
+            while let Some(i) = k {
+                needed[i] = true;
+                k = skel.parents[i];
+            }
+        }
+        Body {
+            pelvis: map.pelvis,
+            leg: roles::leg_length(skel),
+            joints: (0..skel.len()).filter(|&j| needed[j]).collect(),
+            feet,
+        }
+    }
+}
+
+thread_local! {
+    /// The bodies of the skeletons seen last on this thread (a `Weak` keeps the address from
+    /// being reused by another skeleton while the entry lives).
+    static BODIES: RefCell<Vec<(Weak<Skeleton>, Arc<Body>)>> = const { RefCell::new(Vec::new()) };
+}
+
+/// Skeletons remembered per thread.
+const CACHED: usize = 8;
+
+fn body(skel: &Arc<Skeleton>) -> Arc<Body> {
+    BODIES.with(|cache| {
+        let mut cache = cache.borrow_mut();
+        if let Some((_, b)) = cache.iter().find(|(w, _)| w.as_ptr() == Arc::as_ptr(skel)) {
+            return b.clone();
+        }
+        let b = Arc::new(Body::of(skel));
+        cache.retain(|(w, _)| w.strong_count() > 0);
+        if cache.len() >= CACHED {
+            cache.remove(0);
+        }
+        cache.push((Arc::downgrade(skel), b.clone()));
+        b
+    })
+}
+
+/// Pelvis positions and each foot's lowest point (m) per frame, from the needed joints only.
+fn track(clip: &Clip, body: &Body) -> (Vec<Vec3>, [Vec<f32>; 2]) {
+    let skel = &clip.skeleton;
+    let n = clip.joints();
+    let (mut pos, mut rot) = (vec![Vec3::ZERO; n], vec![Quat::IDENTITY; n]);
+    let mut pelvis = Vec::with_capacity(clip.frames());
+    let mut feet = [Vec::new(), Vec::new()];
+    for f in 0..clip.frames() {
+        let local = clip.frame_rotations(f);
+        let trans = clip.translations.as_ref().map(|t| &t[f * n..(f + 1) * n]);
+        for &j in &body.joints {
+            match skel.parents[j] {
+                None => (pos[j], rot[j]) = (clip.root_translation[f], local[j]),
+                Some(p) => {
+                    let t = trans.map_or(skel.offsets[j], |t| t[j]);
+                    (pos[j], rot[j]) = (pos[p] + rot[p] * t, rot[p] * local[j]);
+                }
+            }
+        }
+        pelvis.push(pos[body.pelvis]);
+        for (out, pts) in feet.iter_mut().zip(&body.feet) {
+            if !pts.is_empty() {
+                let low = pts.iter().map(|&(j, o)| (pos[j] + rot[j] * o).y);
+                out.push(low.fold(f32::MAX, f32::min));
+            }
+        }
+    }
+    (pelvis, feet)
+}
+
+/// The decision features of a window of poses (metres; any frame rate), as
+/// [`super::motion::features`] computes them; `arm_swing_deg` and `root_bob` are NaN. Windows
+/// shorter than 3 frames give zeros.
+pub fn window_features(window: &Clip) -> MotionFeatures {
+    let body = body(&window.skeleton);
+    let (pelvis, feet) = track(window, &body);
+    let root_y: Vec<f32> = pelvis.iter().map(|p| p.y).collect();
+    let leg = body
+        .leg
+        .unwrap_or_else(|| 0.5 * quantile(&root_y, 0.5).max(1e-3))
+        .max(1e-3);
+    let mut out = MotionFeatures {
+        arm_swing_deg: f32::NAN,
+        root_rise: 0.0,
+        root_bob: f32::NAN,
+        speed: 0.0,
+        froude: 0.0,
+        flight: 0.0,
+        double_support: 0.0,
+        longest_flight_s: 0.0,
+        flights: 0,
+        flight_accel: 0.0,
+        leg_length: leg,
+    };
+    if pelvis.len() < 3 {
+        return out;
+    }
+    let dt = window.frame_time;
+    out.root_rise = (quantile(&root_y, 0.99) - quantile(&root_y, 0.5)) / leg;
+    let speeds: Vec<f32> = pelvis
+        .windows(2)
+        .map(|p| Vec2::new(p[1].x - p[0].x, p[1].z - p[0].z).length() / dt)
+        .collect();
+    out.speed = quantile(&speeds, 0.5) / leg;
+    out.froude = out.speed * out.speed * leg / super::support::G;
+    let c = super::gait::contacts(&feet, &root_y, dt, leg);
+    out.flight = c.flight;
+    out.double_support = c.double_support;
+    out.longest_flight_s = c.longest_flight_s;
+    out.flights = c.flights;
+    out.flight_accel = c.flight_accel;
+    out
+}
