@@ -79,19 +79,28 @@ fn short_windows_at_30_and_120_hz_classify_like_their_clips() {
     // rates (120 Hz CMU walk and run; 30 fps LAFAN1 walk and run), including after resampling
     // a 120 Hz clip to 30 fps.
     let m = common::manifest();
+    // (clip, type, where the 1 s window starts as a share of the clip). The middle second of
+    // multipleActions1_subject1_run2 walks (no flight, Froude 0.17; tests/analysis_online.rs
+    // counts it as walking), so its window is its last second, which runs.
     let cases = [
-        ("cmu/walk/07_01.bvh", MotionType::Walk),
-        ("cmu/run/09_01.bvh", MotionType::Run),
-        ("lafan1/segments/walk3_subject1_walk2.bvh", MotionType::Walk),
+        ("cmu/walk/07_01.bvh", MotionType::Walk, 0.5),
+        ("cmu/run/09_01.bvh", MotionType::Run, 0.5),
+        (
+            "lafan1/segments/walk3_subject1_walk2.bvh",
+            MotionType::Walk,
+            0.5,
+        ),
         (
             "lafan1/segments/multipleActions1_subject1_run2.bvh",
             MotionType::Run,
+            1.0,
         ),
     ];
-    for (path, truth) in cases {
+    for (path, truth, at) in cases {
         let c = common::load(&m, path);
         let n = (1.0 / c.frame_time).round() as usize; // a 1 s window
-        let w = c.slice(c.frames() / 2 - n / 2, c.frames() / 2 + n / 2);
+        let s = ((c.frames() - n) as f32 * at) as usize;
+        let w = c.slice(s, s + n);
         assert_eq!(motion::classify_window(&w), truth, "{path}");
         if c.fps() > 100.0 {
             let mut low = w.slice(0, 0);
