@@ -2,12 +2,17 @@
 //! estimated force features. Everything takes a [`crate::mocap::Clip`] in metres and a
 //! [`crate::physics::body::BodyModel`] and returns values.
 
+pub mod gait;
 pub mod motion;
 pub mod perturbation;
 pub mod signal;
 pub mod support;
+pub mod window;
 
-pub use motion::{MotionFeatures, classify, classify_features, classify_window, features};
+pub use motion::{
+    MotionFeatures, Thresholds, classify, classify_features, classify_features_with,
+    classify_window, features,
+};
 pub use perturbation::{
     Detection, DetectorConfig, NoiseLevel, Statistic, detect, detect_window, detect_with,
 };

@@ -12,20 +12,26 @@
 //!
 //! - Froude number of the horizontal speed, v²/(g·l): the gait-change speed of bodies of any
 //!   size (a child's 1.1 m/s is an adult's 1.6 m/s);
-//! - flight and double-support shares from the feet of the solved roles (reported, not used:
-//!   with one floor per window they misread uneven ground and crouches, e.g. CMU 131_01).
+//! - ballistic flight phases ([`super::gait::contacts`]): frames with no foot within 6 % of the
+//!   leg length of the window's floor, counted only when the pelvis falls freely through them
+//!   (vertical acceleration below −g/2): stepping onto a raised surface lifts both feet above
+//!   the window's floor too, but the body is held up (CMU 131_01, 131_02).
 //!
-//! Decision for one window ([`classify_features`]): jump if the rise exceeds [`JUMP_RISE`] or the
-//! body bounces in place ([`IN_PLACE_SPEED`], [`HOP_BOB`]); else run if the bob exceeds
-//! [`RUN_BOB`] or the Froude number [`RUN_FROUDE`]; else walk. Every length is over the leg
-//! length of the solved roles, so no constant belongs to one skeleton; the thresholds are
-//! midpoints between the class distributions measured on the shared captures (see each
-//! constant); no clip is tuned on its own.
+//! Decision for one window ([`classify_features`]), built to work on 1 s, which sees one or two
+//! steps: jump if the rise exceeds [`JUMP_RISE`], or a flight lasts [`JUMP_FLIGHT_S`], or the
+//! body flies at all while in place ([`IN_PLACE_SPEED`]: hopping, rope skipping); else run if it
+//! flies at all ([`MIN_FLIGHT_S`]: walking never does) or its Froude number reaches
+//! [`RUN_FROUDE`]; else walk. Every length is over the leg length of the solved roles. Every
+//! threshold but [`JUMP_RISE`] is a physical constant (see each), not fitted to the shared
+//! captures, so evaluating on them is leave-one-clip-out by construction; [`JUMP_RISE`] was
+//! placed between CMU and LAFAN1 class distributions, and tests/analysis_online.rs shows the
+//! windows do not depend on it (each constant scaled by ±15 %, and the rise rule dropped).
 //!
 //! Arm swing, the paper's first cue, is computed and reported but does not decide: on the shared
 //! captures it overlaps between walking and running (CMU walks 26–69°, CMU runs 50–70°; LAFAN1
-//! walking windows 15–79°, running windows 30–185°), while the root's vertical bob separates
-//! them with a margin (CMU walks ≤ 0.05 leg lengths, runs ≥ 0.10).
+//! walking windows 15–79°, running windows 30–185°). The root bob (reported) no longer decides
+//! either: over 1 s windows fast walks and step-ups bob as much as jogs (walk windows reach
+//! 0.16 leg lengths at the 95th percentile, jogs start at 0.05).
 //!
 //! A whole clip ([`classify`]) is cut into windows of [`WINDOW_S`] (hop [`HOP_S`]); it is a jump
 //! if at least [`JUMP_SHARE`] of its windows are, else a run if at least [`RUN_SHARE`] of them
@@ -46,20 +52,20 @@ use crate::mocap::names::{self, Role, Side};
 /// rise of any 2 s running or walking window of the shared captures (0.17, LAFAN1
 /// obstacles2_subject2_run) and the lowest rise of a CMU jump clip (0.305, 13_11), rounded.
 pub const JUMP_RISE: f32 = 0.24;
-/// Root bob (over leg length) above which a non-jump window is a run: midpoint between the
-/// CMU walks (≤ 0.049; 07_12 excepted, see the report) and the CMU runs (≥ 0.101), rounded.
-/// LAFAN1 walking windows reach 0.09 now and then, which the clip vote absorbs.
-pub const RUN_BOB: f32 = 0.075;
-/// Froude number above which locomotion is a run. People change from walking to running at
-/// Fr ≈ 0.4–0.5 (Alexander's dynamic similarity); the fastest walks of the shared captures
-/// reach 0.31 (CMU 08_01) and a grounded adult jog 0.40, so the threshold sits between.
-pub const RUN_FROUDE: f32 = 0.36;
+/// Froude number at and above which locomotion is a run: people change from walking to running
+/// at Fr ≈ 0.5 (Alexander's dynamic similarity; walking is an inverted pendulum, which the
+/// ground can no longer hold down above Fr = 1, and people switch well before).
+pub const RUN_FROUDE: f32 = 0.5;
+/// Shortest ballistic flight phase (s) that makes a window a run (or a jump in place): 2 frames
+/// at 30 Hz. Walking never has one; a jog's flight lasts 0.05–0.15 s.
+pub const MIN_FLIGHT_S: f32 = 0.05;
+/// Ballistic flight (s) at and above which a window is a jump: a flight of T s lifts the centre
+/// of mass by g·T²/8, 11 cm at 0.3 s, which running does not reach (its flights are ≤ 0.2 s,
+/// 5 cm); a vertical or long jump flies 0.3–0.7 s.
+pub const JUMP_FLIGHT_S: f32 = 0.3;
 /// Below this speed (leg lengths per second) a body is in place (a walk's slowest windows are
 /// ~0.6; standing, hopping and skipping rope stay under 0.3).
 pub const IN_PLACE_SPEED: f32 = 0.5;
-/// Root bob (leg lengths) of bouncing on the spot: rope skipping and jumping jacks bob 0.2–0.3
-/// leg lengths, standing and turning on the spot under 0.05.
-pub const HOP_BOB: f32 = 0.15;
 /// A foot is down when its lowest point is within this share of the leg length of its floor
 /// (~5 cm on an adult, ~3 cm on a child).
 pub const CONTACT_SHARE: f32 = 0.06;
@@ -72,7 +78,7 @@ pub const HOP_S: f32 = 0.5;
 /// obstacle does not become a jump.
 pub const JUMP_SHARE: f32 = 0.25;
 /// Share of run windows (after jumps) that makes a clip a run: the LAFAN1 walking takes have at
-/// most 16 % of their windows over [`RUN_BOB`] (walk2_subject1: 12 of 77), the running takes at
+/// most 16 % of their windows classified run (walk2_subject1: 12 of 77, with the former bob rule), the running takes at
 /// least 34 % (obstacles2_subject2_run, which walks for its first 18 s: 20 of 59).
 pub const RUN_SHARE: f32 = 0.3;
 
@@ -94,6 +100,13 @@ pub struct MotionFeatures {
     pub flight: f32,
     /// Share of frames with both feet down (see [`double_support_share`]).
     pub double_support: f32,
+    /// Longest flight phase (s): consecutive frames with no foot down, floor per window
+    /// ([`super::gait::contacts`]).
+    pub longest_flight_s: f32,
+    /// Number of ballistic flight phases in the window.
+    pub flights: usize,
+    /// Pelvis vertical acceleration (m/s²) over the longest ballistic flight.
+    pub flight_accel: f32,
     /// Leg length (m) the lengths were divided by.
     pub leg_length: f32,
 }
@@ -195,6 +208,9 @@ pub fn features_from_poses(
             froude: 0.0,
             flight: 0.0,
             double_support: 0.0,
+            longest_flight_s: 0.0,
+            flights: 0,
+            flight_accel: 0.0,
             leg_length: leg,
         };
     }
@@ -213,6 +229,7 @@ pub fn features_from_poses(
         .collect();
     let speed = quantile(&speeds, 0.5) / leg;
     let feet = foot_heights(clip, poses);
+    let contacts = super::gait::contacts(&feet, &root_y, dt, leg);
     MotionFeatures {
         arm_swing_deg: arm_swing(clip, poses, headings),
         root_rise,
@@ -221,6 +238,9 @@ pub fn features_from_poses(
         froude: speed * speed * leg / super::support::G,
         flight: flight_share(&feet, CONTACT_SHARE * leg),
         double_support: double_support_share(&feet, CONTACT_SHARE * leg),
+        longest_flight_s: contacts.longest_flight_s,
+        flights: contacts.flights,
+        flight_accel: contacts.flight_accel,
         leg_length: leg,
     }
 }
@@ -247,12 +267,46 @@ fn arm_swing(clip: &Clip, poses: &GlobalPoses, headings: &[Heading]) -> f32 {
         .fold(0.0, f32::max)
 }
 
+/// The decision thresholds of [`classify_features_with`]; [`Thresholds::default`] holds the
+/// physical constants of this module. Scaling them shows how close the captures sit to them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Thresholds {
+    /// [`JUMP_RISE`] (leg lengths).
+    pub jump_rise: f32,
+    /// [`JUMP_FLIGHT_S`] (s).
+    pub jump_flight_s: f32,
+    /// [`MIN_FLIGHT_S`] (s).
+    pub min_flight_s: f32,
+    /// [`IN_PLACE_SPEED`] (leg lengths per second).
+    pub in_place_speed: f32,
+    /// [`RUN_FROUDE`].
+    pub run_froude: f32,
+}
+
+impl Default for Thresholds {
+    fn default() -> Self {
+        Self {
+            jump_rise: JUMP_RISE,
+            jump_flight_s: JUMP_FLIGHT_S,
+            min_flight_s: MIN_FLIGHT_S,
+            in_place_speed: IN_PLACE_SPEED,
+            run_froude: RUN_FROUDE,
+        }
+    }
+}
+
 /// The motion type a set of features says (see the module documentation).
 pub fn classify_features(f: &MotionFeatures) -> MotionType {
-    let bouncing_in_place = f.speed < IN_PLACE_SPEED && f.root_bob > HOP_BOB;
-    if f.root_rise > JUMP_RISE || bouncing_in_place {
+    classify_features_with(f, &Thresholds::default())
+}
+
+/// [`classify_features`] with other thresholds.
+pub fn classify_features_with(f: &MotionFeatures, t: &Thresholds) -> MotionType {
+    let flies = f.longest_flight_s >= t.min_flight_s;
+    let in_place = f.speed < t.in_place_speed;
+    if f.root_rise > t.jump_rise || f.longest_flight_s >= t.jump_flight_s || (flies && in_place) {
         MotionType::Jump
-    } else if f.root_bob > RUN_BOB || f.froude > RUN_FROUDE {
+    } else if flies || f.froude >= t.run_froude {
         MotionType::Run
     } else {
         MotionType::Walk
@@ -260,9 +314,10 @@ pub fn classify_features(f: &MotionFeatures) -> MotionType {
 }
 
 /// The motion type of one window of pose history (metres; any frame rate): its features
-/// decide directly, with no vote. This is what the engine calls on its recent frames.
+/// ([`super::window::window_features`], the cheap path) decide directly, with no vote. This is
+/// what the engine calls on its recent frames.
 pub fn classify_window(window: &Clip) -> MotionType {
-    classify_features(&features(window))
+    classify_features(&super::window::window_features(window))
 }
 
 /// Per-window classification of a clip: (start frame, features, type) for windows of
