@@ -28,7 +28,7 @@ fn trace() {
         ..Default::default()
     });
     let body = BodyModel::default_for(&clip.skeleton);
-    let mut cfg = SimConfig::default();
+    let mut cfg = SimConfig::physical();
     let off = kv.contains_key("off");
     let b = cfg.balance.as_mut().unwrap();
     for (k, v) in &kv {
@@ -39,8 +39,21 @@ fn trace() {
             "ankle_gain" => b.ankle_gain = x,
             "min_free" => b.min_free = x,
             "stance_omega" => b.stance_omega = x,
+            "leg_force" => b.leg_force = x,
+            "com_damping" => b.com_damping = x,
             "recover_dv" => b.recover_dv = x,
             "recover_cp" => b.recover_cp = x,
+            _ => {}
+        }
+    }
+    for (k, v) in &kv {
+        let x: f32 = v.parse().unwrap_or(0.0);
+        match k.as_str() {
+            "heel" => cfg.heel = x,
+            "friction" => cfg.friction = x,
+            "torque_scale" => cfg.gains.torque_scale = x,
+            "omega" => cfg.gains.omega = x,
+            "max_ankle" => cfg.balance.as_mut().unwrap().max_ankle = x,
             _ => {}
         }
     }
@@ -62,6 +75,13 @@ fn trace() {
     let neck = names::find(&clip.skeleton, Role::Neck, Side::Center).unwrap();
     let feet =
         [Side::Left, Side::Right].map(|s| names::find(&clip.skeleton, Role::Foot, s).unwrap());
+    let toes =
+        [Side::Left, Side::Right].map(|s| names::find(&clip.skeleton, Role::Toe, s).unwrap());
+    let pitch = |p: &kinematics::GlobalPoses, f: usize, i: usize| {
+        let d = (p.position(f, toes[i]) - p.position(f, feet[i])).normalize();
+        d.y.asin().to_degrees()
+    };
+    eprintln!("max sink {:.3}", r.max_sink);
     let tilt = |p: &kinematics::GlobalPoses, f| {
         let d = (p.position(f, neck) - p.position(f, 0)).normalize();
         d.y.acos().to_degrees()
@@ -82,7 +102,8 @@ fn trace() {
         let fy = |p: &kinematics::GlobalPoses| feet.map(|j| p.position(f, j).y - r.ground_y);
         let (sf, cf) = (fy(&sp), fy(&cp));
         eprintln!(
-            "f {f:3} sup {:.2} pelvis {:.2}/{:.2} tilt {:4.0}/{:4.0} dev {:5.2} {:5.2} {:5.2} feet {:.2} {:.2} / {:.2} {:.2} dv {:.2}",
+"f {f:3} gap {:.3} sup {:.2} pelvis {:.2}/{:.2} tilt {:4.0}/{:4.0} dev {:5.2} {:5.2} {:5.2} feet {:.2} {:.2} / {:.2} {:.2} dv {:.2} pitch {:4.0} {:4.0} / {:4.0} {:4.0}",
+            r.joint_gap[f],
             r.support[f],
             sp.position(f, 0).y - r.ground_y,
             cp.position(f, 0).y - r.ground_y,
@@ -95,7 +116,11 @@ fn trace() {
             sf[1],
             cf[0],
             cf[1],
-            (r.com_velocity[f] - Vec3::ZERO).length()
+            (r.com_velocity[f] - Vec3::ZERO).length(),
+            pitch(&sp, f, 0),
+            pitch(&sp, f, 1),
+            pitch(&cp, f, 0),
+            pitch(&cp, f, 1),
         );
     }
 }

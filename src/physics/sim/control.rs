@@ -8,6 +8,7 @@ use super::balance::{self, BodyState, Legs};
 use super::outcome::{Monitor, Observation, Phase};
 use super::reference::Reference;
 use super::rig::Rig;
+use super::stance;
 use crate::mocap::Skeleton;
 use crate::mocap::names::{self, Role};
 use crate::physics::body::BodyModel;
@@ -53,6 +54,7 @@ impl Control {
     /// Before the physics step from `t` (s from the window start): the monitor's phase
     /// advances and, while the body is on its own, the legs' targets change.
     pub fn step(&mut self, rig: &mut Rig, reference: &Reference, t: f32, dt: f32) {
+        stance::reset(rig);
         if self.monitor.phase == Phase::Assisted && t + 1e-6 < self.monitor.push_start() {
             return;
         }
@@ -83,6 +85,11 @@ impl Control {
         self.monitor.update(&obs);
         let w = self.monitor.feedback_weight(t);
         balance::apply(rig, reference, (&self.legs, &self.cfg), &s, &fb, (t, w));
+        if w > 0.0 && self.cfg.leg_force > 0.0 {
+            let force = stance::virtual_force(rig, reference, &s, &self.cfg, t);
+            let shares = stance::load_shares(&s, &self.legs, contact);
+            stance::apply(rig, &self.legs, &s, force * (w * self.cfg.leg_force), shares);
+        }
     }
 }
 

@@ -27,6 +27,7 @@ mod record;
 mod reference;
 mod rig;
 mod run;
+mod stance;
 mod support;
 
 use glam::{Quat, Vec3};
@@ -115,6 +116,8 @@ pub struct SimConfig {
     pub lead_in: f32,
     /// Ground friction coefficient.
     pub friction: f32,
+    /// How far (m) a foot's sole reaches behind the ankle (the heel).
+    pub heel: f32,
     pub gains: JointGains,
     pub root: RootSpring,
     /// Seconds after the push starts during which the root spring is weakened.
@@ -146,6 +149,12 @@ pub struct BalanceConfig {
     pub max_ankle: f32,
     /// Natural frequency (rad/s) of a stance leg's joints, which carry the whole body.
     pub stance_omega: f32,
+    /// Scale (0–1) of the virtual force the stance legs put on the COM once free: the
+    /// capture's m (a_com − g), which the feed-forward wrench supplied while assisted (see
+    /// `stance.rs`). 0: the legs only track the capture.
+    pub leg_force: f32,
+    /// Damping (N·s/m per kg of body) of that force on the horizontal COM velocity error.
+    pub com_damping: f32,
     /// A foot touches when its lowest point is under `contact_on` (m) over the ground and
     /// leaves when over `contact_off`.
     pub contact_on: f32,
@@ -182,6 +191,8 @@ impl Default for BalanceConfig {
             ankle_gain: 1.5,
             max_ankle: 0.25,
             stance_omega: 20.0,
+            leg_force: 1.0,
+            com_damping: 0.0,
             contact_on: 0.025,
             contact_off: 0.045,
             min_free: 0.3,
@@ -208,6 +219,7 @@ impl Default for SimConfig {
             after: 1.6,
             lead_in: 0.05,
             friction: 0.9,
+            heel: 0.0,
             gains: JointGains {
                 omega: 120.0,
                 zeta: 1.0,
@@ -276,6 +288,9 @@ pub struct SimResult {
     /// Scale (0–1) of the root spring and the feed-forward wrench at every window frame, read
     /// back from the spring's motors: 0 = nothing external acts on the body.
     pub support: Vec<f32>,
+    /// The widest any joint came apart (m) at every window frame: how well the joint solver
+    /// keeps the body together under load.
+    pub joint_gap: Vec<f32>,
     /// Feet landing after the push.
     pub footsteps: Vec<Footstep>,
     /// Window frames where the body had recovered by itself and where it fell.

@@ -25,6 +25,8 @@ pub(super) struct Recorder<'a> {
     sole: Vec<Vec3>,
     ground_y: f32,
     support: Vec<f32>,
+    joint_gap: Vec<f32>,
+    body_parent: Vec<Option<usize>>,
 }
 
 impl<'a> Recorder<'a> {
@@ -49,6 +51,8 @@ impl<'a> Recorder<'a> {
             sole: rig.sole.clone(),
             ground_y: reference.ground_y,
             support: Vec::with_capacity(reference.frames),
+            joint_gap: Vec::with_capacity(reference.frames),
+            body_parent: rig.body_parent.clone(),
         }
     }
 
@@ -90,10 +94,26 @@ impl<'a> Recorder<'a> {
             };
             self.local.push(local);
         }
+        self.joint_gap.push(self.gap(reference, rig, f));
         let (c, v) = sim_com(rig);
         self.com.push(c);
         self.com_velocity.push(v);
         ok && c.is_finite() && v.is_finite() && v.length() < 50.0
+    }
+
+    /// The widest any joint's pivot has come apart (m) at window frame `f`: the distance
+    /// from the pivot on the parent body to the child body's origin.
+    fn gap(&self, reference: &Reference, rig: &Rig, f: usize) -> f32 {
+        let n = self.joints;
+        let get = |j: usize| rig.bodies[j].and_then(|h| rig.world.bodies.get(h));
+        (0..n)
+            .filter_map(|j| {
+                let (c, p) = (get(j)?, get(self.body_parent[j]?)?);
+                let pivot = gv(p.translation())
+                    + gq(*p.rotation()) * reference.chain_off[f.min(reference.frames - 1) * n + j];
+                Some((pivot - gv(c.translation())).length())
+            })
+            .fold(0.0, f32::max)
     }
 
     /// The result (the caller fills in the push and the step counts); the monitor of a
@@ -122,6 +142,7 @@ impl<'a> Recorder<'a> {
             dt: 0.0,
             outcome: monitor.map(Monitor::outcome),
             support: self.support,
+            joint_gap: self.joint_gap,
             footsteps: monitor.map_or(Vec::new(), |m| m.steps.clone()),
             recovered_frame: monitor.and_then(|m| m.recovered_at).map(frame),
             fell_frame: monitor.and_then(|m| m.fell_at).map(frame),

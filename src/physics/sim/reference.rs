@@ -60,6 +60,7 @@ impl Reference {
         radius: &[f32],
         anchors: &[Option<usize>],
         range: (usize, usize),
+        heel: f32,
     ) -> Self {
         let range = clip.slice(range.0, range.1);
         let n = range.joints();
@@ -92,7 +93,7 @@ impl Reference {
         let dl = smooth(&kinematics::differentiate(&wb.angular_momentum, 1, dt), k);
         let m = model.total_mass;
         let force = acc.iter().map(|a| (*a + Vec3::Y * GRAVITY) * m).collect();
-        let sole = soles(&range.skeleton, model, &poses);
+        let sole = soles(&range.skeleton, model, &poses, heel);
         let ground_y = ground_height(model, &poses, radius, &sole);
         Reference {
             frame_time: dt,
@@ -255,8 +256,14 @@ const MAX_HEEL_DROP: f32 = 0.12;
 /// would stand on its toes and the body would sink once nothing holds it up. A foot's
 /// collider starts under the ankle instead, at the ball's height in the frame where the
 /// ankle is lowest (the foot flat), so the sole lies flat on the ground where the capture's
-/// foot does.
-fn soles(skel: &crate::mocap::Skeleton, model: &BodyModel, poses: &GlobalPoses) -> Vec<Vec3> {
+/// foot does, and `heel` m further back (a heel behind the ankle: without one, a body whose
+/// COM is behind the stance ankle rolls back over the sole's end).
+fn soles(
+    skel: &crate::mocap::Skeleton,
+    model: &BodyModel,
+    poses: &GlobalPoses,
+    heel: f32,
+) -> Vec<Vec3> {
     let roles = crate::mocap::names::roles(skel);
     let mut out = vec![Vec3::ZERO; skel.len()];
     for j in 0..skel.len() {
@@ -271,7 +278,9 @@ fn soles(skel: &crate::mocap::Skeleton, model: &BodyModel, poses: &GlobalPoses) 
         let (p, q) = (poses.position(flat, j), poses.orientation(flat, j));
         let ball = p + q * model.segments[j].bone;
         let drop = (p.y - ball.y).clamp(0.0, MAX_HEEL_DROP);
-        out[j] = q.conjugate() * (Vec3::NEG_Y * drop);
+        let ahead = ball - p;
+        let back = -Vec3::new(ahead.x, 0.0, ahead.z).normalize_or_zero();
+        out[j] = q.conjugate() * (Vec3::NEG_Y * drop + back * heel);
     }
     out
 }

@@ -113,7 +113,7 @@ fn prepare(
         })
         .collect();
     let anchors = rig::body_parents(skel, sim);
-    let reference = Reference::new(clip, body, &radius, &anchors, range);
+    let reference = Reference::new(clip, body, &radius, &anchors, range, cfg.heel);
     let (joint_vel, angvel) = reference.velocities(0);
     // Rapier's linear velocity is the COM's: v_joint + ω × (COM − joint).
     let linvel: Vec<Vec3> = (0..skel.len())
