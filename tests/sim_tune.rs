@@ -40,6 +40,7 @@ fn trace() {
             "min_free" => b.min_free = x,
             "stance_omega" => b.stance_omega = x,
             "leg_force" => b.leg_force = x,
+            "foot_world" => b.foot_world = x,
             "com_damping" => b.com_damping = x,
             "recover_dv" => b.recover_dv = x,
             "recover_cp" => b.recover_cp = x,

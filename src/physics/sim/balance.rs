@@ -244,6 +244,10 @@ pub(crate) fn apply(
             let shin = s.rot[leg.knee];
             let lean_local = shin.conjugate() * lean.conjugate() * shin;
             let (ankle_ref, _) = reference.chain_at(t, leg.ankle);
+            // The foot at its captured world orientation (flat where the capture's is),
+            // whatever the shin does, blended in by `foot_world`.
+            let foot_world = shin.conjugate() * reference.poses.orientation(f, leg.ankle);
+            let ankle_ref = ankle_ref.slerp(foot_world, cfg.foot_world);
             let ankle = Override {
                 target: lean_local * ankle_ref,
                 vel: None,

@@ -153,6 +153,9 @@ pub struct BalanceConfig {
     /// capture's m (a_com − g), which the feed-forward wrench supplied while assisted (see
     /// `stance.rs`). 0: the legs only track the capture.
     pub leg_force: f32,
+    /// Blend (0–1) of a stance ankle's target from the captured ankle angle to the captured
+    /// world orientation of the foot (1: the foot lies as the capture's does, the shin free).
+    pub foot_world: f32,
     /// Damping (N·s/m per kg of body) of that force on the horizontal COM velocity error.
     pub com_damping: f32,
     /// A foot touches when its lowest point is under `contact_on` (m) over the ground and
@@ -192,6 +195,7 @@ impl Default for BalanceConfig {
             max_ankle: 0.25,
             stance_omega: 20.0,
             leg_force: 1.0,
+            foot_world: 0.0,
             com_damping: 0.0,
             contact_on: 0.025,
             contact_off: 0.045,
