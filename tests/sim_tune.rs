@@ -103,7 +103,7 @@ fn trace() {
         let fy = |p: &kinematics::GlobalPoses| feet.map(|j| p.position(f, j).y - r.ground_y);
         let (sf, cf) = (fy(&sp), fy(&cp));
         eprintln!(
-"f {f:3} gap {:.3} sup {:.2} pelvis {:.2}/{:.2} tilt {:4.0}/{:4.0} dev {:5.2} {:5.2} {:5.2} feet {:.2} {:.2} / {:.2} {:.2} dv {:.2} pitch {:4.0} {:4.0} / {:4.0} {:4.0}",
+            "f {f:3} gap {:.3} sup {:.2} pelvis {:.2}/{:.2} tilt {:4.0}/{:4.0} dev {:5.2} {:5.2} {:5.2} feet {:.2} {:.2} / {:.2} {:.2} dv {:.2} pitch {:4.0} {:4.0} / {:4.0} {:4.0}",
             r.joint_gap[f],
             r.support[f],
             sp.position(f, 0).y - r.ground_y,

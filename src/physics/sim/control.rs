@@ -88,7 +88,13 @@ impl Control {
         if w > 0.0 && self.cfg.leg_force > 0.0 {
             let force = stance::virtual_force(rig, reference, &s, &self.cfg, t);
             let shares = stance::load_shares(&s, &self.legs, contact);
-            stance::apply(rig, &self.legs, &s, force * (w * self.cfg.leg_force), shares);
+            stance::apply(
+                rig,
+                &self.legs,
+                &s,
+                force * (w * self.cfg.leg_force),
+                shares,
+            );
         }
     }
 }

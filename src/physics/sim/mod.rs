@@ -151,7 +151,8 @@ pub struct BalanceConfig {
     pub stance_omega: f32,
     /// Scale (0–1) of the virtual force the stance legs put on the COM once free: the
     /// capture's m (a_com − g), which the feed-forward wrench supplied while assisted (see
-    /// `stance.rs`). 0: the legs only track the capture.
+    /// `stance.rs`). 0 (the default, it has not yet been shown to help): the legs only
+    /// track the capture.
     pub leg_force: f32,
     /// Blend (0–1) of a stance ankle's target from the captured ankle angle to the captured
     /// world orientation of the foot (1: the foot lies as the capture's does, the shin free).
@@ -194,7 +195,7 @@ impl Default for BalanceConfig {
             ankle_gain: 1.5,
             max_ankle: 0.25,
             stance_omega: 20.0,
-            leg_force: 1.0,
+            leg_force: 0.0,
             foot_world: 0.0,
             com_damping: 0.0,
             contact_on: 0.025,

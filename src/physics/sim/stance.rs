@@ -77,7 +77,9 @@ pub(crate) fn apply(rig: &mut Rig, legs: &Legs, s: &BodyState, force: Vec3, shar
         let mut b = leg.ankle;
         for _ in 0..rig.bodies.len() {
             let Some(p) = rig.body_parent[b] else { break };
-            let tau = (s.com - s.pos[b]).cross(f).clamp_length_max(rig.max_torque[b]);
+            let tau = (s.com - s.pos[b])
+                .cross(f)
+                .clamp_length_max(rig.max_torque[b]);
             add_torque(rig, p, tau);
             add_torque(rig, b, -tau);
             if p == 0 {
