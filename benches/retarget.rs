@@ -1,0 +1,62 @@
+//! Cost of retargeting one pose each way for a client skeleton the database does not hold
+//! (Animated Drawings, 27 joints) onto CMU's 43-joint kind: what a session with its own
+//! skeleton adds per streamed pose (`to_target`) and per reply frame (`to_source`), and the
+//! one-off mapping (`Retarget::new`, cached per skeleton hash by the server).
+//!
+//! `cargo bench --bench retarget`
+
+use std::sync::Arc;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use recoil::mocap::manifest::Manifest;
+use recoil::mocap::retarget::Retarget;
+use recoil::mocap::{Clip, bvh};
+
+fn load(rel: &str) -> Clip {
+    let mut m = Manifest::load(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/config/mocap-sample.toml"
+    )))
+    .expect("manifest");
+    m.root = Some(recoil::mocap::data_dir().expect("shared mocap data"));
+    let e = m
+        .clips
+        .iter()
+        .find(|e| e.path.to_string_lossy() == rel)
+        .expect("entry");
+    let mut c = bvh::read_file(m.resolve(e)).expect("clip");
+    c.apply(&m.load_options(e));
+    c
+}
+
+fn bench(c: &mut Criterion) {
+    let client = load("animdrawings/walk/walk.bvh");
+    let kind = load("cmu/walk/07_01.bvh");
+    let r = Retarget::new(client.skeleton.clone(), Arc::clone(&kind.skeleton));
+    let f = client.frames() / 2;
+    let (root, rot) = (
+        client.root_translation[f],
+        client.frame_rotations(f).to_vec(),
+    );
+    let (tr, tl) = r.to_target(root, &rot);
+    c.bench_function("retarget/new (27 -> 43 joints)", |b| {
+        b.iter(|| Retarget::new(client.skeleton.clone(), Arc::clone(&kind.skeleton)))
+    });
+    c.bench_function("retarget/to_target one pose", |b| {
+        b.iter(|| r.to_target(root, &rot))
+    });
+    c.bench_function("retarget/to_source one pose", |b| {
+        b.iter(|| r.to_source(tr, &tl, Some(&rot)))
+    });
+    // A reply: 49 predicted + 62 continuation frames, as loadgen's pushes get.
+    c.bench_function("retarget/a reply of 111 frames", |b| {
+        b.iter(|| {
+            for _ in 0..111 {
+                std::hint::black_box(r.to_source(tr, &tl, Some(&rot)));
+            }
+        })
+    });
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
