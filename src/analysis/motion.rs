@@ -47,6 +47,7 @@ use crate::labels::MotionType;
 use crate::mocap::Clip;
 use crate::mocap::kinematics::{self, GlobalPoses, Heading};
 use crate::mocap::names::{self, Role, Side};
+use crate::mocap::roles::RoleMap;
 
 /// Root rise (over leg length) above which a window is a jump: midpoint between the highest
 /// rise of any 2 s running or walking window of the shared captures (0.17, LAFAN1
@@ -119,8 +120,12 @@ pub fn leg_length(skel: &crate::mocap::Skeleton) -> Option<f32> {
 /// Lowest point (m, world Y) of each foot per frame: the foot and toe joints of the solved
 /// roles and their End Sites. `[left, right]`, empty for a foot the roles do not find.
 pub fn foot_heights(clip: &Clip, poses: &GlobalPoses) -> [Vec<f32>; 2] {
+    foot_heights_with(clip, poses, &names::roles(&clip.skeleton))
+}
+
+/// [`foot_heights`] with the skeleton's roles already solved.
+fn foot_heights_with(clip: &Clip, poses: &GlobalPoses, roles: &[(Role, Side)]) -> [Vec<f32>; 2] {
     let skel = &clip.skeleton;
-    let roles = names::roles(skel);
     let side = |s: Side| -> Vec<f32> {
         let joints: Vec<usize> = (0..skel.len())
             .filter(|&j| roles[j].1 == s && matches!(roles[j].0, Role::Foot | Role::Toe))
@@ -194,9 +199,11 @@ pub fn features_from_poses(
 ) -> MotionFeatures {
     let frames = poses.frames();
     // The pelvis, not joint 0: a placeholder root may sit on the ground.
-    let pelvis = crate::mocap::roles::solve(&clip.skeleton).pelvis;
+    let map = crate::mocap::roles::solve(&clip.skeleton);
+    let pelvis = map.pelvis;
     let root_y: Vec<f32> = (0..frames).map(|f| poses.position(f, pelvis).y).collect();
-    let leg = leg_length(&clip.skeleton)
+    let leg = map
+        .leg_length(&clip.skeleton)
         .unwrap_or_else(|| 0.5 * quantile(&root_y, 0.5).max(1e-3))
         .max(1e-3);
     if frames < 3 {
@@ -228,10 +235,10 @@ pub fn features_from_poses(
         })
         .collect();
     let speed = quantile(&speeds, 0.5) / leg;
-    let feet = foot_heights(clip, poses);
+    let feet = foot_heights_with(clip, poses, &map.roles);
     let contacts = super::gait::contacts(&feet, &root_y, dt, leg);
     MotionFeatures {
-        arm_swing_deg: arm_swing(clip, poses, headings),
+        arm_swing_deg: arm_swing(&map, poses, headings),
         root_rise,
         root_bob,
         speed,
@@ -247,11 +254,10 @@ pub fn features_from_poses(
 
 /// Range (deg, 5th–95th percentile) of the upper-arm swing angle in the heading frame's
 /// sagittal plane, the larger of the two arms (0 when no arm is found).
-fn arm_swing(clip: &Clip, poses: &GlobalPoses, headings: &[Heading]) -> f32 {
-    let skel = &clip.skeleton;
+fn arm_swing(map: &RoleMap, poses: &GlobalPoses, headings: &[Heading]) -> f32 {
     let arm = |side: Side| -> Option<f32> {
-        let shoulder = names::find(skel, Role::UpperArm, side)?;
-        let elbow = names::find(skel, Role::Forearm, side)?;
+        let shoulder = map.find(Role::UpperArm, side)?;
+        let elbow = map.find(Role::Forearm, side)?;
         let angles: Vec<f32> = (0..poses.frames())
             .map(|f| {
                 let d = headings[f]

@@ -54,7 +54,7 @@ impl Body {
         }
         Body {
             pelvis: map.pelvis,
-            leg: roles::leg_length(skel),
+            leg: map.leg_length(skel),
             joints: (0..skel.len()).filter(|&j| needed[j]).collect(),
             feet,
         }

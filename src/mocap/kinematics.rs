@@ -72,18 +72,12 @@ pub fn frame_positions(clip: &Clip, f: usize) -> Vec<Vec3> {
     frame_pose(clip, f).0
 }
 
-/// Global positions and orientations of the rest pose (identity rotations, root at the origin).
-pub fn frame_pose_rest(skel: &Skeleton) -> (Vec<Vec3>, Vec<Quat>) {
+/// Global positions and orientations of one pose (root translation, local rotations, joints
+/// at their rest offsets).
+pub fn global_pose(skel: &Skeleton, root: Vec3, local: &[Quat]) -> (Vec<Vec3>, Vec<Quat>) {
     let n = skel.len();
     let (mut pos, mut rot) = (vec![Vec3::ZERO; n], vec![Quat::IDENTITY; n]);
-    pose_into(
-        skel,
-        Vec3::ZERO,
-        &vec![Quat::IDENTITY; n],
-        None,
-        &mut pos,
-        &mut rot,
-    );
+    pose_into(skel, root, local, None, &mut pos, &mut rot);
     (pos, rot)
 }
 

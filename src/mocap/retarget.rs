@@ -202,7 +202,7 @@ impl Retarget {
 
     /// A source pose (root translation, local rotations) as a target pose.
     pub fn to_target(&self, root: Vec3, local: &[Quat]) -> (Vec3, Vec<Quat>) {
-        let (sp, sg) = pose(&self.source, root, local);
+        let (sp, sg) = kinematics::global_pose(&self.source, root, local);
         let tg = map_globals(&self.target, &self.to_target, &sg, &self.target_ref, None);
         let root = place_root(
             &self.target,
@@ -221,7 +221,7 @@ impl Retarget {
         local: &[Quat],
         keep: Option<&[Quat]>,
     ) -> (Vec3, Vec<Quat>) {
-        let (tp, tg) = pose(&self.target, root, local);
+        let (tp, tg) = kinematics::global_pose(&self.target, root, local);
         let sg = map_globals(&self.source, &self.to_source, &tg, &self.source_ref, keep);
         let root = place_root(
             &self.source,
@@ -231,14 +231,6 @@ impl Retarget {
         );
         (root, to_local(&self.source, &sg))
     }
-}
-
-/// Global positions and orientations of one pose.
-fn pose(skel: &Skeleton, root: Vec3, local: &[Quat]) -> (Vec<Vec3>, Vec<Quat>) {
-    let n = skel.len();
-    let (mut p, mut r) = (vec![Vec3::ZERO; n], vec![Quat::IDENTITY; n]);
-    kinematics::pose_into(skel, root, local, None, &mut p, &mut r);
-    (p, r)
 }
 
 /// Global orientations of `skel` from the other skeleton's globals through the pairs; joints
@@ -367,8 +359,8 @@ mod tests {
         let (tr, tl) = r.to_target(root, &local);
         let (sr, sl) = r.to_source(tr, &tl, Some(&local));
         assert!((sr - root).length() < 1e-4, "{sr} vs {root}");
-        let (a, _) = pose(&src, root, &local);
-        let (b, _) = pose(&src, sr, &sl);
+        let (a, _) = kinematics::global_pose(&src, root, &local);
+        let (b, _) = kinematics::global_pose(&src, sr, &sl);
         for (j, (x, y)) in a.iter().zip(&b).enumerate() {
             assert!(
                 (*x - *y).length() < 1e-3,
@@ -377,9 +369,9 @@ mod tests {
             );
         }
         // In the target, the bones point where the source's do (a T-pose maps to a T-pose).
-        let (sp, _) = pose(&src, root, &vec![Quat::IDENTITY; src.len()]);
+        let (sp, _) = kinematics::global_pose(&src, root, &vec![Quat::IDENTITY; src.len()]);
         let (t0, tl0) = r.to_target(root, &vec![Quat::IDENTITY; src.len()]);
-        let (tp, _) = pose(&tgt, t0, &tl0);
+        let (tp, _) = kinematics::global_pose(&tgt, t0, &tl0);
         let dir = |p: &[Vec3], s: &Skeleton, a: &str, b: &str| {
             (p[s.index_of(b).unwrap()] - p[s.index_of(a).unwrap()]).normalize()
         };

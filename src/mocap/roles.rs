@@ -126,10 +126,7 @@ pub fn reference_pose(skel: &Skeleton) -> (Vec<Vec3>, Vec<glam::Quat>) {
         .filter(|r| r.len() == n)
         .cloned()
         .unwrap_or_else(|| vec![glam::Quat::IDENTITY; n]);
-    let mut pos = vec![Vec3::ZERO; n];
-    let mut rot = vec![glam::Quat::IDENTITY; n];
-    super::kinematics::pose_into(skel, Vec3::ZERO, &local, None, &mut pos, &mut rot);
-    (pos, rot)
+    super::kinematics::global_pose(skel, Vec3::ZERO, &local)
 }
 
 /// Gives a clip's skeleton a standing reference pose when its rest pose does not show a body
@@ -170,7 +167,17 @@ pub fn ensure_reference(clip: &mut super::Clip) -> bool {
 /// thigh, shin and foot joints of the solved roles), the mean of both legs; `None` when no leg
 /// is found.
 pub fn leg_length(skel: &Skeleton) -> Option<f32> {
-    let map = solve(skel);
+    solve(skel).leg_length(skel)
+}
+
+impl RoleMap {
+    /// [`leg_length`] with these roles (solved from `skel`), for callers that have them.
+    pub fn leg_length(&self, skel: &Skeleton) -> Option<f32> {
+        leg_length_of(self, skel)
+    }
+}
+
+fn leg_length_of(map: &RoleMap, skel: &Skeleton) -> Option<f32> {
     let pos = reference_pose(skel).0;
     let side = |s: Side| {
         let thigh = map.find(Role::Thigh, s)?;

@@ -119,7 +119,8 @@ pub fn detect_up(clip: &Clip) -> UpDetection {
         sum += sample(&pos, &rot);
     }
     if frames == 0 {
-        let (pos, rot) = kinematics::frame_pose_rest(skel);
+        let (pos, rot) =
+            kinematics::global_pose(skel, Vec3::ZERO, &vec![Quat::IDENTITY; skel.len()]);
         sum = sample(&pos, &rot);
     }
     let up = UpAxis::nearest(sum);

@@ -177,23 +177,14 @@ pub fn client_skeleton(skel: &crate::mocap::Skeleton) -> pb::ClientSkeleton {
             .map(|(i, n)| pb::Joint {
                 name: n.clone(),
                 parent: skel.parents[i].map_or(-1, |p| p as i32),
-                offset: Some(pb::Vec3 {
-                    x: skel.offsets[i].x,
-                    y: skel.offsets[i].y,
-                    z: skel.offsets[i].z,
-                }),
+                offset: Some(super::convert::pb_vec3(skel.offsets[i])),
             })
             .collect(),
         reference: skel
             .reference
             .iter()
             .flatten()
-            .map(|q| pb::Quat {
-                x: q.x,
-                y: q.y,
-                z: q.z,
-                w: q.w,
-            })
+            .map(|&q| super::convert::pb_quat(q))
             .collect(),
     }
 }

@@ -121,15 +121,16 @@ pub fn pb_pose_of(time: f64, root: Vec3, rotations: &[Quat]) -> pb::Pose {
     pb::Pose {
         time,
         root: Some(pb_vec3(root)),
-        rotations: rotations
-            .iter()
-            .map(|q| pb::Quat {
-                x: q.x,
-                y: q.y,
-                z: q.z,
-                w: q.w,
-            })
-            .collect(),
+        rotations: rotations.iter().map(|&q| pb_quat(q)).collect(),
+    }
+}
+
+pub fn pb_quat(q: Quat) -> pb::Quat {
+    pb::Quat {
+        x: q.x,
+        y: q.y,
+        z: q.z,
+        w: q.w,
     }
 }
 

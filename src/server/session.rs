@@ -138,7 +138,15 @@ async fn open(
         Ok(Ok(Some(_))) => return Err(Status::invalid_argument("the first message must be open")),
     };
     let (mass, height) = convert::body(&open)?;
-    let (topology, skel, client, height) = kind_of(shared, &open, height)?;
+    let (topology, skel, client, height) = if open.skeleton.is_some() {
+        // Mapping a new client skeleton solves its roles against every kind: off the reactor.
+        let (sh, o) = (shared.clone(), open.clone());
+        tokio::task::spawn_blocking(move || kind_of(&sh, &o, height))
+            .await
+            .map_err(|e| Status::internal(format!("skeleton mapping task failed: {e}")))??
+    } else {
+        kind_of(shared, &open, height)?
+    };
     let slot = shared.registry.acquire().ok_or_else(|| {
         Status::resource_exhausted(format!(
             "the server holds its maximum of {} sessions",
@@ -596,9 +604,6 @@ impl ClientSide {
 
 /// Lowest point (m) of the client's feet (foot and toe joints) in a pose.
 fn lowest_foot(r: &Resolved, root: glam::Vec3, rotations: &[glam::Quat]) -> f32 {
-    let skel = &r.client;
-    let n = skel.len();
-    let (mut pos, mut rot) = (vec![glam::Vec3::ZERO; n], vec![glam::Quat::IDENTITY; n]);
-    crate::mocap::kinematics::pose_into(skel, root, rotations, None, &mut pos, &mut rot);
+    let (pos, _) = crate::mocap::kinematics::global_pose(&r.client, root, rotations);
     r.feet.iter().map(|&j| pos[j].y).fold(f32::MAX, f32::min)
 }
