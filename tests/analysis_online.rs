@@ -98,18 +98,20 @@ fn thresholds_are_not_tuned_to_any_clip() {
         },
     )];
     for k in [0.85, 1.15] {
-        let mut each = [base; 5];
+        let mut each = [base; 6];
         each[0].jump_rise *= k;
         each[1].jump_flight_s *= k;
         each[2].min_flight_s *= k;
         each[3].in_place_speed *= k;
         each[4].run_froude *= k;
+        each[5].hop_froude *= k;
         let names = [
             "jump_rise",
             "jump_flight_s",
             "min_flight_s",
             "in_place",
             "froude",
+            "hop_froude",
         ];
         variants.extend(
             names

@@ -19,7 +19,8 @@
 //!
 //! Decision for one window ([`classify_features`]), built to work on 1 s, which sees one or two
 //! steps: jump if the rise exceeds [`JUMP_RISE`], or a flight lasts [`JUMP_FLIGHT_S`], or the
-//! body flies at all while in place ([`IN_PLACE_SPEED`]: hopping, rope skipping); else run if it
+//! body flies at all while in place ([`IN_PLACE_SPEED`]: hopping, rope skipping) or slower than
+//! anyone runs ([`HOP_FROUDE`]: a hop out of a walk, CMU 131_03); else run if it
 //! flies at all ([`MIN_FLIGHT_S`]: walking never does) or its Froude number reaches
 //! [`RUN_FROUDE`]; else walk. Every length is over the leg length of the solved roles. Every
 //! threshold but [`JUMP_RISE`] is a physical constant (see each), not fitted to the shared
@@ -67,6 +68,10 @@ pub const JUMP_FLIGHT_S: f32 = 0.3;
 /// Below this speed (leg lengths per second) a body is in place (a walk's slowest windows are
 /// ~0.6; standing, hopping and skipping rope stay under 0.3).
 pub const IN_PLACE_SPEED: f32 = 0.5;
+/// Froude number below which a body that flies is hopping or jumping, not running: people do
+/// not run slower than a slow jog, Fr ≈ 0.15–0.2 (1.2–1.3 m/s on a 0.9 m leg), and at walking
+/// pace (Fr ≈ 0.1, 0.9 m/s) a ballistic flight is a hop.
+pub const HOP_FROUDE: f32 = 0.1;
 /// A foot is down when its lowest point is within this share of the leg length of its floor
 /// (~5 cm on an adult, ~3 cm on a child).
 pub const CONTACT_SHARE: f32 = 0.06;
@@ -287,6 +292,8 @@ pub struct Thresholds {
     pub in_place_speed: f32,
     /// [`RUN_FROUDE`].
     pub run_froude: f32,
+    /// [`HOP_FROUDE`].
+    pub hop_froude: f32,
 }
 
 impl Default for Thresholds {
@@ -297,6 +304,7 @@ impl Default for Thresholds {
             min_flight_s: MIN_FLIGHT_S,
             in_place_speed: IN_PLACE_SPEED,
             run_froude: RUN_FROUDE,
+            hop_froude: HOP_FROUDE,
         }
     }
 }
@@ -309,7 +317,7 @@ pub fn classify_features(f: &MotionFeatures) -> MotionType {
 /// [`classify_features`] with other thresholds.
 pub fn classify_features_with(f: &MotionFeatures, t: &Thresholds) -> MotionType {
     let flies = f.longest_flight_s >= t.min_flight_s;
-    let in_place = f.speed < t.in_place_speed;
+    let in_place = f.speed < t.in_place_speed || f.froude < t.hop_froude;
     if f.root_rise > t.jump_rise || f.longest_flight_s >= t.jump_flight_s || (flies && in_place) {
         MotionType::Jump
     } else if flies || f.froude >= t.run_froude {
