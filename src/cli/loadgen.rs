@@ -48,6 +48,19 @@ pub struct Args {
     /// Server process id, to report its resident memory per session (from /proc).
     #[arg(long)]
     pub server_pid: Option<u32>,
+    /// Stream this BVH file's own frames on its own skeleton (any naming, up axis and unit:
+    /// detected), opened with `Open.skeleton`, so the server maps and retargets every session
+    /// (mapped once per skeleton hash, then cached) instead of streaming a stored clip.
+    #[arg(long, conflicts_with = "clip")]
+    pub skeleton: Option<std::path::PathBuf>,
+}
+
+/// What every session streams: how it opens, its frames and their spacing.
+struct Source {
+    open: pb::Open,
+    frame_time: f32,
+    frames: Vec<pb::Pose>,
+    name: String,
 }
 
 /// Shared counters and histograms (µs).
@@ -105,8 +118,10 @@ async fn load(args: Args) -> anyhow::Result<ExitCode> {
                 .with_context(|| format!("connecting to {}", args.addr))?,
         );
     }
-    let (info, frames) = pick_clip(&mut clients[0], args.clip.as_deref()).await?;
-    let frames = Arc::new(frames);
+    let source = Arc::new(match &args.skeleton {
+        Some(path) => own_skeleton(path)?,
+        None => pick_clip(&mut clients[0], args.clip.as_deref()).await?,
+    });
     let hist = || Histogram::<u64>::new_with_bounds(1, 60_000_000, 3).expect("histogram bounds");
     let stats = Arc::new(Stats {
         poses: AtomicU64::new(0),
@@ -124,11 +139,10 @@ async fn load(args: Args) -> anyhow::Result<ExitCode> {
     for i in 0..args.sessions {
         let at = start + Duration::from_secs_f64(args.ramp * i as f64 / args.sessions as f64);
         let c = clients[i % conns].clone();
-        let (info, frames, stats, args) =
-            (info.clone(), frames.clone(), stats.clone(), args.clone());
+        let (source, stats, args) = (source.clone(), stats.clone(), args.clone());
         tasks.push(tokio::spawn(async move {
             tokio::time::sleep_until(at.into()).await;
-            if let Err(st) = one_session(c, &info, &frames, &stats, &args, i, end).await {
+            if let Err(st) = one_session(c, &source, &stats, &args, i, end).await {
                 *stats
                     .errors
                     .lock()
@@ -149,13 +163,31 @@ async fn load(args: Args) -> anyhow::Result<ExitCode> {
     };
     tokio::select! { _ = futures::future::join_all(tasks) => {}, _ = sampler => {} }
     let elapsed = start.elapsed().as_secs_f64();
-    report(&args, &stats, elapsed, rss0, peak_rss).await
+    report(&args, &source.name, &stats, elapsed, rss0, peak_rss).await
 }
 
-async fn pick_clip(
-    c: &mut RecoilClient,
-    name: Option<&str>,
-) -> anyhow::Result<(pb::ClipInfo, Vec<pb::Pose>)> {
+/// A BVH file's frames on its own skeleton, as a client with a skeleton of its own streams them.
+fn own_skeleton(path: &std::path::Path) -> anyhow::Result<Source> {
+    let mut clip = crate::mocap::bvh::read_file(path).map_err(|e| anyhow::anyhow!("{e}"))?;
+    clip.apply(&crate::mocap::LoadOptions::default());
+    if clip.frames() == 0 {
+        bail!("{} has no frames", path.display());
+    }
+    Ok(Source {
+        open: pb::Open {
+            pacing: pb::Pacing::AsFastAsPossible as i32,
+            skeleton: Some(client::client_skeleton(&clip.skeleton)),
+            ..Default::default()
+        },
+        frame_time: clip.frame_time,
+        frames: (0..clip.frames())
+            .map(|f| client::pose_of(&clip, f, 0.0))
+            .collect(),
+        name: format!("{} (its own skeleton)", path.display()),
+    })
+}
+
+async fn pick_clip(c: &mut RecoilClient, name: Option<&str>) -> anyhow::Result<Source> {
     let clips = c
         .list_clips(pb::ListClipsRequest::default())
         .await?
@@ -181,28 +213,31 @@ async fn pick_clip(
     while let Some(m) = s.message().await? {
         frames.extend(m.poses);
     }
-    Ok((info, frames))
+    Ok(Source {
+        open: pb::Open {
+            topology: info.topology.clone(),
+            pacing: pb::Pacing::AsFastAsPossible as i32,
+            ..Default::default()
+        },
+        frame_time: info.frame_time,
+        frames,
+        name: info.name,
+    })
 }
 
 /// One session until `end`: a writer loop of poses and pushes, and a reader loop of replies.
 async fn one_session(
     mut c: RecoilClient,
-    info: &pb::ClipInfo,
-    frames: &[pb::Pose],
+    source: &Source,
     stats: &Stats,
     args: &Args,
     i: usize,
     end: Instant,
 ) -> Result<(), tonic::Status> {
-    let open = pb::Open {
-        topology: info.topology.clone(),
-        pacing: pb::Pacing::AsFastAsPossible as i32,
-        skeleton: None,
-        ..Default::default()
-    };
-    let (mut s, _) = SessionClient::open(&mut c, open).await?;
+    let frames = &source.frames;
+    let (mut s, _) = SessionClient::open(&mut c, source.open.clone()).await?;
     let period = Duration::from_secs_f64(1.0 / args.rate);
-    let step = ((1.0 / args.rate) / info.frame_time as f64).max(1.0) as usize;
+    let step = ((1.0 / args.rate) / source.frame_time as f64).max(1.0) as usize;
     let every = (args.perturb_every * args.rate).round().max(1.0) as u64;
     let phase = (i as u64 * 7919) % every;
     let mut tick = tokio::time::interval(period);
@@ -253,6 +288,7 @@ fn rss_kib(pid: u32) -> Option<u64> {
 
 async fn report(
     args: &Args,
+    source: &str,
     s: &Stats,
     elapsed: f64,
     rss0: Option<u64>,
@@ -275,7 +311,7 @@ async fn report(
         elapsed,
         args.ramp,
         args.addr,
-        args.clip.as_deref().unwrap_or("(the longest)")
+        source
     );
     println!(
         "sent: {poses} poses ({:.0}/s), {events} perturbations ({:.1}/s); answered: {replies}; continuation frames received: {}",
