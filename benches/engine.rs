@@ -7,9 +7,11 @@
 //! With `RECOIL_BENCH_DB=recoil.db` the index is the given database (the sample database of
 //! `recoil db build-sample`) instead, and the 100× index replicates its events in memory.
 
+#[path = "common.rs"]
+mod common;
+
 use std::hint::black_box;
 use std::sync::Arc;
-use std::time::Instant;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use hdrhistogram::Histogram;
@@ -110,26 +112,6 @@ fn replicate(idx: &Index, n: usize) -> Index {
     Index::build(idx.clips.clone(), events)
 }
 
-fn percentiles(name: &str, mut f: impl FnMut(usize)) {
-    let mut h = Histogram::<u64>::new(3).unwrap();
-    let start = Instant::now();
-    for i in 0..3000 {
-        let t = Instant::now();
-        f(i);
-        h.record(t.elapsed().as_nanos() as u64).unwrap();
-        if start.elapsed().as_secs() > 20 {
-            break;
-        }
-    }
-    println!(
-        "{name}: n={} p50={:.1} µs p99={:.1} µs max={:.1} µs",
-        h.len(),
-        h.value_at_quantile(0.5) as f64 / 1e3,
-        h.value_at_quantile(0.99) as f64 / 1e3,
-        h.max() as f64 / 1e3
-    );
-}
-
 fn push(i: usize) -> Perturbation {
     let d = Direction::ALL[i % 4].unit_force();
     Perturbation {
@@ -219,7 +201,7 @@ fn bench(c: &mut Criterion) {
             black_box(retrieve::scan(&q0, s, 5, &|_| false))
         })
     });
-    percentiles("retrieve (locate + scan), sample-sized index", |i| {
+    common::percentiles("retrieve (locate + scan), sample-sized index", |i| {
         let (t, k) = &keys[i % keys.len()];
         let (_, s) = retrieve::locate(&idx, t, *k).unwrap();
         black_box(retrieve::scan(&q0, s, 5, &|_| false));
@@ -232,7 +214,7 @@ fn bench(c: &mut Criterion) {
         })
     });
     let mut stage = Histogram::<u64>::new(3).unwrap();
-    percentiles("react (whole push)", |i| {
+    common::percentiles("react (whole push)", |i| {
         let r = engine.react(&sess[i % sess.len()], &push(i)).unwrap();
         stage
             .record(r.timings.locate_us + r.timings.retrieve_us)
@@ -249,7 +231,7 @@ fn bench(c: &mut Criterion) {
     plain.response.enabled = false;
     plain.predict.periodic_nominal = false;
     let plain = Engine::new(engine.index.clone(), plain);
-    percentiles("react (whole push), push response off", |i| {
+    common::percentiles("react (whole push), push response off", |i| {
         black_box(plain.react(&sess[i % sess.len()], &push(i)).unwrap());
     });
 
@@ -259,7 +241,7 @@ fn bench(c: &mut Criterion) {
         big.events.len(),
         big.subsets.len()
     );
-    percentiles("100x: locate + scan of the subset", |i| {
+    common::percentiles("100x: locate + scan of the subset", |i| {
         let (t, k) = &keys[i % keys.len()];
         let (_, s) = retrieve::locate(&big, t, *k).unwrap();
         black_box(retrieve::scan(&q0, s, 5, &|_| false));
@@ -270,7 +252,7 @@ fn bench(c: &mut Criterion) {
         "100x whole-database scan set: {} events",
         whole.events.len()
     );
-    percentiles("100x: whole-database scan", |_| {
+    common::percentiles("100x: whole-database scan", |_| {
         black_box(retrieve::scan(&q0, &whole, 5, &|_| false));
     });
 }

@@ -5,12 +5,15 @@
 //!
 //! `cargo bench --bench retarget`
 
+#[path = "common.rs"]
+mod common;
+
 use std::sync::Arc;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use recoil::mocap::manifest::Manifest;
 use recoil::mocap::retarget::Retarget;
-use recoil::mocap::{Clip, bvh};
+use recoil::mocap::{Clip, bvh, kinematics};
 
 fn load(rel: &str) -> Clip {
     let mut m = Manifest::load(std::path::Path::new(concat!(
@@ -55,6 +58,24 @@ fn bench(c: &mut Criterion) {
                 std::hint::black_box(r.to_source(tr, &tl, Some(&rot)));
             }
         })
+    });
+    // The same reply as a session makes it: each frame mapped, then the client's lowest foot
+    // found from the mapped orientations (the floor clamp).
+    let feet: Vec<usize> = (0..client.skeleton.len())
+        .filter(|&j| {
+            let n = client.skeleton.names[j].to_lowercase();
+            n.contains("foot") || n.contains("toe")
+        })
+        .collect();
+    common::percentiles("retarget/a reply of 111 frames with the floor clamp", |_| {
+        for _ in 0..111 {
+            let m = r.map_to_source(tr, &tl, Some(&rot));
+            let low = feet
+                .iter()
+                .map(|&j| kinematics::joint_position(&client.skeleton, m.root, &m.global, j).y)
+                .fold(f32::MAX, f32::min);
+            std::hint::black_box((m, low));
+        }
     });
 }
 

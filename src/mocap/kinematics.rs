@@ -67,6 +67,28 @@ pub fn pose_into(
     }
 }
 
+/// Global orientations of one pose, without positions: `g[j] = g[parent] · local[j]`.
+pub fn global_rotations_into(skel: &Skeleton, local: &[Quat], g: &mut [Quat]) {
+    for j in 0..skel.len() {
+        g[j] = match skel.parents[j] {
+            None => local[j],
+            Some(p) => g[p] * local[j],
+        };
+    }
+}
+
+/// Position of one joint from the global orientations of its ancestors (joints at their rest
+/// offsets; the root at `root`): the offsets along its chain, each turned by its parent.
+pub fn joint_position(skel: &Skeleton, root: Vec3, g: &[Quat], joint: usize) -> Vec3 {
+    let mut p = root;
+    let mut j = joint;
+    while let Some(parent) = skel.parents[j] {
+        p += g[parent] * skel.offsets[j];
+        j = parent;
+    }
+    p
+}
+
 /// Global positions of frame `f`.
 pub fn frame_positions(clip: &Clip, f: usize) -> Vec<Vec3> {
     frame_pose(clip, f).0

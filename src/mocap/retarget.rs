@@ -202,15 +202,20 @@ impl Retarget {
 
     /// A source pose (root translation, local rotations) as a target pose.
     pub fn to_target(&self, root: Vec3, local: &[Quat]) -> (Vec3, Vec<Quat>) {
-        let (sp, sg) = kinematics::global_pose(&self.source, root, local);
-        let tg = map_globals(&self.target, &self.to_target, &sg, &self.target_ref, None);
-        let root = place_root(
-            &self.target,
-            self.target_pelvis,
-            sp[self.source_pelvis],
-            &tg,
-        );
-        (root, to_local(&self.target, &tg))
+        let m = self.map_to_target(root, local);
+        (m.root, m.local)
+    }
+
+    /// [`Self::to_target`], with the target's global orientations.
+    pub fn map_to_target(&self, root: Vec3, local: &[Quat]) -> Mapped {
+        map(
+            (&self.source, self.source_pelvis),
+            (&self.target, self.target_pelvis),
+            &self.to_target,
+            &self.target_ref,
+            (root, local),
+            None,
+        )
     }
 
     /// A target pose as a source pose. Source joints with no partner take their local rotation
@@ -221,15 +226,50 @@ impl Retarget {
         local: &[Quat],
         keep: Option<&[Quat]>,
     ) -> (Vec3, Vec<Quat>) {
-        let (tp, tg) = kinematics::global_pose(&self.target, root, local);
-        let sg = map_globals(&self.source, &self.to_source, &tg, &self.source_ref, keep);
-        let root = place_root(
-            &self.source,
-            self.source_pelvis,
-            tp[self.target_pelvis],
-            &sg,
-        );
-        (root, to_local(&self.source, &sg))
+        let m = self.map_to_source(root, local, keep);
+        (m.root, m.local)
+    }
+
+    /// [`Self::to_source`], with the source's global orientations.
+    pub fn map_to_source(&self, root: Vec3, local: &[Quat], keep: Option<&[Quat]>) -> Mapped {
+        map(
+            (&self.target, self.target_pelvis),
+            (&self.source, self.source_pelvis),
+            &self.to_source,
+            &self.source_ref,
+            (root, local),
+            keep,
+        )
+    }
+}
+
+/// A pose mapped onto the other skeleton: root translation, local rotations and global
+/// orientations (positions along a chain from them: [`kinematics::joint_position`]).
+#[derive(Clone, Debug)]
+pub struct Mapped {
+    pub root: Vec3,
+    pub local: Vec<Quat>,
+    pub global: Vec<Quat>,
+}
+
+/// One pose from skeleton `from` onto skeleton `to` through `pairs`. Only orientations are
+/// propagated: the one position needed is the pelvis's, along its (short) chain.
+fn map(
+    (from, from_pelvis): (&Skeleton, usize),
+    (to, to_pelvis): (&Skeleton, usize),
+    pairs: &[Option<(usize, Quat)>],
+    reference: &[Quat],
+    (root, local): (Vec3, &[Quat]),
+    keep: Option<&[Quat]>,
+) -> Mapped {
+    let mut other = vec![Quat::IDENTITY; from.len()];
+    kinematics::global_rotations_into(from, local, &mut other);
+    let pelvis = kinematics::joint_position(from, root, &other, from_pelvis);
+    let global = map_globals(to, pairs, &other, reference, keep);
+    Mapped {
+        root: place_root(to, to_pelvis, pelvis, &global),
+        local: to_local(to, &global),
+        global,
     }
 }
 

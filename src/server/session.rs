@@ -555,10 +555,12 @@ impl ClientSide {
     /// A client pose as a pose of the database kind; remembers the client's rotations and the
     /// floor under its feet.
     fn pose_in(&mut self, pose: crate::engine::Pose) -> crate::engine::Pose {
-        let r = &self.resolved.retarget;
-        let lowest = lowest_foot(&self.resolved, pose.root, &pose.rotations);
+        let r = &self.resolved;
+        let mut g = vec![glam::Quat::IDENTITY; pose.rotations.len()];
+        crate::mocap::kinematics::global_rotations_into(&r.client, &pose.rotations, &mut g);
+        let lowest = lowest_foot(r, pose.root, &g);
         self.floor = Some(self.floor.map_or(lowest, |f| f.min(lowest)));
-        let (root, rotations) = r.to_target(pose.root, &pose.rotations);
+        let (root, rotations) = r.retarget.to_target(pose.root, &pose.rotations);
         self.last = Some(pose.rotations);
         crate::engine::Pose {
             time: pose.time,
@@ -570,18 +572,20 @@ impl ClientSide {
     /// A reply pose of the database kind in the client's skeleton, raised where a foot would
     /// go below the floor the client's feet stood on.
     fn pose_out(&self, pose: &crate::engine::Pose) -> crate::engine::Pose {
-        let r = &self.resolved.retarget;
-        let (mut root, rotations) = r.to_source(pose.root, &pose.rotations, self.last.as_deref());
+        let r = &self.resolved;
+        let mut m = r
+            .retarget
+            .map_to_source(pose.root, &pose.rotations, self.last.as_deref());
         if let Some(floor) = self.floor {
-            let lowest = lowest_foot(&self.resolved, root, &rotations);
+            let lowest = lowest_foot(r, m.root, &m.global);
             if lowest < floor {
-                root.y += floor - lowest;
+                m.root.y += floor - lowest;
             }
         }
         crate::engine::Pose {
             time: pose.time,
-            root,
-            rotations,
+            root: m.root,
+            rotations: m.local,
         }
     }
 
@@ -602,8 +606,11 @@ impl ClientSide {
     }
 }
 
-/// Lowest point (m) of the client's feet (foot and toe joints) in a pose.
-fn lowest_foot(r: &Resolved, root: glam::Vec3, rotations: &[glam::Quat]) -> f32 {
-    let (pos, _) = crate::mocap::kinematics::global_pose(&r.client, root, rotations);
-    r.feet.iter().map(|&j| pos[j].y).fold(f32::MAX, f32::min)
+/// Lowest point (m) of the client's feet (foot and toe joints) in a pose, from its global
+/// orientations.
+fn lowest_foot(r: &Resolved, root: glam::Vec3, global: &[glam::Quat]) -> f32 {
+    r.feet
+        .iter()
+        .map(|&j| crate::mocap::kinematics::joint_position(&r.client, root, global, j).y)
+        .fold(f32::MAX, f32::min)
 }
