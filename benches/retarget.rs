@@ -67,16 +67,19 @@ fn bench(c: &mut Criterion) {
             n.contains("foot") || n.contains("toe")
         })
         .collect();
-    common::percentiles("retarget/a reply of 111 frames with the floor clamp", |_| {
-        for _ in 0..111 {
-            let m = r.map_to_source(tr, &tl, Some(&rot));
-            let low = feet
-                .iter()
-                .map(|&j| kinematics::joint_position(&client.skeleton, m.root, &m.global, j).y)
-                .fold(f32::MAX, f32::min);
-            std::hint::black_box((m, low));
-        }
-    });
+    common::percentiles(
+        "retarget/a reply of 111 frames with the floor clamp",
+        |_| {
+            for _ in 0..111 {
+                let m = r.map_to_source(tr, &tl, Some(&rot));
+                let low = feet
+                    .iter()
+                    .map(|&j| kinematics::joint_position(&client.skeleton, m.root, &m.global, j).y)
+                    .fold(f32::MAX, f32::min);
+                std::hint::black_box((m, low));
+            }
+        },
+    );
 }
 
 criterion_group!(benches, bench);

@@ -305,13 +305,7 @@ async fn report(
     );
     println!(
         "loadgen: {} sessions x {} poses/s, a push every {} s, {:.1} s (ramp {} s) against {}, clip {}",
-        args.sessions,
-        args.rate,
-        args.perturb_every,
-        elapsed,
-        args.ramp,
-        args.addr,
-        source
+        args.sessions, args.rate, args.perturb_every, elapsed, args.ramp, args.addr, source
     );
     println!(
         "sent: {poses} poses ({:.0}/s), {events} perturbations ({:.1}/s); answered: {replies}; continuation frames received: {}",
