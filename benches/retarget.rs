@@ -13,7 +13,7 @@ use std::sync::Arc;
 use criterion::{Criterion, criterion_group, criterion_main};
 use recoil::mocap::manifest::Manifest;
 use recoil::mocap::retarget::Retarget;
-use recoil::mocap::{Clip, bvh, kinematics};
+use recoil::mocap::{Clip, bvh, footlock, kinematics, roles};
 
 fn load(rel: &str) -> Clip {
     let mut m = Manifest::load(std::path::Path::new(concat!(
@@ -78,6 +78,37 @@ fn bench(c: &mut Criterion) {
                     .fold(f32::MAX, f32::min);
                 std::hint::black_box((m, low));
             }
+        },
+    );
+    // The foot lock of a reply: contacts from the kind's ankles, two-bone IK on the client's
+    // legs where they are planted (a walk's reply has a foot down most of the time).
+    let legs = footlock::legs(&roles::solve(&client.skeleton)).expect("legs");
+    let kind_legs = footlock::legs(&roles::solve(&kind.skeleton)).expect("legs");
+    let (kf0, n) = (kind.frames() / 3, 111.min(kind.frames() / 2));
+    let poses: Vec<(glam::Vec3, Vec<glam::Quat>)> = (kf0..kf0 + n)
+        .map(|f| {
+            r.to_source(
+                kind.root_translation[f],
+                kind.frame_rotations(f),
+                Some(&rot),
+            )
+        })
+        .collect();
+    let ankles: Vec<[glam::Vec3; 2]> = (kf0..kf0 + n)
+        .map(|f| {
+            let (p, _) = kinematics::frame_pose(&kind, f);
+            kind_legs.map(|l| p[l[2]])
+        })
+        .collect();
+    let leg = roles::leg_length(&kind.skeleton).expect("leg");
+    let planted = footlock::contacts(&ankles, kind.frame_time, leg);
+    let held = planted.iter().flatten().filter(|&&p| p).count();
+    common::percentiles(
+        &format!("retarget/foot lock of a {n}-frame reply ({held} planted foot-frames)"),
+        |_| {
+            let mut frames = poses.clone();
+            footlock::lock(&client.skeleton, legs, &mut frames, &planted);
+            std::hint::black_box(frames);
         },
     );
 }

@@ -5,6 +5,7 @@
 
 pub mod bvh;
 pub mod clip;
+pub mod footlock;
 pub mod kinematics;
 pub mod manifest;
 pub mod names;

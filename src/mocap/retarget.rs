@@ -16,8 +16,11 @@
 //! helpers) keep their reference local rotation, or — going back to the source — the source's
 //! last streamed local rotation.
 //!
-//! The pelvis goes where the pelvis is: the target skeleton is expected at the source's size
-//! (scale it so the leg lengths agree), so root translations carry over one to one.
+//! Sizes differ (a child's leg is half an adult's), so the pelvis's position is scaled by the
+//! ratio of the leg lengths, target over source, about the world origin: a stride of the source
+//! becomes a stride of the target's size and the pelvis stands at the target's own height, so
+//! the target's feet stay on the source's floor and planted feet do not skate. Going back
+//! divides by the same ratio, so there and back is exact.
 
 use std::sync::Arc;
 
@@ -42,6 +45,8 @@ pub struct Retarget {
     target_ref: Vec<Quat>,
     source_pelvis: usize,
     target_pelvis: usize,
+    /// Leg length of the target over the source's (1 when either has no legs).
+    pub scale: f32,
     /// (source joint, target joint) names, for reports.
     pub pairs: Vec<(String, String)>,
     /// Share of the target's massive joints (not fingers, eyes or extras) that have a source.
@@ -161,6 +166,10 @@ impl Retarget {
             .collect();
         let covered = massive.iter().filter(|&&j| to_target[j].is_some()).count();
         let coverage = covered as f32 / massive.len().max(1) as f32;
+        let scale = match (sm.leg_length(&source), tm.leg_length(&target)) {
+            (Some(a), Some(b)) if a > 1e-3 && b > 1e-3 => b / a,
+            _ => 1.0,
+        };
         let mut warnings: Vec<String> = sm.warnings.clone();
         for (key, _) in &tg {
             if !sg.iter().any(|g| g.0 == *key) {
@@ -185,10 +194,19 @@ impl Retarget {
             to_source,
             source_pelvis: sm.pelvis,
             target_pelvis: tm.pelvis,
+            scale,
             pairs,
             coverage,
             warnings,
         }
+    }
+
+    /// The same mapping for a target that will be used at the source's size (a session's
+    /// database kind is scaled to the client's height by the engine): positions carry over one
+    /// to one.
+    pub fn at_source_size(mut self) -> Self {
+        self.scale = 1.0;
+        self
     }
 
     /// The target joint a source joint is paired with, if any.
@@ -213,7 +231,7 @@ impl Retarget {
             (&self.target, self.target_pelvis),
             &self.to_target,
             &self.target_ref,
-            (root, local),
+            (root, local, self.scale),
             None,
         )
     }
@@ -237,7 +255,7 @@ impl Retarget {
             (&self.source, self.source_pelvis),
             &self.to_source,
             &self.source_ref,
-            (root, local),
+            (root, local, 1.0 / self.scale),
             keep,
         )
     }
@@ -252,19 +270,20 @@ pub struct Mapped {
     pub global: Vec<Quat>,
 }
 
-/// One pose from skeleton `from` onto skeleton `to` through `pairs`. Only orientations are
-/// propagated: the one position needed is the pelvis's, along its (short) chain.
+/// One pose from skeleton `from` onto skeleton `to` through `pairs`, the pelvis's position
+/// scaled by `scale`. Only orientations are propagated: the one position needed is the
+/// pelvis's, along its (short) chain.
 fn map(
     (from, from_pelvis): (&Skeleton, usize),
     (to, to_pelvis): (&Skeleton, usize),
     pairs: &[Option<(usize, Quat)>],
     reference: &[Quat],
-    (root, local): (Vec3, &[Quat]),
+    (root, local, scale): (Vec3, &[Quat], f32),
     keep: Option<&[Quat]>,
 ) -> Mapped {
     let mut other = vec![Quat::IDENTITY; from.len()];
     kinematics::global_rotations_into(from, local, &mut other);
-    let pelvis = kinematics::joint_position(from, root, &other, from_pelvis);
+    let pelvis = kinematics::joint_position(from, root, &other, from_pelvis) * scale;
     let global = map_globals(to, pairs, &other, reference, keep);
     Mapped {
         root: place_root(to, to_pelvis, pelvis, &global),

@@ -497,9 +497,11 @@ impl Driver {
     fn frames_out(&self, poses: &[crate::engine::Pose]) -> Vec<pb::Pose> {
         match &self.client {
             None => poses.iter().map(convert::pb_pose).collect(),
-            Some(c) => poses
+            Some(c) => c
+                .resolved
+                .frames_out(poses, c.last.as_deref(), c.floor)
                 .iter()
-                .map(|p| convert::pb_pose(&c.pose_out(p)))
+                .map(convert::pb_pose)
                 .collect(),
         }
     }
@@ -558,7 +560,7 @@ impl ClientSide {
         let r = &self.resolved;
         let mut g = vec![glam::Quat::IDENTITY; pose.rotations.len()];
         crate::mocap::kinematics::global_rotations_into(&r.client, &pose.rotations, &mut g);
-        let lowest = lowest_foot(r, pose.root, &g);
+        let lowest = r.lowest_foot(pose.root, &g);
         self.floor = Some(self.floor.map_or(lowest, |f| f.min(lowest)));
         let (root, rotations) = r.retarget.to_target(pose.root, &pose.rotations);
         self.last = Some(pose.rotations);
@@ -566,26 +568,6 @@ impl ClientSide {
             time: pose.time,
             root,
             rotations,
-        }
-    }
-
-    /// A reply pose of the database kind in the client's skeleton, raised where a foot would
-    /// go below the floor the client's feet stood on.
-    fn pose_out(&self, pose: &crate::engine::Pose) -> crate::engine::Pose {
-        let r = &self.resolved;
-        let mut m = r
-            .retarget
-            .map_to_source(pose.root, &pose.rotations, self.last.as_deref());
-        if let Some(floor) = self.floor {
-            let lowest = lowest_foot(r, m.root, &m.global);
-            if lowest < floor {
-                m.root.y += floor - lowest;
-            }
-        }
-        crate::engine::Pose {
-            time: pose.time,
-            root: m.root,
-            rotations: m.local,
         }
     }
 
@@ -604,13 +586,4 @@ impl ClientSide {
         }
         Ok(p)
     }
-}
-
-/// Lowest point (m) of the client's feet (foot and toe joints) in a pose, from its global
-/// orientations.
-fn lowest_foot(r: &Resolved, root: glam::Vec3, global: &[glam::Quat]) -> f32 {
-    r.feet
-        .iter()
-        .map(|&j| crate::mocap::kinematics::joint_position(&r.client, root, global, j).y)
-        .fold(f32::MAX, f32::min)
 }

@@ -10,9 +10,10 @@ use tonic::Status;
 
 use super::convert;
 use super::proto as pb;
+use crate::engine::Pose;
 use crate::engine::index::Index;
 use crate::mocap::retarget::Retarget;
-use crate::mocap::{Skeleton, roles};
+use crate::mocap::{Skeleton, footlock, kinematics, roles};
 
 /// Most client skeletons kept mapped; the oldest is dropped beyond this.
 const CACHE_LIMIT: usize = 256;
@@ -29,10 +30,78 @@ pub struct Resolved {
     pub leg: f32,
     /// The client's foot and toe joints (for the floor under its feet).
     pub feet: Vec<usize>,
+    /// Thigh, shin and foot of both legs, of the database kind and of the client (for keeping
+    /// planted feet planted), when both have two legs.
+    pub legs: Option<([[usize; 3]; 2], [[usize; 3]; 2])>,
+    /// Leg length (m) of the database kind.
+    pub kind_leg: f32,
     pub mapping: pb::SkeletonMapping,
 }
 
 impl Resolved {
+    /// Reply frames of the database kind as frames of the client's skeleton: retargeted, feet
+    /// the database motion plants held where they touched down ([`footlock`]), and raised where
+    /// a foot would go below `floor`. Client joints the kind does not drive take `keep`.
+    pub fn frames_out(
+        &self,
+        poses: &[Pose],
+        keep: Option<&[Quat]>,
+        floor: Option<f32>,
+    ) -> Vec<Pose> {
+        let r = &self.retarget;
+        let mut frames: Vec<(Vec3, Vec<Quat>)> = poses
+            .iter()
+            .map(|p| {
+                let m = r.map_to_source(p.root, &p.rotations, keep);
+                (m.root, m.local)
+            })
+            .collect();
+        if let Some((kind_legs, client_legs)) = self.legs
+            && poses.len() > 2
+        {
+            let mut g = vec![Quat::IDENTITY; r.target.len()];
+            let ankles: Vec<[Vec3; 2]> = poses
+                .iter()
+                .map(|p| {
+                    kinematics::global_rotations_into(&r.target, &p.rotations, &mut g);
+                    kind_legs.map(|l| kinematics::joint_position(&r.target, p.root, &g, l[2]))
+                })
+                .collect();
+            let dt = ((poses[poses.len() - 1].time - poses[0].time) / (poses.len() - 1) as f64)
+                .max(1e-3) as f32;
+            let planted = footlock::contacts(&ankles, dt, self.kind_leg);
+            footlock::lock(&self.client, client_legs, &mut frames, &planted);
+        }
+        let mut g = vec![Quat::IDENTITY; self.client.len()];
+        poses
+            .iter()
+            .zip(frames)
+            .map(|(p, (mut root, rotations))| {
+                if let Some(floor) = floor {
+                    kinematics::global_rotations_into(&self.client, &rotations, &mut g);
+                    let lowest = self.lowest_foot(root, &g);
+                    if lowest < floor {
+                        root.y += floor - lowest;
+                    }
+                }
+                Pose {
+                    time: p.time,
+                    root,
+                    rotations,
+                }
+            })
+            .collect()
+    }
+
+    /// Lowest point (m) of the client's feet (foot and toe joints) in a pose, from its global
+    /// orientations.
+    pub fn lowest_foot(&self, root: Vec3, global: &[Quat]) -> f32 {
+        self.feet
+            .iter()
+            .map(|&j| kinematics::joint_position(&self.client, root, global, j).y)
+            .fold(f32::MAX, f32::min)
+    }
+
     /// The database joint a client joint is paired with (for `perturb.joint`).
     pub fn database_joint(&self, client_joint: &str) -> Option<String> {
         let j = self.client.index_of(client_joint)?;
@@ -176,7 +245,9 @@ fn map_onto_database(skel: Skeleton, hash: String, index: &Index) -> Result<Reso
     let best = index
         .skeletons
         .iter()
-        .map(|(t, k)| (t, Retarget::new(client.clone(), k.clone())))
+        // The engine scales the kind to the client's height (`Engine::session`), so the
+        // pelvis's positions need no scaling here.
+        .map(|(t, k)| (t, Retarget::new(client.clone(), k.clone()).at_source_size()))
         .max_by(|a, b| {
             a.1.coverage
                 .total_cmp(&b.1.coverage)
@@ -219,12 +290,17 @@ fn map_onto_database(skel: Skeleton, hash: String, index: &Index) -> Result<Reso
             )
         })
         .collect();
+    let kind_map = roles::solve(&retarget.target);
+    let legs = footlock::legs(&kind_map).zip(footlock::legs(&map));
+    let kind_leg = kind_map.leg_length(&retarget.target).unwrap_or(leg);
     Ok(Resolved {
         topology,
         client,
         retarget,
         leg,
         feet,
+        legs,
+        kind_leg,
         mapping,
     })
 }

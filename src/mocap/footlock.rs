@@ -1,0 +1,226 @@
+//! Feet that stay planted: after retargeting, a foot that stands on the ground in the source
+//! motion is held where it first touched down on the target, by turning the target's thigh
+//! and shin (two-bone IK) and keeping the foot's own world orientation.
+//!
+//! Why it is needed: role-to-role retargeting copies bone orientations and the pelvis path, so a
+//! target whose leg proportions differ from the source's (a longer shin, a shorter thigh) puts its
+//! ankle somewhere else each frame and a planted foot skates. The source says when a foot is
+//! planted ([`contacts`]: low and nearly still, both relative to the leg length); the target
+//! says where (its ankle on the first planted frame). At the end of a contact the correction
+//! fades out over a few frames so the foot lifts off without a jump.
+
+use glam::{Quat, Vec3};
+
+use super::kinematics;
+use super::names::{Role, Side};
+use super::roles::RoleMap;
+use super::skeleton::Skeleton;
+
+/// A foot is planted when its ankle is within this share of the leg length above the lowest
+/// ankle height of the stretch (~5 cm on an adult)…
+pub const CONTACT_SHARE: f32 = 0.06;
+/// …and moves horizontally slower than this many leg lengths per second (~0.2 m/s on an adult;
+/// a swing foot moves at 2–5 m/s).
+pub const STILL_SPEED: f32 = 0.25;
+/// Frames over which the hold is released after a contact ends.
+pub const RELEASE_FRAMES: usize = 4;
+
+/// Thigh, shin and foot joints of each leg (`[left, right]`) of solved roles.
+pub fn legs(map: &RoleMap) -> Option<[[usize; 3]; 2]> {
+    let leg = |s: Side| -> Option<[usize; 3]> {
+        Some([
+            map.find(Role::Thigh, s)?,
+            map.find(Role::Shin, s)?,
+            map.find(Role::Foot, s)?,
+        ])
+    };
+    Some([leg(Side::Left)?, leg(Side::Right)?])
+}
+
+/// Which feet are planted per frame, from the ankle positions (`[left, right]` per frame), the
+/// frame spacing (s) and the leg length (m).
+pub fn contacts(ankles: &[[Vec3; 2]], dt: f32, leg: f32) -> Vec<[bool; 2]> {
+    let mut out = vec![[false; 2]; ankles.len()];
+    for side in 0..2 {
+        let low = ankles.iter().map(|a| a[side].y).fold(f32::MAX, f32::min);
+        for f in 0..ankles.len() {
+            let (a, b) = (
+                ankles[f.saturating_sub(1)][side],
+                ankles[(f + 1).min(ankles.len() - 1)][side],
+            );
+            let span = ((f + 1).min(ankles.len() - 1) - f.saturating_sub(1)).max(1) as f32 * dt;
+            let speed = Vec3::new(b.x - a.x, 0.0, b.z - a.z).length() / span;
+            out[f][side] =
+                ankles[f][side].y < low + CONTACT_SHARE * leg && speed < STILL_SPEED * leg;
+        }
+    }
+    out
+}
+
+/// Turns the thigh and shin of `chain` (thigh, shin, foot) so the foot joint reaches `goal`
+/// (as near as the leg's length allows), keeping the foot's world orientation.
+pub fn two_bone(skel: &Skeleton, root: Vec3, local: &mut [Quat], chain: [usize; 3], goal: Vec3) {
+    let [hip, knee, ankle] = chain;
+    let mut g = vec![Quat::IDENTITY; skel.len()];
+    kinematics::global_rotations_into(skel, local, &mut g);
+    let pos = |g: &[Quat], j| kinematics::joint_position(skel, root, g, j);
+    let (a, b, c) = (pos(&g, hip), pos(&g, knee), pos(&g, ankle));
+    let (upper, lower) = ((b - a).length(), (c - b).length());
+    if upper < 1e-5 || lower < 1e-5 {
+        return;
+    }
+    let foot_world = g[ankle];
+    let reach = (goal - a)
+        .length()
+        .clamp((upper - lower).abs() + 1e-4, upper + lower - 1e-4);
+    // Knee: the interior angle that makes the hip-to-ankle distance `reach`.
+    let cos_knee =
+        |d: f32| ((upper * upper + lower * lower - d * d) / (2.0 * upper * lower)).clamp(-1.0, 1.0);
+    let (now, want) = (cos_knee((c - a).length()).acos(), cos_knee(reach).acos());
+    let axis = (c - a)
+        .cross(b - a)
+        .try_normalize()
+        .unwrap_or_else(|| g[hip] * Vec3::X);
+    // Opening the knee about `axis` by +δ or −δ: take the one that lands at the wanted reach.
+    let turned = |delta: f32| {
+        let r = Quat::from_axis_angle(axis, delta);
+        (b + r * (c - b) - a).length()
+    };
+    let delta = want - now;
+    let delta = if (turned(delta) - reach).abs() <= (turned(-delta) - reach).abs() {
+        delta
+    } else {
+        -delta
+    };
+    g[knee] = Quat::from_axis_angle(axis, delta) * g[knee];
+    let c1 = b + Quat::from_axis_angle(axis, delta) * (c - b);
+    // Hip: swing the whole leg so the ankle points at the goal.
+    let swing = match ((c1 - a).try_normalize(), (goal - a).try_normalize()) {
+        (Some(from), Some(to)) => Quat::from_rotation_arc(from, to),
+        _ => Quat::IDENTITY,
+    };
+    let knee_rel = g[hip].conjugate() * g[knee];
+    g[hip] = (swing * g[hip]).normalize();
+    g[knee] = (g[hip] * knee_rel).normalize();
+    let parent = |j: usize| skel.parents[j].map_or(Quat::IDENTITY, |p| g[p]);
+    local[hip] = (parent(hip).conjugate() * g[hip]).normalize();
+    local[knee] = (g[hip].conjugate() * g[knee]).normalize();
+    local[ankle] = (g[knee].conjugate() * foot_world).normalize();
+}
+
+/// Holds each foot of `frames` (root translation, local rotations of `skel`) where it stood on
+/// the first frame of each contact in `planted`, releasing over [`RELEASE_FRAMES`] frames.
+pub fn lock(
+    skel: &Skeleton,
+    legs: [[usize; 3]; 2],
+    frames: &mut [(Vec3, Vec<Quat>)],
+    planted: &[[bool; 2]],
+) {
+    let mut g = vec![Quat::IDENTITY; skel.len()];
+    for (side, chain) in legs.iter().enumerate() {
+        let ankle = chain[2];
+        let mut hold: Option<Vec3> = None;
+        // Frames since the hold ended, and where the foot was held.
+        let mut release: Option<(usize, Vec3)> = None;
+        for (f, (root, local)) in frames.iter_mut().enumerate() {
+            kinematics::global_rotations_into(skel, local, &mut g);
+            let free = kinematics::joint_position(skel, *root, &g, ankle);
+            let goal = if planted.get(f).is_some_and(|p| p[side]) {
+                release = None;
+                Some(*hold.get_or_insert(free))
+            } else {
+                if let Some(h) = hold.take() {
+                    release = Some((0, h - free));
+                }
+                match &mut release {
+                    Some((k, offset)) if *k < RELEASE_FRAMES => {
+                        *k += 1;
+                        let w = 1.0 - *k as f32 / (RELEASE_FRAMES + 1) as f32;
+                        Some(free + *offset * w)
+                    }
+                    _ => None,
+                }
+            };
+            if let Some(goal) = goal
+                && (goal - free).length() > 1e-4
+            {
+                two_bone(skel, *root, local, *chain, goal);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mocap::Channel;
+
+    fn leg() -> Skeleton {
+        Skeleton {
+            names: ["hip", "knee", "ankle"].map(String::from).to_vec(),
+            parents: vec![None, Some(0), Some(1)],
+            offsets: vec![
+                Vec3::ZERO,
+                Vec3::new(0.0, -0.45, 0.0),
+                Vec3::new(0.0, -0.42, 0.0),
+            ],
+            end_sites: vec![],
+            channels: vec![vec![Channel::Xrotation]; 3],
+            reference: None,
+        }
+    }
+
+    #[test]
+    fn the_ankle_reaches_the_goal_and_the_foot_keeps_its_orientation() {
+        let s = leg();
+        let root = Vec3::new(0.0, 0.9, 0.0);
+        let mut local = vec![
+            Quat::from_rotation_x(-0.3),
+            Quat::from_rotation_x(0.5),
+            Quat::from_rotation_x(-0.2),
+        ];
+        let (_, before) = kinematics::global_pose(&s, root, &local);
+        for goal in [
+            Vec3::new(0.05, 0.1, 0.12),
+            Vec3::new(-0.1, 0.1, -0.2),
+            Vec3::new(0.0, 0.2, 0.3),
+        ] {
+            two_bone(&s, root, &mut local, [0, 1, 2], goal);
+            let (p, g) = kinematics::global_pose(&s, root, &local);
+            assert!((p[2] - goal).length() < 1e-3, "{} vs {goal}", p[2]);
+            assert!(g[2].dot(before[2]).abs() > 0.9999, "foot turned");
+            // Bone lengths are offsets: unchanged by construction; the knee stays bent one way.
+            assert!(((p[1] - p[0]).length() - 0.45).abs() < 1e-4);
+        }
+    }
+
+    #[test]
+    fn a_planted_foot_stays_and_is_released_smoothly() {
+        let s = leg();
+        // The hip glides forward over a foot the source says is planted for 10 frames.
+        let bent = vec![
+            Quat::from_rotation_x(-0.3),
+            Quat::from_rotation_x(0.6),
+            Quat::IDENTITY,
+        ];
+        let mut frames: Vec<(Vec3, Vec<Quat>)> = (0..16)
+            .map(|f| (Vec3::new(0.0, 0.88, 0.01 * f as f32), bent.clone()))
+            .collect();
+        let planted: Vec<[bool; 2]> = (0..16).map(|f| [f < 10, false]).collect();
+        lock(&s, [[0, 1, 2], [0, 1, 2]], &mut frames, &planted);
+        let ankle = |(r, l): &(Vec3, Vec<Quat>)| kinematics::global_pose(&s, *r, l).0[2];
+        let first = ankle(&frames[0]);
+        for fr in &frames[..10] {
+            assert!((ankle(fr) - first).length() < 1e-3);
+        }
+        let steps: Vec<f32> = frames
+            .windows(2)
+            .map(|w| (ankle(&w[1]) - ankle(&w[0])).length())
+            .collect();
+        assert!(steps.iter().all(|&d| d < 0.04), "{steps:?}");
+        assert!(
+            (ankle(&frames[15]).z - first.z - 0.15).abs() < 1e-3,
+            "released"
+        );
+    }
+}
