@@ -129,13 +129,21 @@ pub struct Outcome {
     /// Whether the motion type classified from the history was the query's (methods that
     /// classify).
     pub motion_ok: Option<bool>,
+    /// Whether the continuation's root, [`WITH_FORCE_S`] after the push, is further along the
+    /// push than the unperturbed base capture's (when the query's twin is known).
+    pub with_force: Option<bool>,
 }
+
+/// Seconds after the push at which "moves with the force" is judged.
+pub const WITH_FORCE_S: f32 = 0.5;
 
 /// The ground truth's own figures on one query, for reference.
 #[derive(Clone, Debug, Serialize)]
 pub struct Reference {
     pub smooth_ratio: f32,
     pub skate_cm: f32,
+    /// The ground truth moves with the force (as [`Outcome::with_force`]).
+    pub with_force: Option<bool>,
 }
 
 /// Everything `recoil eval` reports.
@@ -226,7 +234,16 @@ fn evaluate_query(
         frame: ForceFrame::Heading,
         duration: ev.impulse / ev.force_heading.length(),
     };
-    let exclude = |e: usize| index.events[e].group == ev.group;
+    // Leave the whole base capture out: every window simulated on it (any push time) and the
+    // capture itself, or retrieval finds the same walk pushed a moment earlier.
+    let base_of = |e: usize| index.events[e].group.rsplit_once('@').map(|(b, _)| b);
+    let base = base_of(q);
+    let exclude = |e: usize| {
+        index.events[e].group == ev.group
+            || (base.is_some() && base_of(e) == base)
+            || base.is_some_and(|b| index.clips[index.events[e].clip].name == b)
+    };
+    let along = moves_with_force(index, q, &push);
     let joints: Vec<usize> = session.body.massive_joints().collect();
     let feet = metrics::feet(clip);
     let ground = metrics::ground_level(clip, &feet);
@@ -275,6 +292,7 @@ fn evaluate_query(
             timings,
             total_us,
             motion_ok: motion.map(|m| m == ev.key.motion),
+            with_force: along.as_ref().map(|a| a(&cont)),
         });
     }
     let reference = Reference {
@@ -285,8 +303,39 @@ fn evaluate_query(
             engine.config.blend.crossfade.max(0.3),
         ) / p99,
         skate_cm: metrics::foot_skate_cm(&truth, &feet, ground, 0.05),
+        with_force: along.as_ref().map(|a| a(&truth)),
     };
     Some((out, reference))
+}
+
+/// A judge of "moves with the force" for query `q`: true when a continuation starting at the
+/// push frame has its root further along the push (world, horizontal) [`WITH_FORCE_S`] later
+/// than the unperturbed base capture has. `None` when the query has no known twin.
+fn moves_with_force<'a>(
+    index: &'a super::Index,
+    q: usize,
+    push: &Perturbation,
+) -> Option<impl Fn(&Clip) -> bool + 'a> {
+    let ev = &index.events[q];
+    let (b, tf) = index.twins[q]?;
+    let base = &index.clips[b].clip;
+    let query = &index.clips[ev.clip].clip;
+    let k = (WITH_FORCE_S / base.frame_time).round() as usize;
+    if tf + k >= base.frames() || ev.frame >= query.frames() {
+        return None;
+    }
+    let poses = crate::mocap::kinematics::forward_kinematics(&query.slice(ev.frame, ev.frame + 1));
+    let heading = crate::mocap::kinematics::headings(&query.skeleton, &poses)[0];
+    let dir = heading
+        .to_world_dir(push.force)
+        .with_y(0.0)
+        .normalize_or_zero();
+    let nominal = base.root_translation[tf + k] - base.root_translation[tf];
+    Some(move |c: &Clip| {
+        let k = k.min(c.frames().saturating_sub(1));
+        let moved = c.root_translation[k] - c.root_translation[0];
+        (moved - nominal).dot(dir) > 0.0
+    })
 }
 
 /// What every method of one query shares.

@@ -45,20 +45,32 @@ pub fn mean_mpjpe(report: &EvalReport, method: Method) -> f32 {
     mean(&v)
 }
 
+/// Percentage of `true` (with the count), or "–" when nothing was judged.
+fn share(v: &[bool]) -> String {
+    if v.is_empty() {
+        return "–".into();
+    }
+    let n = v.iter().filter(|&&b| b).count();
+    format!("{:.0} ({n}/{})", 100.0 * n as f32 / v.len() as f32, v.len())
+}
+
 /// The report as a Markdown document; `dataset` names the data the figures come from.
 pub fn to_markdown(report: &EvalReport, dataset: &str) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "# recoil evaluation\n");
     let _ = writeln!(
         s,
-        "Data: {dataset}. {} clips, {} perturbation events; {} leave-one-out queries ({} skipped: less than 0.4 s of history or 1.5 s of future in the clip). Metrics over the {:.1} s after the push; the query itself and every clip made from the same base clip and push time are excluded from the candidates.\n",
+        "Data: {dataset}. {} clips, {} perturbation events; {} leave-one-out queries ({} skipped: less than 0.4 s of history or 1.5 s of future in the clip). Metrics over the {:.1} s after the push; the query's whole base capture is excluded from the candidates: the capture itself and every window simulated on it, at any push time. \"with force %\": the continuation's root 0.5 s after the push is further along the push than the unperturbed base capture's (queries whose twin in the base capture is known).\n",
         report.clips, report.events, report.queries, report.skipped, report.window
     );
     let _ = writeln!(
         s,
-        "| method | queries | MPJPE cm (mean) | MPJPE cm (median) | root cm | same joint % | same strength % | same direction % | same type % | smoothness (peak/p99) | foot skate cm | µs/query p50 | µs/query p99 |"
+        "| method | queries | MPJPE cm (mean) | MPJPE cm (median) | root cm | same joint % | same strength % | same direction % | same type % | with force % | smoothness (peak/p99) | foot skate cm | µs/query p50 | µs/query p99 |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(
+        s,
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
     for (m, os) in rows(report) {
         let f = |g: fn(&Outcome) -> f32| os.iter().map(|o| g(o)).collect::<Vec<f32>>();
         let pct = |i: usize| {
@@ -80,15 +92,17 @@ pub fn to_markdown(report: &EvalReport, dataset: &str) -> String {
             )
         };
         let us = f(|o| o.total_us as f32);
+        let judged: Vec<bool> = os.iter().filter_map(|o| o.with_force).collect();
         let _ = writeln!(
             s,
-            "| {} | {} | {:.2} | {:.2} | {:.2} | {} | {:.2} | {:.1} | {:.0} | {:.0} |",
+            "| {} | {} | {:.2} | {:.2} | {:.2} | {} | {} | {:.2} | {:.1} | {:.0} | {:.0} |",
             m.name(),
             os.len(),
             mean(&f(|o| o.mpjpe_cm)),
             percentile(&f(|o| o.mpjpe_cm), 0.5),
             mean(&f(|o| o.root_cm)),
             labels,
+            share(&judged),
             mean(&f(|o| o.smooth_ratio)),
             mean(&f(|o| o.skate_cm)),
             percentile(&us, 0.5),
@@ -116,9 +130,10 @@ pub fn to_markdown(report: &EvalReport, dataset: &str) -> String {
     let refs = &report.references;
     let _ = writeln!(
         s,
-        "\nThe ground truth itself, for reference: smoothness {:.2}, foot skate {:.1} cm.",
+        "\nThe ground truth itself, for reference: smoothness {:.2}, foot skate {:.1} cm, with force {} %.",
         mean(&refs.iter().map(|r| r.smooth_ratio).collect::<Vec<_>>()),
-        mean(&refs.iter().map(|r| r.skate_cm).collect::<Vec<_>>())
+        mean(&refs.iter().map(|r| r.skate_cm).collect::<Vec<_>>()),
+        share(&refs.iter().filter_map(|r| r.with_force).collect::<Vec<_>>())
     );
     let typed: Vec<bool> = report
         .outcomes
