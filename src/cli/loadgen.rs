@@ -53,6 +53,21 @@ pub struct Args {
     /// (mapped once per skeleton hash, then cached) instead of streaming a stored clip.
     #[arg(long, conflicts_with = "clip")]
     pub skeleton: Option<std::path::PathBuf>,
+    /// Then run the same load against the plain server of the same proto with canned replies
+    /// (`recoil baseline-server`, started here on 127.0.0.1:0) and print both side by side:
+    /// latency, and server CPU when `--server-pid` names recoil's process.
+    #[arg(long)]
+    pub versus_baseline: bool,
+}
+
+/// What one run measured, for the side-by-side comparison.
+struct Figures {
+    first_p99_ms: f64,
+    predicted_p99_ms: f64,
+    /// Server CPU seconds (user + system) over the run, when its pid was given.
+    cpu_s: Option<f64>,
+    elapsed_s: f64,
+    errors: u64,
 }
 
 /// What every session streams: how it opens, its frames and their spacing.
@@ -101,10 +116,98 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let rt = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;
-    rt.block_on(load(args))
+    let ours = rt.block_on(load(args.clone()))?;
+    if !args.versus_baseline {
+        return Ok(exit(&ours));
+    }
+    let (mut child, addr) = start_baseline(&args)?;
+    println!("\n--- the same load against the plain baseline server ({addr}) ---");
+    let base = rt.block_on(load(Args {
+        addr: format!("http://{addr}"),
+        server_pid: Some(child.id()),
+        clip: None,
+        ..args.clone()
+    }));
+    let _ = child.kill();
+    let _ = child.wait();
+    let base = base?;
+    compare(&ours, &base);
+    Ok(if ours.errors + base.errors == 0 {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
 }
 
-async fn load(args: Args) -> anyhow::Result<ExitCode> {
+fn exit(f: &Figures) -> ExitCode {
+    if f.errors == 0 {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    }
+}
+
+/// Starts `recoil baseline-server` on 127.0.0.1:0 with the poses' joint count; its address.
+fn start_baseline(args: &Args) -> anyhow::Result<(std::process::Child, String)> {
+    use std::io::BufRead as _;
+    let joints = match &args.skeleton {
+        Some(p) => crate::mocap::bvh::read_file(p)
+            .map_err(|e| anyhow::anyhow!("{e}"))?
+            .joints(),
+        None => 22,
+    };
+    let mut child = std::process::Command::new(std::env::current_exe()?)
+        .args(["baseline-server", "--listen", "127.0.0.1:0", "--joints"])
+        .arg(joints.to_string())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .context("starting recoil baseline-server")?;
+    let mut line = String::new();
+    std::io::BufReader::new(child.stdout.take().context("baseline stdout")?)
+        .read_line(&mut line)?;
+    let addr = line
+        .trim()
+        .rsplit(' ')
+        .next()
+        .filter(|a| a.parse::<std::net::SocketAddr>().is_ok())
+        .with_context(|| format!("baseline-server printed {line:?}, not its address"))?
+        .to_string();
+    Ok((child, addr))
+}
+
+/// Prints recoil and the baseline side by side.
+fn compare(ours: &Figures, base: &Figures) {
+    println!("\n| | recoil | plain baseline | ratio |\n|---|---|---|---|");
+    let row = |name: &str, a: f64, b: f64, unit: &str| {
+        println!(
+            "| {name} | {a:.2} {unit} | {b:.2} {unit} | {:.2}x |",
+            a / b.max(1e-9)
+        );
+    };
+    row(
+        "push -> predicted p99",
+        ours.predicted_p99_ms,
+        base.predicted_p99_ms,
+        "ms",
+    );
+    row(
+        "push -> first continuation p99",
+        ours.first_p99_ms,
+        base.first_p99_ms,
+        "ms",
+    );
+    match (ours.cpu_s, base.cpu_s) {
+        (Some(a), Some(b)) => row(
+            "server CPU per second of load",
+            a / ours.elapsed_s,
+            b / base.elapsed_s,
+            "s",
+        ),
+        _ => println!("| server CPU | (pass --server-pid for recoil's) | | |"),
+    }
+}
+
+async fn load(args: Args) -> anyhow::Result<Figures> {
     let conns = if args.connections == 0 {
         args.sessions.div_ceil(100).max(1)
     } else {
@@ -133,6 +236,7 @@ async fn load(args: Args) -> anyhow::Result<ExitCode> {
         errors: Mutex::new(HashMap::new()),
     });
     let rss0 = args.server_pid.and_then(rss_kib);
+    let cpu0 = args.server_pid.and_then(cpu_seconds);
     let start = Instant::now();
     let end = start + Duration::from_secs_f64(args.ramp + args.duration);
     let mut tasks = Vec::with_capacity(args.sessions);
@@ -163,7 +267,22 @@ async fn load(args: Args) -> anyhow::Result<ExitCode> {
     };
     tokio::select! { _ = futures::future::join_all(tasks) => {}, _ = sampler => {} }
     let elapsed = start.elapsed().as_secs_f64();
-    report(&args, &source.name, &stats, elapsed, rss0, peak_rss).await
+    let cpu = args
+        .server_pid
+        .and_then(cpu_seconds)
+        .zip(cpu0)
+        .map(|(b, a)| b - a);
+    report(&args, &source.name, &stats, elapsed, (rss0, peak_rss), cpu).await
+}
+
+/// User + system CPU seconds of a process so far (from /proc; clock ticks of 1/100 s).
+fn cpu_seconds(pid: u32) -> Option<f64> {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // Fields after the command name (which may hold spaces) in parentheses.
+    let rest = s.rsplit_once(')')?.1;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let (utime, stime): (f64, f64) = (f.get(11)?.parse().ok()?, f.get(12)?.parse().ok()?);
+    Some((utime + stime) / 100.0)
 }
 
 /// A BVH file's frames on its own skeleton, as a client with a skeleton of its own streams them.
@@ -291,9 +410,9 @@ async fn report(
     source: &str,
     s: &Stats,
     elapsed: f64,
-    rss0: Option<u64>,
-    peak: Option<u64>,
-) -> anyhow::Result<ExitCode> {
+    (rss0, peak): (Option<u64>, Option<u64>),
+    cpu: Option<f64>,
+) -> anyhow::Result<Figures> {
     let ms = |h: &Histogram<u64>, q: f64| h.value_at_quantile(q) as f64 / 1000.0;
     let pred = s.predicted.lock().await;
     let first = s.first.lock().await;
@@ -335,14 +454,22 @@ async fn report(
             (b.saturating_sub(a)) as f64 / args.sessions.max(1) as f64
         );
     }
+    if let Some(c) = cpu {
+        println!(
+            "server CPU: {c:.1} s over {elapsed:.1} s of load ({:.2} cores)",
+            c / elapsed
+        );
+    }
     let total_errors: u64 = errors.values().sum();
     println!("errors: {total_errors}");
     for (e, n) in errors.iter() {
         println!("  {n} x {e}");
     }
-    Ok(if total_errors == 0 {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::FAILURE
+    Ok(Figures {
+        first_p99_ms: ms(&first, 0.99),
+        predicted_p99_ms: ms(&pred, 0.99),
+        cpu_s: cpu,
+        elapsed_s: elapsed,
+        errors: total_errors,
     })
 }

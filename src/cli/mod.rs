@@ -1,5 +1,6 @@
 //! Command-line front end: one file per subcommand, each a thin shell around library calls.
 
+mod baseline;
 mod client;
 pub mod db;
 mod eval;
@@ -34,6 +35,8 @@ pub enum Command {
     Client(client::Args),
     /// Load test: N concurrent sessions on 127.0.0.1, latency percentiles.
     Loadgen(loadgen::Args),
+    /// The plain server of the same proto with canned replies (loadgen's yardstick).
+    BaselineServer(baseline::Args),
     /// Parse BVH files (+ manifest), compute momenta, store clips and events in the database.
     Ingest(ingest::Args),
     /// The database: `stats`, `build-sample`.
@@ -51,6 +54,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Serve(a) => serve::run(a),
         Command::Client(a) => client::run(a),
         Command::Loadgen(a) => loadgen::run(a),
+        Command::BaselineServer(a) => baseline::run(a),
         Command::Ingest(a) => ingest::run(a),
         Command::Db(a) => db::run(a),
         Command::Eval(a) => eval::run(a),

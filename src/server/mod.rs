@@ -4,6 +4,7 @@
 //! [`run`] serves on a bound listener until a shutdown future resolves, then stops accepting,
 //! ends open streams with UNAVAILABLE and waits for them up to the grace period.
 
+pub mod baseline;
 pub mod catalog;
 pub mod client;
 pub mod config;

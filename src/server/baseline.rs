@@ -1,0 +1,206 @@
+//! The plainest server of recoil's proto, for measuring what the transport itself costs: it
+//! decodes every message as recoil does, opens every session, and answers every push at once
+//! with canned frames of the same sizes as a real reply (49 predicted, 62 continuation poses),
+//! with no engine behind it. `recoil baseline-server` runs it; `recoil loadgen --versus-baseline`
+//! loads it and recoil side by side and prints the ratio.
+
+use std::pin::Pin;
+use std::sync::Arc;
+
+use futures::Stream;
+use tokio::sync::mpsc;
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::{Request, Response, Status, Streaming};
+
+use super::proto as pb;
+use super::proto::client_message::Msg as In;
+use super::proto::server_message::Msg as Out;
+
+/// Poses of a canned predicted reply.
+pub const PREDICTED: usize = 49;
+/// Poses of a canned continuation.
+pub const CONTINUATION: usize = 62;
+/// Frames of the one canned clip.
+const CLIP_FRAMES: usize = 300;
+const FRAME_TIME: f32 = 1.0 / 30.0;
+
+/// Canned answers, built once.
+struct Canned {
+    joints: usize,
+    pose: pb::Pose,
+}
+
+/// The baseline service.
+#[derive(Clone)]
+pub struct Baseline {
+    canned: Arc<Canned>,
+}
+
+impl Baseline {
+    /// A baseline whose poses have `joints` joints (a LAFAN1 skeleton has 22).
+    pub fn new(joints: usize) -> Self {
+        let q = pb::Quat {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            w: 1.0,
+        };
+        let pose = pb::Pose {
+            time: 0.0,
+            root: Some(pb::Vec3 {
+                x: 0.0,
+                y: 0.9,
+                z: 0.0,
+            }),
+            rotations: vec![q; joints],
+        };
+        Self {
+            canned: Arc::new(Canned { joints, pose }),
+        }
+    }
+
+    /// The gRPC service, to add to a tonic server.
+    pub fn service(self) -> pb::recoil_server::RecoilServer<Self> {
+        pb::recoil_server::RecoilServer::new(self)
+    }
+
+    fn poses(&self, n: usize) -> Vec<pb::Pose> {
+        (0..n)
+            .map(|k| pb::Pose {
+                time: k as f64 * FRAME_TIME as f64,
+                ..self.canned.pose.clone()
+            })
+            .collect()
+    }
+
+    fn info(&self) -> pb::ClipInfo {
+        pb::ClipInfo {
+            id: 1,
+            name: "baseline".into(),
+            topology: "baseline".into(),
+            motion: pb::MotionType::Walk as i32,
+            frames: CLIP_FRAMES as u32,
+            frame_time: FRAME_TIME,
+            duration: (CLIP_FRAMES - 1) as f32 * FRAME_TIME,
+            events: 0,
+            mass: 70.0,
+            height: 1.78,
+        }
+    }
+}
+
+type BoxStream<T> = Pin<Box<dyn Stream<Item = Result<T, Status>> + Send + 'static>>;
+
+#[tonic::async_trait]
+impl pb::recoil_server::Recoil for Baseline {
+    async fn list_skeleton_kinds(
+        &self,
+        _: Request<pb::ListSkeletonKindsRequest>,
+    ) -> Result<Response<pb::ListSkeletonKindsResponse>, Status> {
+        Ok(Response::new(pb::ListSkeletonKindsResponse::default()))
+    }
+
+    async fn list_clips(
+        &self,
+        _: Request<pb::ListClipsRequest>,
+    ) -> Result<Response<pb::ListClipsResponse>, Status> {
+        Ok(Response::new(pb::ListClipsResponse {
+            clips: vec![self.info()],
+        }))
+    }
+
+    async fn get_skeleton(
+        &self,
+        _: Request<pb::GetSkeletonRequest>,
+    ) -> Result<Response<pb::Skeleton>, Status> {
+        Err(Status::unimplemented(
+            "the baseline server has no skeletons",
+        ))
+    }
+
+    type StreamClipStream = BoxStream<pb::ClipFrames>;
+
+    async fn stream_clip(
+        &self,
+        _: Request<pb::StreamClipRequest>,
+    ) -> Result<Response<Self::StreamClipStream>, Status> {
+        let msg = pb::ClipFrames {
+            clip_id: 1,
+            frame_time: FRAME_TIME,
+            poses: self.poses(CLIP_FRAMES),
+        };
+        Ok(Response::new(Box::pin(futures::stream::iter([Ok(msg)]))))
+    }
+
+    type SessionStream = BoxStream<pb::ServerMessage>;
+
+    async fn session(
+        &self,
+        req: Request<Streaming<pb::ClientMessage>>,
+    ) -> Result<Response<Self::SessionStream>, Status> {
+        let mut inbound = req.into_inner();
+        let (tx, rx) = mpsc::channel(32);
+        let me = self.clone();
+        tokio::spawn(async move {
+            let send = |m: Out| {
+                let tx = tx.clone();
+                async move {
+                    tx.send(Ok(pb::ServerMessage { msg: Some(m) }))
+                        .await
+                        .is_ok()
+                }
+            };
+            while let Ok(Some(m)) = inbound.message().await {
+                let ok = match m.msg {
+                    Some(In::Open(_)) => {
+                        send(Out::Opened(pb::Opened {
+                            session_id: "baseline".into(),
+                            joints: me.canned.joints as u32,
+                            ..Default::default()
+                        }))
+                        .await
+                    }
+                    Some(In::Perturb(p)) => {
+                        send(Out::Predicted(pb::Predicted {
+                            event_id: p.event_id,
+                            frame_time: FRAME_TIME,
+                            poses: me.poses(PREDICTED),
+                        }))
+                        .await
+                            && send(Out::Continuation(pb::Continuation {
+                                event_id: p.event_id,
+                                frame_time: FRAME_TIME,
+                                offset: 0,
+                                total: CONTINUATION as u32,
+                                poses: me.poses(CONTINUATION),
+                                last: true,
+                            }))
+                            .await
+                    }
+                    _ => true,
+                };
+                if !ok {
+                    break;
+                }
+            }
+        });
+        Ok(Response::new(Box::pin(ReceiverStream::new(rx))))
+    }
+
+    async fn resolve_skeleton(
+        &self,
+        _: Request<pb::ResolveSkeletonRequest>,
+    ) -> Result<Response<pb::SkeletonMapping>, Status> {
+        Err(Status::unimplemented(
+            "the baseline server maps no skeletons",
+        ))
+    }
+}
+
+/// Serves the baseline on `listener` until the process ends, on the same transport stack as
+/// recoil (tonic routes under axum, TCP_NODELAY), so the difference is recoil's own work.
+pub async fn serve(listener: tokio::net::TcpListener, joints: usize) -> anyhow::Result<()> {
+    let app = tonic::service::Routes::new(Baseline::new(joints).service()).into_axum_router();
+    super::serve(listener, app, futures::future::pending()).await?;
+    Ok(())
+}
