@@ -129,8 +129,8 @@ pub struct Outcome {
     /// Whether the motion type classified from the history was the query's (methods that
     /// classify).
     pub motion_ok: Option<bool>,
-    /// Whether the continuation's root, [`WITH_FORCE_S`] after the push, is further along the
-    /// push than the unperturbed base capture's (when the query's twin is known).
+    /// Whether the continuation's centre of mass, [`WITH_FORCE_S`] after the push, is further
+    /// along the push than the unperturbed base capture's (when the query's twin is known).
     pub with_force: Option<bool>,
 }
 
@@ -309,31 +309,35 @@ fn evaluate_query(
 }
 
 /// A judge of "moves with the force" for query `q`: true when a continuation starting at the
-/// push frame has its root further along the push (world, horizontal) [`WITH_FORCE_S`] later
-/// than the unperturbed base capture has. `None` when the query has no known twin.
+/// push frame has its centre of mass further along the push (world, horizontal)
+/// [`WITH_FORCE_S`] later than the unperturbed base capture has. `None` when the query has no
+/// known twin.
 fn moves_with_force<'a>(
     index: &'a super::Index,
     q: usize,
     push: &Perturbation,
 ) -> Option<impl Fn(&Clip) -> bool + 'a> {
+    use crate::mocap::kinematics;
     let ev = &index.events[q];
     let (b, tf) = index.twins[q]?;
-    let base = &index.clips[b].clip;
-    let query = &index.clips[ev.clip].clip;
+    let (base, rec) = (&index.clips[b].clip, &index.clips[ev.clip]);
+    let query = &rec.clip;
     let k = (WITH_FORCE_S / base.frame_time).round() as usize;
     if tf + k >= base.frames() || ev.frame >= query.frames() {
         return None;
     }
-    let poses = crate::mocap::kinematics::forward_kinematics(&query.slice(ev.frame, ev.frame + 1));
-    let heading = crate::mocap::kinematics::headings(&query.skeleton, &poses)[0];
-    let dir = heading
-        .to_world_dir(push.force)
-        .with_y(0.0)
-        .normalize_or_zero();
-    let nominal = base.root_translation[tf + k] - base.root_translation[tf];
+    let poses = kinematics::forward_kinematics(&query.slice(ev.frame, ev.frame + 1));
+    let heading = kinematics::headings(&query.skeleton, &poses)[0];
+    let dir = heading.to_world_dir(push.force).with_y(0.0).normalize_or_zero();
+    let body = BodyModel::new(&query.skeleton, rec.mass, rec.height);
+    let com = move |c: &Clip, f: usize| {
+        let (p, r) = kinematics::frame_pose(c, f);
+        body.com(&p, &r)
+    };
+    let nominal = com(base, tf + k) - com(base, tf);
     Some(move |c: &Clip| {
         let k = k.min(c.frames().saturating_sub(1));
-        let moved = c.root_translation[k] - c.root_translation[0];
+        let moved = com(c, k) - com(c, 0);
         (moved - nominal).dot(dir) > 0.0
     })
 }

@@ -60,7 +60,7 @@ pub fn to_markdown(report: &EvalReport, dataset: &str) -> String {
     let _ = writeln!(s, "# recoil evaluation\n");
     let _ = writeln!(
         s,
-        "Data: {dataset}. {} clips, {} perturbation events; {} leave-one-out queries ({} skipped: less than 0.4 s of history or 1.5 s of future in the clip). Metrics over the {:.1} s after the push; the query's whole base capture is excluded from the candidates: the capture itself and every window simulated on it, at any push time. \"with force %\": the continuation's root 0.5 s after the push is further along the push than the unperturbed base capture's (queries whose twin in the base capture is known).\n",
+        "Data: {dataset}. {} clips, {} perturbation events; {} leave-one-out queries ({} skipped: less than 0.4 s of history or 1.5 s of future in the clip). Metrics over the {:.1} s after the push; the query's whole base capture is excluded from the candidates: the capture itself and every window simulated on it, at any push time. \"with force %\": the continuation's centre of mass 0.5 s after the push is further along the push than the unperturbed base capture's (queries whose twin in the base capture is known).\n",
         report.clips, report.events, report.queries, report.skipped, report.window
     );
     let _ = writeln!(
