@@ -2,6 +2,7 @@
 //! estimated force features. Everything takes a [`crate::mocap::Clip`] in metres and a
 //! [`crate::physics::body::BodyModel`] and returns values.
 
+pub mod cyclic;
 pub mod gait;
 pub mod motion;
 pub mod perturbation;

@@ -8,26 +8,37 @@
 //! outside the support polygon no ground force explains the motion: the shortfall, expressed as
 //! an acceleration k·dist(p*, polygon) with k = (a_y + g)/h, is what an external force supplies.
 //! In flight (no foot down) every horizontal acceleration is unexplained.
+//!
+//! The feet come from the solved roles ([`crate::mocap::roles::solve`]) and the two lengths
+//! involved are shares of the skeleton's leg length (hip to knee to ankle), so a child's body or
+//! a file in other units is measured like an adult's.
 
 use glam::{Vec2, Vec3};
 
 use super::signal::quantile;
 use crate::mocap::Clip;
 use crate::mocap::kinematics::GlobalPoses;
-use crate::mocap::names::{self, Role, Side};
+use crate::mocap::names::{Role, Side};
+use crate::mocap::roles::{self, RoleMap};
 
 /// Standard gravity (m/s²).
 pub const G: f32 = 9.81;
-/// A foot is down when one of its points is within this height (m) of that point's own floor.
-pub const CONTACT_HEIGHT: f32 = 0.09;
-/// Half the width of a foot (m): the support polygon is the hull of the feet's centre lines
-/// grown by this much.
-pub const FOOT_HALF_WIDTH: f32 = 0.05;
+/// A foot is down when one of its points is within this share of the leg length of that
+/// point's own floor: 0.09 m on the adult CMU and LAFAN1 skeletons (legs of 0.83–0.90 m), the
+/// height at which their ankles and toes are still on the ground in stance.
+pub const CONTACT_HEIGHT_RATIO: f32 = 0.1;
+/// Half the width of a foot as a share of the leg length: the support polygon is the hull of
+/// the feet's centre lines grown by this much. From Winter's segment proportions (foot breadth
+/// 0.055 H, hip-to-ankle 0.491 H of the body height H): 0.0275 / 0.491 = 0.056, about 5 cm on
+/// an adult.
+pub const FOOT_HALF_WIDTH_RATIO: f32 = 0.056;
+/// Leg length (m) assumed when the roles show no leg (the adults of the shared captures).
+const DEFAULT_LEG: f32 = 0.85;
 
 /// The points of one foot: ankle (foot joint), toe joint and the End Sites of both, in order.
-fn foot_chains(clip: &Clip) -> Vec<Vec<(usize, Vec3)>> {
+fn foot_chains(clip: &Clip, map: &RoleMap) -> Vec<Vec<(usize, Vec3)>> {
     let skel = &clip.skeleton;
-    let roles = names::roles(skel);
+    let roles = &map.roles;
     [Side::Left, Side::Right]
         .into_iter()
         .filter_map(|side| {
@@ -60,14 +71,17 @@ fn foot_points(chains: &[Vec<(usize, Vec3)>], poses: &GlobalPoses, f: usize) -> 
 
 /// Unexplained horizontal acceleration (m/s², ≥ 0) per frame; see the module documentation.
 /// `com` and `accel` are the (smoothed) COM and its acceleration. Skeletons whose feet the
-/// names do not reveal give |a_xz| (no support known).
+/// roles do not reveal give |a_xz| (no support known).
 pub fn unexplained_acceleration(
     clip: &Clip,
     poses: &GlobalPoses,
     com: &[Vec3],
     accel: &[Vec3],
 ) -> Vec<f32> {
-    let chains = foot_chains(clip);
+    let map = roles::solve(&clip.skeleton);
+    let leg = map.leg_length(&clip.skeleton).unwrap_or(DEFAULT_LEG);
+    let (contact, half_width) = (CONTACT_HEIGHT_RATIO * leg, FOOT_HALF_WIDTH_RATIO * leg);
+    let chains = foot_chains(clip, &map);
     let frames = poses.frames();
     let pts: Vec<Vec<Vec<Vec3>>> = (0..frames)
         .map(|f| foot_points(&chains, poses, f))
@@ -94,7 +108,7 @@ pub fn unexplained_acceleration(
                 .filter(|(foot, fl)| {
                     foot.iter()
                         .zip(fl.iter())
-                        .any(|(p, y)| p.y < y + CONTACT_HEIGHT)
+                        .any(|(p, y)| p.y < y + contact)
                 })
                 .flat_map(|(foot, _)| foot.iter())
                 .map(|p| Vec2::new(p.x, p.z))
@@ -102,10 +116,10 @@ pub fn unexplained_acceleration(
             if down.is_empty() || !floor.is_finite() {
                 return ah.length();
             }
-            let h = (com[f].y - floor).max(0.3);
+            let h = (com[f].y - floor).max(0.35 * leg);
             let k = (a.y + G).max(1.0) / h;
             let zmp = Vec2::new(com[f].x, com[f].z) - ah / k;
-            k * (distance_to_hull(zmp, &down) - FOOT_HALF_WIDTH).max(0.0)
+            k * (distance_to_hull(zmp, &down) - half_width).max(0.0)
         })
         .collect()
 }

@@ -2,6 +2,7 @@
 
 mod client;
 pub mod db;
+mod detector;
 mod eval;
 mod ingest;
 mod inspect;
@@ -42,6 +43,8 @@ pub enum Command {
     Eval(eval::Args),
     /// Simulate pushes on the base captures (rapier): labelled BVH windows + one manifest.
     SimulatePushes(simulate::Args),
+    /// The perturbation detector on simulated pushes and clean gait, per hold-out part.
+    DetectorEval(detector::Args),
 }
 
 /// Runs a parsed command line.
@@ -55,6 +58,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Db(a) => db::run(a),
         Command::Eval(a) => eval::run(a),
         Command::SimulatePushes(a) => simulate::run(a),
+        Command::DetectorEval(a) => detector::run(a),
     }
 }
 

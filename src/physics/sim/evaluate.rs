@@ -143,3 +143,39 @@ impl Summary {
         out
     }
 }
+
+/// The detector's hold-out split of a manifest's base clips: within each family (the first
+/// path component) and motion type, clips alternate in manifest order between the tuning part
+/// (even places) and the held-out part (odd places). Returns the held-out paths. Clips the
+/// manifest itself holds out (whole families kept for evaluation) and clips with no motion
+/// type are in neither part.
+pub fn held_out_clips(m: &crate::mocap::manifest::Manifest) -> std::collections::HashSet<std::path::PathBuf> {
+    let mut seen: std::collections::HashMap<(String, crate::labels::MotionType), usize> =
+        Default::default();
+    let mut out = std::collections::HashSet::new();
+    for e in m.clips.iter().filter(|e| !e.held_out) {
+        let Some(motion) = e.motion else { continue };
+        let family = e
+            .path
+            .components()
+            .next()
+            .map_or(String::new(), |c| c.as_os_str().to_string_lossy().into_owned());
+        let k = seen.entry((family, motion)).or_default();
+        if *k % 2 == 1 {
+            out.insert(e.path.clone());
+        }
+        *k += 1;
+    }
+    out
+}
+
+/// Whether a base clip is a clean walk or run for the false-alarm count: a CMU or LAFAN1 walk
+/// or run that is not a push or stumble take.
+pub fn is_clean_gait(e: &crate::mocap::manifest::ClipEntry) -> bool {
+    use crate::labels::MotionType;
+    let p = e.path.to_string_lossy().to_lowercase();
+    matches!(e.motion, Some(MotionType::Walk | MotionType::Run))
+        && (p.starts_with("cmu/") || p.starts_with("lafan1/"))
+        && !p.contains("push")
+        && !p.contains("stumble")
+}
