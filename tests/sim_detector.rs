@@ -1,11 +1,13 @@
-//! The project's perturbation detector on simulated pushes: a sensitive setting finds strong
-//! waist pushes within the push and reads their direction; the tallies stay consistent.
+//! The project's perturbation detector on a small bounded set of simulated pushes (assisted
+//! mode, as `simulate-pushes` and `db build-sample` make them): strength B and C pushes from
+//! the four directions on a LAFAN1 walk and run. The sensitive detector must find most of them
+//! at the push frame, more than the old acceleration threshold did, and read their direction.
 
-use recoil::analysis::perturbation::DetectorConfig;
+use recoil::analysis::perturbation::{self, DetectorConfig, Statistic};
 use recoil::labels::{Direction, Exertion, Strength};
 use recoil::mocap::{Clip, LoadOptions, Scale, bvh};
 use recoil::physics::body::BodyModel;
-use recoil::physics::sim::evaluate::{self, HIT_TOLERANCE};
+use recoil::physics::sim::evaluate::{self, HIT_TOLERANCE, Outcome};
 use recoil::physics::sim::{PushSpec, SimConfig, simulate_push};
 
 fn load(rel: &str) -> Clip {
@@ -20,49 +22,113 @@ fn load(rel: &str) -> Clip {
     c
 }
 
-#[test]
-fn detector_finds_strong_simulated_pushes() {
-    let clip = load("lafan1/segments/walk1_subject1_walk2.bvh");
-    let body = BodyModel::default_for(&clip.skeleton);
-    let cfg = SimConfig::default();
-    let mut outcomes = Vec::new();
-    for (i, d) in Direction::ALL.iter().enumerate() {
-        let push = PushSpec {
-            frame: 60 + 30 * i,
-            exertion: Exertion::Waist,
-            impulse: Strength::C.nominal_impulse(),
-            direction: d.unit_force(),
-            duration: 0.1,
-        };
-        let r = simulate_push(&clip, &body, &push, &cfg).unwrap();
-        let label = (*d, Strength::C);
-        let pf = r.push_frame_in_window;
-        let o = evaluate::detect(&r.clip, &body, pf, label, 3);
-        let sensitive = DetectorConfig {
-            min_accel: 1.0,
-            min_score: 4.0,
-            ..DetectorConfig::default()
-        };
-        let os = evaluate::detect_with(&r.clip, &body, (&sensitive, None), pf, label, 3);
-        eprintln!(
-            "{d}: label frame {pf}, default {:?}, sensitive {:?}",
-            o.detected, os.detected
-        );
-        outcomes.push(os);
+/// The old sensitive setting (threshold on |a_xz| only), for comparison.
+fn threshold_only() -> DetectorConfig {
+    DetectorConfig {
+        statistic: Statistic::ComAcceleration,
+        min_accel: 1.0,
+        min_score: 4.0,
+        ..DetectorConfig::default()
     }
-    let s = evaluate::summarise(&outcomes);
-    eprintln!("{}", s.to_markdown());
-    assert_eq!(s.total, 4);
-    // Every C push (40 N·s, Δv 0.57 m/s) is found within the push by the sensitive detector,
-    // with the labelled direction.
-    assert_eq!(s.hits_during, 4, "{s:?}");
-    let diagonal: usize = (0..4).map(|k| s.direction[k][k]).sum();
-    assert_eq!(diagonal, 4, "directions: {:?}", s.direction);
-    assert!(s.hits <= s.hits_during && s.hits_during <= s.detected);
+}
+
+/// 16 pushes: 2 clips × 2 strengths × 4 directions, exertion points in turn; outcomes of each
+/// configuration against the base clip's noise level, as `simulate-pushes` reads them.
+fn outcomes(configs: &[DetectorConfig]) -> Vec<Vec<Outcome>> {
+    let clips = [
+        ("lafan1/segments/walk1_subject1_walk2.bvh", [60, 95, 130, 165]),
+        ("lafan1/segments/multipleActions1_subject1_run2.bvh", [22, 34, 46, 58]),
+    ];
+    let cfg = SimConfig::default();
+    let mut out = vec![Vec::new(); configs.len()];
+    for (path, frames) in clips {
+        let clip = load(path);
+        let body = BodyModel::default_for(&clip.skeleton);
+        let noise: Vec<_> = configs
+            .iter()
+            .map(|c| perturbation::noise_level(&clip, &body, c))
+            .collect();
+        for (k, strength) in [Strength::B, Strength::C].into_iter().enumerate() {
+            for (i, d) in Direction::ALL.iter().enumerate() {
+                let push = PushSpec {
+                    frame: frames[i],
+                    exertion: Exertion::ALL[(i + k) % Exertion::ALL.len()],
+                    impulse: strength.nominal_impulse(),
+                    direction: d.unit_force(),
+                    duration: 0.1,
+                };
+                let r = simulate_push(&clip, &body, &push, &cfg).unwrap();
+                let pf = r.push_frame_in_window;
+                let push_frames = (0.1 / clip.frame_time).round() as usize;
+                for (j, c) in configs.iter().enumerate() {
+                    let o = evaluate::detect_with(
+                        &r.clip,
+                        &body,
+                        (c, noise[j]),
+                        pf,
+                        (*d, strength),
+                        push_frames,
+                    );
+                    out[j].push(o);
+                }
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn sensitive_detector_finds_simulated_pushes_at_their_frame() {
+    let configs = [DetectorConfig::sensitive(), threshold_only()];
+    let all = outcomes(&configs);
+    let (new, old) = (evaluate::summarise(&all[0]), evaluate::summarise(&all[1]));
+    eprintln!("sensitive: {}\n{}", new.rates_line(), new.to_markdown());
+    eprintln!("threshold only: {}", old.rates_line());
+    for s in [Strength::B, Strength::C] {
+        let sel: Vec<Outcome> = all[0]
+            .iter()
+            .filter(|o| o.label_strength == s)
+            .copied()
+            .collect();
+        eprintln!("strength {s}: {}", evaluate::summarise(&sel).rates_line());
+    }
+    assert_eq!(new.total, 16);
+    assert!(new.hits <= new.hits_during && new.hits_during <= new.detected);
+    // Measured: 12 of 16 at the push frame ±2 (threshold only: 4 of 16).
+    assert!(new.hits >= 10, "{new:?}");
+    assert!(new.hits >= old.hits + 4, "sensitive {} vs threshold only {}", new.hits, old.hits);
+    // A push found within it is read from the side it came from.
+    let diagonal: usize = (0..4).map(|k| new.direction[k][k]).sum();
+    assert!(diagonal * 10 >= new.hits_during * 9, "directions {:?}", new.direction);
     assert!(
-        outcomes
+        all[0]
             .iter()
             .filter(|o| o.hit())
-            .all(|o| { o.detected.unwrap().0.abs_diff(o.label_frame) <= HIT_TOLERANCE })
+            .all(|o| o.detected.unwrap().0.abs_diff(o.label_frame) <= HIT_TOLERANCE)
+    );
+}
+
+#[test]
+fn the_hold_out_split_alternates_within_each_family() {
+    let m = recoil::mocap::manifest::Manifest::load(std::path::Path::new(
+        "config/mocap-sample.toml",
+    ))
+    .unwrap();
+    let held = evaluate::held_out_clips(&m);
+    let walks: Vec<_> = m
+        .clips
+        .iter()
+        .filter(|e| e.path.starts_with("lafan1") && e.motion == Some(recoil::labels::MotionType::Walk))
+        .map(|e| held.contains(&e.path))
+        .collect();
+    assert_eq!(walks, [false, true, false]);
+    assert!(!held.iter().any(|p| p.starts_with("animdrawings")));
+    let clean = m.clips.iter().filter(|e| evaluate::is_clean_gait(e)).count();
+    assert!(clean >= 20, "{clean} clean walks and runs");
+    assert!(
+        m.clips
+            .iter()
+            .filter(|e| evaluate::is_clean_gait(e))
+            .all(|e| !e.path.to_string_lossy().contains("push"))
     );
 }

@@ -66,24 +66,55 @@ pub fn stride_period(feet: &[Vec<f32>], dt: f32, lags: (f32, f32)) -> Option<f32
         .map(|i| (lo + i) as f32 * dt)
 }
 
+/// Stride period per frame (s): [`stride_period`] over stretches of `span` seconds centred
+/// every half second (the whole series when it is shorter), each frame taking the nearest
+/// stretch's. A run that changes speed or turns keeps a period where one figure for the whole
+/// clip would correlate poorly.
+pub fn local_periods(feet: &[Vec<f32>], dt: f32, lags: (f32, f32), span: f32) -> Vec<Option<f32>> {
+    let n = feet.first().map_or(0, Vec::len);
+    let len = ((span / dt).round() as usize).max(2);
+    if n <= len {
+        return vec![stride_period(feet, dt, lags); n];
+    }
+    let hop = ((0.5 / dt).round() as usize).max(1);
+    let starts: Vec<usize> = (0..=(n - len)).step_by(hop).collect();
+    let periods: Vec<Option<f32>> = starts
+        .iter()
+        .map(|&s| {
+            let part: Vec<Vec<f32>> = feet.iter().map(|h| h[s..s + len].to_vec()).collect();
+            stride_period(&part, dt, lags)
+        })
+        .collect();
+    (0..n)
+        .map(|t| {
+            let k = (t.saturating_sub(len / 2) + hop / 2) / hop;
+            periods[k.min(periods.len() - 1)]
+        })
+        .collect()
+}
+
 /// Cyclic residual per frame (see the module documentation). `accel` is the horizontal
-/// acceleration in the heading frame (+X lateral), `period` the stride (s), `shift` the time
-/// shift searched either side of each copy (s); only frames in `valid` serve as copies. A frame
-/// with no copy in range keeps its own |a_xz| (nothing predicts it).
+/// acceleration in the heading frame (+X lateral), `periods` the stride (s) per frame (None: no
+/// cycle there), `shift` the time shift searched either side of each copy as a share of the
+/// stride; only frames in `valid` serve as copies. A frame with no period or no copy in range
+/// keeps its own |a_xz| (nothing predicts it).
 pub fn residual(
     accel: &[Vec3],
     dt: f32,
-    period: f32,
+    periods: &[Option<f32>],
     shift: f32,
     valid: (usize, usize),
 ) -> Vec<f32> {
-    let s = (shift / dt).round() as i64;
     let mirror = |v: Vec3| Vec3::new(-v.x, 0.0, v.z);
     let flat = |v: Vec3| Vec3::new(v.x, 0.0, v.z);
     (0..accel.len())
         .map(|t| {
             let a = flat(accel[t]);
             let mut best = f32::INFINITY;
+            let Some(period) = periods[t] else {
+                return a.length();
+            };
+            let s = (shift * period / dt).round() as i64;
             for (k, mirrored) in COPIES {
                 let centre = t as i64 + (k * period / dt).round() as i64;
                 for c in centre - s..=centre + s {
@@ -129,7 +160,7 @@ mod tests {
         for a in &mut acc[250..260] {
             a.z += 2.0;
         }
-        let r = residual(&acc, dt, 1.0, 0.02, (0, 500));
+        let r = residual(&acc, dt, &[Some(1.0); 500], 0.02, (0, 500));
         assert!(r[100] < 0.05 && r[400] < 0.05, "{} {}", r[100], r[400]);
         assert!(r[255] > 1.9, "{}", r[255]);
     }

@@ -4,6 +4,7 @@
 
 pub mod cyclic;
 pub mod gait;
+pub mod jump;
 pub mod motion;
 pub mod perturbation;
 pub mod signal;

@@ -40,6 +40,10 @@ pub struct Args {
     pub smoothing: Option<f32>,
     #[arg(long)]
     pub cycle_shift: Option<f32>,
+    #[arg(long)]
+    pub jump_window: Option<f32>,
+    #[arg(long)]
+    pub earliest_share: Option<f32>,
     #[arg(long, value_enum)]
     pub statistic: Option<StatArg>,
     /// Also list every false alarm and every missed B/C push.
@@ -59,6 +63,8 @@ pub enum StatArg {
     ComAcceleration,
     Unexplained,
     Cyclic,
+    Jump,
+    JumpAndCycle,
 }
 
 /// A loaded clip with its body.
@@ -123,11 +129,15 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             StatArg::ComAcceleration => Statistic::ComAcceleration,
             StatArg::Unexplained => Statistic::Unexplained,
             StatArg::Cyclic => Statistic::Cyclic,
+            StatArg::Jump => Statistic::Jump,
+            StatArg::JumpAndCycle => Statistic::JumpAndCycle,
         };
     }
     cfg.min_score = args.min_score.unwrap_or(cfg.min_score);
     cfg.smoothing = args.smoothing.unwrap_or(cfg.smoothing);
     cfg.cycle_shift = args.cycle_shift.unwrap_or(cfg.cycle_shift);
+    cfg.jump_window = args.jump_window.unwrap_or(cfg.jump_window);
+    cfg.earliest_share = args.earliest_share.unwrap_or(cfg.earliest_share);
     let thresholds = if args.min_accel.is_empty() {
         vec![cfg.min_accel]
     } else {

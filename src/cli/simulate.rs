@@ -144,9 +144,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .with_context(|| format!("writing {}", path.display()))?;
     let motions: Vec<MotionType> = jobs.iter().map(|j| bases[j.clip].motion).collect();
     let report = format!(
-        "## Default detector\n\n{}{}\n## Sensitive detector (min_accel {}, min_score {})\n\n{}{}",
+        "## Default detector\n\n{}{}\n## Sensitive detector ({:?}, min_accel {}, min_score {})\n\n{}{}",
         evaluate::summarise(&outcomes).to_markdown(),
         breakdown(&outcomes, &motions),
+        sensitive().statistic,
         sensitive().min_accel,
         sensitive().min_score,
         evaluate::summarise(&sensitive_outcomes).to_markdown(),
@@ -178,14 +179,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// A more sensitive detector than the default (whose 4 m/s² floor is above what pushes of
-/// band A and most of B cause on a 70 kg body), reported beside it.
+/// The sensitive detector ([`DetectorConfig::sensitive`]), reported beside the default (whose
+/// 3.6 m/s² floor is above what pushes of band A and most of B cause on a 70 kg body).
 fn sensitive() -> DetectorConfig {
-    DetectorConfig {
-        min_accel: 1.0,
-        min_score: 4.0,
-        ..DetectorConfig::default()
-    }
+    DetectorConfig::sensitive()
 }
 
 /// Hit rates per motion type and per strength level.

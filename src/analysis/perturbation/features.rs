@@ -37,7 +37,11 @@ pub(super) fn features_at(
     let delta_v = heading.to_local_dir(dv_world);
     let impulse = body.total_mass * horizontal(dv_world).length();
     let duration = (left + right + 1) as f32 * dt;
-    let onset = onset(&s.accel, f, left);
+    let onset = if cfg.statistic.peaks_at_onset() {
+        f
+    } else {
+        onset(&s.accel, f, left)
+    };
     Detection {
         frame: onset,
         time: onset as f32 * dt,

@@ -34,6 +34,19 @@ pub enum Statistic {
     /// How far the COM acceleration (heading frame) is from the same phase of the neighbouring
     /// gait cycles ([`super::cyclic::residual`]); |a_xz| when the motion shows no cycle.
     Cyclic,
+    /// The jump of the COM acceleration at a frame ([`super::jump::jumps`]), compared with
+    /// the same phase of the neighbouring gait cycles when the motion has any.
+    Jump,
+    /// The smaller of [`Statistic::Jump`] and the largest [`Statistic::Cyclic`] residual over
+    /// the following `jump_window`: a push both starts abruptly and leaves the gait's cycle.
+    JumpAndCycle,
+}
+
+impl Statistic {
+    /// Whether the statistic peaks where the push lands (a jump) rather than in its middle.
+    pub fn peaks_at_onset(self) -> bool {
+        matches!(self, Statistic::Jump | Statistic::JumpAndCycle)
+    }
 }
 
 /// Tuning of the detector; [`Default`] holds the documented values.
@@ -59,20 +72,47 @@ pub struct DetectorConfig {
     pub stride_range: (f32, f32),
     /// Time shift searched either side of each cycle copy, as a share of the stride.
     pub cycle_shift: f32,
+    /// Frames each side of a jump are fitted over this many seconds ([`Statistic::Jump`]).
+    pub jump_window: f32,
+    /// Length (s) of the stretches over which the stride period is estimated locally.
+    pub period_span: f32,
+    /// Of the candidates up to `refractory` before the strongest one in a window, the earliest
+    /// that reaches this share of its statistic is the push (a push's end jumps as far as its
+    /// start, the other way).
+    pub earliest_share: f32,
 }
 
 impl Default for DetectorConfig {
     fn default() -> Self {
         Self {
-            statistic: Statistic::Cyclic,
+            statistic: Statistic::ComAcceleration,
             smoothing: 0.05,
             edge: 0.25,
             min_score: 5.0,
-            min_accel: 1.0,
+            min_accel: 3.6,
             refractory: 1.0,
             window: 0.15,
             stride_range: (1.3, 7.0),
             cycle_shift: 0.05,
+            jump_window: 0.1,
+            period_span: 4.0,
+            earliest_share: 0.6,
+        }
+    }
+}
+
+impl DetectorConfig {
+    /// The sensitive setting: [`Statistic::JumpAndCycle`] on a lightly smoothed COM (σ 0.025 s),
+    /// robust z ≥ 6 and a 0.8 m/s² floor. It finds most B and C pushes of the simulated set but
+    /// raises 6–8 false alarms per minute on clean gait (see the module documentation), so it
+    /// reads labelled windows and is not the default.
+    pub fn sensitive() -> Self {
+        Self {
+            statistic: Statistic::JumpAndCycle,
+            smoothing: 0.025,
+            min_score: 6.0,
+            min_accel: 0.8,
+            ..Self::default()
         }
     }
 }
@@ -138,15 +178,37 @@ fn leg_of(clip: &Clip, roles: &RoleMap) -> f32 {
     roles.leg_length(&clip.skeleton).unwrap_or(0.85)
 }
 
-/// The stride period (s) of a clip from its feet's heights; see [`cyclic::stride_period`].
-fn period_of(clip: &Clip, poses: &GlobalPoses, roles: &RoleMap, cfg: &DetectorConfig) -> Option<f32> {
-    let unit = (leg_of(clip, roles) / G).sqrt();
-    let feet: Vec<Vec<f32>> = (0..clip.skeleton.len())
+/// The feet's heights per frame (one series per foot joint of the roles).
+fn foot_heights(clip: &Clip, poses: &GlobalPoses, roles: &RoleMap) -> Vec<Vec<f32>> {
+    (0..clip.skeleton.len())
         .filter(|&j| roles.roles[j].0 == Role::Foot)
         .map(|j| (0..poses.frames()).map(|f| poses.position(f, j).y).collect())
-        .collect();
-    let range = (cfg.stride_range.0 * unit, cfg.stride_range.1 * unit);
-    cyclic::stride_period(&feet, clip.frame_time, range)
+        .collect()
+}
+
+/// Stride periods (s) searched, from the leg length.
+fn stride_lags(clip: &Clip, roles: &RoleMap, cfg: &DetectorConfig) -> (f32, f32) {
+    let unit = (leg_of(clip, roles) / G).sqrt();
+    (cfg.stride_range.0 * unit, cfg.stride_range.1 * unit)
+}
+
+/// The stride period (s) per frame: local estimates ([`cyclic::local_periods`]), and where
+/// there is none, `fallback` (a longer stretch's figure) or the whole clip's.
+fn periods_of(
+    clip: &Clip,
+    poses: &GlobalPoses,
+    roles: &RoleMap,
+    cfg: &DetectorConfig,
+    fallback: Option<f32>,
+) -> (Vec<Option<f32>>, Option<f32>) {
+    let feet = foot_heights(clip, poses, roles);
+    let lags = stride_lags(clip, roles, cfg);
+    let whole = cyclic::stride_period(&feet, clip.frame_time, lags);
+    let local = cyclic::local_periods(&feet, clip.frame_time, lags, cfg.period_span);
+    let fill = whole.or(fallback);
+    let per: Vec<Option<f32>> = local.into_iter().map(|p| p.or(fill)).collect();
+    let per = if per.len() == poses.frames() { per } else { vec![fill; poses.frames()] };
+    (per, whole)
 }
 
 fn signals(clip: &Clip, body: &BodyModel, cfg: &DetectorConfig, period: Option<f32>) -> Signals {
@@ -162,16 +224,26 @@ fn signals(clip: &Clip, body: &BodyModel, cfg: &DetectorConfig, period: Option<f
     let accel = match cfg.statistic {
         Statistic::ComAcceleration => com_accel.clone(),
         Statistic::Unexplained => unexplained_acceleration(clip, &poses, &com, &acc3),
-        Statistic::Cyclic => {
-            used_period = period.or_else(|| period_of(clip, &poses, &roles, cfg));
-            match used_period {
-                Some(p) => {
-                    let local: Vec<Vec3> =
-                        acc3.iter().zip(&headings).map(|(a, h)| h.to_local_dir(*a)).collect();
-                    let valid = interior(local.len(), dt, cfg);
-                    cyclic::residual(&local, dt, p, cfg.cycle_shift * p, valid)
+        stat => {
+            let (per, whole) = periods_of(clip, &poses, &roles, cfg, period);
+            used_period = whole;
+            let local: Vec<Vec3> =
+                acc3.iter().zip(&headings).map(|(a, h)| h.to_local_dir(*a)).collect();
+            let w = (cfg.jump_window / dt).round() as usize;
+            let valid = interior(local.len(), dt, cfg);
+            let cyc = || cyclic::residual(&local, dt, &per, cfg.cycle_shift, valid);
+            let jump = || {
+                let j = super::jump::jumps(&local, w);
+                cyclic::residual(&j, dt, &per, cfg.cycle_shift, valid)
+            };
+            match stat {
+                Statistic::Cyclic => cyc(),
+                Statistic::Jump => jump(),
+                _ => {
+                    let c = cyc();
+                    let ahead = |t: usize| c[t..(t + w + 1).min(c.len())].iter().copied().fold(0.0, f32::max);
+                    jump().iter().enumerate().map(|(t, j)| j.min(ahead(t))).collect()
                 }
-                None => com_accel.clone(),
             }
         }
     };
@@ -251,10 +323,14 @@ pub fn detect_window(
 ) -> Option<Detection> {
     let s = signals(window, body, cfg, noise.and_then(|n| n.period));
     let noise = noise.or_else(|| noise_of(&s, window.frame_time, cfg))?;
-    candidates(&s.accel, window.frame_time, cfg, &noise)
+    let c = candidates(&s.accel, window.frame_time, cfg, &noise);
+    let best = *c.iter().max_by(|a, b| s.accel[**a].total_cmp(&s.accel[**b]))?;
+    let reach = (cfg.refractory / window.frame_time).round() as usize;
+    let first = c
         .into_iter()
-        .map(|f| features::features_at(window, body, cfg, &s, &noise, f))
-        .max_by(|a, b| a.score.total_cmp(&b.score))
+        .find(|&f| f + reach >= best && s.accel[f] >= cfg.earliest_share * s.accel[best])
+        .unwrap_or(best);
+    Some(features::features_at(window, body, cfg, &s, &noise, first))
 }
 
 /// Local maxima of the statistic that pass both thresholds, edges excluded.
@@ -271,3 +347,15 @@ fn candidates(accel: &[f32], dt: f32, cfg: &DetectorConfig, noise: &NoiseLevel) 
         .collect()
 }
 
+
+/// The per-frame series behind a detection, for reports and plots: |a_xz| of the smoothed COM
+/// and the thresholded statistic (m/s²), and the stride period used (s).
+pub fn trace(
+    clip: &Clip,
+    body: &BodyModel,
+    cfg: &DetectorConfig,
+    period: Option<f32>,
+) -> (Vec<f32>, Vec<f32>, Option<f32>) {
+    let s = signals(clip, body, cfg, period);
+    (s.com_accel, s.accel, s.period)
+}
