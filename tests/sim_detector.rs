@@ -36,8 +36,14 @@ fn threshold_only() -> DetectorConfig {
 /// configuration against the base clip's noise level, as `simulate-pushes` reads them.
 fn outcomes(configs: &[DetectorConfig]) -> Vec<Vec<Outcome>> {
     let clips = [
-        ("lafan1/segments/walk1_subject1_walk2.bvh", [60, 95, 130, 165]),
-        ("lafan1/segments/multipleActions1_subject1_run2.bvh", [22, 34, 46, 58]),
+        (
+            "lafan1/segments/walk1_subject1_walk2.bvh",
+            [60, 95, 130, 165],
+        ),
+        (
+            "lafan1/segments/multipleActions1_subject1_run2.bvh",
+            [22, 34, 46, 58],
+        ),
     ];
     let cfg = SimConfig::default();
     let mut out = vec![Vec::new(); configs.len()];
@@ -96,10 +102,19 @@ fn sensitive_detector_finds_simulated_pushes_at_their_frame() {
     assert!(new.hits <= new.hits_during && new.hits_during <= new.detected);
     // Measured: 12 of 16 at the push frame ±2 (threshold only: 4 of 16).
     assert!(new.hits >= 10, "{new:?}");
-    assert!(new.hits >= old.hits + 4, "sensitive {} vs threshold only {}", new.hits, old.hits);
+    assert!(
+        new.hits >= old.hits + 4,
+        "sensitive {} vs threshold only {}",
+        new.hits,
+        old.hits
+    );
     // A push found within it is read from the side it came from.
     let diagonal: usize = (0..4).map(|k| new.direction[k][k]).sum();
-    assert!(diagonal * 10 >= new.hits_during * 9, "directions {:?}", new.direction);
+    assert!(
+        diagonal * 10 >= new.hits_during * 9,
+        "directions {:?}",
+        new.direction
+    );
     assert!(
         all[0]
             .iter()
@@ -110,20 +125,25 @@ fn sensitive_detector_finds_simulated_pushes_at_their_frame() {
 
 #[test]
 fn the_hold_out_split_alternates_within_each_family() {
-    let m = recoil::mocap::manifest::Manifest::load(std::path::Path::new(
-        "config/mocap-sample.toml",
-    ))
-    .unwrap();
+    let m =
+        recoil::mocap::manifest::Manifest::load(std::path::Path::new("config/mocap-sample.toml"))
+            .unwrap();
     let held = evaluate::held_out_clips(&m);
     let walks: Vec<_> = m
         .clips
         .iter()
-        .filter(|e| e.path.starts_with("lafan1") && e.motion == Some(recoil::labels::MotionType::Walk))
+        .filter(|e| {
+            e.path.starts_with("lafan1") && e.motion == Some(recoil::labels::MotionType::Walk)
+        })
         .map(|e| held.contains(&e.path))
         .collect();
     assert_eq!(walks, [false, true, false]);
     assert!(!held.iter().any(|p| p.starts_with("animdrawings")));
-    let clean = m.clips.iter().filter(|e| evaluate::is_clean_gait(e)).count();
+    let clean = m
+        .clips
+        .iter()
+        .filter(|e| evaluate::is_clean_gait(e))
+        .count();
     assert!(clean >= 20, "{clean} clean walks and runs");
     assert!(
         m.clips
@@ -131,4 +151,42 @@ fn the_hold_out_split_alternates_within_each_family() {
             .filter(|e| evaluate::is_clean_gait(e))
             .all(|e| !e.path.to_string_lossy().contains("push"))
     );
+}
+
+#[test]
+fn a_childs_walk_has_a_stride_in_leg_time_like_an_adults() {
+    // The detector's cycle search is scaled by √(leg/g) from the solved roles: a child's walk
+    // (Animated Drawings, Z-up, inches, ~1.15 m tall) and an adult's (LAFAN1, cm) both find
+    // their stride, and it spans a like number of leg-time units.
+    let mut m =
+        recoil::mocap::manifest::Manifest::load(std::path::Path::new("config/mocap-sample.toml"))
+            .unwrap();
+    m.root = recoil::mocap::data_dir();
+    let cfg = DetectorConfig {
+        statistic: Statistic::Cyclic,
+        ..DetectorConfig::default()
+    };
+    let mut legs = Vec::new();
+    for path in [
+        "animdrawings/walk/walk.bvh",
+        "lafan1/segments/walk1_subject1_walk2.bvh",
+    ] {
+        let e = m
+            .clips
+            .iter()
+            .find(|e| e.path.to_string_lossy() == path)
+            .expect("in the manifest");
+        let mut clip = bvh::read_file(m.resolve(e)).unwrap();
+        clip.apply(&m.load_options(e));
+        let (mass, height) = m.subject(e);
+        let body = BodyModel::new(&clip.skeleton, mass, height);
+        let leg = recoil::mocap::roles::leg_length(&clip.skeleton).expect("legs");
+        let (_, _, period) = perturbation::trace(&clip, &body, &cfg, None);
+        let period = period.expect("a walk has a stride");
+        let units = period / (leg / 9.81).sqrt();
+        eprintln!("{path}: leg {leg:.2} m, stride {period:.2} s = {units:.1} leg-time units");
+        assert!((2.5..6.5).contains(&units), "{path}: {units}");
+        legs.push(leg);
+    }
+    assert!(legs[0] < 0.7 && legs[1] > 0.75, "legs {legs:?}");
 }

@@ -105,11 +105,7 @@ pub fn unexplained_acceleration(
             let down: Vec<Vec2> = pts[f]
                 .iter()
                 .zip(&floors)
-                .filter(|(foot, fl)| {
-                    foot.iter()
-                        .zip(fl.iter())
-                        .any(|(p, y)| p.y < y + contact)
-                })
+                .filter(|(foot, fl)| foot.iter().zip(fl.iter()).any(|(p, y)| p.y < y + contact))
                 .flat_map(|(foot, _)| foot.iter())
                 .map(|p| Vec2::new(p.x, p.z))
                 .collect();

@@ -43,12 +43,18 @@ pub struct Args {
     #[arg(long)]
     pub jump_window: Option<f32>,
     #[arg(long)]
+    pub cycle_copies: Option<usize>,
+    #[arg(long)]
     pub earliest_share: Option<f32>,
     #[arg(long, value_enum)]
     pub statistic: Option<StatArg>,
     /// Also list every false alarm and every missed B/C push.
     #[arg(long)]
     pub list: bool,
+    /// Print the per-frame series (|a_xz| and the statistic) of the windows whose path
+    /// contains this text, with the detection, instead of the figures.
+    #[arg(long)]
+    pub dump: Option<String>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -120,7 +126,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         "part {:?}: {} base clips ({} clean walks/runs), {} simulated windows",
         args.part,
         bases.len(),
-        bases.iter().filter(|b| evaluate::is_clean_gait(&b.entry)).count(),
+        bases
+            .iter()
+            .filter(|b| evaluate::is_clean_gait(&b.entry))
+            .count(),
         windows.len()
     );
     let mut cfg = DetectorConfig::default();
@@ -137,6 +146,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     cfg.smoothing = args.smoothing.unwrap_or(cfg.smoothing);
     cfg.cycle_shift = args.cycle_shift.unwrap_or(cfg.cycle_shift);
     cfg.jump_window = args.jump_window.unwrap_or(cfg.jump_window);
+    cfg.cycle_copies = args.cycle_copies.unwrap_or(cfg.cycle_copies);
     cfg.earliest_share = args.earliest_share.unwrap_or(cfg.earliest_share);
     let thresholds = if args.min_accel.is_empty() {
         vec![cfg.min_accel]
@@ -144,6 +154,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         args.min_accel.clone()
     };
     println!("{cfg:?}");
+    if let Some(pat) = &args.dump {
+        cfg.min_accel = thresholds[0];
+        dump(&cfg, &bases, &windows, pat);
+        return Ok(ExitCode::SUCCESS);
+    }
     for t in thresholds {
         let c = DetectorConfig {
             min_accel: t,
@@ -164,7 +179,10 @@ fn report(cfg: &DetectorConfig, bases: &[Loaded], windows: &[Loaded], list: bool
         .par_iter()
         .map(|w| {
             let src = w.entry.source.as_ref().expect("filtered on source");
-            let i = bases.iter().position(|b| &b.entry.path == src).expect("base");
+            let i = bases
+                .iter()
+                .position(|b| &b.entry.path == src)
+                .expect("base");
             let p = &w.entry.perturbations[0];
             let push_frames = (p.duration / w.clip.frame_time).round() as usize;
             let o = evaluate::detect_with(
@@ -184,7 +202,11 @@ fn report(cfg: &DetectorConfig, bases: &[Loaded], windows: &[Loaded], list: bool
         .filter(|b| evaluate::is_clean_gait(&b.entry))
         .map(|b| {
             let d = perturbation::detect_with(&b.clip, &b.body, cfg);
-            (b.entry.path.to_string_lossy().into_owned(), b.clip.duration(), d)
+            (
+                b.entry.path.to_string_lossy().into_owned(),
+                b.clip.duration(),
+                d,
+            )
         })
         .collect();
     let n: usize = alarms.iter().map(|a| a.2.len()).sum();
@@ -194,7 +216,12 @@ fn report(cfg: &DetectorConfig, bases: &[Loaded], windows: &[Loaded], list: bool
         let k = s.len().max(1) as f32;
         let hit = s.iter().filter(|o| o.1.hit()).count() as f32;
         let dur = s.iter().filter(|o| o.1.hit_during()).count() as f32;
-        format!("{:3.0}/{:3.0}% (n {})", 100.0 * hit / k, 100.0 * dur / k, s.len())
+        format!(
+            "{:3.0}/{:3.0}% (n {})",
+            100.0 * hit / k,
+            100.0 * dur / k,
+            s.len()
+        )
     };
     let mut out = format!(
         "min_accel {:.2}: ±2 / within  A {}  B {}  C {}  | false alarms {n} in {minutes:.1} min = {:.2}/min\n",
@@ -221,7 +248,10 @@ fn report(cfg: &DetectorConfig, bases: &[Loaded], windows: &[Loaded], list: bool
                 );
             }
         }
-        for (_, o, p) in outcomes.iter().filter(|o| o.1.label_strength != Strength::A) {
+        for (_, o, p) in outcomes
+            .iter()
+            .filter(|o| o.1.label_strength != Strength::A)
+        {
             if !o.hit() {
                 out += &format!(
                     "    miss {p} label {} got {:?}\n",
@@ -231,4 +261,28 @@ fn report(cfg: &DetectorConfig, bases: &[Loaded], windows: &[Loaded], list: bool
         }
     }
     out
+}
+
+/// The per-frame series of matching windows (every frame at 30 fps, every 4th above).
+fn dump(cfg: &DetectorConfig, bases: &[Loaded], windows: &[Loaded], pat: &str) {
+    for w in windows
+        .iter()
+        .filter(|w| w.entry.path.to_string_lossy().contains(pat))
+    {
+        let src = w.entry.source.as_ref().expect("filtered on source");
+        let b = bases.iter().find(|b| &b.entry.path == src).expect("base");
+        let noise = perturbation::noise_level(&b.clip, &b.body, cfg);
+        let (acc, stat, period) =
+            perturbation::trace(&w.clip, &w.body, cfg, noise.and_then(|n| n.period));
+        let det = perturbation::detect_window(&w.clip, &w.body, cfg, noise);
+        println!(
+            "{}: label frame {}, {noise:?}, period {period:?}\n  {det:?}",
+            w.entry.path.display(),
+            w.entry.perturbations[0].frame
+        );
+        let step = if w.clip.frame_time < 0.02 { 4 } else { 1 };
+        for f in (0..w.clip.frames()).step_by(step) {
+            println!("  {f:4} |a| {:6.2} stat {:6.2}", acc[f], stat[f]);
+        }
+    }
 }

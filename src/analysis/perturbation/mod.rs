@@ -1,26 +1,78 @@
 //! Perturbation detection: the frames where an external force acts, from the second derivative
 //! of the whole-body centre of mass (the paper's section IV), with estimated force features.
 //!
-//! (Method and measured figures: rewritten below once re-measured.)
+//! Method, per clip (metres, any frame rate, any skeleton the role solver maps):
+//! 1. The COM per frame from the body model ([`momentum::whole_body`]), smoothed with a Gaussian
+//!    of [`DetectorConfig::smoothing`] seconds, differentiated twice. The horizontal part of its
+//!    acceleration feeds one of four statistics ([`Statistic`]):
+//!    - `ComAcceleration` (the default): |a_xz| itself;
+//!    - `Cyclic`: the distance of a_xz (heading frame) from the same phase of the neighbouring
+//!      gait cycles ([`super::cyclic`]; stride period from the feet of the solved roles, locally
+//!      over [`DetectorConfig::period_span`] s, searched in a range scaled by √(leg/g));
+//!    - `Jump`: the same comparison applied to the jump of a_xz at each frame
+//!      ([`super::jump`]: straight-line extrapolations from [`DetectorConfig::jump_window`] s
+//!      either side; a push switches a force on within a frame, gait ramps its forces);
+//!    - `JumpAndCycle` ([`DetectorConfig::sensitive`]): the smaller of the jump and the largest
+//!      cyclic residual over the following jump window: a push starts abruptly *and* leaves the
+//!      cycle, a touchdown starts abruptly but comes back every stride;
+//!    - `Unexplained`: the part no ground force inside the support polygon explains
+//!      ([`super::support`]).
+//! 2. The clip's own noise: median and 1.4826·MAD of the statistic over the clip, edges excluded
+//!    (one-sided differences and the truncated kernel make the first and last
+//!    [`DetectorConfig::edge`] seconds unreliable). The score of a frame is its robust z-score.
+//! 3. A detection is a local maximum with score ≥ [`DetectorConfig::min_score`] and statistic ≥
+//!    [`DetectorConfig::min_accel`] (an absolute floor: a short clip of steady walking has a
+//!    tiny MAD), at least [`DetectorConfig::refractory`] seconds after the previous one. In a
+//!    window ([`detect_window`]) the earliest candidate within the refractory time before the
+//!    strongest that reaches [`DetectorConfig::earliest_share`] of it is taken (a push's end
+//!    jumps as far as its start).
+//! 4. The push lands at the peak of a jump statistic, else at the peak's onset: its steepest
+//!    rise within the run above half its height before it.
+//! 5. Features over the peak (above half its height, widened by the smoothing, at most
+//!    ±[`DetectorConfig::window`] s): Δv of the COM in the heading frame of the peak frame
+//!    (→ direction); the impulse m·|Δv_xz| (N·s, → strength); the struck segment: of the
+//!    exertion joints of the solved roles ([`exertion_joint`]), the one whose own velocity
+//!    change along Δv is largest.
+//!
+//! Nothing here is a skeleton's constant: feet and exertion joints come from
+//! [`crate::mocap::roles::solve`], the stride range from the leg length; accelerations (m/s²)
+//! need no scaling, bodies of any size that move alike (equal Froude number) accelerate alike.
+//!
+//! Measured (`recoil simulate-pushes --preset sample --seed 1|2`, assisted mode, then
+//! `recoil detector-eval`; tuned on seed 1 over the tuning half of the base clips, figures on
+//! seed 2 over the held-out half; push frame ±2 frames / within the push; false alarms on the
+//! part's clean CMU and LAFAN1 walks and runs, 2.0 and 1.6 minutes):
+//!
+//! | setting | part | A | B | C | false alarms |
+//! |---|---|---|---|---|---|
+//! | default | tune | 0 / 0 % | 2 / 2 % | 31 / 31 % | 1.0 /min |
+//! | default | held out | 0 / 2 % | 2 / 2 % | 34 / 36 % | 2.5 /min |
+//! | sensitive | tune | 0 / 2 % | 40 / 50 % | 73 / 77 % | 6.0 /min |
+//! | sensitive | held out | 2 / 9 % | 30 / 34 % | 57 / 75 % | 8.1 /min |
+//!
+//! The targets (≥ 90 % of B and C and ≥ 60 % of A at ±2 frames, ≤ 0.5 false alarms a minute)
+//! are not met. Per motion (sensitive, held out): walks B 57 %, C 57 % (79 % within the
+//! push); runs B 21 %, C 57 %; jumps B 12 %, C 56 %. What stands in the way: strength A is
+//! 1.3 m/s² for 0.1 s, below the stride-to-stride variation of gait's own acceleration; CMU's
+//! 120 Hz captures jitter by ~1 m/s² from frame to frame at light smoothing; an irregular LAFAN1
+//! run (run2_subject4_run2) changes its stride often enough that its touchdowns are not cancelled
+//! by the neighbouring cycles (most of the false alarms); single jumps have no cycle at all. At
+//! the default's false-alarm rate the new statistics find no more than |a_xz| does, so the
+//! default stays |a_xz| with its 3.6 m/s² floor (clean CMU walks and runs ≤ 3.0 m/s², LAFAN1
+//! walks ≤ 3.49 m/s²; tests/foundation_analysis.rs).
 
 mod features;
+mod signals;
 
 use glam::Vec3;
 use serde::Serialize;
 
-use super::cyclic;
-use super::signal::{derivative, horizontal, median_mad, smooth};
-use super::support::unexplained_acceleration;
+use super::signal::median_mad;
 use crate::mocap::Clip;
-use crate::mocap::kinematics::{self, GlobalPoses, Heading};
-use crate::mocap::names::Role;
-use crate::mocap::roles::{self, RoleMap};
-use crate::physics::{body::BodyModel, momentum};
+use crate::physics::body::BodyModel;
+use signals::{Signals, signals};
 
 pub use features::exertion_joint;
-
-/// Standard gravity (m/s²), the unit of the leg-length time scale √(leg/g).
-const G: f32 = 9.81;
 
 /// Which per-frame statistic the detector thresholds.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -72,6 +124,8 @@ pub struct DetectorConfig {
     pub stride_range: (f32, f32),
     /// Time shift searched either side of each cycle copy, as a share of the stride.
     pub cycle_shift: f32,
+    /// How many cycle copies are compared, nearest first (see [`super::cyclic::residual`]).
+    pub cycle_copies: usize,
     /// Frames each side of a jump are fitted over this many seconds ([`Statistic::Jump`]).
     pub jump_window: f32,
     /// Length (s) of the stretches over which the stride period is estimated locally.
@@ -94,6 +148,7 @@ impl Default for DetectorConfig {
             window: 0.15,
             stride_range: (1.3, 7.0),
             cycle_shift: 0.05,
+            cycle_copies: 8,
             jump_window: 0.1,
             period_span: 4.0,
             earliest_share: 0.6,
@@ -158,108 +213,8 @@ pub struct Detection {
     pub force: Vec3,
 }
 
-/// The per-frame signals the detector works on.
-struct Signals {
-    poses: GlobalPoses,
-    roles: RoleMap,
-    headings: Vec<Heading>,
-    velocity: Vec<Vec3>,
-    /// |a_xz| of the smoothed COM (m/s²).
-    com_accel: Vec<f32>,
-    /// The thresholded statistic (m/s²).
-    accel: Vec<f32>,
-    /// The stride period (s) used by [`Statistic::Cyclic`].
-    period: Option<f32>,
-}
-
-/// Leg length (m) of a clip's skeleton from its roles; the adult figure of the shared captures
-/// when no leg is found.
-fn leg_of(clip: &Clip, roles: &RoleMap) -> f32 {
-    roles.leg_length(&clip.skeleton).unwrap_or(0.85)
-}
-
-/// The feet's heights per frame (one series per foot joint of the roles).
-fn foot_heights(clip: &Clip, poses: &GlobalPoses, roles: &RoleMap) -> Vec<Vec<f32>> {
-    (0..clip.skeleton.len())
-        .filter(|&j| roles.roles[j].0 == Role::Foot)
-        .map(|j| (0..poses.frames()).map(|f| poses.position(f, j).y).collect())
-        .collect()
-}
-
-/// Stride periods (s) searched, from the leg length.
-fn stride_lags(clip: &Clip, roles: &RoleMap, cfg: &DetectorConfig) -> (f32, f32) {
-    let unit = (leg_of(clip, roles) / G).sqrt();
-    (cfg.stride_range.0 * unit, cfg.stride_range.1 * unit)
-}
-
-/// The stride period (s) per frame: local estimates ([`cyclic::local_periods`]), and where
-/// there is none, `fallback` (a longer stretch's figure) or the whole clip's.
-fn periods_of(
-    clip: &Clip,
-    poses: &GlobalPoses,
-    roles: &RoleMap,
-    cfg: &DetectorConfig,
-    fallback: Option<f32>,
-) -> (Vec<Option<f32>>, Option<f32>) {
-    let feet = foot_heights(clip, poses, roles);
-    let lags = stride_lags(clip, roles, cfg);
-    let whole = cyclic::stride_period(&feet, clip.frame_time, lags);
-    let local = cyclic::local_periods(&feet, clip.frame_time, lags, cfg.period_span);
-    let fill = whole.or(fallback);
-    let per: Vec<Option<f32>> = local.into_iter().map(|p| p.or(fill)).collect();
-    let per = if per.len() == poses.frames() { per } else { vec![fill; poses.frames()] };
-    (per, whole)
-}
-
-fn signals(clip: &Clip, body: &BodyModel, cfg: &DetectorConfig, period: Option<f32>) -> Signals {
-    let dt = clip.frame_time;
-    let poses = kinematics::forward_kinematics(clip);
-    let roles = roles::solve(&clip.skeleton);
-    let headings = kinematics::headings(&clip.skeleton, &poses);
-    let com = smooth(&momentum::whole_body(body, &poses, dt).com, dt, cfg.smoothing);
-    let velocity = derivative(&com, dt);
-    let acc3 = derivative(&velocity, dt);
-    let com_accel: Vec<f32> = acc3.iter().map(|a| horizontal(*a).length()).collect();
-    let mut used_period = None;
-    let accel = match cfg.statistic {
-        Statistic::ComAcceleration => com_accel.clone(),
-        Statistic::Unexplained => unexplained_acceleration(clip, &poses, &com, &acc3),
-        stat => {
-            let (per, whole) = periods_of(clip, &poses, &roles, cfg, period);
-            used_period = whole;
-            let local: Vec<Vec3> =
-                acc3.iter().zip(&headings).map(|(a, h)| h.to_local_dir(*a)).collect();
-            let w = (cfg.jump_window / dt).round() as usize;
-            let valid = interior(local.len(), dt, cfg);
-            let cyc = || cyclic::residual(&local, dt, &per, cfg.cycle_shift, valid);
-            let jump = || {
-                let j = super::jump::jumps(&local, w);
-                cyclic::residual(&j, dt, &per, cfg.cycle_shift, valid)
-            };
-            match stat {
-                Statistic::Cyclic => cyc(),
-                Statistic::Jump => jump(),
-                _ => {
-                    let c = cyc();
-                    let ahead = |t: usize| c[t..(t + w + 1).min(c.len())].iter().copied().fold(0.0, f32::max);
-                    jump().iter().enumerate().map(|(t, j)| j.min(ahead(t))).collect()
-                }
-            }
-        }
-    };
-    Signals {
-        poses,
-        roles,
-        headings,
-        velocity,
-        com_accel,
-        accel,
-        period: used_period,
-    }
-}
-
 /// Frames `[lo, hi)` away from the edges.
-fn interior(frames: usize, dt: f32, cfg: &DetectorConfig) -> (usize, usize) {
+pub(super) fn interior(frames: usize, dt: f32, cfg: &DetectorConfig) -> (usize, usize) {
     let e = (cfg.edge / dt).ceil() as usize;
     (e.min(frames), frames.saturating_sub(e).max(e.min(frames)))
 }
@@ -324,7 +279,9 @@ pub fn detect_window(
     let s = signals(window, body, cfg, noise.and_then(|n| n.period));
     let noise = noise.or_else(|| noise_of(&s, window.frame_time, cfg))?;
     let c = candidates(&s.accel, window.frame_time, cfg, &noise);
-    let best = *c.iter().max_by(|a, b| s.accel[**a].total_cmp(&s.accel[**b]))?;
+    let best = *c
+        .iter()
+        .max_by(|a, b| s.accel[**a].total_cmp(&s.accel[**b]))?;
     let reach = (cfg.refractory / window.frame_time).round() as usize;
     let first = c
         .into_iter()
@@ -346,7 +303,6 @@ fn candidates(accel: &[f32], dt: f32, cfg: &DetectorConfig, noise: &NoiseLevel) 
         })
         .collect()
 }
-
 
 /// The per-frame series behind a detection, for reports and plots: |a_xz| of the smoothed COM
 /// and the thresholded statistic (m/s²), and the stride period used (s).

@@ -149,17 +149,17 @@ impl Summary {
 /// (even places) and the held-out part (odd places). Returns the held-out paths. Clips the
 /// manifest itself holds out (whole families kept for evaluation) and clips with no motion
 /// type are in neither part.
-pub fn held_out_clips(m: &crate::mocap::manifest::Manifest) -> std::collections::HashSet<std::path::PathBuf> {
+pub fn held_out_clips(
+    m: &crate::mocap::manifest::Manifest,
+) -> std::collections::HashSet<std::path::PathBuf> {
     let mut seen: std::collections::HashMap<(String, crate::labels::MotionType), usize> =
         Default::default();
     let mut out = std::collections::HashSet::new();
     for e in m.clips.iter().filter(|e| !e.held_out) {
         let Some(motion) = e.motion else { continue };
-        let family = e
-            .path
-            .components()
-            .next()
-            .map_or(String::new(), |c| c.as_os_str().to_string_lossy().into_owned());
+        let family = e.path.components().next().map_or(String::new(), |c| {
+            c.as_os_str().to_string_lossy().into_owned()
+        });
         let k = seen.entry((family, motion)).or_default();
         if *k % 2 == 1 {
             out.insert(e.path.clone());
