@@ -31,6 +31,9 @@ pub struct Args {
     pub manifest: PathBuf,
     #[arg(long, value_enum, default_value_t = Part::All)]
     pub part: Part,
+    /// Start from the sensitive setting (`DetectorConfig::sensitive`) instead of the default.
+    #[arg(long)]
+    pub sensitive: bool,
     /// Thresholds on the statistic (m/s²) to report, comma-separated (default: the default's).
     #[arg(long, value_delimiter = ',')]
     pub min_accel: Vec<f32>,
@@ -132,7 +135,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .count(),
         windows.len()
     );
-    let mut cfg = DetectorConfig::default();
+    let mut cfg = if args.sensitive {
+        DetectorConfig::sensitive()
+    } else {
+        DetectorConfig::default()
+    };
     if let Some(s) = args.statistic {
         cfg.statistic = match s {
             StatArg::ComAcceleration => Statistic::ComAcceleration,
