@@ -24,8 +24,9 @@ use crate::mocap::roles::{self, RoleMap};
 /// Standard gravity (m/s²).
 pub const G: f32 = 9.81;
 /// A foot is down when one of its points is within this share of the leg length of that
-/// point's own floor: 0.09 m on the adult CMU and LAFAN1 skeletons (legs of 0.83–0.90 m), the
-/// height at which their ankles and toes are still on the ground in stance.
+/// point's own floor: 8.2–8.6 cm on the adult CMU and LAFAN1 skeletons (solved legs of
+/// 0.82–0.86 m), close to the fixed 9 cm it replaces (the height at which their ankles and toes
+/// are still on the ground in stance); 5.5 cm on the Animated Drawings child (leg 0.55 m).
 pub const CONTACT_HEIGHT_RATIO: f32 = 0.1;
 /// Half the width of a foot as a share of the leg length: the support polygon is the hull of
 /// the feet's centre lines grown by this much. From Winter's segment proportions (foot breadth
