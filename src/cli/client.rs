@@ -210,7 +210,7 @@ async fn play(args: Args) -> anyhow::Result<()> {
                     break;
                 }
             }
-            Out::Opened(_) => {}
+            Out::Opened(_) | Out::Error(_) => {}
         }
     }
     let mut all: Vec<pb::Pose> = frames[..=push_frame].to_vec();

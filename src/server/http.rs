@@ -1,5 +1,6 @@
-//! The HTTP side: `/healthz` (live), `/readyz` (serving), `/metrics` (Prometheus) and a small
-//! JSON API mirroring the listing calls under `/api/v1`.
+//! The HTTP side: `/healthz` (live), `/readyz` (serving), `/metrics` (Prometheus), a small
+//! JSON API mirroring the listing calls under `/api/v1`, and the `Session` stream over a
+//! WebSocket at `/api/v1/session` (see [`super::ws`]).
 
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -11,7 +12,7 @@ use axum::response::{IntoResponse, Response};
 use axum::routing::get;
 use axum::{Json, Router};
 
-use super::{Shared, catalog};
+use super::{Shared, catalog, ws};
 use crate::labels::MotionType;
 
 /// The HTTP routes.
@@ -23,6 +24,7 @@ pub fn router(shared: Arc<Shared>) -> Router {
         .route("/api/v1/skeletons", get(kinds))
         .route("/api/v1/skeletons/{topology}", get(skeleton))
         .route("/api/v1/clips", get(clips))
+        .route("/api/v1/session", get(ws::upgrade))
         .with_state(shared)
 }
 

@@ -16,6 +16,7 @@ mod session;
 pub mod skeletons;
 pub mod telemetry;
 pub mod testing;
+pub mod ws;
 
 use crate::engine;
 

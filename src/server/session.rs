@@ -1,6 +1,10 @@
 //! The `Session` stream: one task per stream drives the client's messages, the engine jobs
 //! (off the reactor, on the blocking pool) and the paced continuation frames.
 //!
+//! The task knows nothing of its transport: gRPC ([`super::grpc`]) and the WebSocket
+//! ([`super::ws`]) both hand it an [`Inbound`] stream of decoded client messages and a [`Tx`]
+//! for its replies, so validation, limits and error codes are the same on both.
+//!
 //! The task ends, freeing the session's slot at once, when the client goes away (its half of
 //! the stream errors or the response stream is dropped), on the idle timeout, on a bad message
 //! (INVALID_ARGUMENT) or a broken limit (RESOURCE_EXHAUSTED), and on server shutdown
@@ -10,10 +14,11 @@ use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
+use futures::{Stream, StreamExt};
 use tokio::sync::mpsc;
 use tokio::task::JoinHandle;
 use tokio::time::{Instant, sleep_until};
-use tonic::{Status, Streaming};
+use tonic::Status;
 
 use super::Shared;
 use super::convert;
@@ -25,7 +30,19 @@ use super::skeletons::Resolved;
 use crate::engine::{EngineError, Perturbation, Reaction, Session};
 use crate::mocap::Skeleton;
 
+/// Where a session's replies go; an `Err` is the status the session ends with (the last item).
 pub type Tx = mpsc::Sender<Result<pb::ServerMessage, Status>>;
+
+/// The client's messages as a transport decoded them, in order. `None` is a half-close; an
+/// `Err` ends the session with that status (OUT_OF_RANGE, tonic's "message too large", is
+/// reported as RESOURCE_EXHAUSTED).
+pub trait Inbound: Stream<Item = Result<pb::ClientMessage, Status>> + Unpin + Send {}
+impl<S> Inbound for S where S: Stream<Item = Result<pb::ClientMessage, Status>> + Unpin + Send {}
+
+/// The next client message; `Ok(None)` once the client half-closed.
+async fn message(inbound: &mut impl Inbound) -> Result<Option<pb::ClientMessage>, Status> {
+    inbound.next().await.transpose()
+}
 
 /// A reaction being computed.
 struct Job {
@@ -94,7 +111,7 @@ struct ClientSide {
 }
 
 /// Runs one Session stream to its end.
-pub async fn run(shared: Arc<Shared>, mut inbound: Streaming<pb::ClientMessage>, tx: Tx) {
+pub async fn run(shared: Arc<Shared>, mut inbound: impl Inbound, tx: Tx) {
     let mut driver = match open(&shared, &mut inbound, &tx).await {
         Ok(Some(d)) => d,
         Ok(None) => return,
@@ -114,14 +131,14 @@ async fn fail(tx: &Tx, status: Status) {
 /// Waits for the `open` message, checks it, takes a slot and answers `opened`.
 async fn open(
     shared: &Arc<Shared>,
-    inbound: &mut Streaming<pb::ClientMessage>,
+    inbound: &mut impl Inbound,
     tx: &Tx,
 ) -> Result<Option<Driver>, Status> {
     let limits = &shared.limits;
     let idle = Duration::from_secs_f64(limits.idle_timeout);
     let shutdown = shared.shutdown.clone();
     let first = tokio::select! {
-        m = tokio::time::timeout(idle, inbound.message()) => m,
+        m = tokio::time::timeout(idle, message(inbound)) => m,
         _ = super::stopped(shutdown.clone()) => return Err(Status::unavailable("server shutting down")),
         _ = tx.closed() => return Ok(None),
     };
@@ -131,7 +148,18 @@ async fn open(
                 "no open message within the idle timeout",
             ));
         }
-        Ok(Err(_)) | Ok(Ok(None)) => return Ok(None),
+        // A message the transport could not decode is the client's fault; any other error
+        // means it went away.
+        Ok(Err(st)) => {
+            return match st.code() {
+                tonic::Code::InvalidArgument | tonic::Code::ResourceExhausted => Err(st),
+                tonic::Code::OutOfRange => {
+                    Err(Status::resource_exhausted(st.message().to_string()))
+                }
+                _ => Ok(None),
+            };
+        }
+        Ok(Ok(None)) => return Ok(None),
         Ok(Ok(Some(pb::ClientMessage {
             msg: Some(In::Open(o)),
         }))) => o,
@@ -256,7 +284,7 @@ async fn join(
 }
 
 impl Driver {
-    async fn drive(&mut self, inbound: &mut Streaming<pb::ClientMessage>) -> Result<(), Status> {
+    async fn drive(&mut self, inbound: &mut impl Inbound) -> Result<(), Status> {
         let idle = Duration::from_secs_f64(self.shared.limits.idle_timeout);
         let shutdown = self.shared.shutdown.clone();
         let mut job: Option<Job> = None;
@@ -293,7 +321,7 @@ impl Driver {
                     }
                     last_activity = Instant::now();
                 }
-                m = inbound.message(), if !client_done => match m {
+                m = message(inbound), if !client_done => match m {
                     Ok(Some(m)) => { last_activity = Instant::now(); self.handle(m, job.is_some())?; }
                     Ok(None) => client_done = true,
                     Err(_) if self.tx.is_closed() => return Ok(()),
