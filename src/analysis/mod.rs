@@ -7,6 +7,7 @@ pub mod motion;
 pub mod perturbation;
 pub mod signal;
 pub mod support;
+pub mod trace;
 pub mod window;
 
 pub use motion::{

@@ -282,6 +282,7 @@ pub fn pb_retrieval(
         requested: Some(pb_key(q.fallback_from.as_ref().unwrap_or(&q.subset))),
         score: q.score,
         cost: q.cost,
+        delta_l: Some(pb_vec3(r.delta_l)),
         runner_ups: q
             .runner_ups
             .iter()

@@ -1,6 +1,7 @@
 //! The HTTP side: `/healthz` (live), `/readyz` (serving), `/metrics` (Prometheus), a small
-//! JSON API mirroring the listing calls under `/api/v1`, and the `Session` stream over a
-//! WebSocket at `/api/v1/session` (see [`super::ws`]).
+//! JSON API mirroring the listing calls under `/api/v1`, the `Session` stream over a WebSocket
+//! at `/api/v1/session` (see [`super::ws`]), and the viewer page at `/` with what it draws
+//! (see [`super::web`] and [`super::plots`]).
 
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -9,10 +10,10 @@ use std::sync::atomic::Ordering;
 use axum::extract::{Path, Query, State};
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
-use axum::routing::get;
+use axum::routing::{get, post};
 use axum::{Json, Router};
 
-use super::{Shared, catalog, ws};
+use super::{Shared, catalog, plots, web, ws};
 use crate::labels::MotionType;
 
 /// The HTTP routes.
@@ -24,7 +25,10 @@ pub fn router(shared: Arc<Shared>) -> Router {
         .route("/api/v1/skeletons", get(kinds))
         .route("/api/v1/skeletons/{topology}", get(skeleton))
         .route("/api/v1/clips", get(clips))
+        .route("/api/v1/clips/{id}/frames", get(plots::frames))
+        .route("/api/v1/trace", post(plots::trace))
         .route("/api/v1/session", get(ws::upgrade))
+        .merge(web::router())
         .with_state(shared)
 }
 

@@ -12,10 +12,12 @@ pub mod data;
 mod grpc;
 mod http;
 pub mod limits;
+pub mod plots;
 mod session;
 pub mod skeletons;
 pub mod telemetry;
 pub mod testing;
+mod web;
 pub mod ws;
 
 use crate::engine;

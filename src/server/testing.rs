@@ -29,9 +29,26 @@ pub fn small_files() -> anyhow::Result<Vec<(PathBuf, MotionType)>> {
 /// made-up pushes per clip (frames 40, 80, 120; labels cycling through every exertion, strength
 /// and direction), ingested into a temporary SQLite file and loaded back.
 pub async fn small_index() -> anyhow::Result<Index> {
+    static N: AtomicUsize = AtomicUsize::new(0);
+    let db = std::env::temp_dir().join(format!(
+        "recoil-test-{}-{}.db",
+        std::process::id(),
+        N.fetch_add(1, Ordering::Relaxed)
+    ));
+    small_database(&db).await?;
+    let pool = crate::store::open(&db).await?;
+    let index = crate::store::load::load_index(&pool).await?;
+    pool.close().await;
+    for ext in ["", "-wal", "-shm"] {
+        let _ = std::fs::remove_file(format!("{}{ext}", db.display()));
+    }
+    Ok(index)
+}
+
+/// Writes the database behind [`small_index`] to `db` (for tests that start `recoil serve`).
+pub async fn small_database(db: &std::path::Path) -> anyhow::Result<()> {
     use crate::labels::{Direction, Exertion, Strength};
     use crate::mocap::manifest::{ClipEntry, Manifest, PerturbationLabel};
-    static N: AtomicUsize = AtomicUsize::new(0);
     let mut n = 0usize;
     let clips = small_files()?
         .into_iter()
@@ -73,12 +90,7 @@ pub async fn small_index() -> anyhow::Result<Index> {
         ..Default::default()
     };
     let files = crate::store::ingest::manifest_files(&manifest);
-    let db = std::env::temp_dir().join(format!(
-        "recoil-test-{}-{}.db",
-        std::process::id(),
-        N.fetch_add(1, Ordering::Relaxed)
-    ));
-    let pool = crate::store::open(&db).await?;
+    let pool = crate::store::open(db).await?;
     let opts = crate::store::ingest::IngestOptions {
         manifest: Some(manifest),
         ..Default::default()
@@ -90,17 +102,13 @@ pub async fn small_index() -> anyhow::Result<Index> {
         Arc::new(crate::store::ingest::NoProgress),
     )
     .await?;
+    pool.close().await;
     anyhow::ensure!(
         report.failed.is_empty(),
         "ingest failed: {:?}",
         report.failed
     );
-    let index = crate::store::load::load_index(&pool).await?;
-    pool.close().await;
-    for ext in ["", "-wal", "-shm"] {
-        let _ = std::fs::remove_file(format!("{}{ext}", db.display()));
-    }
-    Ok(index)
+    Ok(())
 }
 
 /// The same clips without a database, for callers that want no SQLite (see

@@ -1,0 +1,181 @@
+// The protobuf wire format for the few recoil.v1 messages the page speaks (proto/recoil/v1/).
+// A schema maps field numbers to [name, kind, nested schema?, repeated?]; kinds are the wire
+// types the page needs: varint numbers, 32-bit floats, 64-bit doubles, strings, bools and nested
+// messages. Unknown fields are skipped, so a newer server still decodes. No drawing here: the
+// node tests exercise it directly.
+
+const VEC3 = { 1: ['x', 'float'], 2: ['y', 'float'], 3: ['z', 'float'] };
+const QUAT = { 1: ['x', 'float'], 2: ['y', 'float'], 3: ['z', 'float'], 4: ['w', 'float'] };
+const POSE = { 1: ['time', 'double'], 2: ['root', 'msg', VEC3], 3: ['rotations', 'msg', QUAT, true] };
+const SUBSET = {
+  1: ['motion', 'varint'], 2: ['exertion', 'varint'], 3: ['strength', 'varint'], 4: ['direction', 'varint'],
+};
+const TIMINGS = {
+  1: ['predict_us', 'varint'], 2: ['locate_us', 'varint'], 3: ['retrieve_us', 'varint'],
+  4: ['blend_us', 'varint'], 5: ['total_us', 'varint'], 6: ['classify_us', 'varint'],
+};
+const CANDIDATE = {
+  1: ['clip_id', 'varint'], 2: ['db_event_id', 'varint'], 3: ['score', 'float'], 4: ['cost', 'float'],
+};
+
+export const SCHEMA = {
+  Vec3: VEC3,
+  Quat: QUAT,
+  Pose: POSE,
+  ClipFrames: { 1: ['clip_id', 'varint'], 2: ['frame_time', 'float'], 3: ['poses', 'msg', POSE, true] },
+  Open: {
+    1: ['topology', 'string'], 2: ['mass', 'float'], 3: ['height', 'float'], 4: ['pacing', 'varint'],
+  },
+  Playhead: { 1: ['clip_id', 'varint'], 2: ['time', 'double'] },
+  Perturb: {
+    1: ['event_id', 'varint'], 2: ['exertion', 'varint'], 3: ['joint', 'string'],
+    4: ['force', 'msg', VEC3], 5: ['frame', 'varint'], 6: ['duration', 'float'],
+  },
+};
+SCHEMA.ClientMessage = {
+  1: ['open', 'msg', SCHEMA.Open], 2: ['pose', 'msg', POSE], 3: ['playhead', 'msg', SCHEMA.Playhead],
+  4: ['perturb', 'msg', SCHEMA.Perturb],
+};
+SCHEMA.ServerMessage = {
+  1: ['opened', 'msg', {
+    1: ['session_id', 'string'], 2: ['joints', 'varint'], 3: ['max_poses_per_second', 'float'],
+    4: ['max_events_per_second', 'float'], 5: ['idle_timeout', 'float'],
+  }],
+  2: ['predicted', 'msg', { 1: ['event_id', 'varint'], 2: ['frame_time', 'float'], 3: ['poses', 'msg', POSE, true] }],
+  3: ['retrieval', 'msg', {
+    1: ['event_id', 'varint'], 2: ['clip_id', 'varint'], 3: ['clip_name', 'string'],
+    4: ['db_event_id', 'varint'], 5: ['subset', 'msg', SUBSET], 6: ['fallback', 'bool'],
+    7: ['requested', 'msg', SUBSET], 8: ['score', 'float'], 9: ['runner_ups', 'msg', CANDIDATE, true],
+    10: ['timings', 'msg', TIMINGS], 11: ['layered', 'bool'], 12: ['cost', 'float'],
+    13: ['delta_l', 'msg', VEC3],
+  }],
+  4: ['continuation', 'msg', {
+    1: ['event_id', 'varint'], 2: ['frame_time', 'float'], 3: ['offset', 'varint'],
+    4: ['total', 'varint'], 5: ['poses', 'msg', POSE, true], 6: ['last', 'bool'],
+  }],
+  5: ['error', 'msg', { 1: ['code', 'varint'], 2: ['code_name', 'string'], 3: ['message', 'string'] }],
+};
+
+const WIRE = { varint: 0, bool: 0, double: 1, string: 2, msg: 2, float: 5 };
+
+/** Reads bytes of one message. */
+class Reader {
+  constructor(bytes) {
+    this.b = bytes;
+    this.view = new DataView(bytes.buffer, bytes.byteOffset, bytes.byteLength);
+    this.pos = 0;
+  }
+  varint() {
+    // Numbers up to 2^53 are exact; the page's ids and counts are far below that.
+    let v = 0, scale = 1;
+    for (let i = 0; i < 10; i++) {
+      if (this.pos >= this.b.length) throw new Error('truncated varint');
+      const byte = this.b[this.pos++];
+      v += (byte & 0x7f) * scale;
+      if (byte < 0x80) return v;
+      scale *= 128;
+    }
+    throw new Error('varint longer than 10 bytes');
+  }
+  take(n) {
+    if (this.pos + n > this.b.length) throw new Error(`truncated field: ${n} bytes past the end`);
+    const s = this.b.subarray(this.pos, this.pos + n);
+    this.pos += n;
+    return s;
+  }
+  float() { const v = this.view.getFloat32(this.pos, true); this.take(4); return v; }
+  double() { const v = this.view.getFloat64(this.pos, true); this.take(8); return v; }
+  skip(wire) {
+    if (wire === 0) this.varint();
+    else if (wire === 1) this.take(8);
+    else if (wire === 2) this.take(this.varint());
+    else if (wire === 5) this.take(4);
+    else throw new Error(`unsupported wire type ${wire}`);
+  }
+}
+
+/** Decodes `bytes` (Uint8Array) with `schema` into a plain object. */
+export function decode(schema, bytes) {
+  const r = new Reader(bytes);
+  const out = {};
+  for (const [, [name, , , repeated]] of Object.entries(schema)) if (repeated) out[name] = [];
+  while (r.pos < bytes.length) {
+    const key = r.varint();
+    const field = schema[Math.floor(key / 8)];
+    const wire = key & 7;
+    if (!field || WIRE[field[1]] !== wire) { r.skip(wire); continue; }
+    const [name, kind, nested, repeated] = field;
+    let v;
+    switch (kind) {
+      case 'varint': v = r.varint(); break;
+      case 'bool': v = r.varint() !== 0; break;
+      case 'float': v = r.float(); break;
+      case 'double': v = r.double(); break;
+      case 'string': v = new TextDecoder().decode(r.take(r.varint())); break;
+      case 'msg': v = decode(nested, r.take(r.varint())); break;
+    }
+    if (repeated) out[name].push(v); else out[name] = v;
+  }
+  return out;
+}
+
+/** Writes one message. */
+class Writer {
+  constructor() { this.parts = []; this.len = 0; }
+  push(bytes) { this.parts.push(bytes); this.len += bytes.length; }
+  varint(v) {
+    if (!(Number.isInteger(v) && v >= 0)) throw new Error(`varint ${v} is not a non-negative integer`);
+    const out = [];
+    while (v >= 0x80) { out.push((v % 128) | 0x80); v = Math.floor(v / 128); }
+    out.push(v);
+    this.push(Uint8Array.from(out));
+  }
+  fixed(bytes, set) { const b = new Uint8Array(bytes); set(new DataView(b.buffer)); this.push(b); }
+  bytes() {
+    const out = new Uint8Array(this.len);
+    let at = 0;
+    for (const p of this.parts) { out.set(p, at); at += p.length; }
+    return out;
+  }
+}
+
+/** Encodes a plain object with `schema`; fields left undefined are not written. */
+export function encode(schema, obj) {
+  const w = new Writer();
+  for (const [num, [name, kind, nested, repeated]] of Object.entries(schema)) {
+    const value = obj[name];
+    if (value === undefined || value === null) continue;
+    for (const v of repeated ? value : [value]) {
+      w.varint(Number(num) * 8 + WIRE[kind]);
+      switch (kind) {
+        case 'varint': w.varint(v); break;
+        case 'bool': w.varint(v ? 1 : 0); break;
+        case 'float': w.fixed(4, (d) => d.setFloat32(0, v, true)); break;
+        case 'double': w.fixed(8, (d) => d.setFloat64(0, v, true)); break;
+        case 'string': { const s = new TextEncoder().encode(v); w.varint(s.length); w.push(s); break; }
+        case 'msg': { const m = encode(nested, v); w.varint(m.length); w.push(m); break; }
+      }
+    }
+  }
+  return w.bytes();
+}
+
+/** One ClientMessage frame: `{open: {...}}`, `{playhead: {...}}` or `{perturb: {...}}`. */
+export const encodeClient = (msg) => encode(SCHEMA.ClientMessage, msg);
+
+/** One ServerMessage frame as `{kind, body}` (kind: opened, predicted, retrieval, …). */
+export function decodeServer(bytes) {
+  const m = decode(SCHEMA.ServerMessage, bytes);
+  const kind = Object.keys(m)[0];
+  if (!kind) throw new Error('server message with no known field set');
+  return { kind, body: m[kind] };
+}
+
+// Enum values of proto/recoil/v1/types.proto.
+export const Exertion = { back: 1, waist: 2, left_shoulder: 3, right_shoulder: 4 };
+export const ForceFrame = { world: 1, heading: 2 };
+export const Pacing = { real_time: 1, as_fast_as_possible: 2 };
+export const MOTION = ['unspecified', 'walk', 'run', 'jump'];
+export const EXERTION = ['unspecified', 'back', 'waist', 'left shoulder', 'right shoulder'];
+export const STRENGTH = ['unspecified', 'A', 'B', 'C'];
+export const DIRECTION = ['unspecified', 'front', 'back', 'left', 'right'];

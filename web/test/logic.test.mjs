@@ -1,0 +1,95 @@
+// Unit tests of the page's non-drawing logic: node --test web/test/
+import test from 'node:test';
+import assert from 'node:assert/strict';
+
+import { decode, decodeServer, encode, encodeClient, SCHEMA } from '../js/proto.js';
+import { strength, forceVector, direction, problem } from '../js/push.js';
+import { frameAt, replyFrame, FrameMeter } from '../js/timing.js';
+
+const hex = (s) => Uint8Array.from(s.match(/../g).map((b) => parseInt(b, 16)));
+
+test('a playhead encodes as protobuf does', () => {
+  // ClientMessage{playhead{clip_id: 300, time: 1.5}}: field 3 (LEN) of 11 bytes, holding
+  // field 1 varint 300 (ac 02) and field 2 double 1.5 (00..f8 3f).
+  const bytes = encodeClient({ playhead: { clip_id: 300, time: 1.5 } });
+  assert.deepEqual([...bytes], [...hex('1a0c08ac0211000000000000f83f')]);
+});
+
+test('an opened message decodes, skipping fields it does not know', () => {
+  // ServerMessage{opened{session_id "s1", joints 31, (unknown field 9 varint 7)}}.
+  const inner = hex('0a027331101f' + '4807');
+  const msg = new Uint8Array([0x0a, inner.length, ...inner]);
+  const { kind, body } = decodeServer(msg);
+  assert.equal(kind, 'opened');
+  assert.equal(body.session_id, 's1');
+  assert.equal(body.joints, 31);
+});
+
+test('poses survive a round trip with every rotation', () => {
+  const pose = {
+    time: 0.25,
+    root: { x: 1, y: 0.5, z: -2 },
+    rotations: [{ x: 0, y: 0, z: 0, w: 1 }, { x: 0.5, y: 0.5, z: 0.5, w: 0.5 }],
+  };
+  const back = decode(SCHEMA.Pose, encode(SCHEMA.Pose, pose));
+  assert.deepEqual(back, pose);
+});
+
+test('a continuation with its flags and an error frame decode', () => {
+  const cont = encode(SCHEMA.ServerMessage[4][2], {
+    event_id: 7, frame_time: 0.25, offset: 3, total: 10, poses: [], last: true,
+  });
+  const { kind, body } = decodeServer(new Uint8Array([0x22, cont.length, ...cont]));
+  assert.equal(kind, 'continuation');
+  assert.equal(body.event_id, 7);
+  assert.equal(body.last, true);
+  assert.equal(body.offset, 3);
+  const err = encode(SCHEMA.ServerMessage[5][2], { code: 3, code_name: 'INVALID_ARGUMENT', message: 'pose.root is not finite' });
+  const e = decodeServer(new Uint8Array([0x2a, err.length, ...err]));
+  assert.equal(e.kind, 'error');
+  assert.equal(e.body.code, 3);
+  assert.match(e.body.message, /not finite/);
+});
+
+test('truncated frames are refused, not misread', () => {
+  assert.throws(() => decodeServer(hex('0a05')), /truncated/);
+  assert.throws(() => decodeServer(new Uint8Array([])), /no known field/);
+});
+
+test('strength levels follow the impulse bands, scaled to the body mass', () => {
+  assert.equal(strength(100, 0.1).level, 'A'); // 10 N·s
+  assert.equal(strength(140, 0.1).level, 'B'); // 14 N·s: B's floor
+  assert.equal(strength(279, 0.1).level, 'B');
+  assert.equal(strength(280, 0.1).level, 'C');
+  assert.equal(strength(30, 0.1).below, true); // 3 N·s: under A's floor, still A
+  assert.equal(strength(30, 0.1).level, 'A');
+  // 20 N·s on a 140 kg body means what 10 N·s means on 70 kg.
+  assert.equal(strength(200, 0.1, 140).level, 'A');
+  assert.ok(Math.abs(strength(200, 0.1, 140).scaled - 10) < 1e-9);
+});
+
+test('directions map onto the heading frame as the server bins them', () => {
+  assert.deepEqual(forceVector(100, 0), { x: 0, y: 0, z: 100 });
+  assert.equal(direction(forceVector(100, 0)), 'back');
+  assert.equal(direction(forceVector(100, 90)), 'right');
+  assert.equal(direction(forceVector(100, 180)), 'front');
+  assert.equal(direction(forceVector(100, 270)), 'left');
+  assert.equal(problem(100, 0.1), null);
+  assert.match(problem(5000, 0.1), /400/);
+  assert.match(problem(100, 0), /duration/);
+  assert.match(problem(NaN, 0.1), /force/);
+});
+
+test('frame clocks loop clips and end replies', () => {
+  assert.equal(frameAt(0, 1 / 120, 100), 0);
+  assert.equal(frameAt(0.5, 0.25, 4), 2);
+  assert.equal(frameAt(1.25, 0.25, 4), 1); // looped
+  assert.equal(replyFrame(10.12, 10, 0.05, [1, 2, 3]), 2);
+  assert.equal(replyFrame(11, 10, 0.05, [1, 2, 3]), null);
+  const m = new FrameMeter(10);
+  for (let i = 0; i <= 20; i++) m.tick(i * 16);
+  const s = m.stats();
+  assert.ok(Math.abs(s.fps - 62.5) < 1e-9, `${s.fps}`);
+  assert.equal(s.worstMs, 16);
+  assert.equal(s.frames, 11);
+});
