@@ -3,6 +3,7 @@
 mod client;
 pub mod db;
 mod eval;
+mod fetch_sample;
 mod ingest;
 mod inspect;
 mod loadgen;
@@ -42,6 +43,8 @@ pub enum Command {
     Eval(eval::Args),
     /// Simulate pushes on the base captures (rapier): labelled BVH windows + one manifest.
     SimulatePushes(simulate::Args),
+    /// Download the CMU sample (md5-checked, resumable) for machines without shared/mocap.
+    FetchSample(fetch_sample::Args),
 }
 
 /// Runs a parsed command line.
@@ -55,6 +58,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Db(a) => db::run(a),
         Command::Eval(a) => eval::run(a),
         Command::SimulatePushes(a) => simulate::run(a),
+        Command::FetchSample(a) => fetch_sample::run(a),
     }
 }
 

@@ -33,7 +33,8 @@ pub fn no_mocap_help() -> String {
      The sample comes from public sources: the CMU Graphics Lab Motion Capture Database \
      (mocap.cs.cmu.edu; BVH conversions listed with their commits and md5 sums in \
      shared/mocap/cmu/SOURCES.md) and Ubisoft La Forge's LAFAN1 (CC BY-NC-ND 4.0; see \
-     shared/mocap/lafan1/SOURCES.md). Download the files named there into that layout."
+     shared/mocap/lafan1/SOURCES.md). `recoil fetch-sample` downloads the CMU part (md5-checked) \
+     into ./data, where serve looks next."
         .to_string()
 }
 
