@@ -7,6 +7,7 @@ mod fetch_sample;
 mod ingest;
 mod inspect;
 mod loadgen;
+mod render;
 mod serve;
 mod simulate;
 
@@ -45,6 +46,8 @@ pub enum Command {
     SimulatePushes(simulate::Args),
     /// Download the CMU sample (md5-checked, resumable) for machines without shared/mocap.
     FetchSample(fetch_sample::Args),
+    /// Draw a capture: a contact sheet PNG (stick figures, momentum, COM path) or a GIF.
+    Render(render::Args),
 }
 
 /// Runs a parsed command line.
@@ -59,6 +62,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Eval(a) => eval::run(a),
         Command::SimulatePushes(a) => simulate::run(a),
         Command::FetchSample(a) => fetch_sample::run(a),
+        Command::Render(a) => render::run(a),
     }
 }
 
