@@ -149,6 +149,16 @@ def run(url, shots):
         check(all(v and v != "–" for v in info.values()), f"reply panel: {info}")
         if shots:
             page.screenshot(path=os.path.join(shots, "viewer-after-push.png"))
+        # A second push on the same session: the steady-state latency (the first one also
+        # pays for the session's first engine call).
+        page.wait_for_function("window.recoil.mode === 'clip'", timeout=REPLY_MS)
+        set_range(page, "angle", 0)
+        page.click("#push")
+        page.wait_for_function("window.recoil.reply && window.recoil.reply.id === 2 && window.recoil.reply.done",
+                               timeout=REPLY_MS)
+        second = page.evaluate("window.recoil.latency")
+        # The server's own share: push received to reaction ready (Retrieval.timings.total_us).
+        server_us = page.evaluate("window.recoil.reply.retrieval.timings.total_us")
         errors = page.evaluate("window.recoil.errors")
         check(not errors, f"page errors: {errors}")
         check(not console_errors, f"console errors: {console_errors}")
@@ -158,6 +168,9 @@ def run(url, shots):
         "fps": round(fps["fps"], 1), "worst_frame_gap_ms": round(fps["worst_ms"], 1),
         "push_to_first_message_ms": round(latency.get("sendToMessageMs", -1), 2),
         "push_to_first_drawn_ms": round(latency.get("sendToDrawMs", -1), 2),
+        "second_push_to_first_message_ms": round(second.get("sendToMessageMs", -1), 2),
+        "second_push_to_first_drawn_ms": round(second.get("sendToDrawMs", -1), 2),
+        "second_push_server_ms": round(server_us / 1000, 2),
         "failures": failures,
     }
 

@@ -40,8 +40,9 @@ export class Figure {
       // Zero-length helper joints and finger bones (under 4 cm) draw nothing.
       if (joint.parent >= 0 && len >= 0.04) this.bones.push({ joint: j, parent: joint.parent });
     });
-    const material = new THREE.MeshStandardMaterial({
-      color, roughness: 0.6, transparent: opacity < 1, opacity, depthWrite: opacity >= 1,
+    // Lambert shading: far cheaper per pixel than PBR under software WebGL.
+    const material = new THREE.MeshLambertMaterial({
+      color, transparent: opacity < 1, opacity, depthWrite: opacity >= 1,
     });
     this.mesh = new THREE.InstancedMesh(new THREE.CapsuleGeometry(radius, 1, 3, 8), material, this.bones.length);
     this.mesh.castShadow = opacity >= 1;
@@ -87,6 +88,7 @@ export class View {
   constructor(canvas) {
     this.renderer = new THREE.WebGLRenderer({ canvas, antialias: false });
     this.renderer.shadowMap.enabled = true;
+    this.renderer.shadowMap.type = THREE.BasicShadowMap; // one shadow sample per pixel
     this.renderer.setPixelRatio(1);
     this.scene = new THREE.Scene();
     this.scene.background = new THREE.Color(0xeef1f4);
@@ -105,7 +107,7 @@ export class View {
     this.scene.add(sun, sun.target);
     const ground = new THREE.Mesh(
       new THREE.PlaneGeometry(200, 200),
-      new THREE.MeshStandardMaterial({ color: 0xd9dee3, roughness: 1 }),
+      new THREE.MeshLambertMaterial({ color: 0xd9dee3 }),
     );
     ground.rotation.x = -Math.PI / 2;
     ground.receiveShadow = true;
