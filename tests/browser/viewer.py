@@ -110,8 +110,7 @@ def run(url, shots):
         page.select_option("#clip", str(walk))
         page.wait_for_function(f"window.recoil.clip && window.recoil.clip.id === {walk} && window.recoil.trace",
                                timeout=LOAD_MS)
-        page.wait_for_function("document.getElementById('status').textContent.includes('session')",
-                               timeout=LOAD_MS)
+        page.wait_for_function("window.recoil.sessionId", timeout=LOAD_MS)
         page.wait_for_timeout(500)
         a = canvas_pixels(page)
         page.wait_for_timeout(400)

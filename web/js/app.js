@@ -88,7 +88,10 @@ async function selectClip(id) {
 function openSession(topology) {
   const url = `${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.host}/api/v1/session`;
   const s = new Session(url, topology, { onMessage, onEnd: (why) => status(`session closed: ${why}`) });
-  s.opened.then((o) => status(`session ${o.session_id} open`)).catch((e) => status(`session: ${e.message}`, true));
+  s.opened.then((o) => {
+    state.sessionId = o.session_id;
+    status(`session ${o.session_id} open`);
+  }).catch((e) => status(`session: ${e.message}`, true));
   return s;
 }
 
