@@ -5,9 +5,11 @@ mod client;
 pub mod db;
 mod detector;
 mod eval;
+mod fetch_sample;
 mod ingest;
 mod inspect;
 mod loadgen;
+mod render;
 mod serve;
 mod simulate;
 
@@ -48,6 +50,10 @@ pub enum Command {
     SimulatePushes(simulate::Args),
     /// The perturbation detector on simulated pushes and clean gait, per hold-out part.
     DetectorEval(detector::Args),
+    /// Download the CMU sample (md5-checked, resumable) for machines without shared/mocap.
+    FetchSample(fetch_sample::Args),
+    /// Draw a capture: a contact sheet PNG (stick figures, momentum, COM path) or a GIF.
+    Render(render::Args),
 }
 
 /// Runs a parsed command line.
@@ -63,6 +69,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Eval(a) => eval::run(a),
         Command::SimulatePushes(a) => simulate::run(a),
         Command::DetectorEval(a) => detector::run(a),
+        Command::FetchSample(a) => fetch_sample::run(a),
+        Command::Render(a) => render::run(a),
     }
 }
 
