@@ -328,7 +328,10 @@ fn moves_with_force<'a>(
     }
     let poses = kinematics::forward_kinematics(&query.slice(ev.frame, ev.frame + 1));
     let heading = kinematics::headings(&query.skeleton, &poses)[0];
-    let dir = heading.to_world_dir(push.force).with_y(0.0).normalize_or_zero();
+    let dir = heading
+        .to_world_dir(push.force)
+        .with_y(0.0)
+        .normalize_or_zero();
     let body = BodyModel::new(&query.skeleton, rec.mass, rec.height);
     let com = move |c: &Clip, f: usize| {
         let (p, r) = kinematics::frame_pose(c, f);
