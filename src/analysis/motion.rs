@@ -117,6 +117,25 @@ pub struct MotionFeatures {
     pub leg_length: f32,
 }
 
+impl MotionFeatures {
+    /// Features of a window too short to measure: every figure zero.
+    pub fn zeros(leg_length: f32) -> Self {
+        Self {
+            arm_swing_deg: 0.0,
+            root_rise: 0.0,
+            root_bob: 0.0,
+            speed: 0.0,
+            froude: 0.0,
+            flight: 0.0,
+            double_support: 0.0,
+            longest_flight_s: 0.0,
+            flights: 0,
+            flight_accel: 0.0,
+            leg_length,
+        }
+    }
+}
+
 /// Leg length (m) of a skeleton from its solved roles ([`crate::mocap::roles::leg_length`]).
 pub fn leg_length(skel: &crate::mocap::Skeleton) -> Option<f32> {
     crate::mocap::roles::leg_length(skel)
@@ -212,19 +231,7 @@ pub fn features_from_poses(
         .unwrap_or_else(|| 0.5 * quantile(&root_y, 0.5).max(1e-3))
         .max(1e-3);
     if frames < 3 {
-        return MotionFeatures {
-            arm_swing_deg: 0.0,
-            root_rise: 0.0,
-            root_bob: 0.0,
-            speed: 0.0,
-            froude: 0.0,
-            flight: 0.0,
-            double_support: 0.0,
-            longest_flight_s: 0.0,
-            flights: 0,
-            flight_accel: 0.0,
-            leg_length: leg,
-        };
+        return MotionFeatures::zeros(leg);
     }
     let dt = clip.frame_time;
     let med = quantile(&root_y, 0.5);

@@ -129,16 +129,8 @@ pub fn window_features(window: &Clip) -> MotionFeatures {
         .max(1e-3);
     let mut out = MotionFeatures {
         arm_swing_deg: f32::NAN,
-        root_rise: 0.0,
         root_bob: f32::NAN,
-        speed: 0.0,
-        froude: 0.0,
-        flight: 0.0,
-        double_support: 0.0,
-        longest_flight_s: 0.0,
-        flights: 0,
-        flight_accel: 0.0,
-        leg_length: leg,
+        ..MotionFeatures::zeros(leg)
     };
     if pelvis.len() < 3 {
         return out;

@@ -118,7 +118,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .build()?;
     let ours = rt.block_on(load(args.clone()))?;
     if !args.versus_baseline {
-        return Ok(exit(&ours));
+        return Ok(exit(ours.errors));
     }
     let (mut child, addr) = start_baseline(&args)?;
     println!("\n--- the same load against the plain baseline server ({addr}) ---");
@@ -132,15 +132,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let _ = child.wait();
     let base = base?;
     compare(&ours, &base);
-    Ok(if ours.errors + base.errors == 0 {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::FAILURE
-    })
+    Ok(exit(ours.errors + base.errors))
 }
 
-fn exit(f: &Figures) -> ExitCode {
-    if f.errors == 0 {
+/// Success when no session failed.
+fn exit(errors: u64) -> ExitCode {
+    if errors == 0 {
         ExitCode::SUCCESS
     } else {
         ExitCode::FAILURE

@@ -60,11 +60,24 @@ pub fn contacts(ankles: &[[Vec3; 2]], dt: f32, leg: f32) -> Vec<[bool; 2]> {
 /// Turns the thigh and shin of `chain` (thigh, shin, foot) so the foot joint reaches `goal`
 /// (as near as the leg's length allows), keeping the foot's world orientation.
 pub fn two_bone(skel: &Skeleton, root: Vec3, local: &mut [Quat], chain: [usize; 3], goal: Vec3) {
-    let [hip, knee, ankle] = chain;
     let mut g = vec![Quat::IDENTITY; skel.len()];
     kinematics::global_rotations_into(skel, local, &mut g);
+    two_bone_with(skel, root, local, &mut g, chain, goal);
+}
+
+/// [`two_bone`] with the pose's global orientations `g` already computed (they are updated for
+/// the thigh and shin; joints below them are left stale).
+fn two_bone_with(
+    skel: &Skeleton,
+    root: Vec3,
+    local: &mut [Quat],
+    g: &mut [Quat],
+    chain: [usize; 3],
+    goal: Vec3,
+) {
+    let [hip, knee, ankle] = chain;
     let pos = |g: &[Quat], j| kinematics::joint_position(skel, root, g, j);
-    let (a, b, c) = (pos(&g, hip), pos(&g, knee), pos(&g, ankle));
+    let (a, b, c) = (pos(g, hip), pos(g, knee), pos(g, ankle));
     let (upper, lower) = ((b - a).length(), (c - b).length());
     if upper < 1e-5 || lower < 1e-5 {
         return;
@@ -144,7 +157,7 @@ pub fn lock(
             if let Some(goal) = goal
                 && (goal - free).length() > 1e-4
             {
-                two_bone(skel, *root, local, *chain, goal);
+                two_bone_with(skel, *root, local, &mut g, *chain, goal);
             }
         }
     }

@@ -226,12 +226,18 @@ impl Retarget {
 
     /// [`Self::to_target`], with the target's global orientations.
     pub fn map_to_target(&self, root: Vec3, local: &[Quat]) -> Mapped {
+        self.map_to_target_from(root, &global_rotations(&self.source, local))
+    }
+
+    /// [`Self::map_to_target`] from the source pose's global orientations, for callers that
+    /// computed them already.
+    pub fn map_to_target_from(&self, root: Vec3, global: &[Quat]) -> Mapped {
         map(
             (&self.source, self.source_pelvis),
             (&self.target, self.target_pelvis),
             &self.to_target,
             &self.target_ref,
-            (root, local, self.scale),
+            (root, global, self.scale),
             None,
         )
     }
@@ -250,15 +256,27 @@ impl Retarget {
 
     /// [`Self::to_source`], with the source's global orientations.
     pub fn map_to_source(&self, root: Vec3, local: &[Quat], keep: Option<&[Quat]>) -> Mapped {
+        self.map_to_source_from(root, &global_rotations(&self.target, local), keep)
+    }
+
+    /// [`Self::map_to_source`] from the target pose's global orientations.
+    pub fn map_to_source_from(&self, root: Vec3, global: &[Quat], keep: Option<&[Quat]>) -> Mapped {
         map(
             (&self.target, self.target_pelvis),
             (&self.source, self.source_pelvis),
             &self.to_source,
             &self.source_ref,
-            (root, local, 1.0 / self.scale),
+            (root, global, 1.0 / self.scale),
             keep,
         )
     }
+}
+
+/// Global orientations of one pose of `skel`.
+fn global_rotations(skel: &Skeleton, local: &[Quat]) -> Vec<Quat> {
+    let mut g = vec![Quat::IDENTITY; skel.len()];
+    kinematics::global_rotations_into(skel, local, &mut g);
+    g
 }
 
 /// A pose mapped onto the other skeleton: root translation, local rotations and global
@@ -270,21 +288,19 @@ pub struct Mapped {
     pub global: Vec<Quat>,
 }
 
-/// One pose from skeleton `from` onto skeleton `to` through `pairs`, the pelvis's position
-/// scaled by `scale`. Only orientations are propagated: the one position needed is the
-/// pelvis's, along its (short) chain.
+/// One pose from skeleton `from` (its global orientations `other`) onto skeleton `to` through
+/// `pairs`, the pelvis's position scaled by `scale`. Only orientations are propagated: the one
+/// position needed is the pelvis's, along its (short) chain.
 fn map(
     (from, from_pelvis): (&Skeleton, usize),
     (to, to_pelvis): (&Skeleton, usize),
     pairs: &[Option<(usize, Quat)>],
     reference: &[Quat],
-    (root, local, scale): (Vec3, &[Quat], f32),
+    (root, other, scale): (Vec3, &[Quat], f32),
     keep: Option<&[Quat]>,
 ) -> Mapped {
-    let mut other = vec![Quat::IDENTITY; from.len()];
-    kinematics::global_rotations_into(from, local, &mut other);
-    let pelvis = kinematics::joint_position(from, root, &other, from_pelvis) * scale;
-    let global = map_globals(to, pairs, &other, reference, keep);
+    let pelvis = kinematics::joint_position(from, root, other, from_pelvis) * scale;
+    let global = map_globals(to, pairs, other, reference, keep);
     Mapped {
         root: place_root(to, to_pelvis, pelvis, &global),
         local: to_local(to, &global),

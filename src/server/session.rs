@@ -590,12 +590,12 @@ impl ClientSide {
         crate::mocap::kinematics::global_rotations_into(&r.client, &pose.rotations, &mut g);
         let lowest = r.lowest_foot(pose.root, &g);
         self.floor = Some(self.floor.map_or(lowest, |f| f.min(lowest)));
-        let (root, rotations) = r.retarget.to_target(pose.root, &pose.rotations);
+        let m = r.retarget.map_to_target_from(pose.root, &g);
         self.last = Some(pose.rotations);
         crate::engine::Pose {
             time: pose.time,
-            root,
-            rotations,
+            root: m.root,
+            rotations: m.local,
         }
     }
 

@@ -49,24 +49,22 @@ impl Resolved {
         floor: Option<f32>,
     ) -> Vec<Pose> {
         let r = &self.retarget;
-        let mut frames: Vec<(Vec3, Vec<Quat>)> = poses
+        // One pass over the kind's orientations: the mapping and the kind's ankles from them.
+        let mut g = vec![Quat::IDENTITY; r.target.len()];
+        let (mut frames, ankles): (Vec<(Vec3, Vec<Quat>)>, Vec<[Vec3; 2]>) = poses
             .iter()
             .map(|p| {
-                let m = r.map_to_source(p.root, &p.rotations, keep);
-                (m.root, m.local)
+                kinematics::global_rotations_into(&r.target, &p.rotations, &mut g);
+                let m = r.map_to_source_from(p.root, &g, keep);
+                let ankles = self.legs.map_or([Vec3::ZERO; 2], |(kind, _)| {
+                    kind.map(|l| kinematics::joint_position(&r.target, p.root, &g, l[2]))
+                });
+                ((m.root, m.local), ankles)
             })
-            .collect();
-        if let Some((kind_legs, client_legs)) = self.legs
+            .unzip();
+        if let Some((_, client_legs)) = self.legs
             && poses.len() > 2
         {
-            let mut g = vec![Quat::IDENTITY; r.target.len()];
-            let ankles: Vec<[Vec3; 2]> = poses
-                .iter()
-                .map(|p| {
-                    kinematics::global_rotations_into(&r.target, &p.rotations, &mut g);
-                    kind_legs.map(|l| kinematics::joint_position(&r.target, p.root, &g, l[2]))
-                })
-                .collect();
             let dt = ((poses[poses.len() - 1].time - poses[0].time) / (poses.len() - 1) as f64)
                 .max(1e-3) as f32;
             let planted = footlock::contacts(&ankles, dt, self.kind_leg);
