@@ -117,9 +117,9 @@ fn stronger_pushes_deviate_more_and_recover() {
     }
 }
 
-/// A firm push on a walk: once it lands nothing holds the body, so the COM leaves the
-/// captured path by at least 20 cm, and the root spring stays off until the body has
-/// recovered by itself (or for good after a fall).
+/// A firm push on a walk: once it lands nothing external holds the body (the support stays
+/// at 0 for the rest of the window), the COM leaves the captured path by at least 20 cm and
+/// along the force, and its velocity changes by J/m (within 30 %) over the first 0.2 s.
 #[test]
 fn strength_c_push_on_a_walk_is_physical() {
     let clip = load("lafan1/segments/walk1_subject1_walk2.bvh", 0, 0.01);
@@ -127,7 +127,9 @@ fn strength_c_push_on_a_walk_is_physical() {
     let cfg = SimConfig::physical();
     for (ex, dir) in [
         (Exertion::Back, Direction::Back),
+        (Exertion::Back, Direction::Front),
         (Exertion::LeftShoulder, Direction::Left),
+        (Exertion::RightShoulder, Direction::Right),
     ] {
         let j = Strength::C.nominal_impulse();
         let r = simulate_push(&clip, &body, &push(90, ex, j, dir), &cfg).unwrap();
@@ -135,46 +137,57 @@ fn strength_c_push_on_a_walk_is_physical() {
         let capture = clip.slice(r.window_start, r.window_start + r.clip.frames());
         let cap_com = metrics::com_path(&capture, &body);
         let peak = metrics::peak_horizontal_deviation(&r.com, &cap_com, p);
-        let free_until = r
-            .recovered_frame
-            .or(r.fell_frame.map(|_| r.support.len() - 1));
+        let unit = Vec3::new(r.force_world.x, 0.0, r.force_world.z).normalize();
+        let dev = |f: usize| (r.com[f] - cap_com[f]).dot(unit);
+        let fps = 1.0 / clip.frame_time;
+        let at = |s: f32| p + (s * fps).round() as usize;
+        let cap_vel = recoil::mocap::kinematics::differentiate(&cap_com, 1, clip.frame_time);
+        let dv =
+            (r.com_velocity[at(0.2)] - r.com_velocity[p] - cap_vel[at(0.2)] + cap_vel[p]).dot(unit);
+        let jm = j / body.total_mass;
         eprintln!(
-            "{ex} {dir}: outcome {:?}, peak COM deviation {:.1} cm, recovered at {:?}, fell at {:?}, \
-             {} landings ({} recovery steps), support at the end {:.2}",
+            "{ex} {dir}: outcome {:?}, peak COM deviation {:.1} cm, along the force at +0.5 s {:.1} cm, \
+             at +1.5 s {:.1} cm, dv over 0.2 s {:.2} m/s (J/m {:.2}), recovered at {:?}, fell at {:?}",
             r.outcome,
             peak * 100.0,
+            dev(at(0.5)) * 100.0,
+            dev(at(1.5)) * 100.0,
+            dv,
+            jm,
             r.recovered_frame,
             r.fell_frame,
-            r.footsteps.len(),
-            r.footsteps.iter().filter(|s| s.recovery).count(),
-            r.support.last().unwrap()
         );
-        assert!(r.outcome.is_some(), "{ex} {dir}: no outcome");
-        assert!(peak >= 0.20, "{ex} {dir}: peak COM deviation {peak} m");
-        assert!(
-            r.support[..p].iter().all(|s| *s == 1.0),
-            "support before the push"
-        );
-        let end = free_until.unwrap_or(r.support.len() - 1);
-        assert!(end > p, "{ex} {dir}: recovered at the push");
-        for f in p + 1..=end {
-            assert_eq!(
-                r.support[f], 0.0,
-                "{ex} {dir}: root spring acting at frame {f}"
+        for s in &r.footsteps {
+            eprintln!(
+                "  step t={:.2} side {} shift {:.1} cm recovery {}",
+                s.time - p as f32 / fps,
+                s.side,
+                s.shift * 100.0,
+                s.recovery
             );
         }
-        if r.recovered_frame.is_some() {
-            assert!(r.fell_frame.is_none());
-            assert_eq!(*r.support.last().unwrap(), 1.0, "support not restored");
-        }
+        assert!(r.outcome.is_some(), "{ex} {dir}: no outcome");
+        assert!(peak >= 0.20, "{ex} {dir}: peak COM deviation {peak} m");
+        assert!(dev(at(0.5)) > 0.05, "{ex} {dir}: not along the force");
+        assert!(
+            (dv - jm).abs() <= 0.3 * jm,
+            "{ex} {dir}: velocity change {dv} against J/m {jm}"
+        );
+        assert!(
+            r.support[..=p].iter().all(|s| *s == 1.0),
+            "support before the push"
+        );
+        assert!(
+            r.support[p + 1..].iter().all(|s| *s == 0.0),
+            "{ex} {dir}: something holds the body after the push"
+        );
         assert!(r.clip.rotations.iter().all(|q| q.is_finite()));
     }
 }
 
 /// The outcome follows the strength: a nudge is balanced without falling, a shove far beyond
-/// strength C knocks the walker over.
+/// strength C knocks the walker over and it ends on the ground.
 #[test]
-#[ignore = "the free walk stalls within ~0.5 s of release even unpushed, so nudges fall too"]
 fn a_nudge_is_kept_and_a_huge_shove_falls() {
     use recoil::labels::Outcome;
     let clip = load("lafan1/segments/walk1_subject1_walk2.bvh", 0, 0.01);
@@ -196,14 +209,20 @@ fn a_nudge_is_kept_and_a_huge_shove_falls() {
         "nudge: {:?}",
         r.outcome
     );
+    assert!(r.recovered_frame.is_some());
     let shove = push(90, Exertion::Back, 150.0, Direction::Left);
     let r = simulate_push(&clip, &body, &shove, &cfg).unwrap();
-    eprintln!("shove: {:?}, fell at {:?}", r.outcome, r.fell_frame);
+    let last = r.clip.frames() - 1;
+    let pelvis = r.clip.root_translation[last].y - r.ground_y;
+    let standing = r.clip.root_translation[r.push_frame_in_window].y - r.ground_y;
+    eprintln!(
+        "shove: {:?}, fell at {:?}, pelvis {:.2} m over the ground at the end ({:.2} m standing)",
+        r.outcome, r.fell_frame, pelvis, standing
+    );
     assert_eq!(r.outcome, Some(Outcome::Fall));
     assert!(r.fell_frame.is_some());
-    let p = r.push_frame_in_window;
     assert!(
-        r.support[p + 1..].iter().all(|s| *s == 0.0),
-        "a fallen body is held"
+        pelvis < 0.5 * standing,
+        "the fallen body is not on the ground"
     );
 }

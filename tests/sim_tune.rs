@@ -28,7 +28,7 @@ fn trace() {
         ..Default::default()
     });
     let body = BodyModel::default_for(&clip.skeleton);
-    let mut cfg = SimConfig::physical();
+    let mut cfg = SimConfig::free_body();
     let off = kv.contains_key("off");
     let b = cfg.balance.as_mut().unwrap();
     for (k, v) in &kv {

@@ -128,7 +128,7 @@ pub fn simulate_sample(mocap_dir: &Path, out: &Path, seed: u64) -> anyhow::Resul
         seed,
         side_by_side: false,
         plot: false,
-        physical: false,
+        physical: true,
         limit: 0,
     })?;
     anyhow::ensure!(code == ExitCode::SUCCESS, "simulate-pushes failed");

@@ -50,9 +50,11 @@ pub struct Args {
     /// first walk of every outcome (`plots/walk_<outcome>.png`).
     #[arg(long)]
     pub plot: bool,
-    /// Physical reactions: from the push on, no root spring and no feed-forward wrench until the
-    /// body has recovered by itself; every window is labelled with its outcome (sway, step,
-    /// stumble, fall). Without it the root spring holds the body throughout.
+    /// Physical reactions: from the push on nothing external holds the body; its path, its
+    /// recovery steps (placed from the capture point, quick steps when needed) and any fall
+    /// come from an inverted pendulum over the feet, the body parts from the tracking
+    /// simulation; every window is labelled with its outcome (sway, step, stumble, fall).
+    /// Without it the root spring holds the body throughout (`db build-sample` simulates physically).
     #[arg(long)]
     pub physical: bool,
     /// At most this many pushes (0 = the whole preset), taken evenly from the plan.

@@ -22,6 +22,7 @@ mod control;
 pub mod evaluate;
 pub mod metrics;
 pub mod outcome;
+pub mod pendulum;
 pub mod plan;
 mod record;
 mod reference;
@@ -38,6 +39,7 @@ use crate::physics::body::BodyModel;
 
 pub use balance::{capture_point, pendulum_omega, placement_rotation};
 pub use outcome::{Footstep, Phase};
+pub use pendulum::PendulumConfig;
 pub use reference::GRAVITY;
 
 /// A push to simulate.
@@ -134,6 +136,11 @@ pub struct SimConfig {
     /// the body has recovered by itself (see [`BalanceConfig`]). None: the root spring holds
     /// the body throughout, weakened for the reaction delay (the older, assisted reaction).
     pub balance: Option<BalanceConfig>,
+    /// Physical reactions from the reduced balance model (see [`pendulum`]): the tracked
+    /// body parts, with the whole body's path, the footsteps and any fall from an inverted
+    /// pendulum over the support that nothing external holds after the push. None: the
+    /// tracking simulation's result as it is.
+    pub pendulum: Option<PendulumConfig>,
 }
 
 /// The balance controller and the outcome rules of a physical reaction (SI units, radians).
@@ -245,14 +252,27 @@ impl Default for SimConfig {
             reaction_gain: 0.1,
             joint_reaction_gain: 0.1,
             balance: None,
+            pendulum: None,
         }
     }
 }
 
 impl SimConfig {
-    /// The default settings with physical reactions: nothing holds the body from the push on
-    /// until it has recovered by itself, and every window gets an outcome.
+    /// The default settings with physical reactions: from the push on nothing external holds
+    /// the body, its path and footsteps come from the reduced balance model, and every window
+    /// gets an outcome (sway, step, stumble or fall).
     pub fn physical() -> SimConfig {
+        SimConfig {
+            pendulum: Some(PendulumConfig::default()),
+            ..SimConfig::default()
+        }
+    }
+
+    /// The whole-body free simulation (work in progress, see docs/physical-reactions.md): the
+    /// root spring and the feed-forward wrench switched off at the push, the balance rules of
+    /// [`BalanceConfig`] acting on the rigid bodies. The released walk does not yet keep
+    /// walking, so nearly every push ends in a fall.
+    pub fn free_body() -> SimConfig {
         SimConfig {
             balance: Some(BalanceConfig::default()),
             ..SimConfig::default()
@@ -355,14 +375,12 @@ pub fn simulate_push(
     let history = (cfg.history / clip.frame_time).round() as usize;
     let lead = (cfg.lead_in / clip.frame_time).ceil() as usize;
     let start = push.frame.saturating_sub(history).max(lead).min(push.frame);
-    run::simulate_window(
-        clip,
-        body,
-        (start, push.frame + after + 1),
-        push,
-        joint,
-        cfg,
-    )
+    let end = push.frame + after + 1;
+    let tracked = run::simulate_window(clip, body, (start, end), push, joint, cfg)?;
+    Ok(match &cfg.pendulum {
+        Some(p) if push.impulse > 0.0 => pendulum::react(clip, start, body, tracked, p),
+        _ => tracked,
+    })
 }
 
 /// Rotation helpers between glam 0.34 (ours) and rapier's glam (0.33, via glamx).
