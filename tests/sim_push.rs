@@ -226,3 +226,37 @@ fn a_nudge_is_kept_and_a_huge_shove_falls() {
         "the fallen body is not on the ground"
     );
 }
+
+/// A nudge on a run is kept: the run goes on (sway or a step), it does not fall.
+#[test]
+fn a_nudge_on_a_run_is_kept() {
+    use recoil::labels::Outcome;
+    let clip = load("lafan1/segments/run2_subject4_run2.bvh", 0, 0.01);
+    let body = BodyModel::default_for(&clip.skeleton);
+    let cfg = SimConfig::physical();
+    let frame: usize = std::env::var("RECOIL_RUN_FRAME")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1109);
+    let r = simulate_push(
+        &clip,
+        &body,
+        &push(
+            frame,
+            Exertion::Waist,
+            Strength::A.nominal_impulse(),
+            Direction::Back,
+        ),
+        &cfg,
+    )
+    .unwrap();
+    eprintln!(
+        "run nudge at {frame}: {:?}, recovered at {:?}, fell at {:?}",
+        r.outcome, r.recovered_frame, r.fell_frame
+    );
+    assert!(
+        matches!(r.outcome, Some(Outcome::Sway | Outcome::Step)),
+        "{:?}",
+        r.outcome
+    );
+}

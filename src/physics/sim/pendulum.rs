@@ -53,8 +53,11 @@ pub struct PendulumConfig {
     /// stance foot (a cross-over step).
     pub max_reach: f32,
     pub max_cross: f32,
-    /// A fall starts when the COM is this far from the support centre, horizontally.
+    /// A fall starts when the COM is farther than this from every standing foot
+    /// (horizontally), or than `fall_margin` beyond the capture's own distance to its feet,
+    /// whichever is more.
     pub fall_lean: f32,
+    pub fall_margin: f32,
     /// Angle from the vertical (rad) where a fall comes to rest on the ground.
     pub fall_rest: f32,
     /// A landing moved more than this is a recovery step.
@@ -86,6 +89,7 @@ impl Default for PendulumConfig {
             max_reach: 0.6,
             max_cross: 0.12,
             fall_lean: 0.55,
+            fall_margin: 0.3,
             fall_rest: 1.45,
             step_shift: 0.06,
             stumble_steps: 2,
@@ -318,17 +322,20 @@ impl Captured {
         (self.com[b] - self.com[a]) / ((b - a) as f32 * self.dt)
     }
 
-    /// Where the capture's centre of pressure is (horizontal) at `tau`: between its planted
-    /// ankles, or under its COM in flight.
-    fn pressure(&self, tau: f32) -> Vec2 {
+    /// The capture's COM acceleration (m/s², at its own speed) at `tau`: a second difference
+    /// over ±2 frames (mocap's single-frame second differences are noise).
+    fn com_accel(&self, tau: f32) -> Vec3 {
         let k = self.at(tau).0;
-        let (p, a) = (self.planted[k], self.ankles[k]);
-        match (p[0], p[1]) {
-            (true, true) => (h2(a[0]) + h2(a[1])) * 0.5,
-            (true, false) => h2(a[0]),
-            (false, true) => h2(a[1]),
-            (false, false) => h2(self.com_at(tau)),
+        let last = self.frames().saturating_sub(1);
+        let (a, b) = (k.saturating_sub(2), (k + 2).min(last));
+        if b <= a + 1 {
+            return Vec3::ZERO;
         }
+        let (ha, hb) = ((k - a) as f32 * self.dt, (b - k) as f32 * self.dt);
+        if ha <= 0.0 || hb <= 0.0 {
+            return Vec3::ZERO;
+        }
+        ((self.com[b] - self.com[k]) / hb - (self.com[k] - self.com[a]) / ha) / (0.5 * (ha + hb))
     }
 }
 
@@ -426,6 +433,7 @@ impl Model<'_> {
                     lift[s] = Some((f, h3(off[s])));
                 } else if !before[s] && now[s] && f > pf {
                     // Back to the capture's speed: the deviation's velocity takes it back.
+                    let quick = rate > 1.0;
                     v += (rate - 1.0) * h2(cap.com_velocity(tau));
                     rate = 1.0;
                     let xi = d + v / self.omega;
@@ -441,13 +449,8 @@ impl Model<'_> {
                         fill_swing(&mut course.feet, s, (from.max(pf), f), at, h3(to));
                     }
                     off[s] = to;
-                    self.step(
-                        &mut course,
-                        f,
-                        s,
-                        cap.ankle(tau, s) + h3(to),
-                        (to - c).length(),
-                    );
+                    let at = cap.ankle(tau, s) + h3(to);
+                    self.step(&mut course, (f, s), at, (to - c).length(), quick);
                     last = Some(s);
                 } else if now[s] && last.is_none() {
                     last = Some(s);
@@ -491,6 +494,7 @@ impl Model<'_> {
             if f + 1 == n {
                 break;
             }
+            let tau0 = tau;
             tau += rate;
             // The pressure region: the boxes of the standing feet.
             let region = stance.iter().fold(None::<(Vec2, Vec2)>, |acc, &s| {
@@ -499,11 +503,8 @@ impl Model<'_> {
                 Some(acc.map_or((lo, hi), |(a, b)| (a.min(lo), b.max(hi))))
             });
             // While the capture runs `rate` times faster, its COM accelerates rate² times
-            // as much; the body only as gravity and its own support make it (the capture's
-            // acceleration read as a pendulum's over the capture's own pressure).
-            let warp = (1.0 - rate * rate)
-                * (self.omega * self.omega)
-                * (h2(cap.com_at(tau)) - cap.pressure(tau));
+            // as much; the body only as gravity and its own support make it.
+            let warp = (1.0 - rate * rate) * h2(cap.com_accel(tau));
             for k in 0..cfg.substeps.max(1) {
                 let t = (f as f32 + k as f32 / cfg.substeps.max(1) as f32) * self.dt;
                 let overlap = ((t + h).min(t_push + dur) - t.max(t_push)).max(0.0);
@@ -527,14 +528,21 @@ impl Model<'_> {
             }
             let t_end = (f + 1) as f32 * self.dt;
             // A fall: the COM farther from every standing foot than the body can lean.
-            let com = h2(cap.com_at(tau)) + d;
+            let com = h2(cap.com_at(tau0)) + d;
             let nearest = stance
                 .iter()
-                .map(|&s| (s, h2(cap.ankle(tau, s)) + off[s]))
+                .map(|&s| (s, h2(cap.ankle(tau0, s)) + off[s]))
                 .min_by(|a, b| (a.1 - com).length().total_cmp(&(b.1 - com).length()));
-            if let Some((_, foot)) =
-                nearest.filter(|(_, p)| (*p - com).length() > cfg.fall_lean * self.leg)
-            {
+            // As far as the capture itself leans over its own feet (a run's take-off leaves
+            // the COM well ahead of the foot), plus a margin, or `fall_lean`, whichever is more.
+            let own = (0..2)
+                .filter(|&s| now[s])
+                .map(|s| (h2(cap.com_at(tau0)) - h2(cap.ankle(tau0, s))).length())
+                .fold(None, |a: Option<f32>, x| Some(a.map_or(x, |a| a.min(x))));
+            let lean = own
+                .map_or(0.0, |o| o + cfg.fall_margin * self.leg)
+                .max(cfg.fall_lean * self.leg);
+            if let Some((_, foot)) = nearest.filter(|(_, p)| (*p - com).length() > lean) {
                 let dir = (com - foot).normalize_or_zero();
                 let pivot = Vec3::new(foot.x, ground, foot.y);
                 course.fall = Some((f + 1, pivot, dir, v.dot(dir)));
@@ -576,14 +584,21 @@ impl Model<'_> {
     }
 
     /// Records a landing of foot `s` at frame `f`, at `position`, moved `shift` from where the
-    /// walk would have put it.
-    fn step(&self, course: &mut Course, f: usize, s: usize, position: Vec3, shift: f32) {
+    /// capture puts it; a quick step is a recovery step wherever it lands.
+    fn step(
+        &self,
+        course: &mut Course,
+        (f, s): (usize, usize),
+        position: Vec3,
+        shift: f32,
+        quick: bool,
+    ) {
         course.steps.push(Footstep {
             time: f as f32 * self.dt,
             side: s,
             position,
             shift,
-            recovery: shift > self.cfg.step_shift * self.leg,
+            recovery: quick || shift > self.cfg.step_shift * self.leg,
         });
     }
 }
