@@ -66,6 +66,7 @@ fn index(step: usize, replicate: usize) -> Index {
                     impulse: 20.0,
                     labelled: true,
                     group: format!("{rel}@{frame}#{r}"),
+                    outcome: None,
                     momenta: momenta.clone(),
                 });
             }

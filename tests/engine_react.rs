@@ -60,6 +60,7 @@ fn engine() -> (Engine, String) {
                 impulse: 20.0,
                 labelled: true,
                 group: format!("{n}@{frame}"),
+                outcome: None,
                 momenta: event_momenta(&body, &clip, frame),
             });
         }
@@ -371,6 +372,7 @@ fn a_simulated_window_finds_its_base_capture_as_twin() {
         impulse: 20.0,
         labelled: true,
         group: group.into(),
+        outcome: None,
         momenta: momenta.clone(),
     };
     let index = Index::build(

@@ -48,6 +48,8 @@ pub struct EventRecord {
     /// Events with the same group come from one base capture and push time (simulated variants
     /// of one push); leave-one-out evaluation excludes the whole group of a query.
     pub group: String,
+    /// What the push did to the body (simulated physical reactions), when known.
+    pub outcome: Option<crate::labels::Outcome>,
     /// Per-joint angular momentum (heading frame, kg·m²/s): [`SAMPLES_PER_MATCH`] samples every
     /// 1/6 s from the push frame, `momenta[s * joints + j]`. Fewer samples when the clip ends.
     pub momenta: Vec<Vec3>,

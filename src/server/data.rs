@@ -193,6 +193,7 @@ pub fn demo_index(
                 impulse: key.strength.nominal_impulse(),
                 labelled: false,
                 group: format!("{name}@{frame}"),
+                outcome: None,
                 momenta: Vec::new(),
             });
             n += 1;

@@ -44,6 +44,7 @@ struct EventRow {
     impulse: f64,
     labelled: bool,
     grp: String,
+    outcome: Option<String>,
     samples: i64,
     momenta: Vec<u8>,
 }
@@ -83,7 +84,7 @@ pub async fn load_index_with_stats(pool: &SqlitePool) -> Result<(Index, LoadStat
     .await?;
     let events: Vec<EventRow> = sqlx::query_as(
         "SELECT id, clip_id, frame, motion, exertion, strength, direction, force_x, force_y,
-                force_z, impulse, labelled, grp, samples, momenta
+                force_z, impulse, labelled, grp, outcome, samples, momenta
          FROM events ORDER BY id",
     )
     .fetch_all(pool)
@@ -191,6 +192,7 @@ fn event_record(r: EventRow, clip: usize, joints: usize) -> Result<EventRecord, 
         impulse: r.impulse as f32,
         labelled: r.labelled,
         group: r.grp,
+        outcome: r.outcome.as_deref().and_then(crate::labels::Outcome::parse),
         momenta,
     })
 }
@@ -206,9 +208,11 @@ pub async fn replicate_events(pool: &SqlitePool, factor: usize) -> Result<i64, S
     for k in 1..factor {
         sqlx::query(
             "INSERT INTO events (clip_id, frame, motion, exertion, strength, direction, force_x,
-                 force_y, force_z, duration, impulse, labelled, score, samples, momenta, grp)
+                 force_y, force_z, duration, impulse, labelled, score, samples, momenta, grp,
+                 outcome)
              SELECT clip_id, frame, motion, exertion, strength, direction, force_x, force_y,
-                 force_z, duration, impulse, labelled, score, samples, momenta, grp || '#' || ?
+                 force_z, duration, impulse, labelled, score, samples, momenta, grp || '#' || ?,
+                 outcome
              FROM events WHERE id <= ?",
         )
         .bind(k as i64)

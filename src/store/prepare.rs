@@ -54,6 +54,8 @@ pub struct PreparedEvent {
     pub score: Option<f32>,
     /// Base clip + push time, for leave-one-out.
     pub group: String,
+    /// What the push did to the body, when the manifest says (simulated physical reactions).
+    pub outcome: Option<crate::labels::Outcome>,
     /// Up to [`SAMPLES_PER_MATCH`] samples every 1/6 s from the push frame.
     pub momenta: Samples,
 }
@@ -266,6 +268,7 @@ fn labelled_events(
                 labelled: true,
                 score: None,
                 group: ctx.group(p.frame),
+                outcome: entry.outcome,
                 momenta: ctx.samples(p.frame),
             })
         })
@@ -295,6 +298,7 @@ fn detected_events(
             labelled: false,
             score: Some(d.score),
             group: ctx.group(d.frame),
+            outcome: None,
             momenta: ctx.samples(d.frame),
         })
         .collect()

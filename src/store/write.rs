@@ -187,8 +187,9 @@ async fn insert_events(tx: &mut Tx<'_>, r: &ClipRows, id: i64) -> Result<(), Sto
     for (e, blob) in r.meta.events.iter().zip(&r.event_momenta) {
         sqlx::query(
             "INSERT INTO events (clip_id, frame, motion, exertion, strength, direction, force_x,
-                 force_y, force_z, duration, impulse, labelled, score, samples, momenta, grp)
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                 force_y, force_z, duration, impulse, labelled, score, samples, momenta, grp,
+                 outcome)
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
         )
         .bind(id)
         .bind(e.frame as i64)
@@ -206,6 +207,7 @@ async fn insert_events(tx: &mut Tx<'_>, r: &ClipRows, id: i64) -> Result<(), Sto
         .bind(e.momenta.len() as i64)
         .bind(blob)
         .bind(&e.group)
+        .bind(e.outcome.map(|o| o.as_str()))
         .execute(&mut **tx)
         .await?;
     }

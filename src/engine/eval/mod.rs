@@ -132,6 +132,9 @@ pub struct Outcome {
     /// Whether the continuation's centre of mass, [`WITH_FORCE_S`] after the push, is further
     /// along the push than the unperturbed base capture's (when the query's twin is known).
     pub with_force: Option<bool>,
+    /// Whether the retrieved event's outcome (sway, step, stumble, fall) is the query's, when
+    /// both are known (physically simulated sets).
+    pub same_outcome: Option<bool>,
 }
 
 /// Seconds after the push at which "moves with the force" is judged.
@@ -144,6 +147,8 @@ pub struct Reference {
     pub skate_cm: f32,
     /// The ground truth moves with the force (as [`Outcome::with_force`]).
     pub with_force: Option<bool>,
+    /// What the push did in the ground truth, when labelled.
+    pub outcome: Option<crate::labels::Outcome>,
 }
 
 /// Everything `recoil eval` reports.
@@ -264,6 +269,7 @@ fn evaluate_query(
         let (cont, event, timings, motion) = run_method(&ctx, method, opts.seed ^ q as u64)?;
         let total_us = t.elapsed().as_micros() as u64;
         let cont = cont.slice(0, n);
+        let same_outcome = event.and_then(|e| Some(index.events[e].outcome? == ev.outcome?));
         let same_labels = match event {
             Some(e) => {
                 let k = index.events[e].key;
@@ -293,6 +299,7 @@ fn evaluate_query(
             total_us,
             motion_ok: motion.map(|m| m == ev.key.motion),
             with_force: along.as_ref().map(|a| a(&cont)),
+            same_outcome,
         });
     }
     let reference = Reference {
@@ -304,6 +311,7 @@ fn evaluate_query(
         ) / p99,
         skate_cm: metrics::foot_skate_cm(&truth, &feet, ground, 0.05),
         with_force: along.as_ref().map(|a| a(&truth)),
+        outcome: ev.outcome,
     };
     Some((out, reference))
 }

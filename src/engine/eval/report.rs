@@ -60,16 +60,16 @@ pub fn to_markdown(report: &EvalReport, dataset: &str) -> String {
     let _ = writeln!(s, "# recoil evaluation\n");
     let _ = writeln!(
         s,
-        "Data: {dataset}. {} clips, {} perturbation events; {} leave-one-out queries ({} skipped: less than 0.4 s of history or 1.5 s of future in the clip). Metrics over the {:.1} s after the push; the query's whole base capture is excluded from the candidates: the capture itself and every window simulated on it, at any push time. \"with force %\": the continuation's centre of mass 0.5 s after the push is further along the push than the unperturbed base capture's (queries whose twin in the base capture is known).\n",
+        "Data: {dataset}. {} clips, {} perturbation events; {} leave-one-out queries ({} skipped: less than 0.4 s of history or 1.5 s of future in the clip). Metrics over the {:.1} s after the push; the query's whole base capture is excluded from the candidates: the capture itself and every window simulated on it, at any push time. \"with force %\": the continuation's centre of mass 0.5 s after the push is further along the push than the unperturbed base capture's (queries whose twin in the base capture is known). \"same outcome %\": the retrieved reaction's outcome (sway, step, stumble, fall) is the query's (when both are labelled).\n",
         report.clips, report.events, report.queries, report.skipped, report.window
     );
     let _ = writeln!(
         s,
-        "| method | queries | MPJPE cm (mean) | MPJPE cm (median) | root cm | same joint % | same strength % | same direction % | same type % | with force % | smoothness (peak/p99) | foot skate cm | µs/query p50 | µs/query p99 |"
+        "| method | queries | MPJPE cm (mean) | MPJPE cm (median) | root cm | same joint % | same strength % | same direction % | same type % | with force % | same outcome % | smoothness (peak/p99) | foot skate cm | µs/query p50 | µs/query p99 |"
     );
     let _ = writeln!(
         s,
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for (m, os) in rows(report) {
         let f = |g: fn(&Outcome) -> f32| os.iter().map(|o| g(o)).collect::<Vec<f32>>();
@@ -93,9 +93,10 @@ pub fn to_markdown(report: &EvalReport, dataset: &str) -> String {
         };
         let us = f(|o| o.total_us as f32);
         let judged: Vec<bool> = os.iter().filter_map(|o| o.with_force).collect();
+        let outcome: Vec<bool> = os.iter().filter_map(|o| o.same_outcome).collect();
         let _ = writeln!(
             s,
-            "| {} | {} | {:.2} | {:.2} | {:.2} | {} | {} | {:.2} | {:.1} | {:.0} | {:.0} |",
+            "| {} | {} | {:.2} | {:.2} | {:.2} | {} | {} | {} | {:.2} | {:.1} | {:.0} | {:.0} |",
             m.name(),
             os.len(),
             mean(&f(|o| o.mpjpe_cm)),
@@ -103,6 +104,7 @@ pub fn to_markdown(report: &EvalReport, dataset: &str) -> String {
             mean(&f(|o| o.root_cm)),
             labels,
             share(&judged),
+            share(&outcome),
             mean(&f(|o| o.smooth_ratio)),
             mean(&f(|o| o.skate_cm)),
             percentile(&us, 0.5),
@@ -135,6 +137,19 @@ pub fn to_markdown(report: &EvalReport, dataset: &str) -> String {
         mean(&refs.iter().map(|r| r.skate_cm).collect::<Vec<_>>()),
         share(&refs.iter().filter_map(|r| r.with_force).collect::<Vec<_>>())
     );
+    let labelled: Vec<crate::labels::Outcome> = refs.iter().filter_map(|r| r.outcome).collect();
+    if !labelled.is_empty() {
+        let count = |o| labelled.iter().filter(|&&l| l == o).count();
+        use crate::labels::Outcome as O;
+        let _ = writeln!(
+            s,
+            "Outcomes of the queries' ground truth: sway {}, step {}, stumble {}, fall {}.",
+            count(O::Sway),
+            count(O::Step),
+            count(O::Stumble),
+            count(O::Fall)
+        );
+    }
     let typed: Vec<bool> = report
         .outcomes
         .iter()
