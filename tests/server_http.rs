@@ -20,10 +20,9 @@ async fn server(grace: f64) -> TestServer {
 async fn health_readiness_and_json_listings() {
     let s = server(5.0).await;
     assert_eq!(http_get(s.addr, "/healthz").await.unwrap().0, 200);
-    assert_eq!(
-        http_get(s.addr, "/readyz").await.unwrap(),
-        (200, "ready\n".into())
-    );
+    let (code, body) = http_get(s.addr, "/readyz").await.unwrap();
+    assert_eq!(code, 200);
+    assert!(body.starts_with("ready\nsnapshot sha256:"), "{body:?}");
     let (code, body) = http_get(s.addr, "/api/v1/skeletons").await.unwrap();
     assert_eq!(code, 200);
     let kinds: serde_json::Value = serde_json::from_str(&body).unwrap();

@@ -1,5 +1,6 @@
-//! `recoil db stats [--db FILE] [--json]` and
-//! `recoil db build-sample [--mocap-dir DIR] [--db FILE] [--sim-manifest FILE | --no-sim]`
+//! `recoil db stats [--db FILE] [--json]`,
+//! `recoil db build-sample [--mocap-dir DIR] [--db FILE] [--sim-manifest FILE | --no-sim]` and
+//! `recoil db snapshot [--db FILE] --out FILE` (a consistent copy + `FILE.sha256`)
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -24,6 +25,15 @@ pub enum DbCommand {
         db: PathBuf,
         #[arg(long)]
         json: bool,
+    },
+    /// A consistent copy of the database (VACUUM INTO) as one file, its sha256 printed and
+    /// written beside it as FILE.sha256 (sha256sum's format): the artifact replicas fetch.
+    Snapshot {
+        #[arg(long, env = "RECOIL_DB", default_value = DEFAULT_DB)]
+        db: PathBuf,
+        /// The snapshot file to write (must not exist).
+        #[arg(long)]
+        out: PathBuf,
     },
     /// Builds the sample database: the shared captures + the simulated labelled set.
     BuildSample {
@@ -66,6 +76,22 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             } else {
                 print!("{}", s.to_text());
             }
+            Ok(ExitCode::SUCCESS)
+        }
+        DbCommand::Snapshot { db, out } => {
+            anyhow::ensure!(db.exists(), "database {} does not exist", db.display());
+            let hash = rt.block_on(async {
+                let pool = store::open(&db).await?;
+                let h = store::snapshot::snapshot(&pool, &out).await;
+                pool.close().await;
+                h
+            })?;
+            println!("{hash}  {}", out.display());
+            eprintln!(
+                "wrote {} and {}",
+                out.display(),
+                store::snapshot::sidecar(&out).display()
+            );
             Ok(ExitCode::SUCCESS)
         }
         DbCommand::BuildSample {

@@ -1,4 +1,5 @@
-//! `recoil serve`: load (or build) the database, then serve gRPC + HTTP until SIGTERM / Ctrl-C.
+//! `recoil serve`: load (or build) the database, then serve gRPC + HTTP until SIGTERM / Ctrl-C;
+//! SIGHUP reloads the database file (see [`crate::server::snapshot`]).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -99,15 +100,39 @@ async fn serve(config: Config) -> anyhow::Result<()> {
         ),
         None => None,
     };
+    let sha256 = server::snapshot::verified_sha256(&config.data.database).await?;
+    eprintln!("recoil: database sha256 {sha256}");
     eprintln!("recoil: serving gRPC + HTTP on {}", listener.local_addr()?);
-    server::run(
-        listener,
-        http,
-        Arc::new(IndexHandle::new(index)),
-        config,
-        shutdown_signal(),
-    )
-    .await
+    let server = server::Server::new(Arc::new(IndexHandle::new(index)), config).with_sha256(sha256);
+    let hup = tokio::spawn(reload_on_hangup(server.handle()));
+    let r = server.run(listener, http, shutdown_signal()).await;
+    hup.abort();
+    r
+}
+
+/// Reloads the database on every SIGHUP; a refused file is logged and the old one goes on.
+async fn reload_on_hangup(handle: server::Handle) {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{SignalKind, signal};
+        let Ok(mut hup) = signal(SignalKind::hangup()) else {
+            return;
+        };
+        while hup.recv().await.is_some() {
+            match handle.reload().await {
+                Ok(r) => eprintln!(
+                    "recoil: SIGHUP: database {} ({} clips, {} events{})",
+                    r.sha256,
+                    r.clips,
+                    r.events,
+                    if r.changed { "" } else { ", unchanged" }
+                ),
+                Err(e) => eprintln!("recoil: SIGHUP: reload refused: {e:#}"),
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    let _ = handle;
 }
 
 /// Resolves on Ctrl-C or SIGTERM.

@@ -201,6 +201,7 @@ impl pb::recoil_server::Recoil for Baseline {
 /// recoil (tonic routes under axum, TCP_NODELAY), so the difference is recoil's own work.
 pub async fn serve(listener: tokio::net::TcpListener, joints: usize) -> anyhow::Result<()> {
     let app = tonic::service::Routes::new(Baseline::new(joints).service()).into_axum_router();
-    super::serve(listener, app, futures::future::pending()).await?;
+    let conn = super::listen::ConnOptions::from_config(&super::config::Config::default().server);
+    super::listen::serve(listener, app, conn, futures::future::pending()).await?;
     Ok(())
 }

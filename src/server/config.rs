@@ -33,6 +33,18 @@ pub struct ServerSection {
     pub shutdown_grace: f64,
     /// Tokio worker threads (0 = one per core).
     pub worker_threads: usize,
+    /// Seconds `/readyz` reports draining (503) after SIGTERM before open streams are told to
+    /// close, so a load balancer stops routing first.
+    pub drain_seconds: f64,
+    /// Seconds between HTTP/2 keepalive pings on an idle connection (0 = none).
+    pub http2_keepalive_interval: f64,
+    /// Seconds a keepalive ping may wait for its answer before the connection is closed.
+    pub http2_keepalive_timeout: f64,
+    /// Seconds after which a connection is asked to go away (HTTP/2 GOAWAY), so clients
+    /// reconnect and a load balancer can rebalance them (0 = no limit).
+    pub max_connection_age: f64,
+    /// Seconds a connection past its age keeps for its open streams before it is closed.
+    pub max_connection_age_grace: f64,
 }
 
 /// Per-server and per-session limits.
@@ -45,6 +57,12 @@ pub struct Limits {
     pub max_events_per_second: f64,
     /// Seconds.
     pub idle_timeout: f64,
+    /// Pushes in flight across the server (queued or being computed); more are shed.
+    pub max_pushes_in_flight: usize,
+    /// Milliseconds a shed client is told to wait before it retries (`grpc-retry-pushback-ms`).
+    pub shed_retry_ms: u64,
+    /// Replies a session queues for a client that is not reading before it is cut.
+    pub send_queue: usize,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

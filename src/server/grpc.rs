@@ -11,7 +11,7 @@ use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status, Streaming};
 
 use super::proto as pb;
-use super::{Shared, catalog, convert, session};
+use super::{Shared, catalog, convert, outbox, session};
 
 /// Frames per message when a clip streams as fast as possible.
 const CLIP_CHUNK: usize = 256;
@@ -30,7 +30,7 @@ impl pb::recoil_server::Recoil for Service {
         &self,
         _: Request<pb::ListSkeletonKindsRequest>,
     ) -> Result<Response<pb::ListSkeletonKindsResponse>, Status> {
-        let kinds = catalog::kinds(&self.shared.index.load());
+        let kinds = catalog::kinds(&self.shared.index());
         Ok(Response::new(pb::ListSkeletonKindsResponse {
             kinds: kinds.iter().map(convert::pb_kind).collect(),
         }))
@@ -48,7 +48,7 @@ impl pb::recoil_server::Recoil for Service {
             })?),
         };
         let topology = (!r.topology.is_empty()).then_some(r.topology.as_str());
-        let clips = catalog::clips(&self.shared.index.load(), topology, motion);
+        let clips = catalog::clips(&self.shared.index(), topology, motion);
         Ok(Response::new(pb::ListClipsResponse {
             clips: clips.iter().map(convert::pb_clip).collect(),
         }))
@@ -59,7 +59,7 @@ impl pb::recoil_server::Recoil for Service {
         req: Request<pb::GetSkeletonRequest>,
     ) -> Result<Response<pb::Skeleton>, Status> {
         let t = req.into_inner().topology;
-        let s = catalog::skeleton(&self.shared.index.load(), &t)
+        let s = catalog::skeleton(&self.shared.index(), &t)
             .ok_or_else(|| Status::not_found(format!("no skeleton kind {t:?}")))?;
         Ok(Response::new(convert::pb_skeleton(&s)))
     }
@@ -71,7 +71,7 @@ impl pb::recoil_server::Recoil for Service {
         req: Request<pb::StreamClipRequest>,
     ) -> Result<Response<Self::StreamClipStream>, Status> {
         let r = req.into_inner();
-        let index = self.shared.index.load();
+        let index = self.shared.index();
         let rec = index
             .clips
             .iter()
@@ -136,9 +136,9 @@ impl pb::recoil_server::Recoil for Service {
         req: Request<Streaming<pb::ClientMessage>>,
     ) -> Result<Response<Self::SessionStream>, Status> {
         let inbound = req.into_inner();
-        let (tx, rx) = mpsc::channel(32);
+        let (tx, replies) = outbox::outbox(self.shared.limits.send_queue);
         tokio::spawn(session::run(self.shared.clone(), inbound, tx));
-        Ok(Response::new(Box::pin(ReceiverStream::new(rx))))
+        Ok(Response::new(Box::pin(replies)))
     }
 
     async fn resolve_skeleton(
@@ -151,10 +151,12 @@ impl pb::recoil_server::Recoil for Service {
             .ok_or_else(|| Status::invalid_argument("skeleton is missing"))?;
         let shared = self.shared.clone();
         // Mapping solves roles against every kind: off the reactor.
-        let r =
-            tokio::task::spawn_blocking(move || shared.skeletons.resolve(&s, &shared.index.load()))
-                .await
-                .map_err(|e| Status::internal(format!("resolve task failed: {e}")))??;
+        let r = tokio::task::spawn_blocking(move || {
+            let snap = shared.snapshot();
+            snap.skeletons.resolve(&s, &snap.index())
+        })
+        .await
+        .map_err(|e| Status::internal(format!("resolve task failed: {e}")))??;
         Ok(Response::new(r.mapping.clone()))
     }
 }

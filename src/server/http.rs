@@ -1,4 +1,5 @@
-//! The HTTP side: `/healthz` (live), `/readyz` (serving), `/metrics` (Prometheus), a small
+//! The HTTP side: `/healthz` (live), `/readyz` (serving, and which snapshot), `/metrics`
+//! (Prometheus), `POST /admin/reload` (the database file again, see [`super::snapshot`]), a small
 //! JSON API mirroring the listing calls under `/api/v1`, the `Session` stream over a WebSocket
 //! at `/api/v1/session` (see [`super::ws`]), and the viewer page at `/` with what it draws
 //! (see [`super::web`] and [`super::plots`]).
@@ -22,6 +23,7 @@ pub fn router(shared: Arc<Shared>) -> Router {
         .route("/healthz", get(|| async { "ok\n" }))
         .route("/readyz", get(readyz))
         .route("/metrics", get(metrics))
+        .route("/admin/reload", post(reload))
         .route("/api/v1/skeletons", get(kinds))
         .route("/api/v1/skeletons/{topology}", get(skeleton))
         .route("/api/v1/clips", get(clips))
@@ -32,11 +34,23 @@ pub fn router(shared: Arc<Shared>) -> Router {
         .with_state(shared)
 }
 
+/// 200 "ready" while serving; 503 "draining" from the moment shutdown starts. The second line
+/// names the database snapshot served.
 async fn readyz(State(s): State<Arc<Shared>>) -> Response {
+    let snap = format!("snapshot sha256:{}\n", s.snapshot().sha256);
     if s.ready.load(Ordering::Acquire) && !*s.shutdown.borrow() {
-        (StatusCode::OK, "ready\n").into_response()
+        (StatusCode::OK, format!("ready\n{snap}")).into_response()
     } else {
-        (StatusCode::SERVICE_UNAVAILABLE, "not ready\n").into_response()
+        (StatusCode::SERVICE_UNAVAILABLE, format!("draining\n{snap}")).into_response()
+    }
+}
+
+/// `POST /admin/reload`: loads `data.database` again and swaps it in (see
+/// [`super::snapshot`]); 422 with the reason when the file is refused.
+async fn reload(State(s): State<Arc<Shared>>) -> Response {
+    match super::snapshot::reload(&s).await {
+        Ok(r) => Json(r).into_response(),
+        Err(e) => (StatusCode::UNPROCESSABLE_ENTITY, format!("{e:#}\n")).into_response(),
     }
 }
 
@@ -49,11 +63,11 @@ async fn metrics(State(s): State<Arc<Shared>>) -> Response {
 }
 
 async fn kinds(State(s): State<Arc<Shared>>) -> Json<Vec<catalog::KindInfo>> {
-    Json(catalog::kinds(&s.index.load()))
+    Json(catalog::kinds(&s.index()))
 }
 
 async fn skeleton(State(s): State<Arc<Shared>>, Path(t): Path<String>) -> Response {
-    match catalog::skeleton(&s.index.load(), &t) {
+    match catalog::skeleton(&s.index(), &t) {
         Some(k) => Json(k).into_response(),
         None => (StatusCode::NOT_FOUND, format!("no skeleton kind {t:?}\n")).into_response(),
     }
@@ -75,5 +89,5 @@ async fn clips(State(s): State<Arc<Shared>>, Query(q): Query<HashMap<String, Str
         .get("topology")
         .map(String::as_str)
         .filter(|t| !t.is_empty());
-    Json(catalog::clips(&s.index.load(), topology, motion)).into_response()
+    Json(catalog::clips(&s.index(), topology, motion)).into_response()
 }

@@ -1,5 +1,6 @@
-//! Limits: the session registry (a counted slot per open session, freed on drop) and per-session
-//! token buckets for pose and event rates.
+//! Limits: the session registry (a counted slot per open session, freed on drop), the bound on
+//! pushes in flight across the server ([`PushGate`]) and per-session token buckets for pose and
+//! event rates.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
@@ -57,6 +58,57 @@ impl Drop for Slot {
     }
 }
 
+/// Bounds the pushes in flight across the server: a push holds a [`PushPermit`] from its
+/// arrival until its reaction is computed (queued behind its session's running reaction, or on
+/// the blocking pool). Past the bound a push is shed at once instead of queueing, so a burst
+/// cannot stretch every session's latency.
+#[derive(Debug)]
+pub struct PushGate {
+    max: usize,
+    in_flight: Arc<AtomicUsize>,
+}
+
+/// One push in flight; dropping it frees its place.
+#[derive(Debug)]
+pub struct PushPermit(Arc<AtomicUsize>);
+
+impl PushGate {
+    pub fn new(max: usize) -> Self {
+        Self {
+            max,
+            in_flight: Arc::new(AtomicUsize::new(0)),
+        }
+    }
+
+    /// The bound.
+    pub fn max(&self) -> usize {
+        self.max
+    }
+
+    /// Pushes in flight now.
+    pub fn in_flight(&self) -> usize {
+        self.in_flight.load(Ordering::Acquire)
+    }
+
+    /// A place for one more push, or `None` when `max` are in flight.
+    pub fn try_acquire(&self) -> Option<PushPermit> {
+        self.in_flight
+            .fetch_update(Ordering::AcqRel, Ordering::Acquire, |n| {
+                (n < self.max).then_some(n + 1)
+            })
+            .ok()?;
+        metrics::gauge!("recoil_pushes_in_flight").increment(1.0);
+        Some(PushPermit(self.in_flight.clone()))
+    }
+}
+
+impl Drop for PushPermit {
+    fn drop(&mut self) {
+        self.0.fetch_sub(1, Ordering::AcqRel);
+        metrics::gauge!("recoil_pushes_in_flight").decrement(1.0);
+    }
+}
+
 /// A token bucket: `rate` tokens per second, holding at most one second's worth (at least 1).
 #[derive(Debug)]
 pub struct Bucket {
@@ -105,6 +157,19 @@ mod tests {
         drop(a);
         assert_eq!(r.active(), 1);
         assert!(r.acquire().is_some());
+    }
+
+    #[test]
+    fn push_gate_bounds_and_frees() {
+        let g = PushGate::new(2);
+        let a = g.try_acquire().unwrap();
+        let _b = g.try_acquire().unwrap();
+        assert!(g.try_acquire().is_none());
+        assert_eq!(g.in_flight(), 2);
+        drop(a);
+        assert_eq!(g.in_flight(), 1);
+        assert!(g.try_acquire().is_some());
+        assert!(PushGate::new(0).try_acquire().is_none());
     }
 
     #[test]

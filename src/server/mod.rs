@@ -1,8 +1,13 @@
 //! The network edge: gRPC (tonic) and HTTP (axum) on one tokio runtime and one port, and the
 //! only module where proto types live (conversions in [`convert`]).
 //!
-//! [`run`] serves on a bound listener until a shutdown future resolves, then stops accepting,
+//! [`run`] serves on a bound listener until a shutdown future resolves; then `/readyz` reports
+//! draining for `server.drain_seconds` while sessions go on, then the server stops accepting,
 //! ends open streams with UNAVAILABLE and waits for them up to the grace period.
+//!
+//! The database is served as a [`Snapshot`]: an index, the engine over it, and the file's
+//! content hash. [`Handle::reload`] (SIGHUP, `POST /admin/reload`) swaps in a new one
+//! atomically; a session keeps the snapshot it opened on until it ends.
 
 pub mod baseline;
 pub mod catalog;
@@ -13,9 +18,12 @@ pub mod data;
 mod grpc;
 mod http;
 pub mod limits;
+mod listen;
+pub mod outbox;
 pub mod plots;
 mod session;
 pub mod skeletons;
+pub mod snapshot;
 pub mod telemetry;
 pub mod testing;
 mod web;
@@ -24,15 +32,17 @@ pub mod ws;
 use crate::engine;
 
 use std::future::Future;
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use anyhow::Context as _;
+use arc_swap::ArcSwap;
 use tokio::net::TcpListener;
 use tokio::sync::watch;
 
-use crate::engine::index::IndexHandle;
+use crate::engine::index::{Index, IndexHandle};
 use config::{Config, Limits};
 use engine::Engine;
 
@@ -47,21 +57,60 @@ pub mod proto {
 
 /// State every handler shares.
 pub struct Shared {
-    pub(crate) engine: Arc<Engine>,
-    pub(crate) index: Arc<IndexHandle>,
+    /// The database being served; new sessions and every listing call take the current one.
+    pub(crate) current: ArcSwap<Snapshot>,
+    pub(crate) engine_config: engine::EngineConfig,
     pub(crate) limits: Limits,
     pub(crate) registry: Arc<limits::Registry>,
+    pub(crate) pushes: limits::PushGate,
     pub(crate) shutdown: watch::Receiver<bool>,
+    /// False from the moment shutdown starts (the drain), so `/readyz` says so first.
     pub(crate) ready: AtomicBool,
     pub(crate) metrics: metrics_exporter_prometheus::PrometheusHandle,
-    /// Client skeletons mapped onto the database, by hash.
+    /// The database file `reload` reads (`data.database`).
+    pub(crate) database: PathBuf,
+    /// One reload at a time.
+    pub(crate) reloading: tokio::sync::Mutex<()>,
+}
+
+/// One database as served: its index (through the engine), the engine, and where it came from.
+pub struct Snapshot {
+    pub engine: Arc<Engine>,
+    /// sha256 of the database file as loaded (hex), or "" when it did not come from a file.
+    pub sha256: String,
+    /// Client skeletons mapped onto this snapshot's kinds, by hash.
     pub(crate) skeletons: skeletons::Resolver,
+}
+
+impl Snapshot {
+    pub fn new(engine: Arc<Engine>, sha256: String) -> Self {
+        Self {
+            engine,
+            sha256,
+            skeletons: Default::default(),
+        }
+    }
+
+    /// The snapshot's index.
+    pub fn index(&self) -> Arc<Index> {
+        self.engine.index.load()
+    }
 }
 
 impl Shared {
     /// Open sessions now.
     pub fn active_sessions(&self) -> usize {
         self.registry.active()
+    }
+
+    /// The snapshot new sessions open on.
+    pub fn snapshot(&self) -> Arc<Snapshot> {
+        self.current.load_full()
+    }
+
+    /// The current snapshot's index.
+    pub fn index(&self) -> Arc<Index> {
+        self.current.load().index()
     }
 }
 
@@ -82,26 +131,54 @@ impl Handle {
     pub fn active_sessions(&self) -> usize {
         self.0.active_sessions()
     }
+
+    /// Pushes in flight now (queued or being computed).
+    pub fn pushes_in_flight(&self) -> usize {
+        self.0.pushes.in_flight()
+    }
+
+    /// The snapshot new sessions open on.
+    pub fn snapshot(&self) -> Arc<Snapshot> {
+        self.0.snapshot()
+    }
+
+    /// Loads the database file again (`data.database`) and swaps it in; see [`snapshot::reload`].
+    pub async fn reload(&self) -> anyhow::Result<snapshot::Reloaded> {
+        snapshot::reload(&self.0).await
+    }
 }
 
 impl Server {
+    /// A server over `index`, a database of unknown hash (see [`Server::with_sha256`]).
     pub fn new(index: Arc<IndexHandle>, config: Config) -> Self {
         let (stop, stop_rx) = watch::channel(false);
+        let engine = Arc::new(Engine::new(index, config.engine.clone()));
         let shared = Arc::new(Shared {
-            engine: Arc::new(Engine::new(index.clone(), config.engine.clone())),
-            index,
+            current: ArcSwap::from_pointee(Snapshot::new(engine, String::new())),
+            engine_config: config.engine.clone(),
             limits: config.limits.clone(),
             registry: limits::Registry::new(config.limits.max_sessions),
+            pushes: limits::PushGate::new(config.limits.max_pushes_in_flight),
             shutdown: stop_rx,
             ready: AtomicBool::new(true),
             metrics: telemetry::handle(),
-            skeletons: Default::default(),
+            database: config.data.database.clone(),
+            reloading: Default::default(),
         });
         Self {
             shared,
             stop,
             config,
         }
+    }
+
+    /// Names the served database's content hash (for `/readyz` and `/metrics`).
+    pub fn with_sha256(self, sha256: String) -> Self {
+        let engine = self.shared.snapshot().engine.clone();
+        self.shared
+            .current
+            .store(Arc::new(Snapshot::new(engine, sha256)));
+        self
     }
 
     pub fn handle(&self) -> Handle {
@@ -118,6 +195,7 @@ impl Server {
         shutdown: impl Future<Output = ()> + Send + 'static,
     ) -> anyhow::Result<()> {
         let shared = self.shared;
+        telemetry::snapshot_loaded(None, &shared.snapshot().sha256);
         let (health, health_service) = tonic_health::server::health_reporter();
         health
             .set_serving::<proto::recoil_server::RecoilServer<grpc::Service>>()
@@ -135,17 +213,22 @@ impl Server {
         };
         tracing::info!(addr = %listener.local_addr()?, "serving gRPC and HTTP");
         let rx = &shared.shutdown;
-        let grpc = tokio::spawn(serve(listener, app, stopped(rx.clone())));
-        let http_task =
-            http_listener.map(|l| tokio::spawn(serve(l, http_app, stopped(rx.clone()))));
+        let conn = listen::ConnOptions::from_config(&self.config.server);
+        let grpc = tokio::spawn(listen::serve(listener, app, conn, stopped(rx.clone())));
+        let http_task = http_listener
+            .map(|l| tokio::spawn(listen::serve(l, http_app, conn, stopped(rx.clone()))));
         shutdown.await;
-        tracing::info!(active = shared.active_sessions(), "shutting down");
+        // Draining: readiness goes first, so a balancer stops routing while streams go on.
         shared
             .ready
             .store(false, std::sync::atomic::Ordering::Release);
         health
             .set_not_serving::<proto::recoil_server::RecoilServer<grpc::Service>>()
             .await;
+        let drain = Duration::from_secs_f64(self.config.server.drain_seconds.max(0.0));
+        tracing::info!(active = shared.active_sessions(), ?drain, "draining");
+        tokio::time::sleep(drain).await;
+        tracing::info!(active = shared.active_sessions(), "shutting down");
         let _ = self.stop.send(true);
         let grace = Duration::from_secs_f64(self.config.server.shutdown_grace.max(0.0));
         let drained = tokio::time::timeout(grace, async {
@@ -181,20 +264,6 @@ pub async fn run(
 /// Resolves once shutdown has been signalled.
 pub(crate) async fn stopped(mut rx: watch::Receiver<bool>) {
     let _ = rx.wait_for(|s| *s).await;
-}
-
-async fn serve(
-    listener: TcpListener,
-    app: axum::Router,
-    stopped: impl Future<Output = ()> + Send + 'static,
-) -> std::io::Result<()> {
-    use axum::serve::ListenerExt;
-    let listener = listener.tap_io(|tcp| {
-        let _ = tcp.set_nodelay(true);
-    });
-    axum::serve(listener, app)
-        .with_graceful_shutdown(stopped)
-        .await
 }
 
 /// The gRPC services (recoil, health, reflection v1 and v1alpha) as an axum router.

@@ -42,7 +42,7 @@ pub async fn frames(
             ));
         }
     };
-    let index = s.index.load();
+    let index = s.index();
     let Some(rec) = index.clips.iter().find(|c| c.id == id) else {
         return (StatusCode::NOT_FOUND, format!("no clip {id}\n")).into_response();
     };
@@ -98,7 +98,7 @@ fn trace_of(
     body: &[u8],
 ) -> Result<trace::Trace, Response> {
     let topology = q.get("topology").map(String::as_str).unwrap_or("");
-    let index = s.index.load();
+    let index = s.index();
     let skel = index.skeletons.get(topology).cloned().ok_or_else(|| {
         (
             StatusCode::NOT_FOUND,

@@ -9,35 +9,40 @@
 //! the stream errors or the response stream is dropped), on the idle timeout, on a bad message
 //! (INVALID_ARGUMENT) or a broken limit (RESOURCE_EXHAUSTED), and on server shutdown
 //! (UNAVAILABLE). A client that half-closes gets its pending reactions first, then OK.
+//!
+//! Overload: a push past `limits.max_pushes_in_flight` (across the server) is shed at once,
+//! ending its session with RESOURCE_EXHAUSTED and a retry hint; replies go through a bounded
+//! [`Outbox`], and a client that stops reading is cut when it is full.
 
 use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use futures::{Stream, StreamExt};
-use tokio::sync::mpsc;
 use tokio::task::JoinHandle;
 use tokio::time::{Instant, sleep_until};
 use tonic::Status;
 
-use super::Shared;
 use super::convert;
-use super::limits::{Bucket, Slot};
+use super::limits::{Bucket, PushPermit, Slot};
+pub use super::outbox::Outbox as Tx;
 use super::proto as pb;
 use super::proto::client_message::Msg as In;
 use super::proto::server_message::Msg as Out;
 use super::skeletons::Resolved;
+use super::{Shared, Snapshot};
 use crate::engine::{EngineError, Perturbation, Reaction, Session};
 use crate::mocap::Skeleton;
-
-/// Where a session's replies go; an `Err` is the status the session ends with (the last item).
-pub type Tx = mpsc::Sender<Result<pb::ServerMessage, Status>>;
 
 /// The client's messages as a transport decoded them, in order. `None` is a half-close; an
 /// `Err` ends the session with that status (OUT_OF_RANGE, tonic's "message too large", is
 /// reported as RESOURCE_EXHAUSTED).
 pub trait Inbound: Stream<Item = Result<pb::ClientMessage, Status>> + Unpin + Send {}
 impl<S> Inbound for S where S: Stream<Item = Result<pb::ClientMessage, Status>> + Unpin + Send {}
+
+/// The trailer (metadata key) of a shed push's retry hint, in milliseconds, as gRPC's retry
+/// design names it.
+pub const RETRY_PUSHBACK: &str = "grpc-retry-pushback-ms";
 
 /// The next client message; `Ok(None)` once the client half-closed.
 async fn message(inbound: &mut impl Inbound) -> Result<Option<pb::ClientMessage>, Status> {
@@ -49,6 +54,8 @@ struct Job {
     event_id: u64,
     received: Instant,
     handle: JoinHandle<Result<Reaction, EngineError>>,
+    /// Its place among the pushes in flight, freed once the reaction is answered.
+    _permit: PushPermit,
 }
 
 /// Continuation frames being sent.
@@ -81,6 +88,8 @@ enum Motion {
 /// Per-stream state.
 struct Driver {
     shared: Arc<Shared>,
+    /// The database this session opened on; a reload swaps in a new one for new sessions only.
+    snap: Arc<Snapshot>,
     tx: Tx,
     /// The database kind's skeleton the engine works on.
     skel: Arc<Skeleton>,
@@ -93,7 +102,7 @@ struct Driver {
     /// A pose or playhead has been received.
     has_motion: bool,
     backlog: Vec<Motion>,
-    queued: VecDeque<(u64, Instant, Perturbation)>,
+    queued: VecDeque<(u64, Instant, Perturbation, PushPermit)>,
     poses: Bucket,
     events: Bucket,
     _slot: Slot,
@@ -125,7 +134,9 @@ pub async fn run(shared: Arc<Shared>, mut inbound: impl Inbound, tx: Tx) {
 async fn fail(tx: &Tx, status: Status) {
     super::telemetry::error(&status);
     tracing::debug!(code = ?status.code(), reason = status.message(), "session ended");
-    let _ = tx.send(Err(status)).await;
+    if tx.end(status) {
+        tracing::info!("session cut: its client is not reading");
+    }
 }
 
 /// Waits for the `open` message, checks it, takes a slot and answers `opened`.
@@ -135,6 +146,7 @@ async fn open(
     tx: &Tx,
 ) -> Result<Option<Driver>, Status> {
     let limits = &shared.limits;
+    let snap = shared.snapshot();
     let idle = Duration::from_secs_f64(limits.idle_timeout);
     let shutdown = shared.shutdown.clone();
     let first = tokio::select! {
@@ -168,12 +180,12 @@ async fn open(
     let (mass, height) = convert::body(&open)?;
     let (topology, skel, client, height) = if open.skeleton.is_some() {
         // Mapping a new client skeleton solves its roles against every kind: off the reactor.
-        let (sh, o) = (shared.clone(), open.clone());
-        tokio::task::spawn_blocking(move || kind_of(&sh, &o, height))
+        let (sn, o) = (snap.clone(), open.clone());
+        tokio::task::spawn_blocking(move || kind_of(&sn, &o, height))
             .await
             .map_err(|e| Status::internal(format!("skeleton mapping task failed: {e}")))??
     } else {
-        kind_of(shared, &open, height)?
+        kind_of(&snap, &open, height)?
     };
     let slot = shared.registry.acquire().ok_or_else(|| {
         Status::resource_exhausted(format!(
@@ -181,7 +193,7 @@ async fn open(
             limits.max_sessions
         ))
     })?;
-    let session = shared
+    let session = snap
         .engine
         .session(&topology, mass, height)
         .map_err(convert::engine_status)?;
@@ -194,17 +206,16 @@ async fn open(
         mapping: client.as_ref().map(|c| c.mapping.clone()),
     };
     tracing::debug!(session = slot.id, %topology, mass, height, client_skeleton = client.is_some(), "session opened");
-    if tx
-        .send(Ok(pb::ServerMessage {
-            msg: Some(Out::Opened(opened)),
-        }))
-        .await
-        .is_err()
-    {
+    tx.send(pb::ServerMessage {
+        msg: Some(Out::Opened(opened)),
+    })
+    .map_err(|full| full.status())?;
+    if tx.is_closed() {
         return Ok(None);
     }
     Ok(Some(Driver {
         shared: shared.clone(),
+        snap,
         tx: tx.clone(),
         skel,
         client: client.map(|resolved| ClientSide {
@@ -229,11 +240,11 @@ async fn open(
 /// maps onto (then the body height defaults to what the client's legs imply).
 #[allow(clippy::type_complexity)]
 fn kind_of(
-    shared: &Arc<Shared>,
+    snap: &Snapshot,
     open: &pb::Open,
     height: f32,
 ) -> Result<(String, Arc<Skeleton>, Option<Arc<Resolved>>, f32), Status> {
-    let index = shared.index.load();
+    let index = snap.index();
     match (&open.skeleton, open.topology.is_empty()) {
         (Some(_), false) => Err(Status::invalid_argument(
             "open: set either topology or skeleton, not both",
@@ -242,13 +253,12 @@ fn kind_of(
             "open: topology (a skeleton kind) or skeleton (the client's own) is required",
         )),
         (Some(s), true) => {
-            let r = shared.skeletons.resolve(s, &index)?;
+            let r = snap.skeletons.resolve(s, &index)?;
             let skel = index.skeletons.get(&r.topology).cloned().ok_or_else(|| {
                 Status::not_found(format!("skeleton kind {:?} is gone", r.topology))
             })?;
             let height = if open.height == 0.0 {
-                shared
-                    .engine
+                snap.engine
                     .height_for_leg(&r.topology, r.leg)
                     .unwrap_or(height)
                     .clamp(0.5, 2.5)
@@ -309,14 +319,14 @@ impl Driver {
                         .map_err(convert::engine_status)?;
                     self.flush_backlog()?;
                     if let Some(old) = out.take() {
-                        self.cut_short(old).await;
+                        self.cut_short(old)?;
                     }
-                    out = Some(self.answer(j, reaction).await);
+                    out = Some(self.answer(j, reaction)?);
                     last_activity = Instant::now();
                 }
                 _ = sleep_until(due.unwrap_or_else(Instant::now)), if due.is_some() => {
                     let o = out.as_mut().expect("outgoing frames");
-                    if self.send_frames(o).await {
+                    if self.send_frames(o)? {
                         out = None;
                     }
                     last_activity = Instant::now();
@@ -389,10 +399,33 @@ impl Driver {
                         "perturb sent before any pose or playhead",
                     ));
                 }
-                self.queued.push_back((p.event_id, Instant::now(), pert));
+                let permit = self
+                    .shared
+                    .pushes
+                    .try_acquire()
+                    .ok_or_else(|| self.shed())?;
+                self.queued
+                    .push_back((p.event_id, Instant::now(), pert, permit));
                 Ok(())
             }
         }
+    }
+
+    /// The status of a push shed because the server has `limits.max_pushes_in_flight`.
+    fn shed(&self) -> Status {
+        metrics::counter!("recoil_pushes_shed_total").increment(1);
+        let ms = self.shared.limits.shed_retry_ms;
+        let mut md = tonic::metadata::MetadataMap::new();
+        md.insert(RETRY_PUSHBACK, ms.into());
+        Status::with_metadata(
+            tonic::Code::ResourceExhausted,
+            format!(
+                "server overloaded: {} pushes in flight (limits.max_pushes_in_flight); push shed, \
+                 retry in {ms} ms",
+                self.shared.pushes.max()
+            ),
+            md,
+        )
     }
 
     fn rate_error(&self, what: &str, rate: f64) -> Status {
@@ -403,7 +436,7 @@ impl Driver {
 
     /// Checks a playhead; the clip's position in the index.
     fn check_playhead(&self, p: &pb::Playhead) -> Result<usize, Status> {
-        let index = self.shared.index.load();
+        let index = self.snap.index();
         let (pos, clip) = index
             .clips
             .iter()
@@ -441,7 +474,7 @@ impl Driver {
         match m {
             Motion::Pose(p) => s.push_pose(p).map_err(convert::engine_status),
             Motion::Playhead(c, t) => {
-                let clips = self.shared.index.load().clips.len();
+                let clips = self.snap.index().clips.len();
                 s.set_playhead(c, t as f32, clips)
                     .map_err(convert::engine_status)
             }
@@ -457,8 +490,8 @@ impl Driver {
 
     /// Starts the next queued perturbation on the blocking pool.
     fn start_next(&mut self) -> Option<Job> {
-        let (event_id, received, pert) = self.queued.pop_front()?;
-        let engine = self.shared.engine.clone();
+        let (event_id, received, pert, permit) = self.queued.pop_front()?;
+        let engine = self.snap.engine.clone();
         let session = self.session.clone();
         let handle = tokio::task::spawn_blocking(move || {
             let s = session.lock().expect("session lock");
@@ -468,11 +501,12 @@ impl Driver {
             event_id,
             received,
             handle,
+            _permit: permit,
         })
     }
 
     /// Sends predicted frames and the retrieval, and returns the continuation to pace.
-    async fn answer(&self, j: Job, r: Reaction) -> Outgoing {
+    fn answer(&self, j: Job, r: Reaction) -> Result<Outgoing, Status> {
         let t = &r.timings;
         for (stage, us) in [
             ("classify", t.classify_us),
@@ -492,25 +526,11 @@ impl Driver {
             frame_time: r.frame_time,
             poses: self.frames_out(&r.predicted),
         };
-        let retrieval = convert::pb_retrieval(
-            j.event_id,
-            &r,
-            total.as_micros() as u32,
-            &self.shared.index.load(),
-        );
-        let _ = self
-            .tx
-            .send(Ok(pb::ServerMessage {
-                msg: Some(Out::Predicted(predicted)),
-            }))
-            .await;
-        let _ = self
-            .tx
-            .send(Ok(pb::ServerMessage {
-                msg: Some(Out::Retrieval(retrieval)),
-            }))
-            .await;
-        Outgoing {
+        let retrieval =
+            convert::pb_retrieval(j.event_id, &r, total.as_micros() as u32, &self.snap.index());
+        self.send(Out::Predicted(predicted))?;
+        self.send(Out::Retrieval(retrieval))?;
+        Ok(Outgoing {
             event_id: j.event_id,
             received: Some(j.received),
             frame_time: r.frame_time,
@@ -518,7 +538,14 @@ impl Driver {
             next: 0,
             started: Instant::now(),
             fast: self.fast,
-        }
+        })
+    }
+
+    /// Queues a reply; a full queue (the client is not reading) ends the session.
+    fn send(&self, m: Out) -> Result<(), Status> {
+        self.tx
+            .send(pb::ServerMessage { msg: Some(m) })
+            .map_err(|full| full.status())
     }
 
     /// Reply frames in the client's skeleton (retargeted when it brought its own).
@@ -535,7 +562,7 @@ impl Driver {
     }
 
     /// Sends the frames now due; true when the continuation is complete.
-    async fn send_frames(&self, o: &mut Outgoing) -> bool {
+    fn send_frames(&self, o: &mut Outgoing) -> Result<bool, Status> {
         let end = if o.fast {
             o.poses.len()
         } else {
@@ -550,20 +577,15 @@ impl Driver {
             last: end == o.poses.len(),
         };
         o.next = end;
-        let _ = self
-            .tx
-            .send(Ok(pb::ServerMessage {
-                msg: Some(Out::Continuation(msg)),
-            }))
-            .await;
+        self.send(Out::Continuation(msg))?;
         if let Some(r) = o.received.take() {
             metrics::histogram!("recoil_reaction_seconds").record(r.elapsed().as_secs_f64());
         }
-        end == o.poses.len()
+        Ok(end == o.poses.len())
     }
 
     /// Ends a continuation a newer reaction replaces: an empty message with `last = true`.
-    async fn cut_short(&self, o: Outgoing) {
+    fn cut_short(&self, o: Outgoing) -> Result<(), Status> {
         let msg = pb::Continuation {
             event_id: o.event_id,
             frame_time: o.frame_time,
@@ -572,12 +594,7 @@ impl Driver {
             poses: vec![],
             last: true,
         };
-        let _ = self
-            .tx
-            .send(Ok(pb::ServerMessage {
-                msg: Some(Out::Continuation(msg)),
-            }))
-            .await;
+        self.send(Out::Continuation(msg))
     }
 }
 

@@ -3,7 +3,10 @@
 //! Names: `recoil_sessions_active` (gauge), `recoil_sessions_total`, `recoil_events_total`,
 //! `recoil_poses_total`, `recoil_errors_total{code}` (counters), `recoil_stage_seconds{stage}`
 //! (histogram: predict, locate, retrieve, blend, engine) and `recoil_reaction_seconds`
-//! (perturbation received → first continuation frame sent).
+//! (perturbation received → first continuation frame sent). Overload: `recoil_pushes_shed_total`,
+//! `recoil_clients_cut_total`, `recoil_pushes_in_flight` (gauge), `recoil_connections_aged_total`.
+//! The database: `recoil_snapshot_info{sha256}` (1 for the one served) and
+//! `recoil_snapshot_reloads_total{outcome}` (ok, unchanged, error).
 
 use std::sync::OnceLock;
 
@@ -43,6 +46,27 @@ fn describe() {
         "recoil_errors_total",
         "Calls ended with an error, by gRPC code"
     );
+    metrics::describe_counter!(
+        "recoil_pushes_shed_total",
+        "Pushes shed because limits.max_pushes_in_flight were in flight"
+    );
+    metrics::describe_counter!(
+        "recoil_clients_cut_total",
+        "Sessions cut because their client stopped reading (limits.send_queue full)"
+    );
+    metrics::describe_gauge!("recoil_pushes_in_flight", "Pushes queued or being computed");
+    metrics::describe_counter!(
+        "recoil_connections_aged_total",
+        "Connections sent GOAWAY at server.max_connection_age"
+    );
+    metrics::describe_gauge!(
+        "recoil_snapshot_info",
+        "The database snapshot served (1), by content hash"
+    );
+    metrics::describe_counter!(
+        "recoil_snapshot_reloads_total",
+        "Database reloads, by outcome"
+    );
     metrics::describe_histogram!(
         "recoil_stage_seconds",
         metrics::Unit::Seconds,
@@ -58,4 +82,12 @@ fn describe() {
 /// Counts an error status by code.
 pub fn error(status: &tonic::Status) {
     metrics::counter!("recoil_errors_total", "code" => format!("{:?}", status.code())).increment(1);
+}
+
+/// Marks `sha256` as the snapshot served (and `previous`, if any, as no longer served).
+pub fn snapshot_loaded(previous: Option<&str>, sha256: &str) {
+    if let Some(p) = previous.filter(|p| *p != sha256) {
+        metrics::gauge!("recoil_snapshot_info", "sha256" => p.to_string()).set(0.0);
+    }
+    metrics::gauge!("recoil_snapshot_info", "sha256" => sha256.to_string()).set(1.0);
 }

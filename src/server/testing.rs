@@ -47,10 +47,18 @@ pub async fn small_index() -> anyhow::Result<Index> {
 
 /// Writes the database behind [`small_index`] to `db` (for tests that start `recoil serve`).
 pub async fn small_database(db: &std::path::Path) -> anyhow::Result<()> {
+    database_of(db, small_files()?).await
+}
+
+/// A database of `files` labelled the way [`small_index`] is.
+pub async fn database_of(
+    db: &std::path::Path,
+    files: Vec<(PathBuf, MotionType)>,
+) -> anyhow::Result<()> {
     use crate::labels::{Direction, Exertion, Strength};
     use crate::mocap::manifest::{ClipEntry, Manifest, PerturbationLabel};
     let mut n = 0usize;
-    let clips = small_files()?
+    let clips = files
         .into_iter()
         .map(|(path, motion)| {
             let perturbations = [40, 80, 120]
@@ -121,6 +129,7 @@ pub fn small_index_no_db() -> anyhow::Result<Index> {
 pub struct TestServer {
     pub addr: SocketAddr,
     pub handle: Handle,
+    /// The index the server started with (after a reload, see `handle.snapshot()`).
     pub index: Arc<IndexHandle>,
     stop: Option<oneshot::Sender<()>>,
     task: Option<JoinHandle<anyhow::Result<()>>>,
@@ -129,10 +138,21 @@ pub struct TestServer {
 impl TestServer {
     /// Starts a server over `index` with `config` (its listen address is ignored).
     pub async fn start(index: Index, config: Config) -> anyhow::Result<Self> {
+        Self::start_server(index, config, None).await
+    }
+
+    async fn start_server(
+        index: Index,
+        config: Config,
+        sha256: Option<String>,
+    ) -> anyhow::Result<Self> {
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
         let addr = listener.local_addr()?;
         let index = Arc::new(IndexHandle::new(index));
-        let server = Server::new(index.clone(), config);
+        let mut server = Server::new(index.clone(), config);
+        if let Some(h) = sha256 {
+            server = server.with_sha256(h);
+        }
         let handle = server.handle();
         let (tx, rx) = oneshot::channel();
         let task = tokio::spawn(server.run(listener, None, async {
@@ -145,6 +165,20 @@ impl TestServer {
             stop: Some(tx),
             task: Some(task),
         })
+    }
+
+    /// Starts a server over the database file `db` (which `reload` reads again), named by its
+    /// sha256 as `recoil serve` does.
+    pub async fn start_with_database(
+        db: &std::path::Path,
+        mut config: Config,
+    ) -> anyhow::Result<Self> {
+        config.data.database = db.to_path_buf();
+        let pool = crate::store::open(db).await?;
+        let index = crate::store::load::load_index(&pool).await;
+        pool.close().await;
+        let sha256 = super::snapshot::verified_sha256(db).await?;
+        Self::start_server(index?, config, Some(sha256)).await
     }
 
     /// `http://127.0.0.1:PORT`.
@@ -177,9 +211,20 @@ impl Drop for TestServer {
 
 /// A minimal HTTP/1.1 GET (tests have no HTTP client crate): status code and body.
 pub async fn http_get(addr: SocketAddr, path: &str) -> anyhow::Result<(u16, String)> {
+    http_request(addr, "GET", path).await
+}
+
+/// A minimal HTTP/1.1 POST with an empty body: status code and body.
+pub async fn http_post(addr: SocketAddr, path: &str) -> anyhow::Result<(u16, String)> {
+    http_request(addr, "POST", path).await
+}
+
+async fn http_request(addr: SocketAddr, method: &str, path: &str) -> anyhow::Result<(u16, String)> {
     use tokio::io::{AsyncReadExt, AsyncWriteExt};
     let mut s = tokio::net::TcpStream::connect(addr).await?;
-    let req = format!("GET {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n");
+    let req = format!(
+        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nContent-Length: 0\r\nConnection: close\r\n\r\n"
+    );
     s.write_all(req.as_bytes()).await?;
     let mut buf = Vec::new();
     s.read_to_end(&mut buf).await?;

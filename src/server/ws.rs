@@ -21,11 +21,14 @@ use axum::response::Response;
 use futures::stream::SplitSink;
 use futures::{SinkExt, Stream, StreamExt};
 use prost::Message as _;
-use tokio::sync::mpsc;
 use tonic::Status;
 
+use super::outbox::{self, Replies};
 use super::proto as pb;
 use super::{Shared, session};
+
+/// Seconds the last frames of a cut session may take before its socket is simply closed.
+const CUT_WRITE_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(1);
 
 /// Close code of a session that ended with gRPC status `code`: `4000 + code` (the range
 /// RFC 6455 leaves to applications).
@@ -47,7 +50,7 @@ async fn serve(shared: Arc<Shared>, socket: WebSocket) {
     tracing::debug!("websocket session connected");
     let limit = shared.limits.max_message_bytes;
     let (sink, stream) = socket.split();
-    let (tx, rx) = mpsc::channel(32);
+    let (tx, rx) = outbox::outbox(shared.limits.send_queue);
     let inbound = Frames {
         inner: stream,
         limit,
@@ -62,27 +65,26 @@ async fn serve(shared: Arc<Shared>, socket: WebSocket) {
 }
 
 /// Forwards the session's replies as binary frames; a status becomes the error frame and the
-/// close.
-async fn write(
-    mut sink: SplitSink<WebSocket, Message>,
-    mut rx: mpsc::Receiver<Result<pb::ServerMessage, Status>>,
-) {
-    while let Some(item) = rx.recv().await {
+/// close. A session cut while a frame is stuck on a client that does not read gets its error
+/// frame and close tried for [`CUT_WRITE_TIMEOUT`], then the socket is dropped.
+async fn write(mut sink: SplitSink<WebSocket, Message>, mut rx: Replies) {
+    while let Some(item) = rx.next().await {
         match item {
             Ok(m) => {
-                if sink
-                    .send(Message::Binary(m.encode_to_vec().into()))
-                    .await
-                    .is_err()
-                {
+                let sent = tokio::select! {
+                    r = sink.send(Message::Binary(m.encode_to_vec().into())) => r.is_ok(),
+                    status = rx.cut() => {
+                        let _ = tokio::time::timeout(CUT_WRITE_TIMEOUT, last_frames(&mut sink, &status)).await;
+                        return;
+                    }
+                };
+                if !sent {
                     return;
                 }
             }
             Err(status) => {
-                let frame = error_message(&status).encode_to_vec();
-                if sink.send(Message::Binary(frame.into())).await.is_ok() {
-                    let _ = sink.send(Message::Close(Some(close_frame(&status)))).await;
-                }
+                let _ =
+                    tokio::time::timeout(CUT_WRITE_TIMEOUT, last_frames(&mut sink, &status)).await;
                 return;
             }
         }
@@ -94,6 +96,14 @@ async fn write(
     let _ = sink.send(Message::Close(Some(normal))).await;
 }
 
+/// The error frame then the close frame of a session that ended with `status`.
+async fn last_frames(sink: &mut SplitSink<WebSocket, Message>, status: &Status) {
+    let frame = error_message(status).encode_to_vec();
+    if sink.send(Message::Binary(frame.into())).await.is_ok() {
+        let _ = sink.send(Message::Close(Some(close_frame(status)))).await;
+    }
+}
+
 /// The `ServerMessage { error }` frame for a status.
 pub fn error_message(status: &Status) -> pb::ServerMessage {
     pb::ServerMessage {
@@ -101,6 +111,11 @@ pub fn error_message(status: &Status) -> pb::ServerMessage {
             code: status.code() as i32,
             code_name: code_name(status.code()),
             message: status.message().to_string(),
+            retry_after_ms: status
+                .metadata()
+                .get(session::RETRY_PUSHBACK)
+                .and_then(|v| v.to_str().ok()?.parse().ok())
+                .unwrap_or(0),
         })),
     }
 }

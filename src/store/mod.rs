@@ -5,7 +5,8 @@
 //! - [`ingest`] turns BVH files (+ a manifest) into clips, frames, momentum samples and
 //!   perturbation events, one transaction per batch; idempotent by content hash.
 //! - [`load_index`] reads everything back into the engine's [`crate::engine::index::Index`].
-//! - [`stats`] summarises a database (`recoil db stats`); [`sample`] builds the sample database.
+//! - [`stats`] summarises a database (`recoil db stats`); [`sample`] builds the sample database;
+//!   [`snapshot`] copies one consistently (`recoil db snapshot`) with its content hash.
 //!
 //! The API is async (tokio); CPU work (parsing, kinematics, momenta, blob decoding) runs on
 //! rayon inside `spawn_blocking`, never on the reactor.
@@ -16,6 +17,7 @@ pub mod ingest;
 pub mod load;
 pub mod prepare;
 pub mod sample;
+pub mod snapshot;
 pub mod stats;
 mod write;
 
