@@ -28,7 +28,7 @@ data:
         grpc_read_timeout 1h;
         grpc_send_timeout 1h;
         grpc_socket_keepalive on;
-        grpc_next_upstream error timeout unavailable;
+        grpc_next_upstream error timeout;
         grpc_next_upstream_tries 2;
         location /recoil.v1.Recoil/ { grpc_pass grpc://recoil; }
         location /grpc. { grpc_pass grpc://recoil; }

@@ -23,6 +23,20 @@ pub async fn connect(url: &str) -> Result<RecoilClient, tonic::transport::Error>
     Ok(pb::recoil_client::RecoilClient::new(ch).max_decoding_message_size(64 << 20))
 }
 
+/// Whether a session that ended with `st` may simply be opened again (with backoff): the
+/// server is going away or shedding (UNAVAILABLE, RESOURCE_EXHAUSTED with a retry hint), the call
+/// raced a GOAWAY (CANCELLED), or the replica behind a proxy died mid-stream (nginx then
+/// reports INTERNAL "h2 protocol error"). Other codes mean the request itself is wrong.
+pub fn retryable(st: &Status) -> bool {
+    use tonic::Code;
+    match st.code() {
+        Code::Unavailable | Code::Cancelled => true,
+        Code::ResourceExhausted => st.metadata().contains_key("grpc-retry-pushback-ms"),
+        Code::Internal => st.message().contains("h2 protocol error"),
+        _ => false,
+    }
+}
+
 /// An open Session stream.
 pub struct SessionClient {
     tx: mpsc::Sender<pb::ClientMessage>,
