@@ -1,5 +1,5 @@
 //! `recoil serve`: load (or build) the database, then serve gRPC + HTTP until SIGTERM / Ctrl-C;
-//! SIGHUP reloads the database file (see [`crate::server::snapshot`]).
+//! SIGHUP reloads the database file (see [`crate::server::snapshot`]) and the TLS certificate.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -119,6 +119,11 @@ async fn reload_on_hangup(handle: server::Handle) {
             return;
         };
         while hup.recv().await.is_some() {
+            match handle.reload_tls() {
+                Ok(true) => eprintln!("recoil: SIGHUP: TLS certificate reloaded"),
+                Ok(false) => {}
+                Err(e) => eprintln!("recoil: SIGHUP: TLS reload refused: {e:#}"),
+            }
             match handle.reload().await {
                 Ok(r) => eprintln!(
                     "recoil: SIGHUP: database {} ({} clips, {} events{})",

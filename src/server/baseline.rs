@@ -202,6 +202,6 @@ impl pb::recoil_server::Recoil for Baseline {
 pub async fn serve(listener: tokio::net::TcpListener, joints: usize) -> anyhow::Result<()> {
     let app = tonic::service::Routes::new(Baseline::new(joints).service()).into_axum_router();
     let conn = super::listen::ConnOptions::from_config(&super::config::Config::default().server);
-    super::listen::serve(listener, app, conn, futures::future::pending()).await?;
+    super::listen::serve(listener, app, conn, None, futures::future::pending()).await?;
     Ok(())
 }

@@ -20,6 +20,17 @@ pub struct Config {
     /// The engine's parameters ([`crate::engine::EngineConfig`]).
     pub engine: crate::engine::EngineConfig,
     pub data: DataSection,
+    pub tls: TlsSection,
+}
+
+/// TLS on the serving port; both paths empty = plaintext.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TlsSection {
+    /// PEM certificate chain (leaf first).
+    pub cert: PathBuf,
+    /// PEM private key.
+    pub key: PathBuf,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

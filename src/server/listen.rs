@@ -4,9 +4,11 @@
 //! A connection past its age (± 10 % jitter, so a fleet's connections do not all leave at once)
 //! is sent GOAWAY: its open streams go on for the age grace, new streams go elsewhere — through
 //! the load balancer, which can then rebalance long-lived gRPC streams. On shutdown every
-//! connection is sent GOAWAY and [`serve`] returns once all have closed.
+//! connection is sent GOAWAY and [`serve`] returns once all have closed. With [`Tls`], each
+//! connection's handshake runs in its own task, bounded in time.
 
 use std::future::Future;
+use std::sync::Arc;
 use std::time::Duration;
 
 use hyper_util::rt::{TokioExecutor, TokioIo, TokioTimer};
@@ -16,6 +18,7 @@ use tokio::net::TcpListener;
 use tokio::sync::{mpsc, watch};
 
 use super::config::ServerSection;
+use super::tls::Tls;
 
 /// Per-connection settings (`[server]` in the configuration).
 #[derive(Clone, Copy, Debug)]
@@ -38,12 +41,16 @@ impl ConnOptions {
     }
 }
 
-/// Serves `app` on `listener` until `stopped` resolves, then asks every connection to close
-/// and waits until they have.
+/// Seconds a client gets to finish its TLS handshake.
+const HANDSHAKE_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// Serves `app` on `listener` (over TLS when `tls` is given) until `stopped` resolves, then asks
+/// every connection to close and waits until they have.
 pub async fn serve(
     listener: TcpListener,
     app: axum::Router,
     opts: ConnOptions,
+    tls: Option<Arc<Tls>>,
     stopped: impl Future<Output = ()> + Send + 'static,
 ) -> std::io::Result<()> {
     let mut builder = Builder::new(TokioExecutor::new());
@@ -73,28 +80,26 @@ pub async fn serve(
             _ = &mut stopped => break,
         };
         let _ = tcp.set_nodelay(true);
-        let service = TowerToHyperService::new(app.clone());
-        let conn = builder
-            .serve_connection_with_upgrades(TokioIo::new(tcp), service)
-            .into_owned();
-        let (mut stop, open) = (stop_rx.clone(), open_tx.clone());
-        let age = opts.max_age.map(jittered);
-        let grace = opts.age_grace;
+        let conn = Conn {
+            builder: builder.clone(),
+            app: app.clone(),
+            stop: stop_rx.clone(),
+            age: opts.max_age.map(jittered),
+            grace: opts.age_grace,
+        };
+        let (open, tls) = (open_tx.clone(), tls.clone());
         tokio::spawn(async move {
             let _open = open;
-            tokio::pin!(conn);
-            let aged = tokio::select! {
-                _ = conn.as_mut() => return,
-                _ = stop.wait_for(|s| *s) => false,
-                _ = sleep_or_never(age) => true,
-            };
-            conn.as_mut().graceful_shutdown();
-            if aged {
-                tracing::debug!("connection past its maximum age: GOAWAY sent");
-                metrics::counter!("recoil_connections_aged_total").increment(1);
-                let _ = tokio::time::timeout(grace, conn).await;
-            } else {
-                let _ = conn.await;
+            match tls {
+                None => conn.run(tcp).await,
+                Some(tls) => {
+                    let acceptor = tls.current();
+                    match tokio::time::timeout(HANDSHAKE_TIMEOUT, acceptor.accept(tcp)).await {
+                        Ok(Ok(stream)) => conn.run(stream).await,
+                        Ok(Err(e)) => tracing::debug!(error = %e, "TLS handshake failed"),
+                        Err(_) => tracing::debug!("TLS handshake timed out"),
+                    }
+                }
             }
         });
     }
@@ -103,6 +108,42 @@ pub async fn serve(
     drop(open_tx);
     let _ = open_rx.recv().await;
     Ok(())
+}
+
+/// One accepted connection and what it is served with.
+struct Conn {
+    builder: Builder<TokioExecutor>,
+    app: axum::Router,
+    stop: watch::Receiver<bool>,
+    age: Option<Duration>,
+    grace: Duration,
+}
+
+impl Conn {
+    /// Serves the connection until it closes, shutdown, or its age.
+    async fn run<I>(mut self, io: I)
+    where
+        I: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin + Send + 'static,
+    {
+        let service = TowerToHyperService::new(self.app);
+        let conn = self
+            .builder
+            .serve_connection_with_upgrades(TokioIo::new(io), service);
+        tokio::pin!(conn);
+        let aged = tokio::select! {
+            _ = conn.as_mut() => return,
+            _ = self.stop.wait_for(|s| *s) => false,
+            _ = sleep_or_never(self.age) => true,
+        };
+        conn.as_mut().graceful_shutdown();
+        if aged {
+            tracing::debug!("connection past its maximum age: GOAWAY sent");
+            metrics::counter!("recoil_connections_aged_total").increment(1);
+            let _ = tokio::time::timeout(self.grace, conn).await;
+        } else {
+            let _ = conn.await;
+        }
+    }
 }
 
 async fn sleep_or_never(d: Option<Duration>) {

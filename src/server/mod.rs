@@ -26,6 +26,7 @@ pub mod skeletons;
 pub mod snapshot;
 pub mod telemetry;
 pub mod testing;
+pub mod tls;
 mod web;
 pub mod ws;
 
@@ -71,6 +72,8 @@ pub struct Shared {
     pub(crate) database: PathBuf,
     /// One reload at a time.
     pub(crate) reloading: tokio::sync::Mutex<()>,
+    /// TLS on the serving port, when configured (set when the server starts).
+    pub(crate) tls: std::sync::OnceLock<Arc<tls::Tls>>,
 }
 
 /// One database as served: its index (through the engine), the engine, and where it came from.
@@ -146,6 +149,14 @@ impl Handle {
     pub async fn reload(&self) -> anyhow::Result<snapshot::Reloaded> {
         snapshot::reload(&self.0).await
     }
+
+    /// Reads the TLS certificate and key again (no-op without TLS); see [`tls::Tls::reload`].
+    pub fn reload_tls(&self) -> anyhow::Result<bool> {
+        match self.0.tls.get() {
+            Some(t) => t.reload().map(|_| true),
+            None => Ok(false),
+        }
+    }
 }
 
 impl Server {
@@ -164,6 +175,7 @@ impl Server {
             metrics: telemetry::handle(),
             database: config.data.database.clone(),
             reloading: Default::default(),
+            tls: Default::default(),
         });
         Self {
             shared,
@@ -196,6 +208,10 @@ impl Server {
     ) -> anyhow::Result<()> {
         let shared = self.shared;
         telemetry::snapshot_loaded(None, &shared.snapshot().sha256);
+        let tls = tls::Tls::from_config(&self.config.tls)?;
+        if let Some(t) = &tls {
+            let _ = shared.tls.set(t.clone());
+        }
         let (health, health_service) = tonic_health::server::health_reporter();
         health
             .set_serving::<proto::recoil_server::RecoilServer<grpc::Service>>()
@@ -211,12 +227,18 @@ impl Server {
         } else {
             app.merge(http_app.clone())
         };
-        tracing::info!(addr = %listener.local_addr()?, "serving gRPC and HTTP");
+        tracing::info!(addr = %listener.local_addr()?, tls = tls.is_some(), "serving gRPC and HTTP");
         let rx = &shared.shutdown;
         let conn = listen::ConnOptions::from_config(&self.config.server);
-        let grpc = tokio::spawn(listen::serve(listener, app, conn, stopped(rx.clone())));
+        let grpc = tokio::spawn(listen::serve(
+            listener,
+            app,
+            conn,
+            tls.clone(),
+            stopped(rx.clone()),
+        ));
         let http_task = http_listener
-            .map(|l| tokio::spawn(listen::serve(l, http_app, conn, stopped(rx.clone()))));
+            .map(|l| tokio::spawn(listen::serve(l, http_app, conn, tls, stopped(rx.clone()))));
         shutdown.await;
         // Draining: readiness goes first, so a balancer stops routing while streams go on.
         shared
