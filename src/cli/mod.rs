@@ -12,6 +12,7 @@ mod loadgen;
 mod render;
 mod serve;
 mod simulate;
+mod token;
 
 use std::process::ExitCode;
 
@@ -42,7 +43,7 @@ pub enum Command {
     BaselineServer(baseline::Args),
     /// Parse BVH files (+ manifest), compute momenta, store clips and events in the database.
     Ingest(ingest::Args),
-    /// The database: `stats`, `build-sample`.
+    /// The database: `stats`, `build-sample`, `snapshot`.
     Db(db::Args),
     /// Leave-one-out evaluation of the engine and its baselines (writes docs/evaluation.md).
     Eval(eval::Args),
@@ -54,6 +55,8 @@ pub enum Command {
     FetchSample(fetch_sample::Args),
     /// Draw a capture: a contact sheet PNG (stick figures, momentum, COM path) or a GIF.
     Render(render::Args),
+    /// Bearer tokens for `auth.tokens_file`: `new`.
+    Token(token::Args),
 }
 
 /// Runs a parsed command line.
@@ -71,6 +74,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::DetectorEval(a) => detector::run(a),
         Command::FetchSample(a) => fetch_sample::run(a),
         Command::Render(a) => render::run(a),
+        Command::Token(a) => token::run(a),
     }
 }
 

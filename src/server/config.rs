@@ -21,6 +21,15 @@ pub struct Config {
     pub engine: crate::engine::EngineConfig,
     pub data: DataSection,
     pub tls: TlsSection,
+    pub auth: AuthSection,
+}
+
+/// Bearer-token authentication (see [`super::auth`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AuthSection {
+    /// File of salted token hashes; empty = no authentication.
+    pub tokens_file: PathBuf,
 }
 
 /// TLS on the serving port; both paths empty = plaintext.

@@ -11,7 +11,7 @@ use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status, Streaming};
 
 use super::proto as pb;
-use super::{Shared, catalog, convert, outbox, session};
+use super::{Shared, auth, catalog, convert, outbox, session};
 
 /// Frames per message when a clip streams as fast as possible.
 const CLIP_CHUNK: usize = 256;
@@ -135,9 +135,10 @@ impl pb::recoil_server::Recoil for Service {
         &self,
         req: Request<Streaming<pb::ClientMessage>>,
     ) -> Result<Response<Self::SessionStream>, Status> {
+        let principal = req.extensions().get::<auth::Principal>().cloned();
         let inbound = req.into_inner();
         let (tx, replies) = outbox::outbox(self.shared.limits.send_queue);
-        tokio::spawn(session::run(self.shared.clone(), inbound, tx));
+        tokio::spawn(session::run(self.shared.clone(), inbound, tx, principal));
         Ok(Response::new(Box::pin(replies)))
     }
 

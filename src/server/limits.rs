@@ -10,6 +10,8 @@ use std::time::Instant;
 #[derive(Debug)]
 pub struct Registry {
     max: usize,
+    /// The server's registry reports to the session metrics; a token's quota does not.
+    metered: bool,
     active: AtomicUsize,
     next_id: AtomicU64,
 }
@@ -25,9 +27,25 @@ impl Registry {
     pub fn new(max: usize) -> Arc<Self> {
         Arc::new(Self {
             max,
+            metered: true,
             active: AtomicUsize::new(0),
             next_id: AtomicU64::new(1),
         })
+    }
+
+    /// A quota of `max` sessions (one bearer token's), outside the session metrics.
+    pub fn quota(max: usize) -> Arc<Self> {
+        Arc::new(Self {
+            max,
+            metered: false,
+            active: AtomicUsize::new(0),
+            next_id: AtomicU64::new(1),
+        })
+    }
+
+    /// The most sessions it holds.
+    pub fn max(&self) -> usize {
+        self.max
     }
 
     /// Open sessions now.
@@ -42,8 +60,10 @@ impl Registry {
                 (n < self.max).then_some(n + 1)
             })
             .ok()?;
-        metrics::gauge!("recoil_sessions_active").increment(1.0);
-        metrics::counter!("recoil_sessions_total").increment(1);
+        if self.metered {
+            metrics::gauge!("recoil_sessions_active").increment(1.0);
+            metrics::counter!("recoil_sessions_total").increment(1);
+        }
         Some(Slot {
             registry: self.clone(),
             id: self.next_id.fetch_add(1, Ordering::Relaxed),
@@ -54,7 +74,9 @@ impl Registry {
 impl Drop for Slot {
     fn drop(&mut self) {
         self.registry.active.fetch_sub(1, Ordering::AcqRel);
-        metrics::gauge!("recoil_sessions_active").decrement(1.0);
+        if self.registry.metered {
+            metrics::gauge!("recoil_sessions_active").decrement(1.0);
+        }
     }
 }
 

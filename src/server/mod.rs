@@ -9,6 +9,7 @@
 //! content hash. [`Handle::reload`] (SIGHUP, `POST /admin/reload`) swaps in a new one
 //! atomically; a session keeps the snapshot it opened on until it ends.
 
+pub mod auth;
 pub mod baseline;
 pub mod catalog;
 pub mod client;
@@ -222,11 +223,19 @@ impl Server {
             self.config.limits.max_message_bytes,
         )?;
         let http_app = http::router(shared.clone());
-        let app = if http_listener.is_some() {
+        let mut app = if http_listener.is_some() {
             app
         } else {
             app.merge(http_app.clone())
         };
+        let mut http_app = http_app;
+        let tokens = &self.config.auth.tokens_file;
+        if !tokens.as_os_str().is_empty() {
+            let t = Arc::new(auth::Tokens::load(tokens)?);
+            let layer = || axum::middleware::from_fn_with_state(t.clone(), auth::require);
+            app = app.layer(layer());
+            http_app = http_app.layer(layer());
+        }
         tracing::info!(addr = %listener.local_addr()?, tls = tls.is_some(), "serving gRPC and HTTP");
         let rx = &shared.shutdown;
         let conn = listen::ConnOptions::from_config(&self.config.server);

@@ -106,6 +106,8 @@ struct Driver {
     poses: Bucket,
     events: Bucket,
     _slot: Slot,
+    /// The session's place in its bearer token's quota.
+    _token_slot: Option<Slot>,
 }
 
 /// A session opened with the client's own skeleton.
@@ -120,8 +122,14 @@ struct ClientSide {
 }
 
 /// Runs one Session stream to its end.
-pub async fn run(shared: Arc<Shared>, mut inbound: impl Inbound, tx: Tx) {
-    let mut driver = match open(&shared, &mut inbound, &tx).await {
+/// `principal`: the bearer token the stream came with, whose own session quota applies too.
+pub async fn run(
+    shared: Arc<Shared>,
+    mut inbound: impl Inbound,
+    tx: Tx,
+    principal: Option<super::auth::Principal>,
+) {
+    let mut driver = match open(&shared, &mut inbound, &tx, principal).await {
         Ok(Some(d)) => d,
         Ok(None) => return,
         Err(status) => return fail(&tx, status).await,
@@ -144,6 +152,7 @@ async fn open(
     shared: &Arc<Shared>,
     inbound: &mut impl Inbound,
     tx: &Tx,
+    principal: Option<super::auth::Principal>,
 ) -> Result<Option<Driver>, Status> {
     let limits = &shared.limits;
     let snap = shared.snapshot();
@@ -193,6 +202,16 @@ async fn open(
             limits.max_sessions
         ))
     })?;
+    let token_slot = match &principal {
+        None => None,
+        Some(p) => Some(p.sessions.acquire().ok_or_else(|| {
+            Status::resource_exhausted(format!(
+                "token {:?} holds its maximum of {} sessions",
+                p.name,
+                p.sessions.max()
+            ))
+        })?),
+    };
     let session = snap
         .engine
         .session(&topology, mass, height)
@@ -233,6 +252,7 @@ async fn open(
         poses: Bucket::new(limits.max_poses_per_second),
         events: Bucket::new(limits.max_events_per_second),
         _slot: slot,
+        _token_slot: token_slot,
     }))
 }
 

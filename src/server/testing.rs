@@ -219,11 +219,35 @@ pub async fn http_post(addr: SocketAddr, path: &str) -> anyhow::Result<(u16, Str
     http_request(addr, "POST", path).await
 }
 
+/// A minimal HTTP/1.1 GET with `Authorization: Bearer TOKEN`: status code and body.
+pub async fn http_get_bearer(
+    addr: SocketAddr,
+    path: &str,
+    token: &str,
+) -> anyhow::Result<(u16, String)> {
+    http_request_with(
+        addr,
+        "GET",
+        path,
+        &format!("Authorization: Bearer {token}\r\n"),
+    )
+    .await
+}
+
 async fn http_request(addr: SocketAddr, method: &str, path: &str) -> anyhow::Result<(u16, String)> {
+    http_request_with(addr, method, path, "").await
+}
+
+async fn http_request_with(
+    addr: SocketAddr,
+    method: &str,
+    path: &str,
+    headers: &str,
+) -> anyhow::Result<(u16, String)> {
     use tokio::io::{AsyncReadExt, AsyncWriteExt};
     let mut s = tokio::net::TcpStream::connect(addr).await?;
     let req = format!(
-        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nContent-Length: 0\r\nConnection: close\r\n\r\n"
+        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\n{headers}Content-Length: 0\r\nConnection: close\r\n\r\n"
     );
     s.write_all(req.as_bytes()).await?;
     let mut buf = Vec::new();

@@ -15,6 +15,7 @@ use std::pin::Pin;
 use std::sync::Arc;
 use std::task::{Context, Poll, ready};
 
+use axum::Extension;
 use axum::extract::State;
 use axum::extract::ws::{CloseFrame, Message, WebSocket, WebSocketUpgrade};
 use axum::response::Response;
@@ -23,6 +24,7 @@ use futures::{SinkExt, Stream, StreamExt};
 use prost::Message as _;
 use tonic::Status;
 
+use super::auth::Principal;
 use super::outbox::{self, Replies};
 use super::proto as pb;
 use super::{Shared, session};
@@ -38,15 +40,20 @@ pub const CLOSE_BASE: u16 = 4000;
 const MAX_CLOSE_REASON: usize = 123;
 
 /// `GET /api/v1/session`: upgrades to a WebSocket and runs a session on it.
-pub async fn upgrade(ws: WebSocketUpgrade, State(shared): State<Arc<Shared>>) -> Response {
+pub async fn upgrade(
+    principal: Option<Extension<Principal>>,
+    ws: WebSocketUpgrade,
+    State(shared): State<Arc<Shared>>,
+) -> Response {
     let limit = shared.limits.max_message_bytes;
+    let principal = principal.map(|Extension(p)| p);
     ws.max_message_size(limit)
         .max_frame_size(limit)
-        .on_upgrade(move |socket| serve(shared, socket))
+        .on_upgrade(move |socket| serve(shared, socket, principal))
 }
 
 /// Runs one session on an upgraded socket until either side ends it.
-async fn serve(shared: Arc<Shared>, socket: WebSocket) {
+async fn serve(shared: Arc<Shared>, socket: WebSocket, principal: Option<Principal>) {
     tracing::debug!("websocket session connected");
     let limit = shared.limits.max_message_bytes;
     let (sink, stream) = socket.split();
@@ -56,7 +63,7 @@ async fn serve(shared: Arc<Shared>, socket: WebSocket) {
         limit,
         done: false,
     };
-    let task = tokio::spawn(session::run(shared, inbound, tx));
+    let task = tokio::spawn(session::run(shared, inbound, tx, principal));
     write(sink, rx).await;
     // The writer stops when the session ends or the client is gone; either way the session's
     // task sees its reply channel close and ends.

@@ -1,0 +1,174 @@
+//! Bearer tokens from a file of salted hashes: missing and wrong tokens are UNAUTHENTICATED on
+//! gRPC and 401 on HTTP; the probes stay open; a good token works on both transports; a token's
+//! session quota holds while another token's sessions go on.
+
+use std::time::Duration;
+
+use futures::SinkExt;
+use prost::Message as _;
+use recoil::server::auth::new_token;
+use recoil::server::client::{self, pose_of};
+use recoil::server::config::Config;
+use recoil::server::proto as pb;
+use recoil::server::proto::client_message::Msg as In;
+use recoil::server::proto::server_message::Msg as Out;
+use recoil::server::testing::{TestServer, http_get, http_get_bearer, small_index};
+use tokio::sync::mpsc;
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::Code;
+use tonic::metadata::MetadataValue;
+
+/// A session stream opened with `token` (if any): the sender and the first server message.
+async fn session(
+    c: &mut client::RecoilClient,
+    token: Option<&str>,
+    open: &pb::Open,
+) -> Result<
+    (
+        mpsc::Sender<pb::ClientMessage>,
+        tonic::Streaming<pb::ServerMessage>,
+    ),
+    tonic::Status,
+> {
+    let (tx, rx) = mpsc::channel(8);
+    tx.send(pb::ClientMessage {
+        msg: Some(In::Open(open.clone())),
+    })
+    .await
+    .unwrap();
+    let mut req = tonic::Request::new(ReceiverStream::new(rx));
+    if let Some(t) = token {
+        let v: MetadataValue<_> = format!("Bearer {t}").parse().unwrap();
+        req.metadata_mut().insert("authorization", v);
+    }
+    let mut stream = c.session(req).await?.into_inner();
+    match stream.message().await? {
+        Some(pb::ServerMessage {
+            msg: Some(Out::Opened(_)),
+        }) => Ok((tx, stream)),
+        other => panic!("expected opened, got {other:?}"),
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn tokens_guard_grpc_and_http_and_quotas_hold() {
+    let dir = tempfile::tempdir().unwrap();
+    let (game, game_line) = new_token("game", 1);
+    let (sim, sim_line) = new_token("sim", 0);
+    let file = dir.path().join("tokens");
+    std::fs::write(&file, format!("# test tokens\n{game_line}\n{sim_line}\n")).unwrap();
+    let mut c = Config::default();
+    c.auth.tokens_file = file;
+    let s = TestServer::start(small_index().await.unwrap(), c)
+        .await
+        .unwrap();
+    let index = s.index.load();
+    let rec = &index.clips[0];
+    let open = pb::Open {
+        topology: rec.topology.clone(),
+        mass: 70.0,
+        height: 1.75,
+        pacing: pb::Pacing::AsFastAsPossible as i32,
+        skeleton: None,
+    };
+    let mut grpc = client::connect(&s.url()).await.unwrap();
+
+    // gRPC: missing and wrong tokens.
+    let st = grpc
+        .list_clips(pb::ListClipsRequest::default())
+        .await
+        .unwrap_err();
+    assert_eq!(st.code(), Code::Unauthenticated, "{st:?}");
+    assert_eq!(st.message(), "missing bearer token");
+    let st = session(&mut grpc, Some("not-a-token"), &open)
+        .await
+        .unwrap_err();
+    assert_eq!(st.code(), Code::Unauthenticated, "{st:?}");
+    assert_eq!(st.message(), "invalid bearer token");
+    assert!(!st.message().contains("not-a-token"));
+
+    // HTTP: the probes stay open, the API wants the token.
+    assert_eq!(http_get(s.addr, "/healthz").await.unwrap().0, 200);
+    assert_eq!(http_get(s.addr, "/readyz").await.unwrap().0, 200);
+    let (code, body) = http_get(s.addr, "/api/v1/clips").await.unwrap();
+    assert_eq!((code, body.as_str()), (401, "missing bearer token\n"));
+    assert_eq!(
+        http_get_bearer(s.addr, "/metrics", "wrong")
+            .await
+            .unwrap()
+            .0,
+        401
+    );
+    let (code, body) = http_get_bearer(s.addr, "/api/v1/clips", &sim)
+        .await
+        .unwrap();
+    assert_eq!(code, 200, "{body}");
+
+    // A good token runs a session; its quota of 1 refuses a second; another token is not held.
+    let (tx, mut first) = session(&mut grpc, Some(&game), &open).await.unwrap();
+    let st = match session(&mut grpc, Some(&game), &open).await {
+        Ok(_) => panic!("the quota of 1 let a second session open"),
+        Err(st) => st,
+    };
+    assert_eq!(st.code(), Code::ResourceExhausted, "{st:?}");
+    assert!(
+        st.message()
+            .contains("token \"game\" holds its maximum of 1"),
+        "{st:?}"
+    );
+    let (_sim_tx, _sim_stream) = session(&mut grpc, Some(&sim), &open).await.unwrap();
+    tx.send(pb::ClientMessage {
+        msg: Some(In::Pose(pose_of(&rec.clip, 5, 0.0))),
+    })
+    .await
+    .unwrap();
+    tx.send(pb::ClientMessage {
+        msg: Some(client::perturb(
+            1,
+            pb::Exertion::Back,
+            [0.0, 0.0, 150.0],
+            pb::ForceFrame::World,
+            0.1,
+        )),
+    })
+    .await
+    .unwrap();
+    let mut got_continuation = false;
+    while let Some(m) = first.message().await.unwrap() {
+        if let Some(Out::Continuation(c)) = m.msg
+            && c.last
+        {
+            got_continuation = true;
+            break;
+        }
+    }
+    assert!(got_continuation);
+    // Ending the session frees the token's place.
+    drop(tx);
+    drop(first);
+    let mut reopened = false;
+    for _ in 0..500 {
+        if session(&mut grpc, Some(&game), &open).await.is_ok() {
+            reopened = true;
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    assert!(reopened, "the token's place was not freed");
+
+    // The WebSocket: refused without a token, served with one in the query.
+    let url = format!("ws://{}/api/v1/session", s.addr);
+    assert!(tokio_tungstenite::connect_async(&url).await.is_err());
+    let (mut ws, _) = tokio_tungstenite::connect_async(format!("{url}?access_token={sim}"))
+        .await
+        .expect("a token in the query is accepted");
+    let bytes = pb::ClientMessage {
+        msg: Some(In::Open(open.clone())),
+    }
+    .encode_to_vec();
+    ws.send(tokio_tungstenite::tungstenite::Message::Binary(
+        bytes.into(),
+    ))
+    .await
+    .unwrap();
+}
