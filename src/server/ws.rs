@@ -15,17 +15,22 @@ use std::pin::Pin;
 use std::sync::Arc;
 use std::task::{Context, Poll, ready};
 
+use axum::Extension;
 use axum::extract::State;
 use axum::extract::ws::{CloseFrame, Message, WebSocket, WebSocketUpgrade};
 use axum::response::Response;
 use futures::stream::SplitSink;
 use futures::{SinkExt, Stream, StreamExt};
 use prost::Message as _;
-use tokio::sync::mpsc;
 use tonic::Status;
 
+use super::auth::Principal;
+use super::outbox::{self, Replies};
 use super::proto as pb;
 use super::{Shared, session};
+
+/// Seconds the last frames of a cut session may take before its socket is simply closed.
+const CUT_WRITE_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(1);
 
 /// Close code of a session that ended with gRPC status `code`: `4000 + code` (the range
 /// RFC 6455 leaves to applications).
@@ -35,25 +40,30 @@ pub const CLOSE_BASE: u16 = 4000;
 const MAX_CLOSE_REASON: usize = 123;
 
 /// `GET /api/v1/session`: upgrades to a WebSocket and runs a session on it.
-pub async fn upgrade(ws: WebSocketUpgrade, State(shared): State<Arc<Shared>>) -> Response {
+pub async fn upgrade(
+    principal: Option<Extension<Principal>>,
+    ws: WebSocketUpgrade,
+    State(shared): State<Arc<Shared>>,
+) -> Response {
     let limit = shared.limits.max_message_bytes;
+    let principal = principal.map(|Extension(p)| p);
     ws.max_message_size(limit)
         .max_frame_size(limit)
-        .on_upgrade(move |socket| serve(shared, socket))
+        .on_upgrade(move |socket| serve(shared, socket, principal))
 }
 
 /// Runs one session on an upgraded socket until either side ends it.
-async fn serve(shared: Arc<Shared>, socket: WebSocket) {
+async fn serve(shared: Arc<Shared>, socket: WebSocket, principal: Option<Principal>) {
     tracing::debug!("websocket session connected");
     let limit = shared.limits.max_message_bytes;
     let (sink, stream) = socket.split();
-    let (tx, rx) = mpsc::channel(32);
+    let (tx, rx) = outbox::outbox(shared.limits.send_queue);
     let inbound = Frames {
         inner: stream,
         limit,
         done: false,
     };
-    let task = tokio::spawn(session::run(shared, inbound, tx));
+    let task = tokio::spawn(session::run(shared, inbound, tx, principal));
     write(sink, rx).await;
     // The writer stops when the session ends or the client is gone; either way the session's
     // task sees its reply channel close and ends.
@@ -62,27 +72,26 @@ async fn serve(shared: Arc<Shared>, socket: WebSocket) {
 }
 
 /// Forwards the session's replies as binary frames; a status becomes the error frame and the
-/// close.
-async fn write(
-    mut sink: SplitSink<WebSocket, Message>,
-    mut rx: mpsc::Receiver<Result<pb::ServerMessage, Status>>,
-) {
-    while let Some(item) = rx.recv().await {
+/// close. A session cut while a frame is stuck on a client that does not read gets its error
+/// frame and close tried for [`CUT_WRITE_TIMEOUT`], then the socket is dropped.
+async fn write(mut sink: SplitSink<WebSocket, Message>, mut rx: Replies) {
+    while let Some(item) = rx.next().await {
         match item {
             Ok(m) => {
-                if sink
-                    .send(Message::Binary(m.encode_to_vec().into()))
-                    .await
-                    .is_err()
-                {
+                let sent = tokio::select! {
+                    r = sink.send(Message::Binary(m.encode_to_vec().into())) => r.is_ok(),
+                    status = rx.cut() => {
+                        let _ = tokio::time::timeout(CUT_WRITE_TIMEOUT, last_frames(&mut sink, &status)).await;
+                        return;
+                    }
+                };
+                if !sent {
                     return;
                 }
             }
             Err(status) => {
-                let frame = error_message(&status).encode_to_vec();
-                if sink.send(Message::Binary(frame.into())).await.is_ok() {
-                    let _ = sink.send(Message::Close(Some(close_frame(&status)))).await;
-                }
+                let _ =
+                    tokio::time::timeout(CUT_WRITE_TIMEOUT, last_frames(&mut sink, &status)).await;
                 return;
             }
         }
@@ -94,6 +103,14 @@ async fn write(
     let _ = sink.send(Message::Close(Some(normal))).await;
 }
 
+/// The error frame then the close frame of a session that ended with `status`.
+async fn last_frames(sink: &mut SplitSink<WebSocket, Message>, status: &Status) {
+    let frame = error_message(status).encode_to_vec();
+    if sink.send(Message::Binary(frame.into())).await.is_ok() {
+        let _ = sink.send(Message::Close(Some(close_frame(status)))).await;
+    }
+}
+
 /// The `ServerMessage { error }` frame for a status.
 pub fn error_message(status: &Status) -> pb::ServerMessage {
     pb::ServerMessage {
@@ -101,6 +118,11 @@ pub fn error_message(status: &Status) -> pb::ServerMessage {
             code: status.code() as i32,
             code_name: code_name(status.code()),
             message: status.message().to_string(),
+            retry_after_ms: status
+                .metadata()
+                .get(session::RETRY_PUSHBACK)
+                .and_then(|v| v.to_str().ok()?.parse().ok())
+                .unwrap_or(0),
         })),
     }
 }
