@@ -9,6 +9,7 @@ mod fetch_sample;
 mod ingest;
 mod inspect;
 mod loadgen;
+mod mine;
 mod render;
 mod serve;
 mod simulate;
@@ -51,6 +52,9 @@ pub enum Command {
     SimulatePushes(simulate::Args),
     /// The perturbation detector on simulated pushes and clean gait, per hold-out part.
     DetectorEval(detector::Args),
+    /// Real pushes in pushed takes (LAFAN1): detect, estimate the force, keep the confident
+    /// ones as a manifest of labelled events.
+    MinePushes(mine::Args),
     /// Download the CMU sample (md5-checked, resumable) for machines without shared/mocap.
     FetchSample(fetch_sample::Args),
     /// Draw a capture: a contact sheet PNG (stick figures, momentum, COM path) or a GIF.
@@ -72,6 +76,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Eval(a) => eval::run(a),
         Command::SimulatePushes(a) => simulate::run(a),
         Command::DetectorEval(a) => detector::run(a),
+        Command::MinePushes(a) => mine::run(a),
         Command::FetchSample(a) => fetch_sample::run(a),
         Command::Render(a) => render::run(a),
         Command::Token(a) => token::run(a),
