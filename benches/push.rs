@@ -1,0 +1,190 @@
+//! A whole push alone (classify, predict, locate, retrieve, blend), for the push-cost figures
+//! and for profiling (`--profile-time N` runs one function under criterion without analysis):
+//! - `push: playhead` — sessions playing every stored clip that has subsets (as
+//!   `benches/engine.rs` does),
+//! - `push: streamed poses` — sessions that streamed 2 s of poses at 30 Hz from the longest clip
+//!   of each skeleton kind (what `recoil loadgen` does).
+//!
+//! The index is the database of `RECOIL_BENCH_DB` (the sample database of
+//! `recoil db build-sample`); without it the bench does nothing. Besides criterion's means,
+//! prints p50/p99 (HDR histogram, bounded iterations).
+
+#[path = "common.rs"]
+mod common;
+
+use std::hint::black_box;
+use std::sync::Arc;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use recoil::engine::index::{Index, IndexHandle};
+use recoil::engine::{Engine, EngineConfig, ForceFrame, Perturbation, Pose, Session};
+use recoil::labels::{Direction, Exertion};
+
+fn database_index() -> Option<Index> {
+    let path = std::env::var_os("RECOIL_BENCH_DB")?;
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    Some(rt.block_on(async {
+        let pool = recoil::store::open(std::path::Path::new(&path))
+            .await
+            .unwrap();
+        let index = recoil::store::load_index(&pool).await.unwrap();
+        pool.close().await;
+        index
+    }))
+}
+
+fn push(i: usize) -> Perturbation {
+    let d = Direction::ALL[i % 4].unit_force();
+    Perturbation {
+        joint: Exertion::ALL[(i / 4) % 4],
+        force: d * (100.0 + (i % 3) as f32 * 150.0),
+        frame: ForceFrame::Heading,
+        duration: 0.1,
+    }
+}
+
+/// Clips (positions in the index) of skeleton kinds with subsets.
+fn searchable(idx: &Index) -> Vec<usize> {
+    (0..idx.clips.len())
+        .filter(|&c| idx.subsets_of(&idx.clips[c].topology).next().is_some())
+        .collect()
+}
+
+fn playhead_sessions(engine: &Engine) -> Vec<Session> {
+    let idx = engine.index.load();
+    searchable(&idx)
+        .into_iter()
+        .map(|c| {
+            let mut s = engine.session(&idx.clips[c].topology, 70.0, 1.78).unwrap();
+            let t = (idx.clips[c].clip.duration() * 0.5).min(3.0);
+            s.set_playhead(c, t, idx.clips.len()).unwrap();
+            s
+        })
+        .collect()
+}
+
+/// Per skeleton kind, sessions that streamed 2 s of its longest clip at 30 Hz, ending at a few
+/// points of the clip.
+fn streamed_sessions(engine: &Engine) -> Vec<Session> {
+    let idx = engine.index.load();
+    let mut kinds: Vec<&str> = searchable(&idx)
+        .into_iter()
+        .map(|c| idx.clips[c].topology.as_str())
+        .collect();
+    kinds.sort();
+    kinds.dedup();
+    let mut out = Vec::new();
+    for kind in kinds {
+        let c = (0..idx.clips.len())
+            .filter(|&c| idx.clips[c].topology == kind)
+            .max_by_key(|&c| idx.clips[c].clip.frames())
+            .unwrap();
+        let clip = &idx.clips[c].clip;
+        let step = ((1.0 / 30.0 / clip.frame_time).round() as usize).max(1);
+        let span = (2.0 / clip.frame_time) as usize;
+        for end in [0.3f32, 0.5, 0.7] {
+            let last = ((clip.frames() as f32 * end) as usize).max(span + 1);
+            if last >= clip.frames() {
+                continue;
+            }
+            let mut s = engine.session(kind, 70.0, 1.78).unwrap();
+            for f in (last - span..=last).step_by(step) {
+                s.push_pose(Pose {
+                    time: f as f64 * clip.frame_time as f64,
+                    root: clip.root_translation[f],
+                    rotations: clip.frame_rotations(f).to_vec(),
+                })
+                .unwrap();
+            }
+            out.push(s);
+        }
+    }
+    out
+}
+
+fn bench(c: &mut Criterion) {
+    if !std::env::args().any(|a| a == "--bench" || a.starts_with("--profile-time")) {
+        return;
+    }
+    let Some(idx) = database_index() else {
+        println!("push: set RECOIL_BENCH_DB to the sample database");
+        return;
+    };
+    let engine = Engine::new(Arc::new(IndexHandle::new(idx)), EngineConfig::default());
+    let playhead = playhead_sessions(&engine);
+    let streamed = streamed_sessions(&engine);
+    println!(
+        "push: {} playhead sessions, {} streamed sessions",
+        playhead.len(),
+        streamed.len()
+    );
+    if let Some(path) = std::env::var_os("RECOIL_PUSH_DUMP") {
+        dump(
+            &engine,
+            &[&playhead, &streamed],
+            std::path::Path::new(&path),
+        );
+        return;
+    }
+    let profiling = std::env::args().any(|a| a.starts_with("--profile-time"));
+    for (name, sess) in [
+        ("push: playhead", &playhead),
+        ("push: streamed poses", &streamed),
+    ] {
+        c.bench_function(name, |b| {
+            let mut i = 0;
+            b.iter(|| {
+                i += 1;
+                black_box(engine.react(&sess[i % sess.len()], &push(i)).unwrap())
+            })
+        });
+        if !profiling {
+            common::percentiles(name, |i| {
+                black_box(engine.react(&sess[i % sess.len()], &push(i)).unwrap());
+            });
+        }
+    }
+}
+
+/// Writes every value of the reactions to a fixed set of pushes, one line a reaction, so two
+/// builds can be compared (`RECOIL_PUSH_DUMP=FILE`): f32s printed exactly.
+fn dump(engine: &Engine, groups: &[&Vec<Session>], path: &std::path::Path) {
+    use std::fmt::Write;
+    let mut out = String::new();
+    for (g, sess) in groups.iter().enumerate() {
+        // Every 16th playhead session (all streamed ones), 12 pushes each.
+        let every = if sess.len() > 50 { 16 } else { 1 };
+        for (k, s) in sess.iter().enumerate().step_by(every) {
+            for i in 0..12 {
+                let r = engine.react(s, &push(i)).unwrap();
+                let q = &r.retrieval;
+                write!(
+                    out,
+                    "{g} {k} {i} motion={:?} dl={:?} ft={:?} ev={} sub={} fb={:?} score={:?} cost={:?} n={} layered={} ru={:?}",
+                    r.motion, r.delta_l, r.frame_time, q.event_id, q.subset, q.fallback_from,
+                    q.score, q.cost, q.candidates, q.layered, q.runner_ups
+                )
+                .unwrap();
+                for (tag, poses) in [("P", &r.predicted), ("C", &r.continuation)] {
+                    write!(out, " {tag}{}", poses.len()).unwrap();
+                    for p in poses.iter() {
+                        write!(out, " {:?} {:?}", p.time, p.root.to_array()).unwrap();
+                        for q in &p.rotations {
+                            write!(out, " {:?}", q.to_array()).unwrap();
+                        }
+                    }
+                }
+                out.push('\n');
+            }
+        }
+    }
+    std::fs::write(path, out).unwrap();
+    println!("push: reactions written to {}", path.display());
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().sample_size(30).measurement_time(std::time::Duration::from_secs(3)).warm_up_time(std::time::Duration::from_secs(1));
+    targets = bench
+}
+criterion_main!(benches);
