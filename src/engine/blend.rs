@@ -102,9 +102,18 @@ pub fn resample_clip(clip: &Clip, t0: f32, dt: f32, n: usize) -> Clip {
 /// Moves, turns and scales `target` so that its frame 0 stands where `character` (a pose's
 /// heading) stands, facing the same way. `scale` multiplies the root's displacement and height.
 pub fn align(target: &mut Clip, character: Heading, scale: f32) {
-    let rule = HeadingRule::for_skeleton(&target.skeleton);
-    let first = kinematics::forward_kinematics(&target.slice(0, 1));
-    let own = Heading::of(&rule, first.frame_positions(0), first.frame_orientations(0));
+    align_with(
+        &HeadingRule::for_skeleton(&target.skeleton),
+        target,
+        character,
+        scale,
+    )
+}
+
+/// [`align`] with the heading rule of `target`'s skeleton already solved.
+pub fn align_with(rule: &HeadingRule, target: &mut Clip, character: Heading, scale: f32) {
+    let (pos, rot) = kinematics::frame_pose(target, 0);
+    let own = Heading::of(rule, &pos, &rot);
     let turn = Quat::from_rotation_y(character.yaw - own.yaw);
     for f in 0..target.frames() {
         let r = target.root_translation[f];

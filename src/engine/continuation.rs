@@ -22,7 +22,7 @@ use super::predict::{Prediction, Push};
 use super::react::Current;
 use super::response;
 use super::session::Session;
-use super::{Engine, heading_at};
+use super::{Engine, heading_with};
 use crate::mocap::Clip;
 use crate::mocap::kinematics::Heading;
 
@@ -68,15 +68,17 @@ pub(crate) fn continue_from(
     let (ev, dt) = (&index.events[event], cur.motion.frame_time);
     let rec = &index.clips[ev.clip];
     let n = (engine.config.blend.duration / dt).ceil() as usize + 1;
-    let heading = heading_at(&rec.clip, ev.frame);
+    let rig = &index.rigs[ev.clip];
+    let heading = heading_with(&rig.heading, &rec.clip, ev.frame);
     let r = Retrieved {
         rec,
         ev,
         t_event: ev.frame as f32 * rec.clip.frame_time,
         twin: index.twins[event],
-        turn: Quat::from_rotation_y(heading_at(&cur.motion, cur.p).yaw - heading.yaw),
-        scale: blend::leg_length(&session.skeleton)
-            / blend::leg_length(&rec.clip.skeleton).max(1e-3),
+        turn: Quat::from_rotation_y(
+            heading_with(&cur.rig.heading, &cur.motion, cur.p).yaw - heading.yaw,
+        ),
+        scale: session.rig.leg_length / rig.leg_length.max(1e-3),
         heading,
     };
     let mut out = match r.twin {
@@ -153,7 +155,8 @@ fn blended(
     let dt = cur.motion.frame_time;
     let mut target = blend::resample_clip(&r.rec.clip, r.t_event, dt, n);
     target.skeleton = cur.motion.skeleton.clone();
-    blend::align(&mut target, heading_at(&cur.motion, cur.p), r.scale);
+    let character = heading_with(&cur.rig.heading, &cur.motion, cur.p);
+    blend::align_with(&cur.rig.heading, &mut target, character, r.scale);
     match method {
         BlendMethod::Inertialize => {
             let pf = cur.p.saturating_sub(1);

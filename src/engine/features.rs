@@ -4,30 +4,34 @@
 //! of the motion (which foot is down, where the arms swing) to the momentum similarity of eq. 8,
 //! which alone hardly sees it.
 
+use super::Rig;
 use crate::mocap::Clip;
-use crate::mocap::names::Role;
+use crate::mocap::kinematics::{Heading, frame_pose};
 
 /// Seconds a velocity is scaled by, so velocities and positions weigh alike.
 pub const VELOCITY_HORIZON: f32 = 0.1;
 
 /// The features of `clip` at frame `f` (clamped into the clip); empty for a one-frame clip.
 pub fn pose_features(clip: &Clip, f: usize) -> Vec<f32> {
+    pose_features_with(&Rig::of(&clip.skeleton), clip, f)
+}
+
+/// [`pose_features`] with the skeleton's roles already solved.
+pub fn pose_features_with(rig: &Rig, clip: &Clip, f: usize) -> Vec<f32> {
     if clip.frames() < 2 {
         return vec![];
     }
     let f = f.clamp(1, clip.frames() - 1);
-    let poses = crate::mocap::kinematics::forward_kinematics(&clip.slice(f - 1, f + 1));
-    let h = super::heading_at(clip, f);
-    let roles = crate::mocap::names::roles(&clip.skeleton);
+    let (p0, _) = frame_pose(clip, f - 1);
+    let (p1, r1) = frame_pose(clip, f);
+    let h = Heading::of(&rig.heading, &p1, &r1);
     let dt = clip.frame_time;
-    let root_v = (poses.position(1, 0) - poses.position(0, 0)) / dt;
-    let mut out = Vec::with_capacity(3 + 6 * 5);
+    let root_v = (p1[0] - p0[0]) / dt;
+    let mut out = Vec::with_capacity(3 + 6 * rig.feature_joints.len());
     out.extend(h.to_local_dir(root_v * VELOCITY_HORIZON).to_array());
-    for j in
-        (0..clip.joints()).filter(|&j| matches!(roles[j].0, Role::Foot | Role::Hand | Role::Head))
-    {
-        let p = poses.position(1, j) - poses.position(1, 0);
-        let v = (poses.position(1, j) - poses.position(0, j)) / dt;
+    for &j in &rig.feature_joints {
+        let p = p1[j] - p1[0];
+        let v = (p1[j] - p0[j]) / dt;
         out.extend(h.to_local_dir(p).to_array());
         out.extend(h.to_local_dir(v * VELOCITY_HORIZON).to_array());
     }

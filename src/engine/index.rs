@@ -90,6 +90,29 @@ pub struct Index {
     /// index ([`find_twin`]). The difference
     /// between an event's clip and its twin is the reaction alone ([`super::blend::layer`]).
     pub twins: Vec<Option<(usize, usize)>>,
+    /// The rig ([`super::Rig`]) of every clip's skeleton, parallel to `clips` (clips sharing a
+    /// skeleton share it).
+    pub rigs: Vec<Arc<super::Rig>>,
+}
+
+/// The rig of every clip, solved once per distinct skeleton.
+fn rigs_of(clips: &[ClipRecord]) -> Vec<Arc<super::Rig>> {
+    let mut solved: Vec<(Arc<Skeleton>, Arc<super::Rig>)> = Vec::new();
+    clips
+        .iter()
+        .map(|c| {
+            let skel = &c.clip.skeleton;
+            if let Some((_, r)) = solved
+                .iter()
+                .find(|(s, _)| Arc::ptr_eq(s, skel) || **s == **skel)
+            {
+                return r.clone();
+            }
+            let r = Arc::new(super::Rig::of(skel));
+            solved.push((skel.clone(), r.clone()));
+            r
+        })
+        .collect()
 }
 
 /// What decides an event's twin: its clip, frame and base clip name (labelled events only).
@@ -161,11 +184,14 @@ impl Index {
                 s.magnitudes.push(m);
             }
         }
+        let rigs = rigs_of(&clips);
         let pose_features = {
             use rayon::prelude::*;
             events
                 .par_iter()
-                .map(|e| super::features::pose_features(&clips[e.clip].clip, e.frame))
+                .map(|e| {
+                    super::features::pose_features_with(&rigs[e.clip], &clips[e.clip].clip, e.frame)
+                })
                 .collect()
         };
         let twins = {
@@ -212,6 +238,7 @@ impl Index {
             skeletons,
             pose_features,
             twins,
+            rigs,
         }
     }
 

@@ -11,6 +11,7 @@ pub mod nominal;
 pub mod predict;
 pub mod response;
 pub mod retrieve;
+pub mod rig;
 pub mod session;
 
 use std::sync::Arc;
@@ -23,6 +24,7 @@ pub use blend::{BlendConfig, BlendMethod, Layering};
 pub use index::{Index, IndexHandle};
 pub use predict::{PredictConfig, PredictionModel};
 pub use response::ResponseConfig;
+pub use rig::Rig;
 pub use session::{Playhead, Pose, Session};
 
 use crate::labels::{Direction, Exertion, MAX_IMPULSE, MotionType, Strength, SubsetKey};
@@ -236,6 +238,7 @@ impl Engine {
         let body = BodyModel::new(&skel, mass, height);
         Ok(Session {
             topology: topology.to_string(),
+            rig: Arc::new(Rig::of(&skel)),
             skeleton: Arc::new(skel),
             body,
             history: Default::default(),
@@ -291,9 +294,13 @@ pub fn subset_key(
 
 /// The heading of a clip's frame.
 pub fn heading_at(clip: &Clip, f: usize) -> Heading {
-    let rule = HeadingRule::for_skeleton(&clip.skeleton);
-    let poses = kinematics::forward_kinematics(&clip.slice(f, f + 1));
-    Heading::of(&rule, poses.frame_positions(0), poses.frame_orientations(0))
+    heading_with(&HeadingRule::for_skeleton(&clip.skeleton), clip, f)
+}
+
+/// [`heading_at`] with the skeleton's heading rule already solved ([`Rig::heading`]).
+pub fn heading_with(rule: &HeadingRule, clip: &Clip, f: usize) -> Heading {
+    let (pos, rot) = kinematics::frame_pose(clip, f);
+    Heading::of(rule, &pos, &rot)
 }
 
 /// Frames of a clip as timed poses starting at `t0`.

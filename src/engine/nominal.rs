@@ -13,6 +13,7 @@
 use glam::{Quat, Vec3};
 
 use crate::mocap::Clip;
+use crate::mocap::kinematics::HeadingRule;
 
 /// Shortest and longest cycle (s) looked for.
 pub const PERIOD_RANGE: (f32, f32) = (0.5, 1.6);
@@ -80,8 +81,14 @@ pub fn best_period(clip: &Clip, p: usize) -> Option<(usize, f32)> {
 /// The heading turn (rad about +Y, in (−π, π]) from frame `p − lag` to frame `p`: what the
 /// character turned over one cycle.
 pub fn cycle_turn(clip: &Clip, p: usize, lag: usize) -> f32 {
+    cycle_turn_with(&HeadingRule::for_skeleton(&clip.skeleton), clip, p, lag)
+}
+
+/// [`cycle_turn`] with the skeleton's heading rule already solved.
+pub fn cycle_turn_with(rule: &HeadingRule, clip: &Clip, p: usize, lag: usize) -> f32 {
     use std::f32::consts::{PI, TAU};
-    let turn = super::heading_at(clip, p).yaw - super::heading_at(clip, p - lag).yaw;
+    let turn =
+        super::heading_with(rule, clip, p).yaw - super::heading_with(rule, clip, p - lag).yaw;
     (turn + PI).rem_euclid(TAU) - PI
 }
 

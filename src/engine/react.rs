@@ -1,5 +1,6 @@
 //! One push, end to end: current motion → classify → predict → locate → retrieve → blend.
 
+use std::sync::Arc;
 use std::time::Instant;
 
 use super::blend::BlendMethod;
@@ -10,8 +11,8 @@ use super::predict::{self, Push};
 use super::retrieve::{self, Candidate, Query};
 use super::session::{self, Session};
 use super::{
-    Engine, EngineError, ForceFrame, Perturbation, Reaction, Retrieval, StageTimings, heading_at,
-    micros, subset_key, to_poses, validate_perturbation,
+    Engine, EngineError, ForceFrame, Perturbation, Reaction, Retrieval, Rig, StageTimings,
+    heading_with, micros, subset_key, to_poses, validate_perturbation,
 };
 use crate::labels::{MotionType, SubsetKey};
 use crate::mocap::Clip;
@@ -56,6 +57,8 @@ pub(crate) struct Current {
     /// The played clip's motion type: `Some` exactly when the session has a playhead (and so
     /// the nominal future is the clip's own).
     pub known_type: Option<MotionType>,
+    /// The rig of `motion`'s skeleton.
+    pub rig: Arc<Rig>,
 }
 
 pub(crate) fn current_motion(
@@ -81,11 +84,13 @@ pub(crate) fn current_motion(
         let start = p.saturating_sub(back);
         let motion = clip.slice(start, p + (horizon / dt) as usize + 2);
         // A clip that ends right after the playhead is extended by extrapolation.
-        let (motion, p) = extend(motion, p - start, horizon, engine);
+        let rig = index.rigs[ph.clip].clone();
+        let (motion, p) = extend(motion, p - start, horizon, engine, &rig);
         return Ok(Current {
             motion,
             p,
             known_type: Some(rec.motion),
+            rig,
         });
     }
     let dt = session.frame_time;
@@ -97,11 +102,12 @@ pub(crate) fn current_motion(
             )
         })?;
     let p = hist.frames() - 1;
-    let (motion, p) = extend(hist, p, horizon, engine);
+    let (motion, p) = extend(hist, p, horizon, engine, &session.rig);
     Ok(Current {
         motion,
         p,
         known_type: None,
+        rig: session.rig.clone(),
     })
 }
 
@@ -109,7 +115,7 @@ pub(crate) fn current_motion(
 /// the last locomotion cycle repeated ([`nominal::periodic`], when
 /// [`super::PredictConfig::periodic_nominal`] and the history has a cycle), else constant
 /// velocities ([`predict::extrapolate`]).
-fn extend(motion: Clip, p: usize, horizon: f32, engine: &Engine) -> (Clip, usize) {
+fn extend(motion: Clip, p: usize, horizon: f32, engine: &Engine, rig: &Rig) -> (Clip, usize) {
     let need = (horizon / motion.frame_time).ceil() as usize + 1;
     let last = motion.frames() - 1;
     let have = last - p;
@@ -119,7 +125,7 @@ fn extend(motion: Clip, p: usize, horizon: f32, engine: &Engine) -> (Clip, usize
     if engine.config.predict.periodic_nominal
         && let Some(lag) = nominal::find_period(&motion, last)
     {
-        let turn = nominal::cycle_turn(&motion, last, lag);
+        let turn = nominal::cycle_turn_with(&rig.heading, &motion, last, lag);
         return (nominal::periodic(&motion, last, need - have, lag, turn), p);
     }
     (
@@ -134,6 +140,7 @@ fn extend(motion: Clip, p: usize, horizon: f32, engine: &Engine) -> (Clip, usize
 pub(crate) fn classify(
     engine: &Engine,
     cur: &Current,
+    q_pose: &[f32],
     index: &Index,
     topology: &str,
     exclude: &(dyn Fn(usize) -> bool + Sync),
@@ -143,7 +150,7 @@ pub(crate) fn classify(
     }
     let k = engine.config.motion_neighbours;
     if k > 0
-        && let Some(t) = neighbour_vote(index, topology, cur, k, exclude)
+        && let Some(t) = neighbour_vote(index, topology, q_pose, k, exclude)
     {
         return t;
     }
@@ -154,24 +161,23 @@ pub(crate) fn classify(
     crate::analysis::motion::classify_window(history)
 }
 
-/// The motion type most of the `k` database events nearest in pose features
+/// The motion type most of the `k` database events nearest in pose features `q`
 /// ([`super::features`]) have; ties go to the type of the nearest. `None` when the skeleton kind
 /// has fewer than `k` events.
 fn neighbour_vote(
     index: &Index,
     topology: &str,
-    cur: &Current,
+    q: &[f32],
     k: usize,
     exclude: &(dyn Fn(usize) -> bool + Sync),
 ) -> Option<MotionType> {
-    let q = super::features::pose_features(&cur.motion, cur.p);
     let mut near: Vec<(f32, MotionType)> = index
         .events
         .iter()
         .zip(&index.pose_features)
         .enumerate()
         .filter(|(i, (e, _))| !exclude(*i) && index.clips[e.clip].topology == topology)
-        .map(|(_, (e, f))| (super::features::distance2(&q, f), e.key.motion))
+        .map(|(_, (e, f))| (super::features::distance2(q, f), e.key.motion))
         .filter(|(d, _)| d.is_finite())
         .collect();
     if near.len() < k {
@@ -199,18 +205,27 @@ pub fn react(
     let no_exclusion = |_: usize| false;
     let exclude = opts.exclude.unwrap_or(&no_exclusion);
     let t = Instant::now();
+    // The pose features at the push: the motion-type vote and the pose term both use them.
+    let rc = &engine.config.retrieval;
+    let vote =
+        opts.motion.is_none() && cur.known_type.is_none() && engine.config.motion_neighbours > 0;
+    let q_pose = if rc.pose_weight > 0.0 || vote {
+        super::features::pose_features_with(&cur.rig, &cur.motion, cur.p)
+    } else {
+        Vec::new()
+    };
     let motion_type = opts
         .motion
-        .unwrap_or_else(|| classify(engine, &cur, &index, &session.topology, exclude));
+        .unwrap_or_else(|| classify(engine, &cur, &q_pose, &index, &session.topology, exclude));
     timings.classify_us = micros(t);
 
     let t = Instant::now();
-    let heading = heading_at(&cur.motion, cur.p);
+    let heading = heading_with(&cur.rig.heading, &cur.motion, cur.p);
     let (force_world, force_heading) = match push.frame {
         ForceFrame::World => (push.force, heading.to_local_dir(push.force)),
         ForceFrame::Heading => (heading.to_world_dir(push.force), push.force),
     };
-    let joint = push.joint.joint(&cur.motion.skeleton).ok_or_else(|| {
+    let joint = cur.rig.joint(push.joint).ok_or_else(|| {
         EngineError::NoData(format!(
             "this skeleton kind has no joint for {}",
             push.joint
@@ -254,7 +269,6 @@ pub fn react(
     };
 
     // The neighbouring strength levels, when configured (not for the whole-database search).
-    let rc = &engine.config.retrieval;
     let neighbours: Vec<(SubsetKey, &Subset)> = match (opts.search, rc.neighbour_cost) {
         (Search::Subset, Some(_)) => retrieve::neighbours(&index, &session.topology, key).collect(),
         _ => Vec::new(),
@@ -266,11 +280,6 @@ pub fn react(
     let top = engine.config.runner_ups + 1;
     // Layering needs an event with an unperturbed twin: prefer those, when there are any.
     let needs_twin = |e: usize| exclude(e) || index.twins[e].is_none();
-    let q_pose = if rc.pose_weight > 0.0 {
-        super::features::pose_features(&cur.motion, cur.p)
-    } else {
-        Vec::new()
-    };
     let rank = |exclude: &(dyn Fn(usize) -> bool + Sync)| match opts.pick {
         Pick::Best if rc.pose_weight == 0.0 && neighbours.is_empty() => {
             retrieve::scan(&query, subset, top, exclude)

@@ -34,6 +34,8 @@ pub struct Session {
     pub topology: String,
     /// The session's skeleton: the kind's reference skeleton scaled to the body height.
     pub skeleton: Arc<Skeleton>,
+    /// Its roles, solved once ([`super::Rig`]).
+    pub rig: Arc<super::Rig>,
     pub body: BodyModel,
     /// Most recent poses, oldest first, at most `history_seconds` old.
     pub history: VecDeque<Pose>,

@@ -213,6 +213,7 @@ fn evaluate_query(
     let mut session = Session {
         topology: rec.topology.clone(),
         skeleton: clip.skeleton.clone(),
+        rig: std::sync::Arc::new(super::Rig::of(&clip.skeleton)),
         body: BodyModel::new(&clip.skeleton, rec.mass, rec.height),
         history: Default::default(),
         playhead: None,

@@ -1,0 +1,70 @@
+//! What the engine reads off a skeleton on every push, solved once per skeleton: the heading
+//! rule, the leg length (the body-size measure of blending), the joints of the pose features and
+//! the joint of every exertion point.
+//!
+//! All of them come from the joint roles ([`crate::mocap::names::roles`]), whose solver walks
+//! the hierarchy and matches names: a few tens of microseconds a call, which a push used to pay
+//! a dozen times over. A session keeps the rig of its skeleton, the index one per clip.
+
+use crate::labels::Exertion;
+use crate::mocap::Skeleton;
+use crate::mocap::kinematics::HeadingRule;
+use crate::mocap::names::{self, Role};
+
+/// The role-derived facts of one skeleton (see the module documentation).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Rig {
+    /// [`HeadingRule::for_skeleton`].
+    pub heading: HeadingRule,
+    /// [`super::blend::leg_length`] (m).
+    pub leg_length: f32,
+    /// Feet, hands and head, in joint order: the joints of [`super::features::pose_features`].
+    pub feature_joints: Vec<usize>,
+    /// [`Exertion::joint`] of every exertion point, in [`Exertion::ALL`] order.
+    exertion_joints: Vec<Option<usize>>,
+}
+
+impl Rig {
+    /// Solves the rig of a skeleton.
+    pub fn of(skel: &Skeleton) -> Self {
+        let roles = names::roles(skel);
+        Self {
+            heading: HeadingRule::for_skeleton(skel),
+            leg_length: super::blend::leg_length(skel),
+            feature_joints: (0..skel.len())
+                .filter(|&j| matches!(roles[j].0, Role::Foot | Role::Hand | Role::Head))
+                .collect(),
+            exertion_joints: Exertion::ALL.iter().map(|e| e.joint(skel)).collect(),
+        }
+    }
+
+    /// The skeleton joint of an exertion point ([`Exertion::joint`]).
+    pub fn joint(&self, e: Exertion) -> Option<usize> {
+        self.exertion_joints[e.index()]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_rig_says_what_the_role_solver_says() {
+        let dir = crate::mocap::data_dir().expect("shared mocap (set RECOIL_MOCAP_DIR)");
+        let mut clip =
+            crate::mocap::bvh::read_file(dir.join("lafan1/segments/walk1_subject1_walk2.bvh"))
+                .unwrap();
+        clip.apply(&crate::mocap::LoadOptions::default());
+        let skel = &clip.skeleton;
+        let rig = Rig::of(skel);
+        assert_eq!(rig.heading, HeadingRule::for_skeleton(skel));
+        assert!(matches!(rig.heading, HeadingRule::LeftRight { .. }));
+        assert_eq!(rig.leg_length, super::super::blend::leg_length(skel));
+        for &e in Exertion::ALL {
+            assert_eq!(rig.joint(e), e.joint(skel), "{e}");
+            assert!(rig.joint(e).is_some(), "{e}");
+        }
+        // Two feet, two hands, a head.
+        assert_eq!(rig.feature_joints.len(), 5, "{:?}", rig.feature_joints);
+    }
+}
