@@ -21,7 +21,7 @@
 use glam::{Quat, Vec3};
 
 use crate::mocap::Clip;
-use crate::mocap::kinematics::{self, GlobalPoses};
+use crate::mocap::kinematics::{self, HeadingRule};
 use crate::physics::body::BodyModel;
 use crate::physics::momentum::{self, SAMPLE_INTERVAL, SAMPLES_PER_MATCH, Samples};
 
@@ -130,12 +130,26 @@ pub fn predict(
     push: &Push,
     cfg: &PredictConfig,
 ) -> Prediction {
+    let rule = HeadingRule::for_skeleton(&motion.skeleton);
+    predict_with(&rule, motion, p, body, push, cfg)
+}
+
+/// [`predict`] with the heading rule of `motion`'s skeleton already solved.
+pub fn predict_with(
+    rule: &HeadingRule,
+    motion: &Clip,
+    p: usize,
+    body: &BodyModel,
+    push: &Push,
+    cfg: &PredictConfig,
+) -> Prediction {
     let dt = motion.frame_time;
     let k = ((cfg.horizon / dt).ceil() as usize + 1).min(motion.frames() - p);
-    let poses = kinematics::forward_kinematics(&motion.slice(p, p + 1));
+    let (pos0, rot0) = kinematics::frame_pose(motion, p);
     let impulse = push.force * push.duration;
     let (plan, delta_l) = plan_push(
-        &poses,
+        &pos0,
+        &rot0,
         &motion.skeleton.parents,
         body,
         push,
@@ -147,8 +161,9 @@ pub fn predict(
     let mut out = motion.slice(start, p + k);
     let skel = motion.skeleton.clone();
     let n = skel.len();
-    let mut pos = vec![Vec3::ZERO; n];
     let mut rot = vec![Quat::IDENTITY; n];
+    let mut new_rot = vec![Quat::IDENTITY; n];
+    let turns_joint = plan.joint_dw != Vec3::ZERO;
     for f in (p - start)..out.frames() {
         let t = (f - (p - start)) as f32 * dt;
         let ang = cfg.decay * (1.0 - (-t / cfg.decay).exp());
@@ -156,13 +171,13 @@ pub fn predict(
         out.root_translation[f] += plan.root_dv * lin;
         // Global orientations of this frame, then the extra rotations, back to local.
         let frame = &mut out.rotations[f * n..(f + 1) * n];
-        kinematics::pose_into(&skel, Vec3::ZERO, frame, None, &mut pos, &mut rot);
+        kinematics::global_rotations_into(&skel, frame, &mut rot);
         let body_turn = Quat::from_scaled_axis(plan.body_dw * ang);
-        let mut new_rot = rot.clone();
+        let joint_turn = Quat::from_scaled_axis(plan.joint_dw * ang);
         for j in 0..n {
             let mut q = body_turn * rot[j];
-            if plan.joint_dw != Vec3::ZERO && plan.subtree[j] {
-                q = Quat::from_scaled_axis(plan.joint_dw * ang) * q;
+            if turns_joint && plan.subtree[j] {
+                q = joint_turn * q;
             }
             new_rot[j] = q;
         }
@@ -174,8 +189,16 @@ pub fn predict(
         }
     }
     let t0 = (p - start) as f32 * dt;
-    let momenta = momentum::sampled_momenta(body, &out, t0, SAMPLE_INTERVAL, SAMPLES_PER_MATCH);
-    let frames = out.slice(p - start, out.frames());
+    let momenta =
+        momentum::sampled_momenta_with(body, &out, rule, t0, SAMPLE_INTERVAL, SAMPLES_PER_MATCH);
+    // The frames from the push on: the one before it dropped in place.
+    let drop = p - start;
+    out.root_translation.drain(..drop);
+    out.rotations.drain(..drop * n);
+    if let Some(t) = out.translations.as_mut() {
+        t.drain(..drop * n);
+    }
+    let frames = out;
     Prediction {
         frames,
         momenta,
@@ -195,15 +218,14 @@ struct Plan {
 }
 
 fn plan_push(
-    poses: &GlobalPoses,
+    pos: &[Vec3],
+    rot: &[Quat],
     parents: &[Option<usize>],
     body: &BodyModel,
     push: &Push,
     impulse: Vec3,
     model: PredictionModel,
 ) -> (Plan, Vec3) {
-    let pos = poses.frame_positions(0);
-    let rot = poses.frame_orientations(0);
     let n = pos.len();
     let com = body.com(pos, rot);
     let point = pos[push.joint];

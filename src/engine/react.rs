@@ -237,7 +237,8 @@ pub fn react(
         force: force_world,
         duration: push.duration,
     };
-    let prediction = predict::predict(
+    let prediction = predict::predict_with(
+        &cur.rig.heading,
         &cur.motion,
         cur.p,
         body,

@@ -108,16 +108,22 @@ pub fn frame_pose(clip: &Clip, f: usize) -> (Vec<Vec3>, Vec<Quat>) {
     let n = clip.joints();
     let mut pos = vec![Vec3::ZERO; n];
     let mut rot = vec![Quat::IDENTITY; n];
+    frame_pose_into(clip, f, &mut pos, &mut rot);
+    (pos, rot)
+}
+
+/// [`frame_pose`] into caller-owned buffers (at least one slot per joint).
+pub fn frame_pose_into(clip: &Clip, f: usize, pos: &mut [Vec3], rot: &mut [Quat]) {
+    let n = clip.joints();
     let trans = clip.translations.as_ref().map(|t| &t[f * n..(f + 1) * n]);
     pose_into(
         &clip.skeleton,
         clip.root_translation[f],
         clip.frame_rotations(f),
         trans,
-        &mut pos,
-        &mut rot,
+        pos,
+        rot,
     );
-    (pos, rot)
 }
 
 /// Global poses of every frame of a clip.

@@ -219,17 +219,60 @@ pub fn sampled_momenta(
     interval: f32,
     max: usize,
 ) -> Samples {
+    let rule = kinematics::HeadingRule::for_skeleton(&clip.skeleton);
+    sampled_momenta_with(body, clip, &rule, start, interval, max)
+}
+
+/// [`sampled_momenta`] with the skeleton's heading rule already solved. The arithmetic is
+/// [`clip_momenta`]'s, operation for operation, on the frames the samples need (the results are
+/// bit-identical), with no clip slices and no per-sample allocation.
+pub fn sampled_momenta_with(
+    body: &BodyModel,
+    clip: &crate::mocap::Clip,
+    rule: &kinematics::HeadingRule,
+    start: f32,
+    interval: f32,
+    max: usize,
+) -> Samples {
     let (frames, joints, dt) = (clip.frames(), clip.joints(), clip.frame_time);
-    let mut values = Vec::new();
+    let local: Vec<Mat3> = body.segments.iter().map(|s| s.inertia_local(0.0)).collect();
+    // Global poses of the (at most four) frames around one sample: f0 − 1 ..= f1 + 1.
+    let mut pos = vec![Vec3::ZERO; 4 * joints];
+    let mut rot = vec![Quat::IDENTITY; 4 * joints];
+    let mut l0 = vec![Vec3::ZERO; joints];
+    let mut l1 = vec![Vec3::ZERO; joints];
+    let mut values = Vec::with_capacity(max * joints);
     for (f0, f1, a) in sample_frames(frames, dt, start, interval, max) {
-        // Central differences at f0 and f1 need f0 − 1 and f1 + 1; at the clip's ends the slice
-        // ends there too, so the one-sided differences are the whole clip's.
         let lo = f0.saturating_sub(1);
         let hi = (f1 + 2).min(frames);
-        let (_, local, _) = clip_momenta(body, &clip.slice(lo, hi));
-        let (r0, r1) = ((f0 - lo) * joints, (f1 - lo) * joints);
+        for f in lo..hi {
+            let r = (f - lo) * joints..(f - lo + 1) * joints;
+            kinematics::frame_pose_into(clip, f, &mut pos[r.clone()], &mut rot[r]);
+        }
+        // Heading-frame momenta at frame f: central differences (one-sided at the clip's
+        // ends), as [`kinematics::angular_velocities`] and [`joint_momenta`] compute them.
+        let at = |f: usize, out: &mut [Vec3]| {
+            let (fa, fb) = (f.saturating_sub(1), (f + 1).min(frames - 1));
+            let h = (fb - fa) as f32 * dt;
+            let row = |g: usize| (g - lo) * joints;
+            let (ra, rb, rf) = (row(fa), row(f), row(fb));
+            let heading = Heading::of(rule, &pos[rb..rb + joints], &rot[rb..rb + joints]);
+            let to_local = heading.rotation().conjugate();
+            for j in 0..joints {
+                let w = if body.segments[j].mass <= 0.0 {
+                    Vec3::ZERO
+                } else {
+                    let omega = kinematics::angular_velocity(rot[ra + j], rot[rf + j], h);
+                    let r = rot[rb + j];
+                    r * (local[j] * (r.conjugate() * omega))
+                };
+                out[j] = to_local * w;
+            }
+        };
+        at(f0, &mut l0);
+        at(f1, &mut l1);
         for j in 0..joints {
-            values.push(local[r0 + j].lerp(local[r1 + j], a));
+            values.push(l0[j].lerp(l1[j], a));
         }
     }
     Samples {
