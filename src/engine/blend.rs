@@ -73,6 +73,19 @@ pub fn leg_length(skel: &Skeleton) -> f32 {
         .unwrap_or_else(|| skel.bone_lengths().iter().sum::<f32>() / 4.0)
 }
 
+/// `a.slerp(b, w)`, but where a sample falls on a frame (`w` within 1e-3 of 0 or 1) between
+/// close rotations (|a·b| > 0.99) the normalized lerp, with no trigonometry: resampling at a
+/// clip's own rate lands there (up to rounding) on every frame. The two differ by about
+/// w(1 − w)·θ³/6 for a half-angle θ between `a` and `b`: under 5e-7 within those bounds.
+#[inline]
+pub fn slerp_near_frames(a: Quat, b: Quat, w: f32) -> Quat {
+    if (w < 1e-3 || w > 1.0 - 1e-3) && a.dot(b).abs() > 0.99 {
+        a.lerp(b, w)
+    } else {
+        a.slerp(b, w)
+    }
+}
+
 /// Samples a clip at `n` times `t0 + k·dt` (s), slerping between frames; past the end the last
 /// frame is held.
 pub fn resample_clip(clip: &Clip, t0: f32, dt: f32, n: usize) -> Clip {
@@ -93,7 +106,7 @@ pub fn resample_clip(clip: &Clip, t0: f32, dt: f32, n: usize) -> Clip {
             .push(clip.root_translation[f0].lerp(clip.root_translation[f1], w));
         let (a, b) = (clip.frame_rotations(f0), clip.frame_rotations(f1));
         for i in 0..j {
-            out.rotations.push(a[i].slerp(b[i], w));
+            out.rotations.push(slerp_near_frames(a[i], b[i], w));
         }
     }
     out
@@ -234,4 +247,31 @@ pub fn layer(nominal: &Clip, pushed: &Clip, twin: &Clip, turn: Quat, scale: f32)
         t.truncate(n * j);
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn next_to_a_frame_the_lerp_is_the_slerp_within_5e_7() {
+        let mut worst = 0.0f32;
+        for i in 0..200 {
+            let axis = Vec3::new((i as f32).sin(), 1.0, (i as f32 * 0.7).cos()).normalize();
+            let a = Quat::from_axis_angle(axis.cross(Vec3::X).normalize(), i as f32 * 0.05);
+            // Up to 0.28 rad between them (|a·b| > 0.99), and the sign-flipped twin.
+            let b = Quat::from_axis_angle(axis, 0.28 * (i % 20) as f32 / 19.0) * a;
+            for b in [b, -b] {
+                for w in [0.0, 1e-6, 3e-5, 2e-4, 9.9e-4, 0.9991, 0.99997, 1.0] {
+                    let fast = slerp_near_frames(a, b, w);
+                    let exact = a.slerp(b, w);
+                    worst = worst.max((fast - exact).length());
+                }
+            }
+        }
+        assert!(worst < 5e-7, "worst difference {worst}");
+        // Elsewhere it is the slerp itself.
+        let (a, b) = (Quat::IDENTITY, Quat::from_rotation_y(0.3));
+        assert_eq!(slerp_near_frames(a, b, 0.5), a.slerp(b, 0.5));
+    }
 }
