@@ -1,5 +1,6 @@
 //! One push, end to end: current motion → classify → predict → locate → retrieve → blend.
 
+use std::borrow::Cow;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -50,10 +51,14 @@ pub struct Options<'a> {
     pub blend: Option<BlendMethod>,
 }
 
-/// The character's motion around the push: history up to frame `p`, nominal future after it.
-pub(crate) struct Current {
-    pub motion: Clip,
+/// The character's motion around the push: history from frame `start` up to frame `p`,
+/// nominal future after it up to frame `end` (exclusive). A played clip long enough after the
+/// playhead is borrowed whole, not copied (`start`..`end` is then the window a copy would hold).
+pub(crate) struct Current<'a> {
+    pub motion: Cow<'a, Clip>,
+    pub start: usize,
     pub p: usize,
+    pub end: usize,
     /// The played clip's motion type: `Some` exactly when the session has a playhead (and so
     /// the nominal future is the clip's own).
     pub known_type: Option<MotionType>,
@@ -61,11 +66,11 @@ pub(crate) struct Current {
     pub rig: Arc<Rig>,
 }
 
-pub(crate) fn current_motion(
+pub(crate) fn current_motion<'a>(
     engine: &Engine,
     session: &Session,
-    index: &Index,
-) -> Result<Current, EngineError> {
+    index: &'a Index,
+) -> Result<Current<'a>, EngineError> {
     let horizon = engine
         .config
         .predict
@@ -82,12 +87,24 @@ pub(crate) fn current_motion(
         let p = ((ph.time / dt).round() as usize).min(clip.frames() - 1);
         let back = (engine.config.history_seconds / dt) as usize;
         let start = p.saturating_sub(back);
-        let motion = clip.slice(start, p + (horizon / dt) as usize + 2);
-        // A clip that ends right after the playhead is extended by extrapolation.
+        let end = p + (horizon / dt) as usize + 2;
         let rig = index.rigs[ph.clip].clone();
-        let (motion, p) = extend(motion, p - start, horizon, engine, &rig);
+        if end <= clip.frames() && end - 1 - p >= extension_need(horizon, dt) {
+            return Ok(Current {
+                motion: Cow::Borrowed(clip),
+                start,
+                p,
+                end,
+                known_type: Some(rec.motion),
+                rig,
+            });
+        }
+        // A clip that ends right after the playhead is extended by extrapolation.
+        let (motion, p) = extend(clip.slice(start, end), p - start, horizon, engine, &rig);
         return Ok(Current {
-            motion,
+            end: motion.frames(),
+            motion: Cow::Owned(motion),
+            start: 0,
             p,
             known_type: Some(rec.motion),
             rig,
@@ -104,7 +121,9 @@ pub(crate) fn current_motion(
     let p = hist.frames() - 1;
     let (motion, p) = extend(hist, p, horizon, engine, &session.rig);
     Ok(Current {
-        motion,
+        end: motion.frames(),
+        motion: Cow::Owned(motion),
+        start: 0,
         p,
         known_type: None,
         rig: session.rig.clone(),
@@ -116,7 +135,7 @@ pub(crate) fn current_motion(
 /// [`super::PredictConfig::periodic_nominal`] and the history has a cycle), else constant
 /// velocities ([`predict::extrapolate`]).
 fn extend(motion: Clip, p: usize, horizon: f32, engine: &Engine, rig: &Rig) -> (Clip, usize) {
-    let need = (horizon / motion.frame_time).ceil() as usize + 1;
+    let need = extension_need(horizon, motion.frame_time);
     let last = motion.frames() - 1;
     let have = last - p;
     if have >= need {
@@ -132,6 +151,11 @@ fn extend(motion: Clip, p: usize, horizon: f32, engine: &Engine, rig: &Rig) -> (
         predict::extrapolate(&motion, need - have, engine.config.predict.nominal_decay),
         p,
     )
+}
+
+/// Frames [`extend`] wants after the push.
+fn extension_need(horizon: f32, frame_time: f32) -> usize {
+    (horizon / frame_time).ceil() as usize + 1
 }
 
 /// The motion type of the history (up to the push): the analysis classifier on the last
@@ -154,7 +178,7 @@ pub(crate) fn classify(
     {
         return t;
     }
-    let history = &cur.motion.slice(0, cur.p + 1);
+    let history = &cur.motion.slice(cur.start, cur.p + 1);
     if history.duration() < 0.5 {
         return engine.config.default_motion;
     }

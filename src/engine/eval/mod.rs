@@ -479,7 +479,7 @@ fn run_method(
 
 fn dummy_prediction(cur: &react::Current) -> super::predict::Prediction {
     super::predict::Prediction {
-        frames: cur.motion.slice(cur.p, cur.motion.frames()),
+        frames: cur.motion.slice(cur.p, cur.end),
         momenta: crate::physics::momentum::Samples {
             interval: 1.0,
             start: 0.0,
@@ -500,7 +500,7 @@ fn no_reaction(
     query_clip: usize,
 ) -> Option<Clip> {
     let cur = react::current_motion(engine, session, index).ok()?;
-    let hist = &cur.motion.slice(0, cur.p + 1);
+    let hist = &cur.motion.slice(cur.start, cur.p + 1);
     let mut simulated = vec![false; index.clips.len()];
     for e in index.events.iter().filter(|e| e.labelled) {
         simulated[e.clip] = true;
@@ -522,7 +522,7 @@ fn no_reaction(
                 .map(|k| (c.root_translation[start + k] - hist.root_translation[k]).length())
                 .fold(0.0, f32::max);
             if d < 0.05 && best.is_none_or(|b| d < b.0) {
-                best = Some((d, ci, start + cur.p));
+                best = Some((d, ci, start + (cur.p - cur.start)));
             }
         }
     }
