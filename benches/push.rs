@@ -142,8 +142,45 @@ fn bench(c: &mut Criterion) {
             common::percentiles(name, |i| {
                 black_box(engine.react(&sess[i % sess.len()], &push(i)).unwrap());
             });
+            cpu_percentiles(name, |i| {
+                black_box(engine.react(&sess[i % sess.len()], &push(i)).unwrap());
+            });
         }
     }
+}
+
+/// This thread's CPU time (ns): unlike wall time, not stretched while other processes hold the
+/// cores (the machine's two cores are shared with builds).
+fn thread_cpu_ns() -> u64 {
+    let mut t = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `t` is a valid timespec for the call to fill.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+    t.tv_sec as u64 * 1_000_000_000 + t.tv_nsec as u64
+}
+
+/// [`common::percentiles`] in thread CPU time.
+fn cpu_percentiles(name: &str, mut f: impl FnMut(usize)) {
+    let mut h = hdrhistogram::Histogram::<u64>::new(3).unwrap();
+    let start = std::time::Instant::now();
+    for i in 0..3000 {
+        let t = thread_cpu_ns();
+        f(i);
+        h.record(thread_cpu_ns() - t).unwrap();
+        if start.elapsed().as_secs() > 20 {
+            break;
+        }
+    }
+    println!(
+        "{name} (thread CPU time): n={} mean={:.1} µs p50={:.1} µs p99={:.1} µs max={:.1} µs",
+        h.len(),
+        h.mean() / 1e3,
+        h.value_at_quantile(0.5) as f64 / 1e3,
+        h.value_at_quantile(0.99) as f64 / 1e3,
+        h.max() as f64 / 1e3
+    );
 }
 
 /// Writes every value of the reactions to a fixed set of pushes, one line a reaction, so two

@@ -153,12 +153,24 @@ pub fn inertialize(
     target: &Clip,
     half_life: f32,
 ) -> Clip {
+    inertialize_onto(prev, cur, target.clone(), half_life)
+}
+
+/// [`inertialize`] in place on an owned `target`.
+pub fn inertialize_onto(
+    prev: (&[Quat], Vec3),
+    cur: (&[Quat], Vec3),
+    target: Clip,
+    half_life: f32,
+) -> Clip {
     let dt = target.frame_time;
     let n = target.joints();
-    let mut out = target.clone();
-    if target.frames() == 0 {
+    let mut out = target;
+    if out.frames() == 0 {
         return out;
     }
+    // Read before `out` is changed below.
+    let target = &out;
     let t1 = if target.frames() > 1 { 1 } else { 0 };
     let (tr0, tr1) = (
         target.frame_rotations(0).to_vec(),
@@ -224,9 +236,14 @@ pub fn crossfade(source: &Clip, target: &Clip, seconds: f32) -> Clip {
 /// character's (`turn`) and the translation scaled by `scale`. At the push the difference is
 /// zero, so the layered motion starts exactly on the character's pose: no transition needed.
 pub fn layer(nominal: &Clip, pushed: &Clip, twin: &Clip, turn: Quat, scale: f32) -> Clip {
-    let mut out = nominal.clone();
-    let j = nominal.joints();
-    let n = nominal.frames().min(pushed.frames()).min(twin.frames());
+    layer_onto(nominal.clone(), pushed, twin, turn, scale)
+}
+
+/// [`layer`] in place on an owned `nominal`.
+pub fn layer_onto(nominal: Clip, pushed: &Clip, twin: &Clip, turn: Quat, scale: f32) -> Clip {
+    let mut out = nominal;
+    let j = out.joints();
+    let n = out.frames().min(pushed.frames()).min(twin.frames());
     out.root_translation.truncate(n);
     out.rotations.truncate(n * j);
     for f in 0..n {

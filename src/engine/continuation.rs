@@ -87,7 +87,7 @@ pub(crate) fn continue_from(
             let pushed = blend::resample_clip(&rec.clip, r.t_event, dt, n);
             let twin = blend::resample_clip(twin, tf as f32 * twin.frame_time, dt, n);
             let nominal = cur.motion.slice(cur.p, cur.p + n);
-            blend::layer(&nominal, &pushed, &twin, r.turn, r.scale)
+            blend::layer_onto(nominal, &pushed, &twin, r.turn, r.scale)
         }
         _ => blended(engine, cur, prediction, &r, n, method),
     };
@@ -115,10 +115,16 @@ fn com_target(
     let cfg = &engine.config.response;
     let dt = cur.motion.frame_time;
     let impulse = push.force * push.duration;
-    let mut nominal = cur.motion.slice(cur.p, cur.p + n);
-    nominal.skeleton = session.skeleton.clone();
+    // The nominal future's frames on the session's skeleton, read in place.
     let step = response::sample_step(dt);
-    let mut target = response::com_path_sampled(&session.body, &nominal, step);
+    let mut target = response::com_path_window(
+        &session.body,
+        &session.skeleton,
+        &cur.motion,
+        cur.p,
+        n,
+        step,
+    );
     let offsets = cfg.offsets(
         impulse,
         session.body.total_mass,
@@ -168,7 +174,7 @@ fn blended(
                 cur.motion.frame_rotations(cur.p),
                 cur.motion.root_translation[cur.p],
             );
-            blend::inertialize(prev, now, &target, engine.config.blend.half_life)
+            blend::inertialize_onto(prev, now, target, engine.config.blend.half_life)
         }
         BlendMethod::Crossfade => {
             blend::crossfade(&prediction.frames, &target, engine.config.blend.crossfade)

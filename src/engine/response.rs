@@ -21,8 +21,8 @@
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
-use crate::mocap::Clip;
 use crate::mocap::kinematics;
+use crate::mocap::{Clip, Skeleton};
 use crate::physics::body::BodyModel;
 
 /// Parameters of the push response.
@@ -96,15 +96,30 @@ pub const COM_RATE: f32 = 30.0;
 /// them the COM's offset from the root is interpolated linearly and added to the frame's own
 /// root. Exact at the sampled frames.
 pub fn com_path_sampled(body: &BodyModel, clip: &Clip, step: usize) -> Vec<Vec3> {
-    let (n, j) = (clip.frames(), clip.joints());
+    com_path_window(body, &clip.skeleton, clip, 0, clip.frames(), step)
+}
+
+/// [`com_path_sampled`] of frames `first .. first + frames` of `clip` (clamped to its end) posed
+/// on the skeleton `skel` (of the same kind), without copying them out.
+pub fn com_path_window(
+    body: &BodyModel,
+    skel: &Skeleton,
+    clip: &Clip,
+    first: usize,
+    frames: usize,
+    step: usize,
+) -> Vec<Vec3> {
+    let n = frames.min(clip.frames().saturating_sub(first));
+    let j = skel.len();
     let step = step.max(1);
     let (mut pos, mut rot) = (vec![Vec3::ZERO; j], vec![glam::Quat::IDENTITY; j]);
+    let root_at = |f: usize| clip.root_translation[first + f];
     let mut offset = |f: usize| {
-        let root = clip.root_translation[f];
+        let root = root_at(f);
         kinematics::pose_into(
-            &clip.skeleton,
+            skel,
             root,
-            clip.frame_rotations(f),
+            clip.frame_rotations(first + f),
             None,
             &mut pos,
             &mut rot,
@@ -119,12 +134,12 @@ pub fn com_path_sampled(body: &BodyModel, clip: &Clip, step: usize) -> Vec<Vec3>
         let o1 = offset(f1);
         for f in f0..f1 {
             let w = (f - f0) as f32 / (f1 - f0) as f32;
-            out.push(clip.root_translation[f] + o0.lerp(o1, w));
+            out.push(root_at(f) + o0.lerp(o1, w));
         }
         (f0, o0) = (f1, o1);
     }
     if n > 0 {
-        out.push(clip.root_translation[n - 1] + o0);
+        out.push(root_at(n - 1) + o0);
     }
     out
 }
