@@ -79,7 +79,7 @@ pub fn leg_length(skel: &Skeleton) -> f32 {
 /// w(1 − w)·θ³/6 for a half-angle θ between `a` and `b`: under 5e-7 within those bounds.
 #[inline]
 pub fn slerp_near_frames(a: Quat, b: Quat, w: f32) -> Quat {
-    if (w < 1e-3 || w > 1.0 - 1e-3) && a.dot(b).abs() > 0.99 {
+    if !(1e-3..=1.0 - 1e-3).contains(&w) && a.dot(b).abs() > 0.99 {
         a.lerp(b, w)
     } else {
         a.slerp(b, w)
