@@ -41,7 +41,7 @@ fn ingest_then_stats_as_json() {
     let (ok, s, log) = recoil(&["db", "stats", "--db", db, "--json"]);
     assert!(ok, "{log}");
     assert_eq!(s["clips"], 2);
-    assert_eq!(s["schema_version"], 3);
+    assert_eq!(s["schema_version"], 4);
     let motions: Vec<&str> = s["motion_types"]
         .as_array()
         .unwrap()

@@ -131,7 +131,7 @@ async fn ingest_reopen_and_compare_with_memory() {
     // Reopen: everything must come from the file.
     let pool = store::open(&db).await.unwrap();
     let s = store::stats(&pool).await.unwrap();
-    assert_eq!((s.clips, s.events, s.schema_version), (6, 4, 3));
+    assert_eq!((s.clips, s.events, s.schema_version), (6, 4, 4));
     // Motion types: the manifest's for the labelled set (run, run, walk), the analysis
     // classifier's for the three unlabelled captures.
     let runs = s.motion_types.iter().find(|m| m.motion == "run").unwrap();

@@ -35,7 +35,7 @@ async fn a_version_1_database_is_upgraded_on_open() {
             .fetch_all(&pool)
             .await
             .unwrap();
-    assert_eq!(versions, vec![1, 2, 3]);
+    assert_eq!(versions, vec![1, 2, 3, 4]);
     let (grp, source): (String, Option<String>) =
         sqlx::query_as("SELECT e.grp, c.source FROM events e JOIN clips c ON c.id = e.clip_id")
             .fetch_one(&pool)
@@ -46,6 +46,11 @@ async fn a_version_1_database_is_upgraded_on_open() {
         "groups backfilled from clip name and push time"
     );
     assert_eq!(source, None);
+    let outcome: Option<String> = sqlx::query_scalar("SELECT outcome FROM events")
+        .fetch_one(&pool)
+        .await
+        .unwrap();
+    assert_eq!(outcome, None, "an older event has no outcome");
     let index = store::load_index(&pool).await.unwrap();
     assert_eq!((index.clips.len(), index.events.len()), (1, 1));
     assert_eq!(index.events[0].momenta[1], Vec3::new(1.0, 2.0, 3.0));

@@ -24,7 +24,15 @@ async fn the_sample_database_holds_every_shared_capture_and_a_simulated_labelled
         .arg(&d)
         .arg("--out")
         .arg(&out)
-        .args(["--preset", "sample", "--seed", "5", "--limit", "6"])
+        .args([
+            "--preset",
+            "sample",
+            "--seed",
+            "5",
+            "--limit",
+            "6",
+            "--physical",
+        ])
         .status()
         .unwrap();
     assert!(status.success());
@@ -84,6 +92,11 @@ async fn the_sample_database_holds_every_shared_capture_and_a_simulated_labelled
     // the base clip, and the base's frames before the push are the window's.
     for &e in &labelled {
         let ev = &index.events[e];
+        assert!(
+            ev.outcome.is_some(),
+            "{}: the manifest's outcome is lost",
+            ev.group
+        );
         let (base, _) = ev.group.rsplit_once('@').unwrap();
         let (tc, tf) = index.twins[e].unwrap_or_else(|| panic!("no twin for {}", ev.group));
         assert_eq!(index.clips[tc].name, base);

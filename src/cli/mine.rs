@@ -98,7 +98,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         ..Manifest::default()
     };
     let (mut total, mut kept, mut minutes) = (0, 0, 0.0);
-    println!("| take | minutes | pushes found | kept (score ≥ {}) |", args.min_score);
+    println!(
+        "| take | minutes | pushes found | kept (score ≥ {}) |",
+        args.min_score
+    );
     println!("|---|---|---|---|");
     for m in mined {
         let keep: Vec<&perturbation::Detection> = m
