@@ -10,8 +10,10 @@
 //! reaction's COM from the captured COM, obeys δ̈ = ω₀² (δ − p) with ω₀ = √(g / z_com) and p
 //! the centre-of-pressure offset from the capture's own, bounded by the support. Each foot
 //! carries an offset from its captured placement: 0 until it lands after the push, then where
-//! the stepping rule put it. The capture's timing of steps is kept; only where the feet land
-//! changes. The body parts' own response (the trunk and arms giving way) comes from the
+//! the stepping rule put it. The capture's rhythm is kept, except for a quick step: when the
+//! capture point leaves a lone stance foot, the capture's swing plays faster (its time runs
+//! ahead from then on), the body's own velocity and acceleration staying those of the
+//! pendulum. The body parts' own response (the trunk and arms giving way) comes from the
 //! tracking simulation the model is applied on; the whole body's path and the legs are the
 //! model's, the legs reaching the moved feet by two-bone IK.
 //!
@@ -117,7 +119,7 @@ impl Plane {
     fn to_world(self, h: Vec2) -> Vec2 {
         self.side * h.x + self.fwd * h.y
     }
-    /// `v` clamped to the box `c ± half` of the heading axes.
+    /// `v` clamped to the box `[lo, hi]` of the heading axes.
     fn clamp_box(self, v: Vec2, lo: Vec2, hi: Vec2) -> Vec2 {
         self.to_world(self.to_heading(v).clamp(lo, hi))
     }
@@ -135,9 +137,8 @@ fn h2(v: Vec3) -> Vec2 {
 struct Course {
     /// Capture time (frames from the window start, fractional) shown at every frame.
     tau: Vec<f32>,
-    /// Deviation of the COM (m) and its velocity (m/s), per frame.
+    /// Deviation of the COM (m) from the capture's at `tau`, per frame.
     delta: Vec<Vec2>,
-    vel: Vec<Vec2>,
     /// Offset (m) of each foot from its captured position, per frame.
     feet: Vec<[Vec3; 2]>,
     steps: Vec<Footstep>,
@@ -403,7 +404,6 @@ impl Model<'_> {
         let mut course = Course {
             tau: (0..n).map(|f| f as f32).collect(),
             delta: vec![Vec2::ZERO; n],
-            vel: vec![Vec2::ZERO; n],
             feet: vec![[Vec3::ZERO; 2]; n],
             steps: Vec::new(),
             recovered: None,
@@ -485,7 +485,6 @@ impl Model<'_> {
             }
             course.tau[f] = tau;
             course.delta[f] = d;
-            course.vel[f] = v;
             for s in 0..2 {
                 if lift[s].is_none() {
                     course.feet[f][s] = h3(off[s]);
@@ -549,7 +548,6 @@ impl Model<'_> {
                 for g in f + 1..n {
                     course.tau[g] = tau;
                     course.delta[g] = d;
-                    course.vel[g] = v;
                     course.feet[g] = course.feet[f];
                 }
                 return course;
