@@ -356,6 +356,15 @@ impl Model<'_> {
         Vec2::new(self.cfg.cop_side, self.cfg.cop_forward) * self.leg
     }
 
+    /// Whether a foot whose pressure box sits at `centre` can hold the capture point `xi`.
+    fn holds(&self, xi: Vec2, centre: Vec2) -> bool {
+        self.plane
+            .to_heading(xi - centre)
+            .abs()
+            .cmple(self.foot_box())
+            .all()
+    }
+
     /// Where (world, horizontal) a foot of `side` landing now goes. `natural` is where the
     /// walk would put it, whose pressure box sits at the support centre `c`; the foot moves
     /// by the part of the capture point's error (`xi`) the foot cannot hold, at most
@@ -468,8 +477,7 @@ impl Model<'_> {
             if rate == 1.0 && reacted && stance.len() == 1 {
                 let (o, s) = (stance[0], 1 - stance[0]);
                 let xi = capture_point(d, v, rate, tau);
-                let held = self.plane.to_heading(xi - off[o]).abs().cmple(fbox).all();
-                if let (false, Some(_)) = (held, lift[s]) {
+                if !self.holds(xi, off[o]) && lift[s].is_some() {
                     let k = cap.at(tau).0;
                     if let Some(td) = (k..cap.frames()).find(|&g| cap.planted[g][s]) {
                         let left = (td as f32 - tau) * self.dt;
@@ -537,7 +545,7 @@ impl Model<'_> {
             let own = (0..2)
                 .filter(|&s| now[s])
                 .map(|s| (h2(cap.com_at(tau0)) - h2(cap.ankle(tau0, s))).length())
-                .fold(None, |a: Option<f32>, x| Some(a.map_or(x, |a| a.min(x))));
+                .min_by(f32::total_cmp);
             let lean = own
                 .map_or(0.0, |o| o + cfg.fall_margin * self.leg)
                 .max(cfg.fall_lean * self.leg);
@@ -553,11 +561,10 @@ impl Model<'_> {
                 return course;
             }
             let xi = capture_point(d, v, rate, tau);
-            let inside = self.plane.to_heading(xi - c).abs().cmple(fbox).all();
             if course.recovered.is_none()
                 && t_end >= t_push + dur + cfg.min_free
                 && v.length() < cfg.recover_speed * self.leg
-                && inside
+                && self.holds(xi, c)
             {
                 course.recovered = Some(f + 1);
             }
@@ -667,10 +674,7 @@ fn pose(
             for (chain, goal) in legs.iter().zip(goals) {
                 footlock::two_bone(&skel, root, local, *chain, goal);
             }
-            kinematics::global_rotations_into(&skel, local, &mut g);
-            for (k, p) in pos.iter_mut().enumerate() {
-                *p = kinematics::joint_position(&skel, root, &g, k);
-            }
+            kinematics::pose_into(&skel, root, local, None, &mut pos, &mut g);
             let miss = target - h2(body.com(&pos, &g));
             if miss.length() < 1e-4 {
                 break;
