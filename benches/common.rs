@@ -1,4 +1,6 @@
 //! Helpers shared by the benchmarks.
+// Each bench includes this file as its own module and uses only some of the helpers.
+#![allow(dead_code)]
 
 use std::time::Instant;
 
@@ -23,4 +25,31 @@ pub fn percentiles(name: &str, mut f: impl FnMut(usize)) {
         h.value_at_quantile(0.99) as f64 / 1e3,
         h.max() as f64 / 1e3
     );
+}
+
+/// The database of `RECOIL_BENCH_DB`, when set.
+pub fn database_index() -> Option<recoil::engine::index::Index> {
+    let path = std::env::var_os("RECOIL_BENCH_DB")?;
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    Some(rt.block_on(async {
+        let pool = recoil::store::open(std::path::Path::new(&path))
+            .await
+            .unwrap();
+        let index = recoil::store::load_index(&pool).await.unwrap();
+        pool.close().await;
+        index
+    }))
+}
+
+/// The `i`-th push of a bench run: the four directions, four exertions and three strengths in
+/// turn.
+pub fn push(i: usize) -> recoil::engine::Perturbation {
+    use recoil::labels::{Direction, Exertion};
+    let d = Direction::ALL[i % 4].unit_force();
+    recoil::engine::Perturbation {
+        joint: Exertion::ALL[(i / 4) % 4],
+        force: d * (100.0 + (i % 3) as f32 * 150.0),
+        frame: recoil::engine::ForceFrame::Heading,
+        duration: 0.1,
+    }
 }

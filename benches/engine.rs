@@ -17,7 +17,7 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use hdrhistogram::Histogram;
 use recoil::engine::index::{ClipRecord, EventRecord, Index, IndexHandle, event_momenta};
 use recoil::engine::retrieve::{self, Query};
-use recoil::engine::{Engine, EngineConfig, ForceFrame, Perturbation, Session};
+use recoil::engine::{Engine, EngineConfig, Session};
 use recoil::labels::{Direction, Exertion, MotionType, Strength, SubsetKey};
 use recoil::mocap::{LoadOptions, Scale, bvh};
 use recoil::physics::body::BodyModel;
@@ -85,20 +85,6 @@ fn index(step: usize, replicate: usize) -> Index {
     Index::build(clips, events)
 }
 
-/// The database of `RECOIL_BENCH_DB`, when set.
-fn database_index() -> Option<Index> {
-    let path = std::env::var_os("RECOIL_BENCH_DB")?;
-    let rt = tokio::runtime::Runtime::new().unwrap();
-    Some(rt.block_on(async {
-        let pool = recoil::store::open(std::path::Path::new(&path))
-            .await
-            .unwrap();
-        let index = recoil::store::load_index(&pool).await.unwrap();
-        pool.close().await;
-        index
-    }))
-}
-
 /// `idx` with every event `n` times (distinct groups).
 fn replicate(idx: &Index, n: usize) -> Index {
     let mut events = Vec::with_capacity(idx.events.len() * n);
@@ -111,16 +97,6 @@ fn replicate(idx: &Index, n: usize) -> Index {
         }
     }
     Index::build(idx.clips.clone(), events)
-}
-
-fn push(i: usize) -> Perturbation {
-    let d = Direction::ALL[i % 4].unit_force();
-    Perturbation {
-        joint: Exertion::ALL[(i / 4) % 4],
-        force: d * (100.0 + (i % 3) as f32 * 150.0),
-        frame: ForceFrame::Heading,
-        duration: 0.1,
-    }
 }
 
 fn sessions(engine: &Engine) -> Vec<Session> {
@@ -142,7 +118,7 @@ fn bench(c: &mut Criterion) {
     if !std::env::args().any(|a| a == "--bench") {
         return;
     }
-    let from_db = database_index();
+    let from_db = common::database_index();
     let source = if from_db.is_some() {
         "the database of RECOIL_BENCH_DB"
     } else {
@@ -211,12 +187,18 @@ fn bench(c: &mut Criterion) {
         let mut i = 0;
         b.iter(|| {
             i += 1;
-            black_box(engine.react(&sess[i % sess.len()], &push(i)).unwrap())
+            black_box(
+                engine
+                    .react(&sess[i % sess.len()], &common::push(i))
+                    .unwrap(),
+            )
         })
     });
     let mut stage = Histogram::<u64>::new(3).unwrap();
     common::percentiles("react (whole push)", |i| {
-        let r = engine.react(&sess[i % sess.len()], &push(i)).unwrap();
+        let r = engine
+            .react(&sess[i % sess.len()], &common::push(i))
+            .unwrap();
         stage
             .record(r.timings.locate_us + r.timings.retrieve_us)
             .unwrap();
@@ -233,7 +215,11 @@ fn bench(c: &mut Criterion) {
     plain.predict.periodic_nominal = false;
     let plain = Engine::new(engine.index.clone(), plain);
     common::percentiles("react (whole push), push response off", |i| {
-        black_box(plain.react(&sess[i % sess.len()], &push(i)).unwrap());
+        black_box(
+            plain
+                .react(&sess[i % sess.len()], &common::push(i))
+                .unwrap(),
+        );
     });
 
     let big = replicate(&idx, 100);

@@ -17,31 +17,7 @@ use std::sync::Arc;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use recoil::engine::index::{Index, IndexHandle};
-use recoil::engine::{Engine, EngineConfig, ForceFrame, Perturbation, Pose, Session};
-use recoil::labels::{Direction, Exertion};
-
-fn database_index() -> Option<Index> {
-    let path = std::env::var_os("RECOIL_BENCH_DB")?;
-    let rt = tokio::runtime::Runtime::new().unwrap();
-    Some(rt.block_on(async {
-        let pool = recoil::store::open(std::path::Path::new(&path))
-            .await
-            .unwrap();
-        let index = recoil::store::load_index(&pool).await.unwrap();
-        pool.close().await;
-        index
-    }))
-}
-
-fn push(i: usize) -> Perturbation {
-    let d = Direction::ALL[i % 4].unit_force();
-    Perturbation {
-        joint: Exertion::ALL[(i / 4) % 4],
-        force: d * (100.0 + (i % 3) as f32 * 150.0),
-        frame: ForceFrame::Heading,
-        duration: 0.1,
-    }
-}
+use recoil::engine::{Engine, EngineConfig, Pose, Session};
 
 /// Clips (positions in the index) of skeleton kinds with subsets.
 fn searchable(idx: &Index) -> Vec<usize> {
@@ -106,7 +82,7 @@ fn bench(c: &mut Criterion) {
     if !std::env::args().any(|a| a == "--bench" || a.starts_with("--profile-time")) {
         return;
     }
-    let Some(idx) = database_index() else {
+    let Some(idx) = common::database_index() else {
         println!("push: set RECOIL_BENCH_DB to the sample database");
         return;
     };
@@ -135,15 +111,27 @@ fn bench(c: &mut Criterion) {
             let mut i = 0;
             b.iter(|| {
                 i += 1;
-                black_box(engine.react(&sess[i % sess.len()], &push(i)).unwrap())
+                black_box(
+                    engine
+                        .react(&sess[i % sess.len()], &common::push(i))
+                        .unwrap(),
+                )
             })
         });
         if !profiling {
             common::percentiles(name, |i| {
-                black_box(engine.react(&sess[i % sess.len()], &push(i)).unwrap());
+                black_box(
+                    engine
+                        .react(&sess[i % sess.len()], &common::push(i))
+                        .unwrap(),
+                );
             });
             cpu_percentiles(name, |i| {
-                black_box(engine.react(&sess[i % sess.len()], &push(i)).unwrap());
+                black_box(
+                    engine
+                        .react(&sess[i % sess.len()], &common::push(i))
+                        .unwrap(),
+                );
             });
         }
     }
@@ -193,7 +181,7 @@ fn dump(engine: &Engine, groups: &[&Vec<Session>], path: &std::path::Path) {
         let every = if sess.len() > 50 { 16 } else { 1 };
         for (k, s) in sess.iter().enumerate().step_by(every) {
             for i in 0..12 {
-                let r = engine.react(s, &push(i)).unwrap();
+                let r = engine.react(s, &common::push(i)).unwrap();
                 let q = &r.retrieval;
                 write!(
                     out,
