@@ -174,13 +174,13 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             i += 1;
             let (t, k) = &keys[i % keys.len()];
-            let (_, s) = retrieve::locate(&idx, t, *k).unwrap();
+            let (_, s) = retrieve::locate(&idx.subsets, t, *k).unwrap();
             black_box(retrieve::scan(&q0, s, 5, &|_| false))
         })
     });
     common::percentiles("retrieve (locate + scan), sample-sized index", |i| {
         let (t, k) = &keys[i % keys.len()];
-        let (_, s) = retrieve::locate(&idx, t, *k).unwrap();
+        let (_, s) = retrieve::locate(&idx.subsets, t, *k).unwrap();
         black_box(retrieve::scan(&q0, s, 5, &|_| false));
     });
     c.bench_function("react: a whole push (playhead)", |b| {
@@ -230,11 +230,11 @@ fn bench(c: &mut Criterion) {
     );
     common::percentiles("100x: locate + scan of the subset", |i| {
         let (t, k) = &keys[i % keys.len()];
-        let (_, s) = retrieve::locate(&big, t, *k).unwrap();
+        let (_, s) = retrieve::locate(&big.subsets, t, *k).unwrap();
         black_box(retrieve::scan(&q0, s, 5, &|_| false));
     });
     let topo = keys[0].0.clone();
-    let whole = retrieve::whole_database(&big, &topo, None);
+    let whole = retrieve::whole_database(&big.subsets, &topo, None);
     println!(
         "100x whole-database scan set: {} events",
         whole.events.len()

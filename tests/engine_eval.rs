@@ -119,7 +119,20 @@ fn eval_on_a_small_database_writes_the_table_and_eq8_beats_random() {
         !md.contains("stale table") && md.ends_with("our notes\n"),
         "{md}"
     );
-    let table: Vec<&str> = md.lines().filter(|l| l.starts_with('|')).collect();
+    // The method table is the first run of table lines; the per-kind table follows.
+    let table: Vec<&str> = md
+        .lines()
+        .skip_while(|l| !l.starts_with('|'))
+        .take_while(|l| l.starts_with('|'))
+        .collect();
+    let kinds: Vec<&str> = md
+        .lines()
+        .skip_while(|l| !l.starts_with("| kind"))
+        .take_while(|l| l.starts_with('|'))
+        .collect();
+    // One kind (CMU walks), ours against ours pooled.
+    assert_eq!(kinds.len(), 3, "{md}");
+    assert!(kinds[2].contains(" / "), "{}", kinds[2]);
     let columns = table[0].matches('|').count();
     assert!(table[0].starts_with("| method | queries | MPJPE cm (mean)"));
     assert!(table[1].starts_with("|---|"));

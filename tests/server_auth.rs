@@ -90,6 +90,10 @@ async fn tokens_guard_grpc_and_http_and_quotas_hold() {
     // HTTP: the probes stay open, the API wants the token.
     assert_eq!(http_get(s.addr, "/healthz").await.unwrap().0, 200);
     assert_eq!(http_get(s.addr, "/readyz").await.unwrap().0, 200);
+    // So does the viewer's static page (it asks for a token before it reads any data).
+    for path in ["/", "/viewer", "/web/js/app.js"] {
+        assert_eq!(http_get(s.addr, path).await.unwrap().0, 200, "{path}");
+    }
     let (code, body) = http_get(s.addr, "/api/v1/clips").await.unwrap();
     assert_eq!((code, body.as_str()), (401, "missing bearer token\n"));
     assert_eq!(

@@ -1,6 +1,7 @@
 //! The viewer page in real headless Chromium: `recoil serve` on 127.0.0.1:0 over the small
 //! database, then tests/browser/viewer.py (Playwright, pointed at the system Chromium) loads the
-//! page, plays a clip, pushes and checks the reply, the canvas and the plots. It prints the
+//! page (auth on: without a token it must show its token form, with one it works), plays a
+//! clip, pushes and checks the reply, the canvas and the plots. It prints the
 //! measured draw rate and push latency; nothing here asserts a time.
 //!
 //! Without Chromium or python3 the test says SKIPPED and passes, except under CI (`CI` set),
@@ -26,10 +27,12 @@ impl Drop for Serve {
     }
 }
 
-/// Starts `recoil serve` on port 0 over `db`; its address, from its log (bounded wait).
-fn serve(db: &Path, dir: &Path) -> (Serve, SocketAddr) {
+/// Starts `recoil serve` on port 0 over `db`, tokens from `tokens`; its address, from its log
+/// (bounded wait).
+fn serve(db: &Path, dir: &Path, tokens: &Path) -> (Serve, SocketAddr) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_recoil"))
         .current_dir(dir)
+        .env("RECOIL_AUTH__TOKENS_FILE", tokens)
         .args(["serve", "--listen", "127.0.0.1:0", "--db"])
         .arg(db)
         .stdout(Stdio::null())
@@ -81,7 +84,11 @@ async fn the_viewer_plays_a_clip_and_draws_a_push_in_chromium() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("small.db");
     recoil::server::testing::small_database(&db).await.unwrap();
-    let (_server, addr) = serve(&db, dir.path());
+    // Auth on, as a deployed server has it: the page must ask for a token and then use it.
+    let (token, line) = recoil::server::auth::new_token("viewer", 0);
+    let tokens = dir.path().join("tokens");
+    std::fs::write(&tokens, format!("{line}\n")).unwrap();
+    let (_server, addr) = serve(&db, dir.path(), &tokens);
     let root = env!("CARGO_MANIFEST_DIR");
     let venv = std::env::var_os("RECOIL_BROWSER_VENV")
         .map(std::path::PathBuf::from)
@@ -90,7 +97,7 @@ async fn the_viewer_plays_a_clip_and_draws_a_push_in_chromium() {
     let out = tokio::task::spawn_blocking(move || {
         let mut cmd = Command::new("python3");
         cmd.arg(format!("{root}/tests/browser/viewer.py"))
-            .args(["--url", &format!("http://{addr}")])
+            .args(["--url", &format!("http://{addr}"), "--token", &token])
             .env("RECOIL_PY_VENV", venv);
         if let Some(s) = shots {
             cmd.args(["--screenshots", &s]);

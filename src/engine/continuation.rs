@@ -81,15 +81,28 @@ pub(crate) fn continue_from(
         scale: session.rig.leg_length / rig.leg_length.max(1e-3),
         heading,
     };
+    // A clip of another skeleton kind (pooled retrieval) is carried onto the session's.
+    let onto_session = |c: Clip| match index.pooled_retarget(&rec.topology, &session.topology) {
+        Some(m) => m.clip_to_target(&c),
+        None => c,
+    };
     let mut out = match r.twin {
         Some((tc, tf)) if layering(engine, cur) => {
             let twin = &index.clips[tc].clip;
-            let pushed = blend::resample_clip(&rec.clip, r.t_event, dt, n);
-            let twin = blend::resample_clip(twin, tf as f32 * twin.frame_time, dt, n);
+            let pushed = onto_session(blend::resample_clip(&rec.clip, r.t_event, dt, n));
+            let twin = onto_session(blend::resample_clip(
+                twin,
+                tf as f32 * twin.frame_time,
+                dt,
+                n,
+            ));
             let nominal = cur.motion.slice(cur.p, cur.p + n);
             blend::layer_onto(nominal, &pushed, &twin, r.turn, r.scale)
         }
-        _ => blended(engine, cur, prediction, &r, n, method),
+        _ => {
+            let target = onto_session(blend::resample_clip(&rec.clip, r.t_event, dt, n));
+            blended(engine, cur, prediction, target, r.scale, n, method)
+        }
     };
     if let Some(push) = push.filter(|_| engine.config.response.enabled) {
         // COM as the client sees it: the session's skeleton and body.
@@ -150,19 +163,21 @@ fn com_target(
 
 /// The retrieved clip from its push frame, aligned onto the character and blended from its
 /// current pose.
+/// `target` is the retrieved clip from its push frame, `n` frames at the character's rate, on
+/// the character's skeleton kind; `scale` the ratio of body sizes.
 fn blended(
     engine: &Engine,
     cur: &Current,
     prediction: &Prediction,
-    r: &Retrieved,
+    mut target: Clip,
+    scale: f32,
     n: usize,
     method: BlendMethod,
 ) -> Clip {
-    let dt = cur.motion.frame_time;
-    let mut target = blend::resample_clip(&r.rec.clip, r.t_event, dt, n);
+    debug_assert_eq!(target.frames(), n);
     target.skeleton = cur.motion.skeleton.clone();
     let character = heading_with(&cur.rig.heading, &cur.motion, cur.p);
-    blend::align_with(&cur.rig.heading, &mut target, character, r.scale);
+    blend::align_with(&cur.rig.heading, &mut target, character, scale);
     match method {
         BlendMethod::Inertialize => {
             let pf = cur.p.saturating_sub(1);

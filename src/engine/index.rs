@@ -6,12 +6,13 @@
 //! reading the old one.
 
 use std::collections::{BTreeMap, HashMap};
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
 use arc_swap::ArcSwap;
 use glam::Vec3;
 
 use crate::labels::{MotionType, SubsetKey};
+use crate::mocap::retarget::Retarget;
 use crate::mocap::{Clip, Skeleton};
 use crate::physics::momentum::SAMPLES_PER_MATCH;
 
@@ -75,13 +76,29 @@ impl Subset {
     }
 }
 
+/// Subsets keyed by (topology, subset key).
+pub type Subsets = BTreeMap<(String, SubsetKey), Subset>;
+
+/// Retrieval across skeleton kinds ([`Index::pooled`]): for every kind of the database, the
+/// events of *every* kind, their momenta remapped role to role onto that kind's joints, and
+/// the mappings that carry a retrieved clip over.
+#[derive(Debug, Default)]
+pub struct Pooled {
+    /// Keyed by (the kind retrieved for, subset key); each subset holds the events of all kinds
+    /// with that key, `joints` being the kind's.
+    pub subsets: Subsets,
+    /// Role-to-role mappings (source kind, target kind) → the source's poses as the target's,
+    /// at the source's size ([`Retarget::at_source_size`]); for every pair of distinct kinds.
+    pub retargets: HashMap<(String, String), Arc<Retarget>>,
+}
+
 /// Everything the engine retrieves from.
 #[derive(Clone, Debug, Default)]
 pub struct Index {
     pub clips: Vec<ClipRecord>,
     pub events: Vec<EventRecord>,
     /// Subsets keyed by (topology, subset key).
-    pub subsets: BTreeMap<(String, SubsetKey), Subset>,
+    pub subsets: Subsets,
     /// Skeletons by topology id (the first clip's bone lengths).
     pub skeletons: HashMap<String, Arc<Skeleton>>,
     /// Pose features ([`super::features::pose_features`]) of every event at its push frame,
@@ -95,6 +112,8 @@ pub struct Index {
     /// The rig ([`super::Rig`]) of every clip's skeleton, parallel to `clips` (clips sharing a
     /// skeleton share it).
     pub rigs: Vec<Arc<super::Rig>>,
+    /// Built on first use by [`Index::pooled`].
+    pooled: OnceLock<Arc<Pooled>>,
 }
 
 /// The rig of every clip, solved once per distinct skeleton.
@@ -153,6 +172,35 @@ fn find_twin(
         })
         .min_by(|a, b| a.0.total_cmp(&b.0))?;
     (d < 0.01).then_some((b, f))
+}
+
+/// The subsets of `subsets` for one topology.
+pub fn of_topology<'a>(
+    subsets: &'a Subsets,
+    topology: &'a str,
+) -> impl Iterator<Item = (&'a SubsetKey, &'a Subset)> + 'a {
+    subsets
+        .iter()
+        .filter(move |((t, _), _)| t == topology)
+        .map(|((_, k), s)| (k, s))
+}
+
+/// For every joint of a mapping's target, the source joint whose momentum stands for it: its
+/// partner, else the nearest ancestor's partner (a spine joint the other kind's shorter chain
+/// lacks moves with its neighbours), else none.
+fn joint_sources(r: &Retarget) -> Vec<Option<usize>> {
+    (0..r.target.len())
+        .map(|j| {
+            let mut k = Some(j);
+            while let Some(t) = k {
+                if let Some(s) = r.source_of(t) {
+                    return Some(s);
+                }
+                k = r.target.parents[t];
+            }
+            None
+        })
+        .collect()
 }
 
 /// Momenta below this (kg·m²/s) count as zero: their direction is noise.
@@ -241,7 +289,90 @@ impl Index {
             pose_features,
             twins,
             rigs,
+            pooled: OnceLock::new(),
         }
+    }
+
+    /// The pooled subsets and mappings ([`Pooled`]), built on the first call (a remap of every
+    /// event's momenta per kind: milliseconds on the sample database) and kept with this index.
+    pub fn pooled(&self) -> &Pooled {
+        self.pooled.get_or_init(|| Arc::new(self.build_pooled()))
+    }
+
+    /// The subsets retrieval searches: the kind's own, or every kind's remapped onto it.
+    pub fn subsets_for(&self, pooled: bool) -> &Subsets {
+        if pooled {
+            &self.pooled().subsets
+        } else {
+            &self.subsets
+        }
+    }
+
+    /// The mapping of kind `source` onto kind `target` for pooled retrieval; `None` for the same
+    /// kind (or an unknown one). Builds [`Index::pooled`] when it is not yet built.
+    pub fn pooled_retarget(&self, source: &str, target: &str) -> Option<&Retarget> {
+        if source == target {
+            return None;
+        }
+        self.pooled()
+            .retargets
+            .get(&(source.to_string(), target.to_string()))
+            .map(|r| &**r)
+    }
+
+    fn build_pooled(&self) -> Pooled {
+        let mut kinds: Vec<&String> = self.skeletons.keys().collect();
+        kinds.sort();
+        let mut retargets = HashMap::new();
+        for &s in &kinds {
+            for &t in &kinds {
+                if s != t {
+                    let r = Retarget::new(self.skeletons[s].clone(), self.skeletons[t].clone())
+                        .at_source_size();
+                    retargets.insert((s.clone(), t.clone()), Arc::new(r));
+                }
+            }
+        }
+        let mut subsets = Subsets::new();
+        for &target in &kinds {
+            let tj = self.skeletons[target].len();
+            // Per source kind: the source joint whose momentum stands for each target joint.
+            let maps: HashMap<&String, Vec<Option<usize>>> = kinds
+                .iter()
+                .map(|&s| {
+                    let map = if s == target {
+                        (0..tj).map(Some).collect()
+                    } else {
+                        joint_sources(&retargets[&(s.clone(), target.clone())])
+                    };
+                    (s, map)
+                })
+                .collect();
+            for (i, e) in self.events.iter().enumerate() {
+                let c = &self.clips[e.clip];
+                let map = &maps[&c.topology];
+                let sj = c.clip.joints();
+                let sub = subsets
+                    .entry((target.clone(), e.key))
+                    .or_insert_with(|| Subset {
+                        joints: tj,
+                        ..Default::default()
+                    });
+                sub.events.push(i);
+                for k in 0..SAMPLES_PER_MATCH {
+                    for src in map {
+                        let v = src
+                            .and_then(|j| e.momenta.get(k * sj + j).copied())
+                            .unwrap_or(Vec3::ZERO);
+                        let m = v.length();
+                        sub.directions
+                            .push(if m > MIN_MOMENTUM { v / m } else { Vec3::ZERO });
+                        sub.magnitudes.push(m);
+                    }
+                }
+            }
+        }
+        Pooled { subsets, retargets }
     }
 
     /// Subsets of one topology.
@@ -249,10 +380,7 @@ impl Index {
         &'a self,
         topology: &'a str,
     ) -> impl Iterator<Item = (&'a SubsetKey, &'a Subset)> + 'a {
-        self.subsets
-            .iter()
-            .filter(move |((t, _), _)| t == topology)
-            .map(|((_, k), s)| (k, s))
+        of_topology(&self.subsets, topology)
     }
 
     /// Bytes of packed momentum data per event (directions + magnitudes), for a skeleton of

@@ -78,6 +78,10 @@ pub struct RetrievalConfig {
     /// When set, the subsets one strength level away (same motion, joint, direction) are
     /// searched too, their events costing this much (added to [`Retrieval::cost`]). `None` searches the subset alone.
     pub neighbour_cost: Option<f32>,
+    /// Retrieve from every skeleton kind of the database, not only the session's: other kinds'
+    /// momenta are compared role to role ([`index::Pooled`]) and a retrieved clip is
+    /// retargeted onto the session's kind before blending.
+    pub pool_kinds: bool,
 }
 
 impl RetrievalConfig {
@@ -85,6 +89,7 @@ impl RetrievalConfig {
     pub const PAPER: RetrievalConfig = RetrievalConfig {
         pose_weight: 0.0,
         neighbour_cost: None,
+        pool_kinds: false,
     };
 }
 
@@ -93,6 +98,7 @@ impl Default for RetrievalConfig {
         Self {
             pose_weight: 2.0,
             neighbour_cost: Some(0.1),
+            pool_kinds: false,
         }
     }
 }

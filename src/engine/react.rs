@@ -280,22 +280,25 @@ pub fn react(
         body.total_mass,
     );
     let whole;
+    let subsets = index.subsets_for(rc.pool_kinds);
     let (key, subset) = match opts.search {
-        Search::Subset => retrieve::locate(&index, &session.topology, want).ok_or_else(|| {
+        Search::Subset => retrieve::locate(subsets, &session.topology, want).ok_or_else(|| {
             EngineError::NoData(format!(
                 "the database has no perturbation events for skeleton kind {}",
                 session.topology
             ))
         })?,
         Search::Whole => {
-            whole = retrieve::whole_database(&index, &session.topology, None);
+            whole = retrieve::whole_database(subsets, &session.topology, None);
             (want, &whole)
         }
     };
 
     // The neighbouring strength levels, when configured (not for the whole-database search).
     let neighbours: Vec<(SubsetKey, &Subset)> = match (opts.search, rc.neighbour_cost) {
-        (Search::Subset, Some(_)) => retrieve::neighbours(&index, &session.topology, key).collect(),
+        (Search::Subset, Some(_)) => {
+            retrieve::neighbours(subsets, &session.topology, key).collect()
+        }
         _ => Vec::new(),
     };
     timings.locate_us = micros(t);

@@ -8,7 +8,7 @@
 
 use rayon::prelude::*;
 
-use super::index::{Index, MIN_MOMENTUM, Subset};
+use super::index::{MIN_MOMENTUM, Subset, Subsets, of_topology};
 use crate::labels::{Direction, MotionType, SubsetKey};
 use crate::physics::momentum::{SAMPLES_PER_MATCH, Samples};
 
@@ -96,7 +96,7 @@ impl Query {
 /// One scored candidate.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Candidate {
-    /// Position in [`Index::events`].
+    /// Position in [`crate::engine::Index::events`].
     pub event: usize,
     /// The similarity S of eq. 8, in [−1, 1] (higher is closer).
     pub score: f32,
@@ -124,7 +124,7 @@ pub fn scan(
 }
 
 /// [`scan`] with an extra cost per event (`cost` takes the event's position in
-/// [`Index::events`]; the pose term and the neighbour-subset cost of
+/// [`crate::engine::Index::events`]; the pose term and the neighbour-subset cost of
 /// [`crate::engine::RetrievalConfig`]), kept apart from the eq. 8 score and subtracted from it
 /// only for ranking.
 pub fn scan_with(
@@ -168,12 +168,11 @@ pub fn best_of(mut all: Vec<Candidate>, top: usize) -> Vec<Candidate> {
 /// The subsets next to `key` that retrieval also searches when
 /// [`crate::engine::RetrievalConfig::neighbour_cost`] is set: same topology, motion type, exertion joint and direction, strength one level off.
 pub fn neighbours<'a>(
-    index: &'a Index,
+    subsets: &'a Subsets,
     topology: &'a str,
     key: SubsetKey,
 ) -> impl Iterator<Item = (SubsetKey, &'a Subset)> + 'a {
-    index
-        .subsets_of(topology)
+    of_topology(subsets, topology)
         .filter(move |(k, s)| {
             !s.events.is_empty()
                 && k.motion == key.motion
@@ -211,29 +210,29 @@ pub fn key_distance(a: &SubsetKey, b: &SubsetKey) -> u32 {
 
 /// The subset to search: the requested one if it has events, else the nearest non-empty one of
 /// the same topology (ties: the lower key). `None` when the topology has no events at all.
+/// `subsets` is [`crate::engine::Index::subsets`], or [`crate::engine::Index::subsets_for`] to
+/// search every kind.
 pub fn locate<'a>(
-    index: &'a Index,
+    subsets: &'a Subsets,
     topology: &'a str,
     want: SubsetKey,
 ) -> Option<(SubsetKey, &'a Subset)> {
-    if let Some(s) = index
-        .subsets
+    if let Some(s) = subsets
         .get(&(topology.to_string(), want))
         .filter(|s| !s.events.is_empty())
     {
         return Some((want, s));
     }
-    index
-        .subsets_of(topology)
+    of_topology(subsets, topology)
         .filter(|(_, s)| !s.events.is_empty())
         .min_by_key(|(k, _)| (key_distance(&want, k), **k))
         .map(|(k, s)| (*k, s))
 }
 
 /// Every subset of a topology merged, for the whole-database baseline.
-pub fn whole_database(index: &Index, topology: &str, motion: Option<MotionType>) -> Subset {
+pub fn whole_database(subsets: &Subsets, topology: &str, motion: Option<MotionType>) -> Subset {
     let mut out = Subset::default();
-    for (k, s) in index.subsets_of(topology) {
+    for (k, s) in of_topology(subsets, topology) {
         if motion.is_some_and(|m| m != k.motion) {
             continue;
         }

@@ -9,7 +9,7 @@
 use crate::labels::Exertion;
 use crate::mocap::Skeleton;
 use crate::mocap::kinematics::HeadingRule;
-use crate::mocap::names::{self, Role};
+use crate::mocap::names::{self, Role, Side};
 
 /// The role-derived facts of one skeleton (see the module documentation).
 #[derive(Clone, Debug, PartialEq)]
@@ -18,7 +18,9 @@ pub struct Rig {
     pub heading: HeadingRule,
     /// [`super::blend::leg_length`] (m).
     pub leg_length: f32,
-    /// Feet, hands and head, in joint order: the joints of [`super::features::pose_features`].
+    /// Head, hands and feet, left before right (joint order within one role and side): the
+    /// joints of [`super::features::pose_features`]. The order is by role, not by joint index,
+    /// so the features of two skeleton kinds line up (pooled retrieval compares them).
     pub feature_joints: Vec<usize>,
     /// [`Exertion::joint`] of every exertion point, in [`Exertion::ALL`] order.
     exertion_joints: Vec<Option<usize>>,
@@ -31,9 +33,7 @@ impl Rig {
         Self {
             heading: HeadingRule::for_skeleton(skel),
             leg_length: super::blend::leg_length(skel),
-            feature_joints: (0..skel.len())
-                .filter(|&j| matches!(roles[j].0, Role::Foot | Role::Hand | Role::Head))
-                .collect(),
+            feature_joints: feature_joints(&roles),
             exertion_joints: Exertion::ALL.iter().map(|e| e.joint(skel)).collect(),
         }
     }
@@ -42,6 +42,29 @@ impl Rig {
     pub fn joint(&self, e: Exertion) -> Option<usize> {
         self.exertion_joints[e.index()]
     }
+}
+
+/// The joints of the pose features, in the canonical order of [`Rig::feature_joints`].
+fn feature_joints(roles: &[(Role, Side)]) -> Vec<usize> {
+    let rank = |(role, side): (Role, Side)| {
+        let r = match role {
+            Role::Head => 0,
+            Role::Hand => 1,
+            Role::Foot => 2,
+            _ => return None,
+        };
+        let s = match side {
+            Side::Left => 0,
+            Side::Right => 1,
+            Side::Center => 2,
+        };
+        Some(r * 3 + s)
+    };
+    let mut joints: Vec<(u32, usize)> = (0..roles.len())
+        .filter_map(|j| Some((rank(roles[j])?, j)))
+        .collect();
+    joints.sort();
+    joints.into_iter().map(|(_, j)| j).collect()
 }
 
 #[cfg(test)]
@@ -64,7 +87,18 @@ mod tests {
             assert_eq!(rig.joint(e), e.joint(skel), "{e}");
             assert!(rig.joint(e).is_some(), "{e}");
         }
-        // Two feet, two hands, a head.
-        assert_eq!(rig.feature_joints.len(), 5, "{:?}", rig.feature_joints);
+        // A head, then the hands and the feet, left before right.
+        let roles = names::roles(skel);
+        let order: Vec<(Role, Side)> = rig.feature_joints.iter().map(|&j| roles[j]).collect();
+        assert_eq!(
+            order,
+            [
+                (Role::Head, Side::Center),
+                (Role::Hand, Side::Left),
+                (Role::Hand, Side::Right),
+                (Role::Foot, Side::Left),
+                (Role::Foot, Side::Right),
+            ]
+        );
     }
 }

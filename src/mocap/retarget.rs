@@ -218,6 +218,15 @@ impl Retarget {
             .map(|p| p.0)
     }
 
+    /// The source joint a target joint is paired with, if any.
+    pub fn source_of(&self, target_joint: usize) -> Option<usize> {
+        self.to_target
+            .get(target_joint)
+            .copied()
+            .flatten()
+            .map(|p| p.0)
+    }
+
     /// A source pose (root translation, local rotations) as a target pose.
     pub fn to_target(&self, root: Vec3, local: &[Quat]) -> (Vec3, Vec<Quat>) {
         let m = self.map_to_target(root, local);
@@ -269,6 +278,28 @@ impl Retarget {
             (root, global, 1.0 / self.scale),
             keep,
         )
+    }
+}
+
+impl Retarget {
+    /// A whole clip of the source skeleton as a clip of the target (same frames and timing;
+    /// translation channels other than the root's are dropped).
+    pub fn clip_to_target(&self, clip: &super::Clip) -> super::Clip {
+        let n = clip.frames();
+        let mut root_translation = Vec::with_capacity(n);
+        let mut rotations = Vec::with_capacity(n * self.target.len());
+        for f in 0..n {
+            let m = self.map_to_target(clip.root_translation[f], clip.frame_rotations(f));
+            root_translation.push(m.root);
+            rotations.extend(m.local);
+        }
+        super::Clip {
+            skeleton: self.target.clone(),
+            frame_time: clip.frame_time,
+            root_translation,
+            rotations,
+            translations: None,
+        }
     }
 }
 

@@ -7,7 +7,10 @@ continuation frames, the canvas changes after the push (pixel difference), the p
 and nothing was logged to the console as an error. Measures the draw rate (requestAnimationFrame
 timestamps) and push -> first reply latency and prints them; asserts no timing.
 
-    python3 tests/browser/viewer.py --url http://127.0.0.1:PORT [--screenshots docs/]
+    python3 tests/browser/viewer.py --url http://127.0.0.1:PORT [--screenshots docs/] [--token T]
+
+With --token (a server with auth.tokens_file set), a first page without the token must show the
+token form, and the whole run then goes through `/#token=T`.
 
 Prints one JSON summary line last; exits 0 when every check passed. If Playwright is missing it
 creates a venv (RECOIL_PY_VENV, default $TMPDIR/recoil-browser-venv), pip-installs it there and
@@ -85,7 +88,20 @@ def measure_fps(page, ms=2000):
     })""", ms)
 
 
-def run(url, shots):
+def asks_for_token(browser, url, check):
+    """Without a token, a server with auth on shows the page's token form (and no data)."""
+    page = browser.new_page()
+    page.goto(url + "/", wait_until="load")
+    try:
+        page.wait_for_selector("#auth:not([hidden])", timeout=LOAD_MS)
+        why = page.text_content("#auth-why")
+        check("token" in why, f"token form says {why!r}")
+    except Exception as e:  # noqa: BLE001 - reported as a failure
+        check(False, f"no token form without a token: {e}")
+    page.close()
+
+
+def run(url, shots, token=None):
     from playwright.sync_api import sync_playwright
 
     failures, console_errors = [], []
@@ -97,10 +113,13 @@ def run(url, shots):
 
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
+        if token:
+            asks_for_token(browser, url, check)
         page = browser.new_page(viewport={"width": 1280, "height": 800})
         page.on("console", lambda m: m.type == "error" and console_errors.append(m.text))
         page.on("pageerror", lambda e: console_errors.append(str(e)))
-        page.goto(url + "/", wait_until="load")
+        # With auth on, the token comes in the address's fragment, as a user would paste it.
+        page.goto(url + "/" + (f"#token={token}" if token else ""), wait_until="load")
         page.wait_for_function("window.recoil && window.recoil.ready === true", timeout=LOAD_MS)
         clips = page.evaluate("window.recoil.clips.length")
         options = page.locator("#clip option").count()
@@ -158,6 +177,28 @@ def run(url, shots):
         second = page.evaluate("window.recoil.latency")
         # The server's own share: push received to reaction ready (Retrieval.timings.total_us).
         server_us = page.evaluate("window.recoil.reply.retrieval.timings.total_us")
+        # Drag to aim: press on the character's back, drag sideways across the screen, release.
+        page.wait_for_function("window.recoil.mode === 'clip'", timeout=REPLY_MS)
+        set_range(page, "angle", 0)
+        set_range(page, "force", 100)
+        at = page.evaluate("window.recoil.screenOf('back')")
+        dragged = None
+        if check(at is not None, "no screen position for the back"):
+            page.mouse.move(at["x"], at["y"])
+            page.mouse.down()
+            for k in range(1, 9):
+                page.mouse.move(at["x"] + 20 * k, at["y"] + 4 * k)
+            page.mouse.up()
+            try:
+                page.wait_for_function("window.recoil.reply && window.recoil.reply.id === 3 "
+                                       "&& window.recoil.reply.done", timeout=REPLY_MS)
+                dragged = page.evaluate("() => { const r = window.recoil.reply; return { angle: r.push.angle, "
+                                        "newtons: r.push.newtons, continuation: r.continuation.length } }")
+                check(dragged["continuation"] > 0, f"the dragged push got no continuation: {dragged}")
+                check(dragged["angle"] != 0 or dragged["newtons"] != 100,
+                      f"the drag did not aim the push: {dragged}")
+            except Exception as e:  # noqa: BLE001 - reported as a failure
+                check(False, f"a drag on the character sent no push: {e}")
         errors = page.evaluate("window.recoil.errors")
         check(not errors, f"page errors: {errors}")
         check(not console_errors, f"console errors: {console_errors}")
@@ -170,6 +211,7 @@ def run(url, shots):
         "second_push_to_first_message_ms": round(second.get("sendToMessageMs", -1), 2),
         "second_push_to_first_drawn_ms": round(second.get("sendToDrawMs", -1), 2),
         "second_push_server_ms": round(server_us / 1000, 2),
+        "dragged_push": dragged,
         "failures": failures,
     }
 
@@ -178,11 +220,13 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--url", required=True)
     ap.add_argument("--screenshots", help="folder for before/after screenshots")
+    ap.add_argument("--token", help="bearer token of a server with auth on: the page must ask for "
+                    "one without it, and work with it")
     args = ap.parse_args()
     if not os.path.exists(CHROMIUM):
         sys.exit(f"no Chromium at {CHROMIUM} (apt-get install -y chromium)")
     ensure_playwright()
-    summary = run(args.url.rstrip("/"), args.screenshots)
+    summary = run(args.url.rstrip("/"), args.screenshots, args.token)
     print(json.dumps(summary))
     sys.exit(1 if summary["failures"] else 0)
 

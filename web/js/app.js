@@ -5,7 +5,7 @@
 
 import * as THREE from 'three';
 import { decode, encode, SCHEMA, MOTION, EXERTION, STRENGTH, DIRECTION } from './proto.js';
-import { strength, forceVector, direction, problem } from './push.js';
+import { strength, forceVector, direction, problem, aimFromDrag } from './push.js';
 import { frameAt, replyFrame, FrameMeter } from './timing.js';
 import { View, Figure, headingToWorld } from './scene.js';
 import { meanMagnitudes, drawMomentum, drawCom } from './plots.js';
@@ -36,8 +36,42 @@ function status(text, isError = false) {
   if (isError) state.errors.push(text);
 }
 
-async function fetchOk(url, init) {
-  const r = await fetch(url, init);
+/**
+ * The bearer token of a server that wants one (auth.tokens_file): given once in the page's
+ * address as `#token=…` (a fragment never reaches the server or its logs), then kept for the
+ * tab in sessionStorage; or typed into the form the page shows on a 401.
+ */
+function token() {
+  const m = location.hash.match(/(?:^#|&)token=([^&]+)/);
+  if (m) {
+    sessionStorage.setItem('recoil.token', decodeURIComponent(m[1]));
+    history.replaceState(null, '', location.pathname + location.search);
+  }
+  return sessionStorage.getItem('recoil.token');
+}
+
+/** Shows the token form: the server said 401. */
+function askToken(reason) {
+  const form = $('auth');
+  form.hidden = false;
+  $('auth-why').textContent = reason;
+  form.onsubmit = (ev) => {
+    ev.preventDefault();
+    sessionStorage.setItem('recoil.token', $('auth-token').value.trim());
+    location.reload();
+  };
+}
+
+async function fetchOk(url, init = {}) {
+  const t = token();
+  const headers = new Headers(init.headers);
+  if (t) headers.set('Authorization', `Bearer ${t}`);
+  const r = await fetch(url, { ...init, headers });
+  if (r.status === 401) {
+    const why = (await r.text()).trim();
+    askToken(`this server wants a token (${why})`);
+    throw new Error(`${url}: 401 ${why}`);
+  }
   if (!r.ok) throw new Error(`${url}: ${r.status} ${await r.text()}`);
   return r;
 }
@@ -86,7 +120,10 @@ async function selectClip(id) {
 }
 
 function openSession(topology) {
-  const url = `${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.host}/api/v1/session`;
+  const t = token();
+  // Browsers cannot set headers on a WebSocket: the token goes in the query.
+  const q = t ? `?access_token=${encodeURIComponent(t)}` : '';
+  const url = `${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.host}/api/v1/session${q}`;
   const s = new Session(url, topology, { onMessage, onEnd: (why) => status(`session closed: ${why}`) });
   s.opened.then((o) => {
     state.sessionId = o.session_id;
@@ -291,13 +328,17 @@ function aimArrow() {
   view.showArrow(pos[j], dir, 0.25 + 0.5 * Math.min(p.newtons * p.duration / 40, 1));
 }
 
-/** Clicking the character picks the exertion point nearest to where it was hit. */
-function pick(ev) {
-  if (!figures) return;
+/** The pointer of event `ev` in normalized device coordinates of the view. */
+function ndcOf(ev) {
   const rect = $('view').getBoundingClientRect();
-  const ndc = new THREE.Vector2(((ev.clientX - rect.left) / rect.width) * 2 - 1, -((ev.clientY - rect.top) / rect.height) * 2 + 1);
-  const hit = view.pick(figures[0], ndc);
-  if (!hit) return;
+  return new THREE.Vector2(((ev.clientX - rect.left) / rect.width) * 2 - 1, -((ev.clientY - rect.top) / rect.height) * 2 + 1);
+}
+
+/** Clicking the character picks the exertion point nearest to where it was hit; returns the hit. */
+function pick(ev) {
+  if (!figures) return null;
+  const hit = view.pick(figures[0], ndcOf(ev));
+  if (!hit) return null;
   const pos = figures[0].positions;
   let best = null;
   for (const [exertion, name] of state.skeleton.exertion_joints) {
@@ -306,14 +347,63 @@ function pick(ev) {
     if (!best || d < best.d) best = { exertion, d };
   }
   if (best) { $('exertion').value = best.exertion; status(`body part: ${best.exertion.replace('_', ' ')}`); }
+  return hit;
 }
+
+/**
+ * Drag to aim: press on the character (which picks the body part), drag the way the push
+ * should go — farther is harder — and release to send it. The camera does not orbit meanwhile.
+ */
+function dragStart(ev) {
+  if (!figures || state.mode !== 'clip') return;
+  const hit = pick(ev);
+  if (!hit) return;
+  state.drag = { y: hit.point.y, start: hit.point.clone(), moved: 0 };
+  view.controls.enabled = false;
+  $('view').setPointerCapture?.(ev.pointerId);
+}
+
+function dragMove(ev) {
+  const d = state.drag;
+  if (!d) return;
+  const at = view.groundPoint(ndcOf(ev), d.y);
+  if (!at) return;
+  const dx = at.x - d.start.x, dz = at.z - d.start.z;
+  d.moved = Math.hypot(dx, dz);
+  if (d.moved < 0.03) return;
+  const f = frameAt(state.clipTime, state.frames.frame_time, state.frames.poses.length);
+  const aim = aimFromDrag(dx, dz, state.trace.yaw[f] ?? 0, Number($('duration').value));
+  $('angle').value = aim.angle;
+  $('force').value = aim.newtons;
+  showStrength();
+}
+
+function dragEnd() {
+  const d = state.drag;
+  if (!d) return;
+  state.drag = null;
+  view.controls.enabled = true;
+  // A press without a drag only picked the body part.
+  if (d.moved >= 0.03) push();
+}
+
+/** Client pixels of an exertion point on the character (the browser test drags from there). */
+state.screenOf = (exertion) => {
+  const name = state.skeleton?.exertion_joints.find(([e]) => e === exertion)?.[1];
+  const j = state.skeleton?.joints.findIndex((x) => x.name === name);
+  const p = figures?.[0].positions?.[j];
+  return p ? view.toClient(p) : null;
+};
 
 async function main() {
   for (const id of ['angle', 'force', 'duration']) $(id).addEventListener('input', showStrength);
   $('push').addEventListener('click', push);
   $('replay').addEventListener('click', replay);
   $('clip').addEventListener('change', (e) => selectClip(Number(e.target.value)).catch((x) => status(x.message, true)));
-  $('view').addEventListener('click', pick);
+  $('view').addEventListener('pointerdown', dragStart);
+  $('view').addEventListener('pointermove', dragMove);
+  $('view').addEventListener('pointerup', dragEnd);
+  $('view').addEventListener('pointercancel', dragEnd);
   showStrength();
   requestAnimationFrame(frame);
   await loadClips();

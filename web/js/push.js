@@ -48,3 +48,19 @@ export function problem(newtons, duration) {
   if (newtons * duration > MAX_IMPULSE) return `impulse over ${MAX_IMPULSE} N·s`;
   return null;
 }
+
+/**
+ * A push aimed by dragging on the ground: the drag (`dx`, `dz`, world metres, the way the push
+ * goes) on a character heading `yaw` radians about +Y, held for `duration` s. Returns the
+ * angle the force comes from (degrees, as `forceVector` takes it) and its newtons: 1,000 N per
+ * metre dragged, in steps of 10 N, within 20–2,000 N and under the server's impulse limit.
+ */
+export function aimFromDrag(dx, dz, yaw, duration) {
+  const c = Math.cos(yaw), s = Math.sin(yaw);
+  // The inverse of the heading-to-world turn (scene.js headingToWorld).
+  const hx = c * dx - s * dz, hz = s * dx + c * dz;
+  const angle = Math.round(((Math.atan2(hx, hz) * 180 / Math.PI) + 360) % 360) % 360;
+  const cap = Math.floor(MAX_IMPULSE / Math.max(duration, 1e-3) / 10) * 10;
+  const newtons = Math.min(Math.max(Math.round(Math.hypot(dx, dz) * 100) * 10, 20), 2000, cap);
+  return { angle, newtons };
+}

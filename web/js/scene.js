@@ -157,6 +157,20 @@ export class View {
     return hit ? { joint: figure.jointOf(hit.instanceId), point: hit.point } : null;
   }
 
+  /** Where the pointer (normalized device coordinates) meets the level plane at height `y`. */
+  groundPoint(ndc, y) {
+    this.raycaster.setFromCamera(ndc, this.camera);
+    const plane = new THREE.Plane(new THREE.Vector3(0, 1, 0), -y);
+    return this.raycaster.ray.intersectPlane(plane, new THREE.Vector3());
+  }
+
+  /** A world point in client pixels of the canvas's page (for scripted pointer input). */
+  toClient(p) {
+    const v = p.clone().project(this.camera);
+    const r = this.renderer.domElement.getBoundingClientRect();
+    return { x: r.left + (v.x + 1) / 2 * r.width, y: r.top + (1 - v.y) / 2 * r.height };
+  }
+
   render() {
     this.controls.update();
     this.renderer.render(this.scene, this.camera);

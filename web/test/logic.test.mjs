@@ -3,7 +3,7 @@ import test from 'node:test';
 import assert from 'node:assert/strict';
 
 import { decode, decodeServer, encode, encodeClient, SCHEMA } from '../js/proto.js';
-import { strength, forceVector, direction, problem } from '../js/push.js';
+import { strength, forceVector, direction, problem, aimFromDrag } from '../js/push.js';
 import { frameAt, replyFrame, FrameMeter } from '../js/timing.js';
 
 const hex = (s) => Uint8Array.from(s.match(/../g).map((b) => parseInt(b, 16)));
@@ -92,4 +92,23 @@ test('frame clocks loop clips and end replies', () => {
   assert.ok(Math.abs(s.fps - 62.5) < 1e-9, `${s.fps}`);
   assert.equal(s.worstMs, 16);
   assert.equal(s.frames, 11);
+});
+
+test('a drag aims the push the way it goes, whatever the heading', () => {
+  for (const yaw of [0, 0.7, -2.1, Math.PI]) {
+    for (const angle of [0, 45, 90, 180, 270, 333]) {
+      // The world direction a force from `angle` takes for this heading (scene.js headingToWorld).
+      const h = forceVector(1, angle);
+      const c = Math.cos(yaw), s = Math.sin(yaw);
+      const w = { x: c * h.x + s * h.z, z: -s * h.x + c * h.z };
+      const aim = aimFromDrag(0.4 * w.x, 0.4 * w.z, yaw, 0.1);
+      assert.equal(aim.angle, angle, `yaw ${yaw}, angle ${angle}`);
+      assert.equal(aim.newtons, 400);
+    }
+  }
+  // Farther is harder, within 20-2000 N and the server's impulse limit.
+  assert.equal(aimFromDrag(0.001, 0, 0, 0.1).newtons, 20);
+  assert.equal(aimFromDrag(5, 0, 0, 0.1).newtons, 2000);
+  assert.equal(aimFromDrag(5, 0, 0, 0.5).newtons, 800);
+  assert.ok(aimFromDrag(0.3, 0, 0, 0.1).newtons < aimFromDrag(0.6, 0, 0, 0.1).newtons);
 });

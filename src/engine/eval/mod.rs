@@ -47,6 +47,9 @@ pub enum Method {
     /// The chain prediction, eq. 8 plus the pose term, over the subset and its neighbouring
     /// strength levels: the engine's default ([`crate::engine::RetrievalConfig::default`]).
     Ours,
+    /// [`Method::Ours`] retrieving from every skeleton kind of the database, not only the
+    /// query's ([`crate::engine::RetrievalConfig::pool_kinds`]).
+    OursPooled,
     /// [`Method::Ours`] with a cross-fade instead of inertialization (to compare transitions).
     OursCrossfade,
     /// [`Method::Ours`] with the retrieved reaction layered onto the character's own motion
@@ -58,7 +61,7 @@ pub enum Method {
 }
 
 impl Method {
-    pub const ALL: [Method; 10] = [
+    pub const ALL: [Method; 11] = [
         Method::NoReaction,
         Method::RandomInSubset,
         Method::PoseNearest,
@@ -66,6 +69,7 @@ impl Method {
         Method::Paper,
         Method::Chain,
         Method::Ours,
+        Method::OursPooled,
         Method::OursCrossfade,
         Method::OursLayered,
         Method::OursLayeredPlayhead,
@@ -79,6 +83,7 @@ impl Method {
             Method::Paper => "paper (subset + eq. 8, ΔL at struck joint)",
             Method::Chain => "subset + eq. 8, chain prediction",
             Method::Ours => "ours (chain + eq. 8 + pose term, neighbour strengths)",
+            Method::OursPooled => "ours, every skeleton kind pooled",
             Method::OursCrossfade => "ours, cross-fade blend",
             Method::OursLayered => "ours, reaction layered on the extrapolated motion",
             Method::OursLayeredPlayhead => "ours, reaction layered, playhead on the base capture",
@@ -118,6 +123,10 @@ pub struct Outcome {
     pub method: Method,
     /// Database id of the query's event.
     pub query: i64,
+    /// The query's skeleton kind (topology id).
+    pub kind: String,
+    /// Whether the retrieved event is of another skeleton kind than the query's.
+    pub other_kind: Option<bool>,
     pub mpjpe_cm: f32,
     pub root_cm: f32,
     /// Retrieved event has the query's exertion, strength, direction, motion type.
@@ -161,6 +170,18 @@ pub struct EvalReport {
     pub outcomes: Vec<Outcome>,
     pub references: Vec<Reference>,
     pub window: f32,
+    /// The database's skeleton kinds, for the per-kind table.
+    pub kinds: Vec<KindInfo>,
+}
+
+/// One skeleton kind of the evaluated database.
+#[derive(Clone, Debug, Serialize)]
+pub struct KindInfo {
+    pub topology: String,
+    pub joints: usize,
+    /// The name of one of its clips (to tell the kinds apart in a report).
+    pub example: String,
+    pub events: usize,
 }
 
 /// Runs the evaluation on the engine's current index.
@@ -183,7 +204,21 @@ pub fn evaluate(engine: &Engine, opts: &EvalOptions) -> EvalReport {
     let skipped = results.iter().filter(|r| r.is_none()).count();
     let (outcomes, references): (Vec<Vec<Outcome>>, Vec<Reference>) =
         results.into_iter().flatten().unzip();
+    let mut kinds: Vec<KindInfo> = Vec::new();
+    for e in &index.events {
+        let c = &index.clips[e.clip];
+        match kinds.iter_mut().find(|k| k.topology == c.topology) {
+            Some(k) => k.events += 1,
+            None => kinds.push(KindInfo {
+                topology: c.topology.clone(),
+                joints: c.clip.joints(),
+                example: c.name.clone(),
+                events: 1,
+            }),
+        }
+    }
     EvalReport {
+        kinds,
         queries: picked.len() - skipped,
         skipped,
         events: index.events.len(),
@@ -286,6 +321,8 @@ fn evaluate_query(
         out.push(Outcome {
             method,
             query: ev.id,
+            kind: rec.topology.clone(),
+            other_kind: event.map(|e| index.clips[index.events[e].clip].topology != rec.topology),
             mpjpe_cm: metrics::mpjpe_cm(&cont, &truth, &joints),
             root_cm: metrics::root_error_cm(&cont, &truth),
             same_labels,
@@ -450,6 +487,13 @@ fn run_method(
         Method::Paper => with(PredictionModel::Paper, RetrievalConfig::PAPER),
         Method::Chain => with(PredictionModel::Chain, RetrievalConfig::PAPER),
         Method::Ours => with(PredictionModel::Chain, engine.config.retrieval.clone()),
+        Method::OursPooled => with(
+            PredictionModel::Chain,
+            RetrievalConfig {
+                pool_kinds: true,
+                ..engine.config.retrieval.clone()
+            },
+        ),
         Method::OursCrossfade => {
             opts.blend = Some(BlendMethod::Crossfade);
             with(PredictionModel::Chain, engine.config.retrieval.clone())

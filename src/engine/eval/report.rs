@@ -54,6 +54,52 @@ fn share(v: &[bool]) -> String {
     format!("{:.0} ({n}/{})", 100.0 * n as f32 / v.len() as f32, v.len())
 }
 
+/// Ours and ours pooled over every skeleton kind, per kind of the query.
+fn kind_table(s: &mut String, report: &EvalReport) {
+    let _ = writeln!(
+        s,
+        "\nPer skeleton kind of the query: ours against ours with every kind pooled (\"other kind %\": pooled retrievals drawn from another kind than the query's).\n"
+    );
+    let _ = writeln!(
+        s,
+        "| kind (a clip of it) | joints | events | queries | MPJPE cm ours / pooled | root cm ours / pooled | with force % ours / pooled | same outcome % ours / pooled | other kind % |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
+    for k in &report.kinds {
+        let of = |m: Method| -> Vec<&Outcome> {
+            report
+                .outcomes
+                .iter()
+                .filter(|o| o.method == m && o.kind == k.topology)
+                .collect()
+        };
+        let (ours, pooled) = (of(Method::Ours), of(Method::OursPooled));
+        let m = |os: &[&Outcome], g: fn(&Outcome) -> f32| {
+            mean(&os.iter().map(|o| g(o)).collect::<Vec<f32>>())
+        };
+        let b = |os: &[&Outcome], g: fn(&Outcome) -> Option<bool>| {
+            share(&os.iter().filter_map(|o| g(o)).collect::<Vec<bool>>())
+        };
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {:.2} / {:.2} | {:.1} / {:.1} | {} / {} | {} / {} | {} |",
+            k.example,
+            k.joints,
+            k.events,
+            ours.len(),
+            m(&ours, |o| o.mpjpe_cm),
+            m(&pooled, |o| o.mpjpe_cm),
+            m(&ours, |o| o.root_cm),
+            m(&pooled, |o| o.root_cm),
+            b(&ours, |o| o.with_force),
+            b(&pooled, |o| o.with_force),
+            b(&ours, |o| o.same_outcome),
+            b(&pooled, |o| o.same_outcome),
+            b(&pooled, |o| o.other_kind),
+        );
+    }
+}
+
 /// The report as a Markdown document; `dataset` names the data the figures come from.
 pub fn to_markdown(report: &EvalReport, dataset: &str) -> String {
     let mut s = String::new();
@@ -129,6 +175,7 @@ pub fn to_markdown(report: &EvalReport, dataset: &str) -> String {
             g(|o| o.timings.blend_us)
         );
     }
+    kind_table(&mut s, report);
     let refs = &report.references;
     let _ = writeln!(
         s,
