@@ -97,20 +97,19 @@ async fn ws_end(ws: &mut Socket) -> (Option<pb::SessionError>, Option<u16>) {
     panic!("the WebSocket session did not end");
 }
 
-/// The bound is deterministic here: the runtime has a single blocking thread, and the test
-/// holds it, so a push that got its place stays in flight (waiting for the engine) until the
-/// test lets go.
+/// The bound is deterministic here: the engine has a single thread, and the test holds it, so
+/// a push that got its place stays in flight (waiting for the engine) until the test lets go.
 #[test]
 fn pushes_past_the_bound_are_shed_at_once_with_a_retry_hint() {
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
-        .max_blocking_threads(1)
         .enable_all()
         .build()
         .unwrap();
     rt.block_on(async {
         let mut c = Config::default();
         c.limits.max_pushes_in_flight = 1;
+        c.limits.engine_threads = 1;
         c.limits.shed_retry_ms = 300;
         let s = TestServer::start(small_index().await.unwrap(), c)
             .await
@@ -129,10 +128,10 @@ fn pushes_past_the_bound_are_shed_at_once_with_a_retry_hint() {
         ws_send(&mut ws, In::Pose(pose_of(&rec.clip, 5, 0.0))).await;
         let shed_before = counter(&s, "recoil_pushes_shed_total").await;
 
-        // Hold the only blocking thread.
+        // Hold the engine's only thread.
         let (held_tx, held_rx) = tokio::sync::oneshot::channel();
         let (release_tx, release_rx) = std::sync::mpsc::channel::<()>();
-        let blocker = tokio::task::spawn_blocking(move || {
+        let blocker = s.handle.run_on_engine(move || {
             let _ = held_tx.send(());
             let _ = release_rx.recv();
         });
@@ -163,7 +162,7 @@ fn pushes_past_the_bound_are_shed_at_once_with_a_retry_hint() {
 
         // Let go: a's push is answered in full, and its place is free again.
         release_tx.send(()).unwrap();
-        blocker.await.unwrap();
+        blocker.await.unwrap().unwrap();
         let r = a.reaction(1).await.unwrap();
         assert!(r.retrieval.is_some() && !r.continuation.is_empty());
         assert!(eventually(async || s.handle.pushes_in_flight() == 0).await);

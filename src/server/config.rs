@@ -79,6 +79,9 @@ pub struct Limits {
     pub idle_timeout: f64,
     /// Pushes in flight across the server (queued or being computed); more are shed.
     pub max_pushes_in_flight: usize,
+    /// Threads that compute reactions (0 = one per core); pushes beyond them wait in their
+    /// sessions' queues, bounded by `max_pushes_in_flight`.
+    pub engine_threads: usize,
     /// Milliseconds a shed client is told to wait before it retries (`grpc-retry-pushback-ms`).
     pub shed_retry_ms: u64,
     /// Replies a session queues for a client that is not reading before it is cut.

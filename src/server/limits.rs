@@ -82,7 +82,7 @@ impl Drop for Slot {
 
 /// Bounds the pushes in flight across the server: a push holds a [`PushPermit`] from its
 /// arrival until its reaction is computed (queued behind its session's running reaction, or on
-/// the blocking pool). Past the bound a push is shed at once instead of queueing, so a burst
+/// the [`EnginePool`]). Past the bound a push is shed at once instead of queueing, so a burst
 /// cannot stretch every session's latency.
 #[derive(Debug)]
 pub struct PushGate {
@@ -128,6 +128,52 @@ impl Drop for PushPermit {
     fn drop(&mut self) {
         self.0.fetch_sub(1, Ordering::AcqRel);
         metrics::gauge!("recoil_pushes_in_flight").decrement(1.0);
+    }
+}
+
+/// The threads that compute reactions: a fixed pool, sized to the cores by default, so a burst
+/// of pushes queues for a thread (bounded by [`PushGate`]) instead of starting a thread each and
+/// crowding out the runtime that reads poses and sends frames.
+#[derive(Debug)]
+pub struct EnginePool(rayon::ThreadPool);
+
+impl EnginePool {
+    /// A pool of `threads` threads (0 = one per core).
+    pub fn new(threads: usize) -> anyhow::Result<Self> {
+        let n = match threads {
+            0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+            n => n,
+        };
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .thread_name(|i| format!("recoil-engine-{i}"))
+            .build()?;
+        Ok(Self(pool))
+    }
+
+    /// Threads in the pool.
+    pub fn threads(&self) -> usize {
+        self.0.current_num_threads()
+    }
+
+    /// Runs `f` on the pool; the receiver gets its result, or the panic's message if it panicked
+    /// (the pool and the server go on).
+    pub fn run<T: Send + 'static>(
+        &self,
+        f: impl FnOnce() -> T + Send + 'static,
+    ) -> tokio::sync::oneshot::Receiver<Result<T, String>> {
+        let (tx, rx) = tokio::sync::oneshot::channel();
+        self.0.spawn(move || {
+            let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).map_err(|p| {
+                p.downcast_ref::<&str>()
+                    .map(|s| s.to_string())
+                    .or_else(|| p.downcast_ref::<String>().cloned())
+                    .unwrap_or_else(|| "panic".into())
+            });
+            // A session that went away no longer waits for its answer.
+            let _ = tx.send(r);
+        });
+        rx
     }
 }
 
@@ -179,6 +225,23 @@ mod tests {
         drop(a);
         assert_eq!(r.active(), 1);
         assert!(r.acquire().is_some());
+    }
+
+    #[test]
+    fn the_engine_pool_answers_and_survives_a_panic() {
+        let pool = EnginePool::new(2).unwrap();
+        assert_eq!(pool.threads(), 2);
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .build()
+            .unwrap();
+        rt.block_on(async {
+            assert_eq!(pool.run(|| 6 * 7).await.unwrap(), Ok(42));
+            let boom = pool.run(|| -> u32 { panic!("engine bug") }).await.unwrap();
+            assert_eq!(boom, Err("engine bug".to_string()));
+            // Both threads still serve.
+            let (a, b) = (pool.run(|| 1), pool.run(|| 2));
+            assert_eq!((a.await.unwrap(), b.await.unwrap()), (Ok(1), Ok(2)));
+        });
     }
 
     #[test]

@@ -65,6 +65,8 @@ pub struct Shared {
     pub(crate) limits: Limits,
     pub(crate) registry: Arc<limits::Registry>,
     pub(crate) pushes: limits::PushGate,
+    /// The threads that compute reactions.
+    pub(crate) engine_pool: limits::EnginePool,
     pub(crate) shutdown: watch::Receiver<bool>,
     /// False from the moment shutdown starts (the drain), so `/readyz` says so first.
     pub(crate) ready: AtomicBool,
@@ -141,6 +143,15 @@ impl Handle {
         self.0.pushes.in_flight()
     }
 
+    /// Runs `f` on one of the engine's threads, as a push would (a test occupies them so that
+    /// pushes stay in flight); the receiver gets its result.
+    pub fn run_on_engine<T: Send + 'static>(
+        &self,
+        f: impl FnOnce() -> T + Send + 'static,
+    ) -> tokio::sync::oneshot::Receiver<Result<T, String>> {
+        self.0.engine_pool.run(f)
+    }
+
     /// The snapshot new sessions open on.
     pub fn snapshot(&self) -> Arc<Snapshot> {
         self.0.snapshot()
@@ -171,6 +182,8 @@ impl Server {
             limits: config.limits.clone(),
             registry: limits::Registry::new(config.limits.max_sessions),
             pushes: limits::PushGate::new(config.limits.max_pushes_in_flight),
+            engine_pool: limits::EnginePool::new(config.limits.engine_threads)
+                .expect("the engine threads start (limits.engine_threads)"),
             shutdown: stop_rx,
             ready: AtomicBool::new(true),
             metrics: telemetry::handle(),

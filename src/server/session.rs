@@ -1,5 +1,6 @@
 //! The `Session` stream: one task per stream drives the client's messages, the engine jobs
-//! (off the reactor, on the blocking pool) and the paced continuation frames.
+//! (off the reactor, on the engine's own threads, [`super::limits::EnginePool`]) and the paced
+//! continuation frames.
 //!
 //! The task knows nothing of its transport: gRPC ([`super::grpc`]) and the WebSocket
 //! ([`super::ws`]) both hand it an [`Inbound`] stream of decoded client messages and a [`Tx`]
@@ -19,7 +20,6 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use futures::{Stream, StreamExt};
-use tokio::task::JoinHandle;
 use tokio::time::{Instant, sleep_until};
 use tonic::Status;
 
@@ -53,7 +53,7 @@ async fn message(inbound: &mut impl Inbound) -> Result<Option<pb::ClientMessage>
 struct Job {
     event_id: u64,
     received: Instant,
-    handle: JoinHandle<Result<Reaction, EngineError>>,
+    handle: tokio::sync::oneshot::Receiver<Result<Result<Reaction, EngineError>, String>>,
     /// Its place among the pushes in flight, freed once the reaction is answered.
     _permit: PushPermit,
 }
@@ -303,12 +303,13 @@ fn kind_of(
     }
 }
 
-/// Resolves when the job finishes; never when there is none.
-async fn join(
-    job: &mut Option<Job>,
-) -> Result<Result<Reaction, EngineError>, tokio::task::JoinError> {
+/// Resolves when the job finishes (`Err` with the reason if it panicked); never when there is
+/// none.
+async fn join(job: &mut Option<Job>) -> Result<Result<Reaction, EngineError>, String> {
     match job {
-        Some(j) => (&mut j.handle).await,
+        Some(j) => (&mut j.handle)
+            .await
+            .unwrap_or_else(|_| Err("the engine dropped the push".into())),
         None => std::future::pending().await,
     }
 }
@@ -508,12 +509,12 @@ impl Driver {
         Ok(())
     }
 
-    /// Starts the next queued perturbation on the blocking pool.
+    /// Starts the next queued perturbation on the engine's threads.
     fn start_next(&mut self) -> Option<Job> {
         let (event_id, received, pert, permit) = self.queued.pop_front()?;
         let engine = self.snap.engine.clone();
         let session = self.session.clone();
-        let handle = tokio::task::spawn_blocking(move || {
+        let handle = self.shared.engine_pool.run(move || {
             let s = session.lock().expect("session lock");
             engine.react(&s, &pert)
         });
