@@ -119,7 +119,10 @@ pub fn new_token(name: &str, max_sessions: usize) -> (String, String) {
 /// Paths that need no token: the probes, and the viewer's static files (the page and its
 /// scripts hold no data; the page asks for a token before it reads any).
 fn open_path(path: &str) -> bool {
-    matches!(path, "/healthz" | "/readyz" | "/" | "/viewer") || path.starts_with("/web/")
+    matches!(
+        path,
+        "/healthz" | "/readyz" | "/" | "/viewer" | "/favicon.ico"
+    ) || path.starts_with("/web/")
 }
 
 /// The middleware: lets open paths through, else wants a valid bearer token (the WebSocket

@@ -42,12 +42,14 @@ static ASSETS: &[(&str, &[u8])] = &[
     asset!("vendor/three/examples/jsm/controls/OrbitControls.js"),
 ];
 
-/// The page's routes: `/`, `/viewer` and `/web/{path}`.
+/// The page's routes: `/`, `/viewer`, `/web/{path}` and an empty `/favicon.ico`.
 pub fn router<S: Clone + Send + Sync + 'static>() -> Router<S> {
     Router::new()
         .route("/", get(page))
         .route("/viewer", get(page))
         .route("/web/{*path}", get(file))
+        // Browsers ask for it on their own; the page has none.
+        .route("/favicon.ico", get(|| async { StatusCode::NO_CONTENT }))
 }
 
 async fn page() -> Response {

@@ -187,7 +187,7 @@ def run(url, shots, token=None):
             page.mouse.move(at["x"], at["y"])
             page.mouse.down()
             for k in range(1, 9):
-                page.mouse.move(at["x"] + 20 * k, at["y"] + 4 * k)
+                page.mouse.move(at["x"] + 8 * k, at["y"] + 2 * k)
             page.mouse.up()
             try:
                 page.wait_for_function("window.recoil.reply && window.recoil.reply.id === 3 "

@@ -334,20 +334,30 @@ function ndcOf(ev) {
   return new THREE.Vector2(((ev.clientX - rect.left) / rect.width) * 2 - 1, -((ev.clientY - rect.top) / rect.height) * 2 + 1);
 }
 
-/** Clicking the character picks the exertion point nearest to where it was hit; returns the hit. */
+/** Pixels from the pointer within which a press picks an exertion point the ray missed. */
+const PICK_PX = 48;
+
+/**
+ * Pressing on the character picks the exertion point nearest to where it was hit, or, when the
+ * ray misses the thin capsules, the one nearest the pointer on the screen (within PICK_PX);
+ * returns the world point pressed, or null.
+ */
 function pick(ev) {
-  if (!figures) return null;
+  const pos = figures?.[0].positions;
+  if (!pos) return null;
   const hit = view.pick(figures[0], ndcOf(ev));
-  if (!hit) return null;
-  const pos = figures[0].positions;
   let best = null;
   for (const [exertion, name] of state.skeleton.exertion_joints) {
     const j = state.skeleton.joints.findIndex((x) => x.name === name);
-    const d = j >= 0 ? pos[j].distanceTo(hit.point) : Infinity;
-    if (!best || d < best.d) best = { exertion, d };
+    if (j < 0) continue;
+    const c = view.toClient(pos[j]);
+    const d = hit ? pos[j].distanceTo(hit.point) : Math.hypot(c.x - ev.clientX, c.y - ev.clientY);
+    if (!best || d < best.d) best = { exertion, d, j };
   }
-  if (best) { $('exertion').value = best.exertion; status(`body part: ${best.exertion.replace('_', ' ')}`); }
-  return hit;
+  if (!best || (!hit && best.d > PICK_PX)) return null;
+  $('exertion').value = best.exertion;
+  status(`body part: ${best.exertion.replace('_', ' ')}`);
+  return hit ? hit.point : pos[best.j].clone();
 }
 
 /**
@@ -356,9 +366,9 @@ function pick(ev) {
  */
 function dragStart(ev) {
   if (!figures || state.mode !== 'clip') return;
-  const hit = pick(ev);
-  if (!hit) return;
-  state.drag = { y: hit.point.y, start: hit.point.clone(), moved: 0 };
+  const at = pick(ev);
+  if (!at) return;
+  state.drag = { y: at.y, start: at.clone(), moved: 0 };
   view.controls.enabled = false;
   $('view').setPointerCapture?.(ev.pointerId);
 }

@@ -153,6 +153,9 @@ export class View {
   /** The joint of `figure` under the pointer (normalized device coordinates), or null. */
   pick(figure, ndc) {
     this.raycaster.setFromCamera(ndc, this.camera);
+    // The instances move every frame: a bounding sphere cached from an earlier pose would
+    // make the ray miss a character that walked out of it.
+    figure.mesh.computeBoundingSphere();
     const hit = this.raycaster.intersectObject(figure.mesh, false)[0];
     return hit ? { joint: figure.jointOf(hit.instanceId), point: hit.point } : null;
   }
