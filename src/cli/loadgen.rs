@@ -2,6 +2,11 @@
 //! bounded in time and count, against a server on the loopback interface only. Prints
 //! throughput and HDR latency percentiles: perturbation sent → predicted frames received, and →
 //! first continuation frame received.
+//!
+//! `--soak` is the long run: up to 24 h, with a report line every `--report-every` seconds
+//! (default 60): server RSS (`--server-pid`), sessions open, pushes answered and the p50/p99 of
+//! push → first continuation frame over that interval, errors in it and in all. `--ca`,
+//! `--cert`/`--key` and `--token` reach a server with TLS, mutual TLS and bearer tokens.
 
 use std::collections::HashMap;
 use std::net::IpAddr;
@@ -58,6 +63,40 @@ pub struct Args {
     /// latency, and server CPU when `--server-pid` names recoil's process.
     #[arg(long)]
     pub versus_baseline: bool,
+    /// A long run (up to 24 h): a report every `--report-every` seconds (server RSS, sessions
+    /// open, p50/p99 of push -> first continuation over the interval, errors), then the totals.
+    #[arg(long, conflicts_with = "versus_baseline")]
+    pub soak: bool,
+    /// Seconds between soak reports.
+    #[arg(long, default_value_t = 60.0, requires = "soak")]
+    pub report_every: f64,
+    /// PEM CA certificate(s) to trust for the server's TLS certificate (use an https:// --addr).
+    #[arg(long)]
+    pub ca: Option<std::path::PathBuf>,
+    /// Name the server's certificate is checked against (default: the --addr host).
+    #[arg(long)]
+    pub domain: Option<String>,
+    /// PEM client certificate for mutual TLS (with --key).
+    #[arg(long, requires = "key")]
+    pub cert: Option<std::path::PathBuf>,
+    /// PEM private key of --cert.
+    #[arg(long, requires = "cert")]
+    pub key: Option<std::path::PathBuf>,
+    /// Bearer token sent with every call (auth.tokens_file on the server).
+    #[arg(long, env = "RECOIL_TOKEN", hide_env_values = true)]
+    pub token: Option<String>,
+}
+
+impl Args {
+    /// TLS client settings, when the URL is https or any TLS flag is given.
+    fn tls(&self) -> Option<client::TlsOptions> {
+        let any = self.ca.is_some() || self.cert.is_some() || self.domain.is_some();
+        (any || self.addr.starts_with("https://")).then(|| client::TlsOptions {
+            ca: self.ca.clone(),
+            domain: self.domain.clone(),
+            identity: self.cert.clone().zip(self.key.clone()),
+        })
+    }
 }
 
 /// What one run measured, for the side-by-side comparison.
@@ -86,7 +125,12 @@ struct Stats {
     frames: AtomicU64,
     predicted: Mutex<Histogram<u64>>,
     first: Mutex<Histogram<u64>>,
+    /// First continuation since the last soak report.
+    window: Mutex<Histogram<u64>>,
     errors: Mutex<HashMap<String, u64>>,
+    /// Sessions open now (opened and not ended).
+    open: AtomicU64,
+    error_count: AtomicU64,
 }
 
 /// Refuses any address that is not loopback.
@@ -107,8 +151,15 @@ pub fn check_loopback(url: &str) -> anyhow::Result<()> {
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     check_loopback(&args.addr)?;
-    if !(args.duration > 0.0 && args.duration <= 600.0) {
-        bail!("--duration must be in (0, 600] s");
+    let max = if args.soak { 86_400.0 } else { 600.0 };
+    if !(args.duration > 0.0 && args.duration <= max) {
+        bail!("--duration must be in (0, {max}] s (86400 with --soak)");
+    }
+    if args.soak && !(args.report_every >= 0.1) {
+        bail!("--report-every must be at least 0.1 s");
+    }
+    if args.tls().is_some() && !args.addr.starts_with("https://") {
+        bail!("--ca, --cert, --key and --domain need an https:// --addr");
     }
     if !(args.rate > 0.0 && args.rate <= 1000.0 && args.perturb_every > 0.0) {
         bail!("--rate must be in (0, 1000] and --perturb-every > 0");
@@ -126,6 +177,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         addr: format!("http://{addr}"),
         server_pid: Some(child.id()),
         clip: None,
+        // The baseline is plaintext and open.
+        ca: None,
+        domain: None,
+        cert: None,
+        key: None,
+        token: None,
         ..args.clone()
     }));
     let _ = child.kill();
@@ -211,16 +268,17 @@ async fn load(args: Args) -> anyhow::Result<Figures> {
         args.connections
     };
     let mut clients = Vec::with_capacity(conns);
+    let tls = args.tls();
     for _ in 0..conns {
         clients.push(
-            client::connect(&args.addr)
+            client::connect_with(&args.addr, tls.as_ref())
                 .await
                 .with_context(|| format!("connecting to {}", args.addr))?,
         );
     }
     let source = Arc::new(match &args.skeleton {
         Some(path) => own_skeleton(path)?,
-        None => pick_clip(&mut clients[0], args.clip.as_deref()).await?,
+        None => pick_clip(&mut clients[0], args.clip.as_deref(), args.token.as_deref()).await?,
     });
     let hist = || Histogram::<u64>::new_with_bounds(1, 60_000_000, 3).expect("histogram bounds");
     let stats = Arc::new(Stats {
@@ -230,7 +288,10 @@ async fn load(args: Args) -> anyhow::Result<Figures> {
         frames: AtomicU64::new(0),
         predicted: Mutex::new(hist()),
         first: Mutex::new(hist()),
+        window: Mutex::new(hist()),
         errors: Mutex::new(HashMap::new()),
+        open: AtomicU64::new(0),
+        error_count: AtomicU64::new(0),
     });
     let rss0 = args.server_pid.and_then(rss_kib);
     let cpu0 = args.server_pid.and_then(cpu_seconds);
@@ -244,6 +305,7 @@ async fn load(args: Args) -> anyhow::Result<Figures> {
         tasks.push(tokio::spawn(async move {
             tokio::time::sleep_until(at.into()).await;
             if let Err(st) = one_session(c, &source, &stats, &args, i, end).await {
+                stats.error_count.fetch_add(1, Ordering::Relaxed);
                 *stats
                     .errors
                     .lock()
@@ -262,7 +324,18 @@ async fn load(args: Args) -> anyhow::Result<Figures> {
             }
         }
     };
-    tokio::select! { _ = futures::future::join_all(tasks) => {}, _ = sampler => {} }
+    let soak = async {
+        if args.soak {
+            soak_reports(&args, &stats, start).await
+        } else {
+            std::future::pending().await
+        }
+    };
+    tokio::select! {
+        _ = futures::future::join_all(tasks) => {},
+        _ = sampler => {},
+        _ = soak => {},
+    }
     let elapsed = start.elapsed().as_secs_f64();
     let cpu = args
         .server_pid
@@ -303,9 +376,50 @@ fn own_skeleton(path: &std::path::Path) -> anyhow::Result<Source> {
     })
 }
 
-async fn pick_clip(c: &mut RecoilClient, name: Option<&str>) -> anyhow::Result<Source> {
+/// Prints a soak report every `--report-every` seconds (never returns).
+async fn soak_reports(args: &Args, stats: &Stats, start: Instant) {
+    let every = Duration::from_secs_f64(args.report_every);
+    println!(
+        "| report | at s | server RSS MiB | sessions open | pushes answered | p50 first continuation ms | p99 first continuation ms | errors | errors total |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|");
+    let (mut n, mut errors_before, mut answered_before) = (0u64, 0u64, 0u64);
+    let mut next = tokio::time::Instant::from_std(start) + every;
+    loop {
+        tokio::time::sleep_until(next).await;
+        next += every;
+        n += 1;
+        let (p50, p99) = {
+            let mut w = stats.window.lock().await;
+            let q = |q: f64| w.value_at_quantile(q) as f64 / 1000.0;
+            let r = if w.is_empty() { (f64::NAN, f64::NAN) } else { (q(0.5), q(0.99)) };
+            w.reset();
+            r
+        };
+        let rss = args
+            .server_pid
+            .and_then(rss_kib)
+            .map_or("-".to_string(), |k| format!("{:.1}", k as f64 / 1024.0));
+        let errors = stats.error_count.load(Ordering::Relaxed);
+        let answered = stats.replies.load(Ordering::Relaxed);
+        println!(
+            "| {n} | {:.0} | {rss} | {} | {} | {p50:.2} | {p99:.2} | {} | {errors} |",
+            start.elapsed().as_secs_f64(),
+            stats.open.load(Ordering::Relaxed),
+            answered - answered_before,
+            errors - errors_before,
+        );
+        (errors_before, answered_before) = (errors, answered);
+    }
+}
+
+async fn pick_clip(
+    c: &mut RecoilClient,
+    name: Option<&str>,
+    token: Option<&str>,
+) -> anyhow::Result<Source> {
     let clips = c
-        .list_clips(pb::ListClipsRequest::default())
+        .list_clips(client::authorized(pb::ListClipsRequest::default(), token)?)
         .await?
         .into_inner()
         .clips;
@@ -324,7 +438,10 @@ async fn pick_clip(c: &mut RecoilClient, name: Option<&str>) -> anyhow::Result<S
         pacing: pb::Pacing::AsFastAsPossible as i32,
         ..Default::default()
     };
-    let mut s = c.stream_clip(req).await?.into_inner();
+    let mut s = c
+        .stream_clip(client::authorized(req, token)?)
+        .await?
+        .into_inner();
     let mut frames = Vec::new();
     while let Some(m) = s.message().await? {
         frames.extend(m.poses);
@@ -351,7 +468,24 @@ async fn one_session(
     end: Instant,
 ) -> Result<(), tonic::Status> {
     let frames = &source.frames;
-    let (mut s, _) = SessionClient::open(&mut c, source.open.clone()).await?;
+    let (mut s, _) =
+        SessionClient::open_with_token(&mut c, source.open.clone(), args.token.as_deref()).await?;
+    stats.open.fetch_add(1, Ordering::Relaxed);
+    let r = stream(&mut s, source, stats, args, i, end).await;
+    stats.open.fetch_sub(1, Ordering::Relaxed);
+    r
+}
+
+/// The writer and reader loops of one open session.
+async fn stream(
+    s: &mut SessionClient,
+    source: &Source,
+    stats: &Stats,
+    args: &Args,
+    i: usize,
+    end: Instant,
+) -> Result<(), tonic::Status> {
+    let frames = &source.frames;
     let period = Duration::from_secs_f64(1.0 / args.rate);
     let step = ((1.0 / args.rate) / source.frame_time as f64).max(1.0) as usize;
     let every = (args.perturb_every * args.rate).round().max(1.0) as u64;
@@ -385,7 +519,9 @@ async fn one_session(
                     stats.frames.fetch_add(m.poses.len() as u64, Ordering::Relaxed);
                     if !got_first.contains_key(&m.event_id) && let Some(t) = sent.get(&m.event_id) {
                         got_first.insert(m.event_id, true);
-                        let _ = stats.first.lock().await.record(t.elapsed().as_micros() as u64);
+                        let us = t.elapsed().as_micros() as u64;
+                        let _ = stats.first.lock().await.record(us);
+                        let _ = stats.window.lock().await.record(us);
                         stats.replies.fetch_add(1, Ordering::Relaxed);
                     }
                 }

@@ -1,5 +1,6 @@
 //! `recoil serve`: load (or build) the database, then serve gRPC + HTTP until SIGTERM / Ctrl-C;
-//! SIGHUP reloads the database file (see [`crate::server::snapshot`]) and the TLS certificate.
+//! SIGHUP reloads the database file (see [`crate::server::snapshot`]), the TLS certificate and
+//! the tokens file.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -21,6 +22,9 @@ pub struct Args {
     /// Separate HTTP address (server.http_listen).
     #[arg(long)]
     pub http_listen: Option<String>,
+    /// Address for /metrics and /admin/* alone (server.admin_listen).
+    #[arg(long)]
+    pub admin_listen: Option<String>,
     /// SQLite database (data.database).
     #[arg(long)]
     pub db: Option<PathBuf>,
@@ -52,6 +56,9 @@ impl Args {
         if let Some(v) = &self.http_listen {
             put("server", "http_listen", v.clone().into());
         }
+        if let Some(v) = &self.admin_listen {
+            put("server", "admin_listen", v.clone().into());
+        }
         if let Some(v) = &self.db {
             put("data", "database", v.display().to_string().into());
         }
@@ -82,6 +89,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 }
 
 async fn serve(config: Config) -> anyhow::Result<()> {
+    // Configuration errors first, before the database is built or loaded.
+    let admin_addr = config.admin_addr()?;
     let index = data::load(&config, true).await?;
     eprintln!(
         "recoil: {} clips, {} events, {} skeleton kinds",
@@ -100,10 +109,23 @@ async fn serve(config: Config) -> anyhow::Result<()> {
         ),
         None => None,
     };
+    let admin = match admin_addr {
+        Some(a) => Some(
+            tokio::net::TcpListener::bind(a)
+                .await
+                .with_context(|| format!("binding server.admin_listen {a}"))?,
+        ),
+        None => None,
+    };
     let sha256 = server::snapshot::verified_sha256(&config.data.database).await?;
     eprintln!("recoil: database sha256 {sha256}");
     eprintln!("recoil: serving gRPC + HTTP on {}", listener.local_addr()?);
-    let server = server::Server::new(Arc::new(IndexHandle::new(index)), config).with_sha256(sha256);
+    let mut server =
+        server::Server::new(Arc::new(IndexHandle::new(index)), config).with_sha256(sha256);
+    if let Some(a) = admin {
+        eprintln!("recoil: serving /metrics and /admin on {}", a.local_addr()?);
+        server = server.with_admin_listener(a);
+    }
     let hup = tokio::spawn(reload_on_hangup(server.handle()));
     let r = server.run(listener, http, shutdown_signal()).await;
     hup.abort();
@@ -123,6 +145,11 @@ async fn reload_on_hangup(handle: server::Handle) {
                 Ok(true) => eprintln!("recoil: SIGHUP: TLS certificate reloaded"),
                 Ok(false) => {}
                 Err(e) => eprintln!("recoil: SIGHUP: TLS reload refused: {e:#}"),
+            }
+            match handle.reload_tokens() {
+                Ok(Some(n)) => eprintln!("recoil: SIGHUP: tokens file reloaded ({n} tokens)"),
+                Ok(None) => {}
+                Err(e) => eprintln!("recoil: SIGHUP: {e:#}"),
             }
             match handle.reload().await {
                 Ok(r) => eprintln!(

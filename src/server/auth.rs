@@ -11,12 +11,18 @@
 //! compared in constant time; a token is never logged, only its name. `/healthz` and `/readyz`
 //! stay open (probes). Each token may hold at most MAX_SESSIONS sessions at once (0 = no limit
 //! of its own); past it, RESOURCE_EXHAUSTED. No tokens file: no authentication.
+//!
+//! The file is read again on SIGHUP and `POST /admin/reload` ([`TokenStore::reload`]): the new
+//! set is swapped in atomically, so a token added works for the next request and a token
+//! removed is refused from then on, while sessions already open go on. A token kept under the
+//! same name and quota keeps its session count. A file that does not load changes nothing.
 
 use std::collections::HashMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use anyhow::{Context as _, bail};
+use arc_swap::ArcSwap;
 use axum::extract::{Request, State};
 use axum::http::{HeaderValue, StatusCode, header};
 use axum::middleware::Next;
@@ -45,6 +51,21 @@ pub struct Tokens(Vec<Entry>);
 impl Tokens {
     /// Reads a tokens file; a bad line is an error with its line number.
     pub fn load(path: &Path) -> anyhow::Result<Self> {
+        Self::load_after(path, None)
+    }
+
+    /// Tokens named in the file.
+    pub fn len(&self) -> usize {
+        self.0.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+
+    /// Reads a tokens file; a token that `previous` holds under the same name and quota keeps
+    /// its session registry (so its open sessions still count against its quota).
+    fn load_after(path: &Path, previous: Option<&Tokens>) -> anyhow::Result<Self> {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("auth.tokens_file {}", path.display()))?;
         let mut out = Vec::new();
@@ -71,12 +92,17 @@ impl Tokens {
                 bail!("{}: the name {name:?} is used twice", at());
             }
             let max = if quota == 0 { usize::MAX } else { quota };
+            let sessions = previous
+                .and_then(|p| p.0.iter().find(|e| &*e.principal.name == name))
+                .map(|e| e.principal.sessions.clone())
+                .filter(|r| r.max() == max)
+                .unwrap_or_else(|| Registry::quota(max));
             out.push(Entry {
                 salt,
                 hash,
                 principal: Principal {
                     name: name.into(),
-                    sessions: Registry::quota(max),
+                    sessions,
                 },
             });
         }
@@ -94,6 +120,39 @@ impl Tokens {
             }
         }
         found
+    }
+}
+
+/// The tokens accepted now, and the file they are read from again on reload.
+pub struct TokenStore {
+    path: PathBuf,
+    current: ArcSwap<Tokens>,
+}
+
+impl TokenStore {
+    /// Reads `path`; an error names the file and the bad line.
+    pub fn open(path: &Path) -> anyhow::Result<Arc<Self>> {
+        Ok(Arc::new(Self {
+            path: path.to_path_buf(),
+            current: ArcSwap::from_pointee(Tokens::load(path)?),
+        }))
+    }
+
+    /// The tokens accepted now.
+    pub fn current(&self) -> Arc<Tokens> {
+        self.current.load_full()
+    }
+
+    /// Reads the file again and swaps the new tokens in; the number of tokens now accepted.
+    /// On error the tokens before stay and the error says why.
+    pub fn reload(&self) -> anyhow::Result<usize> {
+        let old = self.current();
+        let new = Tokens::load_after(&self.path, Some(&old))
+            .context("tokens file refused; the tokens loaded before stay")?;
+        let n = new.len();
+        self.current.store(Arc::new(new));
+        tracing::info!(file = %self.path.display(), tokens = n, "tokens reloaded");
+        Ok(n)
     }
 }
 
@@ -124,7 +183,11 @@ fn open_path(path: &str) -> bool {
 /// The middleware: lets open paths through, else wants a valid bearer token (the WebSocket
 /// may also pass it as `?access_token=`, since browsers cannot set the header there) and
 /// attaches its [`Principal`] to the request.
-pub async fn require(State(tokens): State<Arc<Tokens>>, mut req: Request, next: Next) -> Response {
+pub async fn require(
+    State(store): State<Arc<TokenStore>>,
+    mut req: Request,
+    next: Next,
+) -> Response {
     if open_path(req.uri().path()) {
         return next.run(req).await;
     }
@@ -142,6 +205,7 @@ pub async fn require(State(tokens): State<Arc<Tokens>>, mut req: Request, next: 
         .uri()
         .query()
         .and_then(|q| q.split('&').find_map(|kv| kv.strip_prefix("access_token=")));
+    let tokens = store.current.load();
     let (reason, principal) = match header_token.or(query_token) {
         None => ("missing bearer token", None),
         Some(t) => match tokens.check(t) {

@@ -23,6 +23,62 @@ pub async fn connect(url: &str) -> Result<RecoilClient, tonic::transport::Error>
     Ok(pb::recoil_client::RecoilClient::new(ch).max_decoding_message_size(64 << 20))
 }
 
+/// How to reach a server over TLS and who to be: the CA that signed its certificate, the name
+/// it is checked against, and a client certificate for mutual TLS.
+#[derive(Clone, Debug, Default)]
+pub struct TlsOptions {
+    /// PEM CA certificate(s) trusted for the server's certificate.
+    pub ca: Option<std::path::PathBuf>,
+    /// Name the server's certificate must carry (default: the URL's host).
+    pub domain: Option<String>,
+    /// PEM client certificate chain and its key (mutual TLS).
+    pub identity: Option<(std::path::PathBuf, std::path::PathBuf)>,
+}
+
+/// Connects to `url` with `tls` (an `https://` URL needs a CA, or the server's certificate must
+/// chain to one the CA file holds); plaintext `http://` when `tls` is `None`.
+pub async fn connect_with(url: &str, tls: Option<&TlsOptions>) -> anyhow::Result<RecoilClient> {
+    use anyhow::Context as _;
+    use tonic::transport::{Certificate, ClientTlsConfig, Identity};
+    let Some(t) = tls else {
+        return Ok(connect(url).await?);
+    };
+    let mut cfg = ClientTlsConfig::new();
+    if let Some(ca) = &t.ca {
+        let pem = std::fs::read(ca).with_context(|| format!("CA file {}", ca.display()))?;
+        cfg = cfg.ca_certificate(Certificate::from_pem(pem));
+    }
+    if let Some(d) = &t.domain {
+        cfg = cfg.domain_name(d.clone());
+    }
+    if let Some((cert, key)) = &t.identity {
+        let c = std::fs::read(cert).with_context(|| format!("client cert {}", cert.display()))?;
+        let k = std::fs::read(key).with_context(|| format!("client key {}", key.display()))?;
+        cfg = cfg.identity(Identity::from_pem(c, k));
+    }
+    let ch = Channel::from_shared(url.to_string())
+        .with_context(|| format!("{url:?} is not a URL"))?
+        .tcp_nodelay(true)
+        .tls_config(cfg)
+        .context("TLS configuration")?
+        .connect()
+        .await
+        .with_context(|| format!("connecting to {url} over TLS"))?;
+    Ok(pb::recoil_client::RecoilClient::new(ch).max_decoding_message_size(64 << 20))
+}
+
+/// `msg` as a request carrying `Authorization: Bearer TOKEN` when a token is given.
+pub fn authorized<T>(msg: T, token: Option<&str>) -> Result<tonic::Request<T>, Status> {
+    let mut req = tonic::Request::new(msg);
+    if let Some(t) = token {
+        let v = format!("Bearer {t}")
+            .parse()
+            .map_err(|_| Status::invalid_argument("the token is not a valid header value"))?;
+        req.metadata_mut().insert("authorization", v);
+    }
+    Ok(req)
+}
+
 /// Whether a session that ended with `st` may simply be opened again (with backoff): the
 /// server is going away or shedding (UNAVAILABLE, RESOURCE_EXHAUSTED with a retry hint), the call
 /// raced a GOAWAY (CANCELLED), or the replica behind a proxy died mid-stream (nginx then
@@ -55,9 +111,32 @@ pub struct ReactionReply {
 impl SessionClient {
     /// Opens a stream without sending anything yet.
     pub async fn start(client: &mut RecoilClient) -> Result<Self, Status> {
+        Self::start_with_token(client, None).await
+    }
+
+    /// Opens a stream with a bearer token (when given), without sending anything yet.
+    pub async fn start_with_token(
+        client: &mut RecoilClient,
+        token: Option<&str>,
+    ) -> Result<Self, Status> {
         let (tx, rx) = mpsc::channel(64);
-        let rx = client.session(ReceiverStream::new(rx)).await?.into_inner();
+        let req = authorized(ReceiverStream::new(rx), token)?;
+        let rx = client.session(req).await?.into_inner();
         Ok(Self { tx, rx })
+    }
+
+    /// [`SessionClient::open`] with a bearer token (when given).
+    pub async fn open_with_token(
+        client: &mut RecoilClient,
+        open: pb::Open,
+        token: Option<&str>,
+    ) -> Result<(Self, pb::Opened), Status> {
+        let mut s = Self::start_with_token(client, token).await?;
+        s.send(In::Open(open)).await;
+        match s.next().await? {
+            Some(Out::Opened(o)) => Ok((s, o)),
+            other => Err(Status::internal(format!("expected opened, got {other:?}"))),
+        }
     }
 
     /// Opens a stream and a session; returns the server's `opened`.

@@ -40,6 +40,9 @@ pub struct TlsSection {
     pub cert: PathBuf,
     /// PEM private key.
     pub key: PathBuf,
+    /// PEM certificates of the CA(s) that sign client certificates; set = mutual TLS (a client
+    /// without such a certificate is refused at the handshake). Empty = no client certificates.
+    pub client_ca: PathBuf,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -49,6 +52,8 @@ pub struct ServerSection {
     pub listen: SocketAddr,
     /// Separate HTTP address ("" = same port as gRPC).
     pub http_listen: String,
+    /// Address serving `/metrics` and `/admin/*` alone ("" = they stay on the HTTP side).
+    pub admin_listen: String,
     /// Seconds streams get to finish on shutdown.
     pub shutdown_grace: f64,
     /// Tokio worker threads (0 = one per core).
@@ -136,6 +141,17 @@ impl Config {
         } else {
             s.parse().map(Some)
         }
+    }
+
+    /// The separate metrics/admin address, when one is configured.
+    pub fn admin_addr(&self) -> anyhow::Result<Option<SocketAddr>> {
+        let s = self.server.admin_listen.trim();
+        if s.is_empty() {
+            return Ok(None);
+        }
+        s.parse().map(Some).map_err(|e| {
+            anyhow::anyhow!("server.admin_listen {s:?} is not an address like 127.0.0.1:9090 ({e})")
+        })
     }
 }
 

@@ -17,14 +17,14 @@ use axum::{Json, Router};
 use super::{Shared, catalog, plots, web, ws};
 use crate::labels::MotionType;
 
-/// The HTTP routes.
-pub fn router(shared: Arc<Shared>) -> Router {
-    Router::new()
+/// The HTTP routes; `with_admin` = also `/metrics` and `/admin/*` (false when
+/// `server.admin_listen` serves them on an address of their own, [`admin_router`]).
+pub fn router(shared: Arc<Shared>, with_admin: bool) -> Router {
+    let r = Router::new()
         .route("/healthz", get(|| async { "ok\n" }))
-        .route("/readyz", get(readyz))
-        .route("/metrics", get(metrics))
-        .route("/admin/reload", post(reload))
-        .route("/api/v1/skeletons", get(kinds))
+        .route("/readyz", get(readyz));
+    let r = if with_admin { r.merge(admin_routes()) } else { r };
+    r.route("/api/v1/skeletons", get(kinds))
         .route("/api/v1/skeletons/{topology}", get(skeleton))
         .route("/api/v1/clips", get(clips))
         .route("/api/v1/clips/{id}/frames", get(plots::frames))
@@ -32,6 +32,17 @@ pub fn router(shared: Arc<Shared>) -> Router {
         .route("/api/v1/session", get(ws::upgrade))
         .merge(web::router())
         .with_state(shared)
+}
+
+/// `/metrics` and `/admin/*` alone, for `server.admin_listen`.
+pub fn admin_router(shared: Arc<Shared>) -> Router {
+    admin_routes().with_state(shared)
+}
+
+fn admin_routes() -> Router<Arc<Shared>> {
+    Router::new()
+        .route("/metrics", get(metrics))
+        .route("/admin/reload", post(reload))
 }
 
 /// 200 "ready" while serving; 503 "draining" from the moment shutdown starts. The second line
@@ -45,12 +56,43 @@ async fn readyz(State(s): State<Arc<Shared>>) -> Response {
     }
 }
 
-/// `POST /admin/reload`: loads `data.database` again and swaps it in (see
-/// [`super::snapshot`]); 422 with the reason when the file is refused.
+/// What `POST /admin/reload` did: the database (see [`super::snapshot`]), and the TLS
+/// certificate and the tokens file when those are configured.
+#[derive(serde::Serialize)]
+struct ReloadReport {
+    #[serde(flatten)]
+    database: super::snapshot::Reloaded,
+    /// True when a TLS certificate was read again.
+    tls: bool,
+    /// Tokens accepted after the reload (absent without authentication).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    tokens: Option<usize>,
+}
+
+/// `POST /admin/reload`: reads the TLS certificate (and client CA), the tokens file and
+/// `data.database` again, as SIGHUP does; each part that loads is swapped in. 422 with every
+/// refused part's reason when any is refused (the old one of that part goes on).
 async fn reload(State(s): State<Arc<Shared>>) -> Response {
-    match super::snapshot::reload(&s).await {
-        Ok(r) => Json(r).into_response(),
-        Err(e) => (StatusCode::UNPROCESSABLE_ENTITY, format!("{e:#}\n")).into_response(),
+    let mut refused = Vec::new();
+    let tls = s.reload_tls().unwrap_or_else(|e| {
+        refused.push(format!("TLS: {e:#}"));
+        false
+    });
+    let tokens = s.reload_tokens().unwrap_or_else(|e| {
+        refused.push(format!("tokens: {e:#}"));
+        None
+    });
+    let database = super::snapshot::reload(&s)
+        .await
+        .map_err(|e| refused.push(format!("{e:#}")));
+    match database {
+        Ok(database) if refused.is_empty() => Json(ReloadReport {
+            database,
+            tls,
+            tokens,
+        })
+        .into_response(),
+        _ => (StatusCode::UNPROCESSABLE_ENTITY, refused.join("\n") + "\n").into_response(),
     }
 }
 

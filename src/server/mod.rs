@@ -75,6 +75,8 @@ pub struct Shared {
     pub(crate) reloading: tokio::sync::Mutex<()>,
     /// TLS on the serving port, when configured (set when the server starts).
     pub(crate) tls: std::sync::OnceLock<Arc<tls::Tls>>,
+    /// Bearer tokens, when `auth.tokens_file` is set (set when the server starts).
+    pub(crate) tokens: std::sync::OnceLock<Arc<auth::TokenStore>>,
 }
 
 /// One database as served: its index (through the engine), the engine, and where it came from.
@@ -124,6 +126,8 @@ pub struct Server {
     shared: Arc<Shared>,
     stop: watch::Sender<bool>,
     config: Config,
+    /// The bound metrics/admin address (`server.admin_listen`), when the caller bound it.
+    admin: Option<TcpListener>,
 }
 
 /// A cheap view of a running server's state.
@@ -153,10 +157,35 @@ impl Handle {
 
     /// Reads the TLS certificate and key again (no-op without TLS); see [`tls::Tls::reload`].
     pub fn reload_tls(&self) -> anyhow::Result<bool> {
-        match self.0.tls.get() {
+        self.0.reload_tls()
+    }
+
+    /// Reads the tokens file again: the number of tokens now accepted (`None` without
+    /// authentication); see [`auth::TokenStore::reload`].
+    pub fn reload_tokens(&self) -> anyhow::Result<Option<usize>> {
+        self.0.reload_tokens()
+    }
+}
+
+impl Shared {
+    pub(crate) fn reload_tls(&self) -> anyhow::Result<bool> {
+        match self.tls.get() {
             Some(t) => t.reload().map(|_| true),
             None => Ok(false),
         }
+    }
+
+    pub(crate) fn reload_tokens(&self) -> anyhow::Result<Option<usize>> {
+        let r = match self.tokens.get() {
+            Some(t) => t.reload().map(Some),
+            None => Ok(None),
+        };
+        let outcome = if r.is_ok() { "ok" } else { "error" };
+        if let Err(e) = &r {
+            tracing::error!(error = %format!("{e:#}"), "tokens file refused; the old tokens stay");
+        }
+        metrics::counter!("recoil_tokens_reloads_total", "outcome" => outcome).increment(1);
+        r
     }
 }
 
@@ -177,11 +206,13 @@ impl Server {
             database: config.data.database.clone(),
             reloading: Default::default(),
             tls: Default::default(),
+            tokens: Default::default(),
         });
         Self {
             shared,
             stop,
             config,
+            admin: None,
         }
     }
 
@@ -196,6 +227,14 @@ impl Server {
 
     pub fn handle(&self) -> Handle {
         Handle(self.shared.clone())
+    }
+
+    /// Serves `/metrics` and `/admin/*` on `listener` alone (bound by the caller at
+    /// `server.admin_listen`, so it knows the port). Without it, [`Server::run`] binds
+    /// `server.admin_listen` itself when that is set.
+    pub fn with_admin_listener(mut self, listener: TcpListener) -> Self {
+        self.admin = Some(listener);
+        self
     }
 
     /// Serves gRPC + HTTP on `listener` (HTTP on `http_listener` instead, when given) until
@@ -222,7 +261,19 @@ impl Server {
             health_service,
             self.config.limits.max_message_bytes,
         )?;
-        let http_app = http::router(shared.clone());
+        let admin_listener = match (self.admin, self.config.admin_addr()?) {
+            (Some(l), _) => Some(l),
+            (None, Some(a)) => Some(
+                TcpListener::bind(a)
+                    .await
+                    .with_context(|| format!("binding server.admin_listen {a}"))?,
+            ),
+            (None, None) => None,
+        };
+        let http_app = http::router(shared.clone(), admin_listener.is_none());
+        let mut admin_app = admin_listener
+            .is_some()
+            .then(|| http::admin_router(shared.clone()));
         let mut app = if http_listener.is_some() {
             app
         } else {
@@ -231,12 +282,15 @@ impl Server {
         let mut http_app = http_app;
         let tokens = &self.config.auth.tokens_file;
         if !tokens.as_os_str().is_empty() {
-            let t = Arc::new(auth::Tokens::load(tokens)?);
+            let t = auth::TokenStore::open(tokens)?;
+            let _ = shared.tokens.set(t.clone());
             let layer = || axum::middleware::from_fn_with_state(t.clone(), auth::require);
             app = app.layer(layer());
             http_app = http_app.layer(layer());
+            admin_app = admin_app.map(|a| a.layer(layer()));
         }
-        tracing::info!(addr = %listener.local_addr()?, tls = tls.is_some(), "serving gRPC and HTTP");
+        tracing::info!(addr = %listener.local_addr()?, tls = tls.is_some(),
+            mutual_tls = tls.as_ref().is_some_and(|t| t.mutual()), "serving gRPC and HTTP");
         let rx = &shared.shutdown;
         let conn = listen::ConnOptions::from_config(&self.config.server);
         let grpc = tokio::spawn(listen::serve(
@@ -246,8 +300,28 @@ impl Server {
             tls.clone(),
             stopped(rx.clone()),
         ));
-        let http_task = http_listener
-            .map(|l| tokio::spawn(listen::serve(l, http_app, conn, tls, stopped(rx.clone()))));
+        let http_task = http_listener.map(|l| {
+            tokio::spawn(listen::serve(
+                l,
+                http_app,
+                conn,
+                tls.clone(),
+                stopped(rx.clone()),
+            ))
+        });
+        let admin_task = match (admin_listener, admin_app) {
+            (Some(l), Some(a)) => {
+                tracing::info!(addr = %l.local_addr()?, "serving /metrics and /admin");
+                Some(tokio::spawn(listen::serve(
+                    l,
+                    a,
+                    conn,
+                    tls,
+                    stopped(rx.clone()),
+                )))
+            }
+            _ => None,
+        };
         shutdown.await;
         // Draining: readiness goes first, so a balancer stops routing while streams go on.
         shared
@@ -264,7 +338,7 @@ impl Server {
         let grace = Duration::from_secs_f64(self.config.server.shutdown_grace.max(0.0));
         let drained = tokio::time::timeout(grace, async {
             let _ = grpc.await;
-            if let Some(h) = http_task {
+            for h in [http_task, admin_task].into_iter().flatten() {
                 let _ = h.await;
             }
         })

@@ -128,6 +128,9 @@ pub fn small_index_no_db() -> anyhow::Result<Index> {
 /// A server running in the background on 127.0.0.1:0.
 pub struct TestServer {
     pub addr: SocketAddr,
+    /// The metrics/admin address, when `server.admin_listen` was set (bound as given, so
+    /// "127.0.0.1:0" gets a free port).
+    pub admin_addr: Option<SocketAddr>,
     pub handle: Handle,
     /// The index the server started with (after a reload, see `handle.snapshot()`).
     pub index: Arc<IndexHandle>,
@@ -148,10 +151,18 @@ impl TestServer {
     ) -> anyhow::Result<Self> {
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
         let addr = listener.local_addr()?;
+        let admin = match config.admin_addr()? {
+            Some(a) => Some(tokio::net::TcpListener::bind(a).await?),
+            None => None,
+        };
+        let admin_addr = admin.as_ref().map(|l| l.local_addr()).transpose()?;
         let index = Arc::new(IndexHandle::new(index));
         let mut server = Server::new(index.clone(), config);
         if let Some(h) = sha256 {
             server = server.with_sha256(h);
+        }
+        if let Some(l) = admin {
+            server = server.with_admin_listener(l);
         }
         let handle = server.handle();
         let (tx, rx) = oneshot::channel();
@@ -160,6 +171,7 @@ impl TestServer {
         }));
         Ok(Self {
             addr,
+            admin_addr,
             handle,
             index,
             stop: Some(tx),
@@ -228,6 +240,21 @@ pub async fn http_get_bearer(
     http_request_with(
         addr,
         "GET",
+        path,
+        &format!("Authorization: Bearer {token}\r\n"),
+    )
+    .await
+}
+
+/// A minimal HTTP/1.1 POST (empty body) with `Authorization: Bearer TOKEN`.
+pub async fn http_post_bearer(
+    addr: SocketAddr,
+    path: &str,
+    token: &str,
+) -> anyhow::Result<(u16, String)> {
+    http_request_with(
+        addr,
+        "POST",
         path,
         &format!("Authorization: Bearer {token}\r\n"),
     )
