@@ -125,8 +125,18 @@ async fn soak_reports_every_interval_over_tls_with_a_token() {
     // Report rows: | n | at s | RSS MiB | open | answered | p50 | p99 | errors | errors total |
     let rows: Vec<Vec<String>> = text
         .lines()
-        .filter(|l| l.starts_with("| ") && l.split('|').nth(1).is_some_and(|c| c.trim().parse::<u64>().is_ok()))
-        .map(|l| l.split('|').map(|c| c.trim().to_string()).filter(|c| !c.is_empty()).collect())
+        .filter(|l| {
+            l.starts_with("| ")
+                && l.split('|')
+                    .nth(1)
+                    .is_some_and(|c| c.trim().parse::<u64>().is_ok())
+        })
+        .map(|l| {
+            l.split('|')
+                .map(|c| c.trim().to_string())
+                .filter(|c| !c.is_empty())
+                .collect()
+        })
         .collect();
     assert!(rows.len() >= 3, "fewer than 3 reports in 3.5 s:\n{text}");
     for r in &rows {
@@ -151,12 +161,26 @@ async fn soak_reports_every_interval_over_tls_with_a_token() {
     // Without the token the server refuses, and loadgen says so and fails.
     let url = format!("https://localhost:{}", s.addr.port());
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_recoil"))
-        .args(["loadgen", "--soak", "--addr", &url, "--duration", "1", "--sessions", "1", "--ca"])
+        .args([
+            "loadgen",
+            "--soak",
+            "--addr",
+            &url,
+            "--duration",
+            "1",
+            "--sessions",
+            "1",
+            "--ca",
+        ])
         .arg(path("ca.pem"))
         .env_remove("RECOIL_TOKEN")
         .output()
         .unwrap();
     assert!(!o.status.success());
-    let all = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    let all = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
     assert!(all.contains("missing bearer token"), "{all}");
 }

@@ -65,7 +65,14 @@ async fn recoil_serve_reports_both_addresses_and_refuses_a_bad_one() {
     let db = dir.path().join("small.db");
     small_database(&db).await.unwrap();
     let mut child = Command::new(env!("CARGO_BIN_EXE_recoil"))
-        .args(["serve", "--listen", "127.0.0.1:0", "--admin-listen", "127.0.0.1:0", "--db"])
+        .args([
+            "serve",
+            "--listen",
+            "127.0.0.1:0",
+            "--admin-listen",
+            "127.0.0.1:0",
+            "--db",
+        ])
         .arg(&db)
         .stderr(Stdio::piped())
         .stdout(Stdio::null())
@@ -98,7 +105,14 @@ async fn recoil_serve_reports_both_addresses_and_refuses_a_bad_one() {
 
     // A bad address is a clear configuration error, before anything is served.
     let o = Command::new(env!("CARGO_BIN_EXE_recoil"))
-        .args(["serve", "--listen", "127.0.0.1:0", "--admin-listen", "localhost:metrics", "--db"])
+        .args([
+            "serve",
+            "--listen",
+            "127.0.0.1:0",
+            "--admin-listen",
+            "localhost:metrics",
+            "--db",
+        ])
         .arg(&db)
         .output()
         .unwrap();

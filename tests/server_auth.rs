@@ -200,7 +200,9 @@ async fn the_tokens_file_reloads_without_dropping_sessions() {
         skeleton: None,
     };
     let mut grpc = client::connect(&s.url()).await.unwrap();
-    let list = |token: &'static str| client::authorized(pb::ListClipsRequest::default(), Some(token)).unwrap();
+    let list = |token: &'static str| {
+        client::authorized(pb::ListClipsRequest::default(), Some(token)).unwrap()
+    };
     let (old, new): (&'static str, &'static str) = (old.leak(), new.leak());
     let (mut held, _) = SessionClient::open_with_token(&mut grpc, open.clone(), Some(old))
         .await
@@ -213,9 +215,20 @@ async fn the_tokens_file_reloads_without_dropping_sessions() {
     // The new file: "old" removed, "new" added.
     std::fs::write(&file, format!("# rotated\n{new_line}\n")).unwrap();
     assert_eq!(s.handle.reload_tokens().unwrap(), Some(1));
-    assert_eq!(grpc.list_clips(list(new)).await.unwrap().into_inner().clips.len(), 3);
+    assert_eq!(
+        grpc.list_clips(list(new))
+            .await
+            .unwrap()
+            .into_inner()
+            .clips
+            .len(),
+        3
+    );
     let st = grpc.list_clips(list(old)).await.unwrap_err();
-    assert_eq!((st.code(), st.message()), (Code::Unauthenticated, "invalid bearer token"));
+    assert_eq!(
+        (st.code(), st.message()),
+        (Code::Unauthenticated, "invalid bearer token")
+    );
     let st = SessionClient::open_with_token(&mut grpc, open.clone(), Some(old))
         .await
         .err()
@@ -223,8 +236,14 @@ async fn the_tokens_file_reloads_without_dropping_sessions() {
     assert_eq!(st.code(), Code::Unauthenticated, "{st:?}");
     // The session opened with the removed token goes on.
     held.send(In::Pose(pose_of(&rec.clip, 5, 0.0))).await;
-    held.send(client::perturb(1, pb::Exertion::Back, [0.0, 0.0, 150.0], pb::ForceFrame::World, 0.1))
-        .await;
+    held.send(client::perturb(
+        1,
+        pb::Exertion::Back,
+        [0.0, 0.0, 150.0],
+        pb::ForceFrame::World,
+        0.1,
+    ))
+    .await;
     assert!(!held.reaction(1).await.unwrap().continuation.is_empty());
     let (_fresh, _) = SessionClient::open_with_token(&mut grpc, open.clone(), Some(new))
         .await
@@ -233,19 +252,35 @@ async fn the_tokens_file_reloads_without_dropping_sessions() {
     // A broken file: refused with its line, and the tokens before it stay.
     std::fs::write(&file, format!("{new_line}\nbroken line\n")).unwrap();
     let e = format!("{:#}", s.handle.reload_tokens().unwrap_err());
-    assert!(e.contains("tokens file refused; the tokens loaded before stay"), "{e}");
-    assert!(e.contains(":2: want NAME MAX_SESSIONS SALT_HEX SHA256_HEX"), "{e}");
+    assert!(
+        e.contains("tokens file refused; the tokens loaded before stay"),
+        "{e}"
+    );
+    assert!(
+        e.contains(":2: want NAME MAX_SESSIONS SALT_HEX SHA256_HEX"),
+        "{e}"
+    );
     assert!(grpc.list_clips(list(new)).await.is_ok());
     // POST /admin/reload says so too (422 naming the tokens), and reloads a good file.
-    let (code, body) = http_post_bearer(s.addr, "/admin/reload", new).await.unwrap();
+    let (code, body) = http_post_bearer(s.addr, "/admin/reload", new)
+        .await
+        .unwrap();
     assert_eq!(code, 422, "{body}");
     assert!(body.starts_with("tokens: tokens file refused"), "{body}");
     std::fs::write(&file, format!("{new_line}\n{old_line}\n")).unwrap();
-    let (code, body) = http_post_bearer(s.addr, "/admin/reload", new).await.unwrap();
+    let (code, body) = http_post_bearer(s.addr, "/admin/reload", new)
+        .await
+        .unwrap();
     assert_eq!(code, 200, "{body}");
     assert!(body.contains("\"tokens\":2"), "{body}");
     assert!(grpc.list_clips(list(old)).await.is_ok());
-    held.send(client::perturb(2, pb::Exertion::Back, [0.0, 0.0, 150.0], pb::ForceFrame::World, 0.1))
-        .await;
+    held.send(client::perturb(
+        2,
+        pb::Exertion::Back,
+        [0.0, 0.0, 150.0],
+        pb::ForceFrame::World,
+        0.1,
+    ))
+    .await;
     assert!(!held.reaction(2).await.unwrap().continuation.is_empty());
 }

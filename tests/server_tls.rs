@@ -198,13 +198,20 @@ async fn mutual_tls_refuses_clients_without_a_certificate_from_the_client_ca() {
     assert!(!sess.reaction(1).await.unwrap().continuation.is_empty());
 
     // No certificate, or one from another CA: refused at the handshake.
-    assert!(!served(s.addr, &server_ca, None).await, "a client without a certificate was served");
+    assert!(
+        !served(s.addr, &server_ca, None).await,
+        "a client without a certificate was served"
+    );
     assert!(
         !served(s.addr, &server_ca, Some((&bad_cert, &bad_key))).await,
         "a certificate from an unknown CA was served"
     );
     // Even the probes want a certificate: a raw HTTP/1.1 request on the TLS port gets nothing.
-    assert!(recoil::server::testing::http_get(s.addr, "/healthz").await.is_err());
+    assert!(
+        recoil::server::testing::http_get(s.addr, "/healthz")
+            .await
+            .is_err()
+    );
 
     // The client CA reloads with the certificate: after it, the strangers' CA is the one
     // trusted, and the session opened before goes on.
@@ -230,6 +237,12 @@ async fn mutual_tls_refuses_clients_without_a_certificate_from_the_client_ca() {
     let mut no_tls = c.tls.clone();
     no_tls.cert = Default::default();
     no_tls.key = Default::default();
-    let e = recoil::server::tls::Tls::from_config(&no_tls).err().unwrap().to_string();
-    assert!(e.contains("tls.client_ca needs tls.cert and tls.key"), "{e}");
+    let e = recoil::server::tls::Tls::from_config(&no_tls)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        e.contains("tls.client_ca needs tls.cert and tls.key"),
+        "{e}"
+    );
 }

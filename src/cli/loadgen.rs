@@ -392,7 +392,11 @@ async fn soak_reports(args: &Args, stats: &Stats, start: Instant) {
         let (p50, p99) = {
             let mut w = stats.window.lock().await;
             let q = |q: f64| w.value_at_quantile(q) as f64 / 1000.0;
-            let r = if w.is_empty() { (f64::NAN, f64::NAN) } else { (q(0.5), q(0.99)) };
+            let r = if w.is_empty() {
+                (f64::NAN, f64::NAN)
+            } else {
+                (q(0.5), q(0.99))
+            };
             w.reset();
             r
         };
@@ -467,7 +471,6 @@ async fn one_session(
     i: usize,
     end: Instant,
 ) -> Result<(), tonic::Status> {
-    let frames = &source.frames;
     let (mut s, _) =
         SessionClient::open_with_token(&mut c, source.open.clone(), args.token.as_deref()).await?;
     stats.open.fetch_add(1, Ordering::Relaxed);

@@ -23,7 +23,11 @@ pub fn router(shared: Arc<Shared>, with_admin: bool) -> Router {
     let r = Router::new()
         .route("/healthz", get(|| async { "ok\n" }))
         .route("/readyz", get(readyz));
-    let r = if with_admin { r.merge(admin_routes()) } else { r };
+    let r = if with_admin {
+        r.merge(admin_routes())
+    } else {
+        r
+    };
     r.route("/api/v1/skeletons", get(kinds))
         .route("/api/v1/skeletons/{topology}", get(skeleton))
         .route("/api/v1/clips", get(clips))
