@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Seeds fuzz/corpus/ from the shared captures and the sample manifest: each BVH family's
-# hierarchy with its first frames only (a few KB each, so nothing large is committed), one of
-# them gzip-compressed, and config/mocap-sample.toml. The session seeds are written by the
-# session target itself from the real clips (RECOIL_FUZZ_SEEDS, see fuzz_targets/session.rs).
+# hierarchy with its first frames only (a few KB each), one of them gzip-compressed, and
+# config/mocap-sample.toml; then the session seeds, which the session target writes itself from
+# the real clips (RECOIL_FUZZ_SEEDS, see fuzz_targets/session.rs). The corpus is not committed
+# (the captures stay out of the repository): run this first. Needs cargo-fuzz and nightly.
 set -euo pipefail
 cd "$(dirname "$0")"
 mocap="${RECOIL_MOCAP_DIR:-../../shared/mocap}"
@@ -22,4 +23,6 @@ gzip -9 -c corpus/bvh/02_01-head.bvh > corpus/bvh/02_01-head.bvh.gz
 cp ../config/mocap-sample.toml corpus/manifest/mocap-sample.toml
 # The first entries alone: a small manifest that still holds every table kind.
 head -c 2000 ../config/mocap-sample.toml > corpus/manifest/mocap-sample-head.toml
+RECOIL_MOCAP_DIR="$mocap" RECOIL_FUZZ_SEEDS=corpus/session \
+  cargo +nightly fuzz run session -s none -- -runs=1 >/dev/null 2>&1
 ls -l corpus/*

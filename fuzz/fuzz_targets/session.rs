@@ -29,6 +29,7 @@ const MAX_REACTIONS: usize = 2;
 
 struct World {
     engine: Engine,
+    resolver: recoil::server::skeletons::Resolver,
     topology: String,
     clip_ids: Vec<i64>,
 }
@@ -42,6 +43,7 @@ fn world() -> &'static World {
         let clip_ids = index.clips.iter().map(|c| c.id).collect();
         let w = World {
             engine: Engine::new(Arc::new(IndexHandle::new(index)), Default::default()),
+            resolver: Default::default(),
             topology,
             clip_ids,
         };
@@ -74,7 +76,9 @@ fn apply(w: &World, st: &mut State, m: pb::ClientMessage) -> Result<(), Status> 
             }
             let (mass, height) = convert::body(&o)?;
             if let Some(s) = &o.skeleton {
-                convert::skeleton_from_pb(s).map_err(Status::invalid_argument)?;
+                // A client skeleton of its own: checked and mapped onto the database's kinds
+                // (what `open` does); the session then goes on with the named kind.
+                w.resolver.resolve(s, &index)?;
             }
             let session = w
                 .engine
@@ -118,7 +122,7 @@ fn apply(w: &World, st: &mut State, m: pb::ClientMessage) -> Result<(), Status> 
             if !*has_motion {
                 return Err(Status::invalid_argument("perturb sent before any pose or playhead"));
             }
-            recoil::engine::validate_perturbation(&pert, session.body.mass)
+            recoil::engine::validate_perturbation(&pert, session.body.total_mass)
                 .map_err(convert::engine_status)?;
             if *reactions >= MAX_REACTIONS {
                 return Ok(());
