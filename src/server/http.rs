@@ -38,6 +38,22 @@ pub fn router(shared: Arc<Shared>, with_admin: bool) -> Router {
         .with_state(shared)
 }
 
+/// Unknown paths on the shared port: gRPC's UNIMPLEMENTED for gRPC calls (what tonic's own
+/// fallback answers), a plain 404 for HTTP (tonic's answers 200 with a gRPC status, which made
+/// `/metrics` look served on the main port when `server.admin_listen` had moved it).
+pub(crate) async fn not_found(req: axum::extract::Request) -> axum::response::Response {
+    use axum::response::IntoResponse as _;
+    let grpc = req
+        .headers()
+        .get(axum::http::header::CONTENT_TYPE)
+        .is_some_and(|v| v.as_bytes().starts_with(b"application/grpc"));
+    if grpc {
+        tonic::Status::unimplemented(format!("no method {}", req.uri().path())).into_http()
+    } else {
+        (axum::http::StatusCode::NOT_FOUND, "not found\n").into_response()
+    }
+}
+
 /// `/metrics` and `/admin/*` alone, for `server.admin_listen`.
 pub fn admin_router(shared: Arc<Shared>) -> Router {
     admin_routes().with_state(shared)

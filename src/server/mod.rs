@@ -277,7 +277,7 @@ impl Server {
         let mut app = if http_listener.is_some() {
             app
         } else {
-            app.merge(http_app.clone()).fallback(not_found)
+            app.merge(http_app.clone()).fallback(http::not_found)
         };
         let mut http_app = http_app;
         let tokens = &self.config.auth.tokens_file;
@@ -364,22 +364,6 @@ pub async fn run(
     Server::new(index, config)
         .run(listener, http_listener, shutdown)
         .await
-}
-
-/// Unknown paths on the shared port: gRPC's UNIMPLEMENTED for gRPC calls (what tonic's own
-/// fallback answers), a plain 404 for HTTP (tonic's answers 200 with a gRPC status, which made
-/// `/metrics` look served on the main port when `server.admin_listen` had moved it).
-async fn not_found(req: axum::extract::Request) -> axum::response::Response {
-    use axum::response::IntoResponse as _;
-    let grpc = req
-        .headers()
-        .get(axum::http::header::CONTENT_TYPE)
-        .is_some_and(|v| v.as_bytes().starts_with(b"application/grpc"));
-    if grpc {
-        tonic::Status::unimplemented(format!("no method {}", req.uri().path())).into_http()
-    } else {
-        (axum::http::StatusCode::NOT_FOUND, "not found\n").into_response()
-    }
 }
 
 /// Resolves once shutdown has been signalled.
