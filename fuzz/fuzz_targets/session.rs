@@ -94,15 +94,33 @@ fn apply(w: &World, st: &mut State, m: pb::ClientMessage) -> Result<(), Status> 
             };
             Ok(())
         }
-        (State::Unopened, Some(_)) => Err(Status::invalid_argument("the first message must be open")),
+        (State::Unopened, Some(_)) => {
+            Err(Status::invalid_argument("the first message must be open"))
+        }
         (State::Open { .. }, Some(In::Open(_))) => Err(Status::invalid_argument("open sent twice")),
-        (State::Open { session, joints, last_time, has_motion, .. }, Some(In::Pose(p))) => {
+        (
+            State::Open {
+                session,
+                joints,
+                last_time,
+                has_motion,
+                ..
+            },
+            Some(In::Pose(p)),
+        ) => {
             let pose = convert::pose(&p, *joints, *last_time)?;
             *last_time = Some(pose.time);
             *has_motion = true;
             session.push_pose(pose).map_err(convert::engine_status)
         }
-        (State::Open { session, has_motion, .. }, Some(In::Playhead(p))) => {
+        (
+            State::Open {
+                session,
+                has_motion,
+                ..
+            },
+            Some(In::Playhead(p)),
+        ) => {
             let id = w.clip_ids[(p.clip_id.rem_euclid(8) as usize) % w.clip_ids.len().max(1)];
             let id = if p.clip_id < 8 { id } else { p.clip_id };
             let Some(pos) = index.clips.iter().position(|c| c.id == id) else {
@@ -117,10 +135,20 @@ fn apply(w: &World, st: &mut State, m: pb::ClientMessage) -> Result<(), Status> 
                 .set_playhead(pos, p.time as f32, index.clips.len())
                 .map_err(convert::engine_status)
         }
-        (State::Open { session, has_motion, reactions, .. }, Some(In::Perturb(p))) => {
+        (
+            State::Open {
+                session,
+                has_motion,
+                reactions,
+                ..
+            },
+            Some(In::Perturb(p)),
+        ) => {
             let pert = convert::perturbation(&p, &session.skeleton)?;
             if !*has_motion {
-                return Err(Status::invalid_argument("perturb sent before any pose or playhead"));
+                return Err(Status::invalid_argument(
+                    "perturb sent before any pose or playhead",
+                ));
             }
             recoil::engine::validate_perturbation(&pert, session.body.total_mass)
                 .map_err(convert::engine_status)?;
@@ -128,11 +156,17 @@ fn apply(w: &World, st: &mut State, m: pb::ClientMessage) -> Result<(), Status> 
                 return Ok(());
             }
             *reactions += 1;
-            let r = w.engine.react(session, &pert).map_err(convert::engine_status)?;
+            let r = w
+                .engine
+                .react(session, &pert)
+                .map_err(convert::engine_status)?;
             // What the server streams back: every frame finite.
             for f in &r.continuation {
                 assert!(f.root.is_finite(), "a continuation root is not finite");
-                assert!(f.rotations.iter().all(|q| q.is_finite()), "a rotation is not finite");
+                assert!(
+                    f.rotations.iter().all(|q| q.is_finite()),
+                    "a rotation is not finite"
+                );
             }
             Ok(())
         }
@@ -199,13 +233,19 @@ fn write_seeds(w: &World, dir: &std::path::Path) {
             vec![
                 open(1.7),
                 pb::ClientMessage {
-                    msg: Some(In::Playhead(pb::Playhead { clip_id: n as i64, time: 1.0 })),
+                    msg: Some(In::Playhead(pb::Playhead {
+                        clip_id: n as i64,
+                        time: 1.0,
+                    })),
                 },
                 push(2, pb::Exertion::LeftShoulder, -120.0),
             ],
         ));
     }
-    seeds.push(("early-push".into(), vec![open(1.8), push(3, pb::Exertion::Waist, 90.0)]));
+    seeds.push((
+        "early-push".into(),
+        vec![open(1.8), push(3, pb::Exertion::Waist, 90.0)],
+    ));
     for (name, msgs) in seeds {
         let mut bytes = Vec::new();
         for m in msgs {
