@@ -301,12 +301,16 @@ fn evaluation_covers_every_method_and_writes_a_table() {
     assert!(recoil::engine::eval::mean_mpjpe(&report, Method::Ours).is_finite());
     let md = to_markdown(&report, "three CMU walks");
     assert!(md.contains("| method |") && md.contains("three CMU walks"));
+    // One row per method in the first table (the per-kind table follows it).
     assert_eq!(
         md.lines()
-            .filter(|l| l.starts_with("| ") && !l.starts_with("| method"))
+            .skip_while(|l| !l.starts_with("| method"))
+            .skip(2)
+            .take_while(|l| l.starts_with("| "))
             .count(),
         Method::ALL.len()
     );
+    assert!(md.contains("| kind (a clip of it) |"), "{md}");
 }
 
 #[test]
