@@ -184,3 +184,58 @@ async fn soak_reports_every_interval_over_tls_with_a_token() {
     );
     assert!(all.contains("missing bearer token"), "{all}");
 }
+
+/// `--reconnect`: the server goes away under load (shutdown: every session ends UNAVAILABLE) and
+/// a new one starts on the same address; every session re-opens on it, re-sends its last second
+/// of poses and is answered again, and nothing is reported as an error.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn loadgen_reopens_its_sessions_when_the_server_comes_back() {
+    let mut config = Config::default();
+    config.server.shutdown_grace = 0.5;
+    let first = TestServer::start(small_index().await.unwrap(), config.clone())
+        .await
+        .unwrap();
+    let (addr, url) = (first.addr, first.url());
+    let run = tokio::task::spawn_blocking(move || {
+        std::process::Command::new(env!("CARGO_BIN_EXE_recoil"))
+            .args([
+                "loadgen",
+                "--addr",
+                &url,
+                "--sessions",
+                "4",
+                "--duration",
+                "6",
+            ])
+            .args(["--ramp", "0.2", "--perturb-every", "0.5", "--reconnect"])
+            .output()
+            .unwrap()
+    });
+    tokio::time::sleep(std::time::Duration::from_millis(1500)).await;
+    first.shutdown().await.unwrap();
+    let _second = TestServer::start_at(small_index().await.unwrap(), config, addr)
+        .await
+        .unwrap();
+    let out = run.await.unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("errors: 0"), "{text}");
+    let reopened: u64 = text
+        .lines()
+        .find_map(|l| l.strip_prefix("re-opened: "))
+        .and_then(|r| r.split_whitespace().next()?.parse().ok())
+        .expect("a re-opened line");
+    assert!(reopened >= 4, "{text}");
+    assert!(text.contains("Unavailable: server shutting down"), "{text}");
+    // Pushes were answered after the restart too: more than the first 1.5 s could hold.
+    let answered: u64 = text
+        .lines()
+        .find_map(|l| l.split("answered: ").nth(1))
+        .and_then(|r| r.split(';').next()?.trim().parse().ok())
+        .unwrap();
+    assert!(answered > 4 * 3, "{text}");
+}

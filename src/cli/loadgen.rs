@@ -85,6 +85,13 @@ pub struct Args {
     /// Bearer token sent with every call (auth.tokens_file on the server).
     #[arg(long, env = "RECOIL_TOKEN", hide_env_values = true)]
     pub token: Option<String>,
+    /// Re-open a session that ends with a status a client should retry (UNAVAILABLE,
+    /// CANCELLED, RESOURCE_EXHAUSTED with a retry hint, a proxy's h2 protocol error): after a
+    /// backoff of 50 ms doubling up to 2 s with ±50 % jitter (at least the server's retry hint),
+    /// re-sending the last second of poses first. Re-opened sessions are reported apart, not
+    /// as errors.
+    #[arg(long)]
+    pub reconnect: bool,
 }
 
 impl Args {
@@ -131,6 +138,11 @@ struct Stats {
     /// Sessions open now (opened and not ended).
     open: AtomicU64,
     error_count: AtomicU64,
+    /// Sessions re-opened (`--reconnect`), the statuses that ended them, and how long each was
+    /// out (lost to re-opened).
+    reconnects: AtomicU64,
+    retried: Mutex<HashMap<String, u64>>,
+    outage: Mutex<Histogram<u64>>,
 }
 
 /// Refuses any address that is not loopback.
@@ -292,6 +304,9 @@ async fn load(args: Args) -> anyhow::Result<Figures> {
         errors: Mutex::new(HashMap::new()),
         open: AtomicU64::new(0),
         error_count: AtomicU64::new(0),
+        reconnects: AtomicU64::new(0),
+        retried: Mutex::new(HashMap::new()),
+        outage: Mutex::new(hist()),
     });
     let rss0 = args.server_pid.and_then(rss_kib);
     let cpu0 = args.server_pid.and_then(cpu_seconds);
@@ -471,15 +486,75 @@ async fn one_session(
     i: usize,
     end: Instant,
 ) -> Result<(), tonic::Status> {
-    let (mut s, _) =
-        SessionClient::open_with_token(&mut c, source.open.clone(), args.token.as_deref()).await?;
-    stats.open.fetch_add(1, Ordering::Relaxed);
-    let r = stream(&mut s, source, stats, args, i, end).await;
-    stats.open.fetch_sub(1, Ordering::Relaxed);
-    r
+    // Poses sent so far, kept across re-opens; when the session was lost and at which attempt.
+    let mut n = 0u64;
+    let mut lost: Option<Instant> = None;
+    let mut attempt = 0u32;
+    loop {
+        let retry = |st: &tonic::Status| {
+            args.reconnect && client::retryable(st) && Instant::now() + backoff(st, 0) < end
+        };
+        let mut s = match SessionClient::open_with_token(
+            &mut c,
+            source.open.clone(),
+            args.token.as_deref(),
+        )
+        .await
+        {
+            Ok((s, _)) => s,
+            Err(st) if retry(&st) => {
+                lost.get_or_insert_with(Instant::now);
+                tokio::time::sleep(backoff(&st, attempt)).await;
+                attempt += 1;
+                continue;
+            }
+            Err(st) => return Err(st),
+        };
+        if let Some(t) = lost.take() {
+            stats.reconnects.fetch_add(1, Ordering::Relaxed);
+            let _ = stats
+                .outage
+                .lock()
+                .await
+                .record(t.elapsed().as_micros() as u64);
+        }
+        attempt = 0;
+        stats.open.fetch_add(1, Ordering::Relaxed);
+        let r = stream(&mut s, source, stats, args, i, end, &mut n).await;
+        stats.open.fetch_sub(1, Ordering::Relaxed);
+        match r {
+            Err(st) if retry(&st) => {
+                *stats
+                    .retried
+                    .lock()
+                    .await
+                    .entry(format!("{:?}: {}", st.code(), st.message()))
+                    .or_default() += 1;
+                lost = Some(Instant::now());
+                tokio::time::sleep(backoff(&st, attempt)).await;
+                attempt += 1;
+            }
+            r => return r,
+        }
+    }
+}
+
+/// How long to wait before re-opening after `st` at retry `attempt` (0 first): 50 ms doubling up
+/// to 2 s, ±50 % jitter, and never less than the server's retry hint.
+fn backoff(st: &tonic::Status, attempt: u32) -> Duration {
+    let base = (0.05 * 2f64.powi(attempt.min(6) as i32)).min(2.0);
+    let jittered = base * (0.5 + rand::random::<f64>());
+    let hint = st
+        .metadata()
+        .get("grpc-retry-pushback-ms")
+        .and_then(|v| v.to_str().ok()?.parse::<u64>().ok())
+        .map_or(0.0, |ms| ms as f64 / 1000.0);
+    Duration::from_secs_f64(jittered.max(hint))
 }
 
 /// The writer and reader loops of one open session.
+/// `n` counts the poses sent, across re-opens: a re-opened session first gets the last second
+/// of them again, so the server has a history to push from.
 async fn stream(
     s: &mut SessionClient,
     source: &Source,
@@ -487,6 +562,7 @@ async fn stream(
     args: &Args,
     i: usize,
     end: Instant,
+    n: &mut u64,
 ) -> Result<(), tonic::Status> {
     let frames = &source.frames;
     let period = Duration::from_secs_f64(1.0 / args.rate);
@@ -496,22 +572,29 @@ async fn stream(
     let mut tick = tokio::time::interval(period);
     let mut sent: HashMap<u64, Instant> = HashMap::new();
     let mut got_first: HashMap<u64, bool> = HashMap::new();
-    let (mut n, mut event) = (0u64, 0u64);
+    let pose = |k: u64| {
+        let mut p = frames[(k as usize * step) % frames.len()].clone();
+        p.time = k as f64 / args.rate;
+        p
+    };
+    for k in n.saturating_sub(args.rate.ceil() as u64)..*n {
+        s.send(In::Pose(pose(k))).await;
+    }
+    let mut event = 0u64;
     loop {
+        let n_now = *n;
         tokio::select! {
             _ = tick.tick() => {
                 if Instant::now() >= end { break; }
-                let mut p = frames[(n as usize * step) % frames.len()].clone();
-                p.time = n as f64 / args.rate;
-                s.send(In::Pose(p)).await;
+                s.send(In::Pose(pose(n_now))).await;
                 stats.poses.fetch_add(1, Ordering::Relaxed);
-                if n % every == phase && n > 0 {
+                if n_now % every == phase && n_now > 0 {
                     event += 1;
                     sent.insert(event, Instant::now());
                     s.send(client::perturb(event, pb::Exertion::Back, [0.0, 0.0, -200.0], pb::ForceFrame::Heading, 0.1)).await;
                     stats.events.fetch_add(1, Ordering::Relaxed);
                 }
-                n += 1;
+                *n += 1;
             }
             m = s.next() => match m? {
                 None => return Ok(()),
@@ -595,6 +678,19 @@ async fn report(
             "server CPU: {c:.1} s over {elapsed:.1} s of load ({:.2} cores)",
             c / elapsed
         );
+    }
+    if args.reconnect {
+        let out = s.outage.lock().await;
+        println!(
+            "re-opened: {} sessions; out for p50={:.1} ms p99={:.1} ms max={:.1} ms (lost to open again)",
+            s.reconnects.load(Ordering::Relaxed),
+            ms(&out, 0.5),
+            ms(&out, 0.99),
+            out.max() as f64 / 1000.0
+        );
+        for (e, n) in s.retried.lock().await.iter() {
+            println!("  {n} x {e}");
+        }
     }
     let total_errors: u64 = errors.values().sum();
     println!("errors: {total_errors}");

@@ -141,15 +141,23 @@ pub struct TestServer {
 impl TestServer {
     /// Starts a server over `index` with `config` (its listen address is ignored).
     pub async fn start(index: Index, config: Config) -> anyhow::Result<Self> {
-        Self::start_server(index, config, None).await
+        Self::start_server(index, config, None, "127.0.0.1:0".parse()?).await
+    }
+
+    /// [`TestServer::start`] on a given loopback address (a server restarted where another
+    /// one ran, for clients that reconnect).
+    pub async fn start_at(index: Index, config: Config, addr: SocketAddr) -> anyhow::Result<Self> {
+        anyhow::ensure!(addr.ip().is_loopback(), "tests listen on loopback only");
+        Self::start_server(index, config, None, addr).await
     }
 
     async fn start_server(
         index: Index,
         config: Config,
         sha256: Option<String>,
+        at: SocketAddr,
     ) -> anyhow::Result<Self> {
-        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
+        let listener = tokio::net::TcpListener::bind(at).await?;
         let addr = listener.local_addr()?;
         let admin = match config.admin_addr()? {
             Some(a) => Some(tokio::net::TcpListener::bind(a).await?),
@@ -190,7 +198,7 @@ impl TestServer {
         let index = crate::store::load::load_index(&pool).await;
         pool.close().await;
         let sha256 = super::snapshot::verified_sha256(db).await?;
-        Self::start_server(index?, config, Some(sha256)).await
+        Self::start_server(index?, config, Some(sha256), "127.0.0.1:0".parse()?).await
     }
 
     /// `http://127.0.0.1:PORT`.
