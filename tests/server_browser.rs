@@ -1,7 +1,8 @@
 //! The viewer page in real headless Chromium: `recoil serve` on 127.0.0.1:0 over the small
 //! database, then tests/browser/viewer.py (Playwright, pointed at the system Chromium) loads the
 //! page (auth on: without a token it must show its token form, with one it works), plays a
-//! clip, pushes and checks the reply, the canvas and the plots. It prints the
+//! clip, pushes and checks the reply, the canvas and the plots; then gives the page a capture of
+//! another skeleton family (Z-up, inches) and checks it plays and is pushed on its own skeleton. It prints the
 //! measured draw rate and push latency; nothing here asserts a time.
 //!
 //! Without Chromium or python3 the test says SKIPPED and passes, except under CI (`CI` set),
@@ -94,10 +95,15 @@ async fn the_viewer_plays_a_clip_and_draws_a_push_in_chromium() {
         .map(std::path::PathBuf::from)
         .unwrap_or_else(|| Path::new(env!("CARGO_TARGET_TMPDIR")).join("browser-venv"));
     let shots = std::env::var("RECOIL_SCREENSHOTS").ok();
+    let own = recoil::mocap::data_dir()
+        .expect("shared mocap (set RECOIL_MOCAP_DIR)")
+        .join("animdrawings/walk/walk.bvh");
     let out = tokio::task::spawn_blocking(move || {
         let mut cmd = Command::new("python3");
         cmd.arg(format!("{root}/tests/browser/viewer.py"))
             .args(["--url", &format!("http://{addr}"), "--token", &token])
+            .arg("--own-bvh")
+            .arg(&own)
             .env("RECOIL_PY_VENV", venv);
         if let Some(s) = shots {
             cmd.args(["--screenshots", &s]);
@@ -136,4 +142,8 @@ async fn the_viewer_plays_a_clip_and_draws_a_push_in_chromium() {
         "{summary}"
     );
     assert!(summary["plots"]["bars"].as_u64().unwrap() > 0, "{summary}");
+    // The own capture's reply is on the file's skeleton (the script checks each frame).
+    let own = &summary["own_capture"];
+    assert!(own["continuation"].as_u64().unwrap() > 0, "{summary}");
+    assert!(own["joints"].as_u64().unwrap() > 0, "{summary}");
 }

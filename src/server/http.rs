@@ -2,19 +2,20 @@
 //! (Prometheus), `POST /admin/reload` (the database file again, see [`super::snapshot`]), a small
 //! JSON API mirroring the listing calls under `/api/v1`, the `Session` stream over a WebSocket
 //! at `/api/v1/session` (see [`super::ws`]), and the viewer page at `/` with what it draws
-//! (see [`super::web`] and [`super::plots`]).
+//! (see [`super::web`] and [`super::plots`]), a capture of the caller's own skeleton included
+//! (`POST /api/v1/bvh`, [`super::import`]).
 
 use std::collections::HashMap;
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
 
-use axum::extract::{Path, Query, State};
+use axum::extract::{DefaultBodyLimit, Path, Query, State};
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use axum::{Json, Router};
 
-use super::{Shared, catalog, plots, web, ws};
+use super::{Shared, catalog, import, plots, web, ws};
 use crate::labels::MotionType;
 
 /// The HTTP routes; `with_admin` = also `/metrics` and `/admin/*` (false when
@@ -33,6 +34,10 @@ pub fn router(shared: Arc<Shared>, with_admin: bool) -> Router {
         .route("/api/v1/clips", get(clips))
         .route("/api/v1/clips/{id}/frames", get(plots::frames))
         .route("/api/v1/trace", post(plots::trace))
+        .route(
+            "/api/v1/bvh",
+            post(import::import).layer(DefaultBodyLimit::max(import::MAX_BVH_BYTES)),
+        )
         .route("/api/v1/session", get(ws::upgrade))
         .merge(web::router())
         .with_state(shared)

@@ -18,6 +18,7 @@ pub mod convert;
 pub mod data;
 mod grpc;
 mod http;
+mod import;
 pub mod limits;
 mod listen;
 pub mod outbox;

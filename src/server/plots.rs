@@ -65,7 +65,8 @@ fn protobuf(bytes: Vec<u8>) -> Response {
 
 /// `POST /api/v1/trace?topology=T[&mass=KG&height=M]`: per-joint angular momentum (heading
 /// frame, 1/6 s samples) and the COM path of the posted poses, for a body of `mass` kg and
-/// `height` m (0 or absent: 70 kg, 1.78 m). Poses are validated as session poses are.
+/// `height` m (0 or absent: 70 kg, 1.78 m). `T` is a database kind, or `client:HASH` for a
+/// skeleton posted to `/api/v1/bvh`. Poses are validated as session poses are.
 pub async fn trace(
     State(s): State<Arc<Shared>>,
     Query(q): Query<HashMap<String, String>>,
@@ -98,11 +99,18 @@ fn trace_of(
     body: &[u8],
 ) -> Result<trace::Trace, Response> {
     let topology = q.get("topology").map(String::as_str).unwrap_or("");
-    let index = s.index();
-    let skel = index.skeletons.get(topology).cloned().ok_or_else(|| {
+    let skel = match topology.strip_prefix("client:") {
+        // A skeleton posted to /api/v1/bvh (or opened with), while the server keeps its mapping.
+        Some(hash) => s.snapshot().skeletons.get(hash).map(|r| r.client.clone()),
+        None => s.index().skeletons.get(topology).cloned(),
+    }
+    .ok_or_else(|| {
         (
             StatusCode::NOT_FOUND,
-            format!("topology {topology:?} is not a skeleton kind of the database\n"),
+            format!(
+                "topology {topology:?} is not a skeleton kind of the database nor a client \
+                 skeleton it knows (post the file to /api/v1/bvh again)\n"
+            ),
         )
             .into_response()
     })?;

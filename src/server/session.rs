@@ -9,7 +9,8 @@
 //! The task ends, freeing the session's slot at once, when the client goes away (its half of
 //! the stream errors or the response stream is dropped), on the idle timeout, on a bad message
 //! (INVALID_ARGUMENT) or a broken limit (RESOURCE_EXHAUSTED), and on server shutdown
-//! (UNAVAILABLE). A client that half-closes gets its pending reactions first, then OK.
+//! (UNAVAILABLE, once the pushes already read are answered). A client that half-closes gets its
+//! pending reactions first, then OK.
 //!
 //! Overload: a push past `limits.max_pushes_in_flight` (across the server) is shed at once,
 //! ending its session with RESOURCE_EXHAUSTED and a retry hint; replies go through a bounded
@@ -321,18 +322,27 @@ impl Driver {
         let mut job: Option<Job> = None;
         let mut out: Option<Outgoing> = None;
         let mut client_done = false;
+        // Shutdown: the pushes already read are answered to their last frame (within the
+        // server's grace period), nothing more is read, then the stream ends UNAVAILABLE, so a
+        // client re-opening elsewhere has lost no reply.
+        let mut stopping = false;
         let mut last_activity = Instant::now();
         loop {
-            if client_done && job.is_none() && out.is_none() && self.queued.is_empty() {
+            let quiet = job.is_none() && out.is_none() && self.queued.is_empty();
+            if quiet && client_done {
                 return Ok(());
+            }
+            if quiet && stopping {
+                return Err(Status::unavailable("server shutting down"));
             }
             if job.is_none() {
                 job = self.start_next();
             }
             let due = out.as_ref().map(Outgoing::due);
+            let reading = !client_done && !stopping;
             tokio::select! {
                 biased;
-                _ = super::stopped(shutdown.clone()) => return Err(Status::unavailable("server shutting down")),
+                _ = super::stopped(shutdown.clone()), if !stopping => stopping = true,
                 _ = self.tx.closed() => return Ok(()),
                 r = join(&mut job) => {
                     let j = job.take().expect("a finished job");
@@ -352,7 +362,7 @@ impl Driver {
                     }
                     last_activity = Instant::now();
                 }
-                m = message(inbound), if !client_done => match m {
+                m = message(inbound), if reading => match m {
                     Ok(Some(m)) => { last_activity = Instant::now(); self.handle(m, job.is_some())?; }
                     Ok(None) => client_done = true,
                     Err(_) if self.tx.is_closed() => return Ok(()),
@@ -361,7 +371,7 @@ impl Driver {
                     }
                     Err(st) => return Err(st),
                 },
-                _ = sleep_until(last_activity + idle), if !client_done => {
+                _ = sleep_until(last_activity + idle), if reading => {
                     return Err(Status::deadline_exceeded(format!("no message for {} s (idle timeout)", idle.as_secs_f64())));
                 }
             }

@@ -138,6 +138,15 @@ impl Resolver {
         c.insert(hash, (tick, r.clone()));
         Ok(r)
     }
+
+    /// A skeleton mapped before, by its hash (`SkeletonMapping.skeleton_hash`), while cached.
+    pub fn get(&self, hash: &str) -> Option<Arc<Resolved>> {
+        self.cache
+            .lock()
+            .expect("cache lock")
+            .get(hash)
+            .map(|(_, r)| r.clone())
+    }
 }
 
 fn invalid(m: impl Into<String>) -> Status {

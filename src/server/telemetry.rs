@@ -20,6 +20,9 @@ const BUCKETS: &[f64] = &[
     1.0,
 ];
 
+/// How often histogram samples are folded into their buckets.
+const UPKEEP: std::time::Duration = std::time::Duration::from_secs(5);
+
 /// The process's Prometheus handle, installing the recorder the first time. If another recorder
 /// was installed first, metrics go there and this handle renders an empty page.
 pub fn handle() -> PrometheusHandle {
@@ -32,6 +35,17 @@ pub fn handle() -> PrometheusHandle {
             let handle = recorder.handle();
             let _ = metrics::set_global_recorder(recorder);
             describe();
+            // Histogram samples wait in the recorder until they are folded into their buckets;
+            // without this, a server nobody scrapes grows by every sample it records.
+            let h = handle.clone();
+            let _ = std::thread::Builder::new()
+                .name("recoil-metrics-upkeep".into())
+                .spawn(move || {
+                    loop {
+                        std::thread::sleep(UPKEEP);
+                        h.run_upkeep();
+                    }
+                });
             handle
         })
         .clone()

@@ -269,6 +269,15 @@ pub async fn http_post_bearer(
     .await
 }
 
+/// A minimal HTTP/1.1 POST of `body`: status code and body (as text).
+pub async fn http_post_body(
+    addr: SocketAddr,
+    path: &str,
+    body: &[u8],
+) -> anyhow::Result<(u16, String)> {
+    http_request_body(addr, "POST", path, "", body).await
+}
+
 async fn http_request(addr: SocketAddr, method: &str, path: &str) -> anyhow::Result<(u16, String)> {
     http_request_with(addr, method, path, "").await
 }
@@ -279,12 +288,24 @@ async fn http_request_with(
     path: &str,
     headers: &str,
 ) -> anyhow::Result<(u16, String)> {
+    http_request_body(addr, method, path, headers, &[]).await
+}
+
+async fn http_request_body(
+    addr: SocketAddr,
+    method: &str,
+    path: &str,
+    headers: &str,
+    body: &[u8],
+) -> anyhow::Result<(u16, String)> {
     use tokio::io::{AsyncReadExt, AsyncWriteExt};
     let mut s = tokio::net::TcpStream::connect(addr).await?;
     let req = format!(
-        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\n{headers}Content-Length: 0\r\nConnection: close\r\n\r\n"
+        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\n{headers}Content-Length: {}\r\nConnection: close\r\n\r\n",
+        body.len()
     );
     s.write_all(req.as_bytes()).await?;
+    s.write_all(body).await?;
     let mut buf = Vec::new();
     s.read_to_end(&mut buf).await?;
     let text = String::from_utf8_lossy(&buf).into_owned();

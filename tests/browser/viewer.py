@@ -10,7 +10,9 @@ timestamps) and push -> first reply latency and prints them; asserts no timing.
     python3 tests/browser/viewer.py --url http://127.0.0.1:PORT [--screenshots docs/] [--token T]
 
 With --token (a server with auth.tokens_file set), a first page without the token must show the
-token form, and the whole run then goes through `/#token=T`.
+token form, and the whole run then goes through `/#token=T`. With --own-bvh FILE, the file is
+then given to the page's file input as a user would: the page must play it on its own skeleton,
+stream its poses, and a push on it must come back on that skeleton.
 
 Prints one JSON summary line last; exits 0 when every check passed. If Playwright is missing it
 creates a venv (RECOIL_PY_VENV, default $TMPDIR/recoil-browser-venv), pip-installs it there and
@@ -101,7 +103,53 @@ def asks_for_token(browser, url, check):
     page.close()
 
 
-def run(url, shots, token=None):
+def own_capture(page, path, check, shots=None):
+    """The user's own BVH: read by the server, played on its skeleton, pushed."""
+    old = page.evaluate("window.recoil.sessionId")
+    page.wait_for_function("window.recoil.mode === 'clip'", timeout=REPLY_MS)
+    page.set_input_files("#bvh", path)
+    try:
+        page.wait_for_function("(old) => window.recoil.clip && window.recoil.clip.own && window.recoil.trace "
+                               "&& window.recoil.sessionId && window.recoil.sessionId !== old",
+                               arg=old, timeout=LOAD_MS)
+    except Exception as e:  # noqa: BLE001 - reported as a failure
+        check(False, f"the page did not play {path} on its own skeleton: {e}; "
+                     f"status {page.text_content('#status')!r}")
+        return None
+    joints = page.evaluate("window.recoil.skeleton.joints.length")
+    info = page.text_content("#clip-info")
+    check("mapped onto" in info, f"the mapping is not shown: {info!r}")
+    sent = page.evaluate("window.recoil.posesSent")
+    page.wait_for_timeout(1200)
+    streamed = page.evaluate("window.recoil.posesSent") - sent
+    check(streamed > 10, f"only {streamed} poses streamed in 1.2 s")
+    before = canvas_pixels(page)
+    last = page.evaluate("window.recoil.eventId")
+    set_range(page, "angle", 90)
+    set_range(page, "force", 250)
+    page.click("#push")
+    try:
+        page.wait_for_function("(id) => window.recoil.reply && window.recoil.reply.id === id "
+                               "&& window.recoil.reply.done", arg=last + 1, timeout=REPLY_MS)
+    except Exception as e:  # noqa: BLE001 - reported as a failure
+        check(False, f"a push on the own capture got no whole reply: {e}; "
+                     f"errors {page.evaluate('window.recoil.errors')}")
+        return None
+    reply = page.evaluate("""() => { const r = window.recoil.reply; return {
+        continuation: r.continuation.length, total: r.total,
+        reply_joints: [...new Set(r.continuation.map((p) => p.rotations.length))],
+        clip: r.retrieval && r.retrieval.clip_name } }""")
+    check(reply["continuation"] > 0 and reply["continuation"] == reply["total"], f"own continuation: {reply}")
+    check(reply["reply_joints"] == [joints], f"the reply is not on the file's {joints} joints: {reply}")
+    page.wait_for_function("window.recoil.plots.bars > 0", timeout=REPLY_MS)
+    if shots:
+        page.screenshot(path=os.path.join(shots, "viewer-own-capture.png"))
+    diff = difference(before, canvas_pixels(page))
+    check(diff > 0.001, f"the canvas did not change after the push on the own capture ({diff:.4f})")
+    return {"file": os.path.basename(path), "joints": joints, "poses_streamed_1_2s": streamed, **reply}
+
+
+def run(url, shots, token=None, own_bvh=None):
     from playwright.sync_api import sync_playwright
 
     failures, console_errors = [], []
@@ -199,6 +247,7 @@ def run(url, shots, token=None):
                       f"the drag did not aim the push: {dragged}")
             except Exception as e:  # noqa: BLE001 - reported as a failure
                 check(False, f"a drag on the character sent no push: {e}")
+        own = own_capture(page, own_bvh, check, shots) if own_bvh else None
         errors = page.evaluate("window.recoil.errors")
         check(not errors, f"page errors: {errors}")
         check(not console_errors, f"console errors: {console_errors}")
@@ -212,6 +261,7 @@ def run(url, shots, token=None):
         "second_push_to_first_drawn_ms": round(second.get("sendToDrawMs", -1), 2),
         "second_push_server_ms": round(server_us / 1000, 2),
         "dragged_push": dragged,
+        "own_capture": own,
         "failures": failures,
     }
 
@@ -222,11 +272,12 @@ def main():
     ap.add_argument("--screenshots", help="folder for before/after screenshots")
     ap.add_argument("--token", help="bearer token of a server with auth on: the page must ask for "
                     "one without it, and work with it")
+    ap.add_argument("--own-bvh", help="a BVH of another skeleton to give the page's file input")
     args = ap.parse_args()
     if not os.path.exists(CHROMIUM):
         sys.exit(f"no Chromium at {CHROMIUM} (apt-get install -y chromium)")
     ensure_playwright()
-    summary = run(args.url.rstrip("/"), args.screenshots, args.token)
+    summary = run(args.url.rstrip("/"), args.screenshots, args.token, args.own_bvh)
     print(json.dumps(summary))
     sys.exit(1 if summary["failures"] else 0)
 

@@ -1,7 +1,8 @@
-// The viewer: picks a stored clip, plays it on a capsule figure, sends pushes over the
-// WebSocket session and draws the reply as it streams (predicted frames as a ghost, the
-// continuation on the character, the unperturbed capture beside it), then plots the momenta
-// and the COM path. `window.recoil` exposes what the browser test reads.
+// The viewer: picks a stored clip (or reads the user's own BVH through the server, on its own
+// skeleton), plays it on a capsule figure, sends pushes over the WebSocket session and draws
+// the reply as it streams (predicted frames as a ghost, the continuation on the character, the
+// unperturbed capture beside it), then plots the momenta and the COM path. `window.recoil`
+// exposes what the browser test reads.
 
 import * as THREE from 'three';
 import { decode, encode, SCHEMA, MOTION, EXERTION, STRENGTH, DIRECTION } from './proto.js';
@@ -18,12 +19,15 @@ const WINDOW = 1.5;
 const HOLD = 0.8;
 /** Metres between the character and the unperturbed capture beside it. */
 const SIDE = new THREE.Vector3(1.2, 0, 0);
+/** Seconds between the poses a session on the user's own skeleton is sent. */
+const POSE_EVERY = 1 / 30;
 
 const state = {
   clips: [], clip: null, skeleton: null, frames: null, trace: null,
   mode: 'clip', clipStart: 0, clipTime: 0, framesDrawn: 0,
   reply: null, lastReply: null, eventId: 0, errors: [],
   latency: {}, plots: { bars: 0, comPoints: 0 }, meter: new FrameMeter(240),
+  own: null, posesSent: 0, lastPoseAt: -Infinity,
 };
 window.recoil = state;
 
@@ -97,14 +101,43 @@ async function selectClip(id) {
     fetchOk(`/api/v1/skeletons/${encodeURIComponent(clip.topology)}`).then((r) => r.json()),
     fetchOk(`/api/v1/clips/${id}/frames?step=${step}`).then((r) => r.arrayBuffer()),
   ]);
-  state.frames = decode(SCHEMA.ClipFrames, new Uint8Array(frames));
-  state.trace = await trace(clip, state.frames.frame_time, state.frames.poses);
-  const topologyChanged = state.skeleton?.topology !== skel.topology;
-  state.clip = clip;
-  state.skeleton = skel;
+  const decoded = decode(SCHEMA.ClipFrames, new Uint8Array(frames));
   $('clip-info').textContent = `${clip.motion}, ${clip.frames} frames at ${(1 / clip.frame_time).toFixed(0)} Hz, ` +
     `${clip.events} labelled pushes, skeleton ${skel.joints.length} joints`;
-  if (topologyChanged || !figures) {
+  await show(clip, skel, decoded);
+}
+
+/**
+ * The user's own capture: the file goes to the server, which reads it as it reads its own
+ * (naming, up axis and unit detected) and maps its skeleton; the session then opens on that
+ * skeleton and is streamed its poses, and the reply comes back on it.
+ */
+async function importBvh(file) {
+  status(`reading ${file.name}…`);
+  const body = await file.arrayBuffer();
+  const imp = await (await fetchOk(`/api/v1/bvh?name=${encodeURIComponent(file.name)}`, { method: 'POST', body })).json();
+  const m = imp.mapping;
+  const clip = {
+    id: 0, name: imp.name, topology: imp.skeleton.topology, motion: 'own capture', own: true,
+    frames: imp.poses.length, frame_time: imp.frame_time, duration: imp.poses.length * imp.frame_time,
+    events: 0, mass: 0, height: 0,
+  };
+  state.own = imp;
+  $('clip-info').textContent = `${imp.name}: your skeleton, ${imp.skeleton.joints.length} joints` +
+    `${imp.scale !== 1 ? ` (×${imp.scale.toPrecision(3)} to metres)` : ''}, mapped onto ${m.topology} ` +
+    `(coverage ${(m.coverage * 100).toFixed(0)} %, roles ${m.confidence.toFixed(2)})` +
+    `${m.warnings.length ? `; ${m.warnings.join('; ')}` : ''}`;
+  await show(clip, imp.skeleton, { frame_time: imp.frame_time, poses: imp.poses });
+}
+
+/** Plays `frames` of `clip` on skeleton `skel`, with a session for it. */
+async function show(clip, skel, frames) {
+  state.frames = frames;
+  state.trace = await trace(clip, frames.frame_time, frames.poses);
+  const skeletonChanged = clip.own || state.clip?.own || state.skeleton?.topology !== skel.topology;
+  state.clip = clip;
+  state.skeleton = skel;
+  if (skeletonChanged || !figures) {
     figures?.forEach((f) => view.scene.remove(f.group));
     figures = [
       new Figure(view.scene, skel, { color: 0x3f6fb5 }),
@@ -112,11 +145,23 @@ async function selectClip(id) {
       new Figure(view.scene, skel, { color: 0x8a8f96, opacity: 0.3 }),
     ];
     session?.close();
-    session = openSession(clip.topology);
+    session = openSession(clip.own ? { skeleton: skel } : clip.topology);
   }
   state.mode = 'clip';
   state.clipStart = performance.now() / 1000;
   status(`playing ${clip.name}`);
+}
+
+/** Sends a session on the user's own skeleton the pose on screen (page seconds, increasing). */
+function streamPose(t, force = false) {
+  if (!state.clip?.own || !session?.isOpen || (!force && t - state.lastPoseAt < POSE_EVERY)) return;
+  const fr = state.frames;
+  const p = fr.poses[frameAt(state.clipTime, fr.frame_time, fr.poses.length)];
+  // A frame's timestamp can precede an event handled before it: times must increase.
+  const time = Math.max(t, state.lastPoseAt + 1e-3);
+  session.pose({ time, root: p.root, rotations: p.rotations });
+  state.lastPoseAt = time;
+  state.posesSent += 1;
 }
 
 function openSession(topology) {
@@ -126,6 +171,7 @@ function openSession(topology) {
   const url = `${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.host}/api/v1/session${q}`;
   const s = new Session(url, topology, { onMessage, onEnd: (why) => status(`session closed: ${why}`) });
   s.opened.then((o) => {
+    s.isOpen = true;
     state.sessionId = o.session_id;
     status(`session ${o.session_id} open`);
   }).catch((e) => status(`session: ${e.message}`, true));
@@ -168,7 +214,8 @@ function push() {
     id: state.eventId, push: p, frame: f, clipTime: f * state.frames.frame_time,
     sentAt: performance.now(), predicted: null, continuation: [], frameTime: 0, done: false,
   };
-  session.playhead(state.clip.id, Math.min(state.reply.clipTime, state.clip.duration * 0.9999));
+  if (state.clip.own) streamPose(performance.now() / 1000, true);
+  else session.playhead(state.clip.id, Math.min(state.reply.clipTime, state.clip.duration * 0.9999));
   session.push(state.eventId, p.exertion, p.force, p.duration);
   status(`push ${state.eventId} sent`);
 }
@@ -304,6 +351,7 @@ function frame(now) {
       state.clipTime = t - state.clipStart;
       const fr = state.frames;
       char.set(fr.poses[frameAt(state.clipTime, fr.frame_time, fr.poses.length)]);
+      streamPose(t);
       aimArrow();
     }
     view.follow(char.positions[0]);
@@ -410,6 +458,10 @@ async function main() {
   $('push').addEventListener('click', push);
   $('replay').addEventListener('click', replay);
   $('clip').addEventListener('change', (e) => selectClip(Number(e.target.value)).catch((x) => status(x.message, true)));
+  $('bvh').addEventListener('change', (e) => {
+    const f = e.target.files?.[0];
+    if (f) importBvh(f).catch((x) => status(x.message, true));
+  });
   $('view').addEventListener('pointerdown', dragStart);
   $('view').addEventListener('pointermove', dragMove);
   $('view').addEventListener('pointerup', dragEnd);
@@ -419,7 +471,7 @@ async function main() {
   await loadClips();
   await selectClip(state.clips[0].id);
   // Keep the session's idle timer fed while nothing is pushed.
-  setInterval(() => { if (state.clip) session?.playhead(state.clip.id, (state.clipTime % state.clip.duration) * 0.9999); }, 5000);
+  setInterval(() => { if (state.clip && !state.clip.own) session?.playhead(state.clip.id, (state.clipTime % state.clip.duration) * 0.9999); }, 5000);
   state.ready = true;
 }
 

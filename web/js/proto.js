@@ -1,7 +1,7 @@
 // The protobuf wire format for the few recoil.v1 messages the page speaks (proto/recoil/v1/).
 // A schema maps field numbers to [name, kind, nested schema?, repeated?]; kinds are the wire
-// types the page needs: varint numbers, 32-bit floats, 64-bit doubles, strings, bools and nested
-// messages. Unknown fields are skipped, so a newer server still decodes. No drawing here: the
+// types the page needs: varint numbers (int32 for the signed ones), 32-bit floats, 64-bit
+// doubles, strings, bools and nested messages. Unknown fields are skipped, so a newer server still decodes. No drawing here: the
 // node tests exercise it directly.
 
 const VEC3 = { 1: ['x', 'float'], 2: ['y', 'float'], 3: ['z', 'float'] };
@@ -23,15 +23,22 @@ export const SCHEMA = {
   Quat: QUAT,
   Pose: POSE,
   ClipFrames: { 1: ['clip_id', 'varint'], 2: ['frame_time', 'float'], 3: ['poses', 'msg', POSE, true] },
+  Joint: { 1: ['name', 'string'], 2: ['parent', 'int32'], 3: ['offset', 'msg', VEC3] },
+};
+SCHEMA.ClientSkeleton = {
+  1: ['joints', 'msg', SCHEMA.Joint, true], 2: ['reference', 'msg', QUAT, true],
+};
+Object.assign(SCHEMA, {
   Open: {
     1: ['topology', 'string'], 2: ['mass', 'float'], 3: ['height', 'float'], 4: ['pacing', 'varint'],
+    5: ['skeleton', 'msg', SCHEMA.ClientSkeleton],
   },
   Playhead: { 1: ['clip_id', 'varint'], 2: ['time', 'double'] },
   Perturb: {
     1: ['event_id', 'varint'], 2: ['exertion', 'varint'], 3: ['joint', 'string'],
     4: ['force', 'msg', VEC3], 5: ['frame', 'varint'], 6: ['duration', 'float'],
   },
-};
+});
 SCHEMA.ClientMessage = {
   1: ['open', 'msg', SCHEMA.Open], 2: ['pose', 'msg', POSE], 3: ['playhead', 'msg', SCHEMA.Playhead],
   4: ['perturb', 'msg', SCHEMA.Perturb],
@@ -56,7 +63,7 @@ SCHEMA.ServerMessage = {
   5: ['error', 'msg', { 1: ['code', 'varint'], 2: ['code_name', 'string'], 3: ['message', 'string'] }],
 };
 
-const WIRE = { varint: 0, bool: 0, double: 1, string: 2, msg: 2, float: 5 };
+const WIRE = { varint: 0, int32: 0, bool: 0, double: 1, string: 2, msg: 2, float: 5 };
 
 /** Reads bytes of one message. */
 class Reader {
@@ -74,6 +81,18 @@ class Reader {
       v += (byte & 0x7f) * scale;
       if (byte < 0x80) return v;
       scale *= 128;
+    }
+    throw new Error('varint longer than 10 bytes');
+  }
+  /** A signed int32: negatives arrive as ten-byte two's-complement varints. */
+  int32() {
+    let v = 0n, shift = 0n;
+    for (let i = 0; i < 10; i++) {
+      if (this.pos >= this.b.length) throw new Error('truncated varint');
+      const byte = this.b[this.pos++];
+      v |= BigInt(byte & 0x7f) << shift;
+      if (byte < 0x80) return Number(BigInt.asIntN(32, v));
+      shift += 7n;
     }
     throw new Error('varint longer than 10 bytes');
   }
@@ -108,6 +127,7 @@ export function decode(schema, bytes) {
     let v;
     switch (kind) {
       case 'varint': v = r.varint(); break;
+      case 'int32': v = r.int32(); break;
       case 'bool': v = r.varint() !== 0; break;
       case 'float': v = r.float(); break;
       case 'double': v = r.double(); break;
@@ -130,6 +150,15 @@ class Writer {
     out.push(v);
     this.push(Uint8Array.from(out));
   }
+  /** A signed int32 (a negative one sign-extended to 64 bits, as protobuf writes it). */
+  int32(v) {
+    if (!(Number.isInteger(v) && v >= -(2 ** 31) && v < 2 ** 31)) throw new Error(`int32 ${v} is out of range`);
+    let u = BigInt.asUintN(64, BigInt(v));
+    const out = [];
+    while (u >= 0x80n) { out.push(Number(u & 0x7fn) | 0x80); u >>= 7n; }
+    out.push(Number(u));
+    this.push(Uint8Array.from(out));
+  }
   fixed(bytes, set) { const b = new Uint8Array(bytes); set(new DataView(b.buffer)); this.push(b); }
   bytes() {
     const out = new Uint8Array(this.len);
@@ -149,6 +178,7 @@ export function encode(schema, obj) {
       w.varint(Number(num) * 8 + WIRE[kind]);
       switch (kind) {
         case 'varint': w.varint(v); break;
+        case 'int32': w.int32(v); break;
         case 'bool': w.varint(v ? 1 : 0); break;
         case 'float': w.fixed(4, (d) => d.setFloat32(0, v, true)); break;
         case 'double': w.fixed(8, (d) => d.setFloat64(0, v, true)); break;
@@ -160,7 +190,7 @@ export function encode(schema, obj) {
   return w.bytes();
 }
 
-/** One ClientMessage frame: `{open: {...}}`, `{playhead: {...}}` or `{perturb: {...}}`. */
+/** One ClientMessage frame: `{open: {...}}`, `{pose: {...}}`, `{playhead: {...}}` or `{perturb: {...}}`. */
 export const encodeClient = (msg) => encode(SCHEMA.ClientMessage, msg);
 
 /** One ServerMessage frame as `{kind, body}` (kind: opened, predicted, retrieval, …). */

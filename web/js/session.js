@@ -1,19 +1,27 @@
 // The page's session: a WebSocket to /api/v1/session carrying protobuf frames (see proto.js).
-// It opens with the chosen skeleton kind, keeps the server's playhead on the clip the page
-// plays, sends pushes and hands every decoded reply to `onMessage(kind, body)`.
+// It opens with the chosen skeleton kind and keeps the server's playhead on the clip the page
+// plays, or opens with a skeleton of the user's own (a posted BVH) and streams its poses; it
+// sends pushes and hands every decoded reply to `onMessage(kind, body)`.
 
 import { decodeServer, encodeClient, Pacing, ForceFrame, Exertion } from './proto.js';
 
 export class Session {
-  /** `url`: ws:// address; `onMessage(kind, body)`; `onEnd(reason)` once the socket closes. */
+  /**
+   * `url`: ws:// address; `topology`: a database kind, or `{ skeleton }` (joints with name,
+   * parent and `[x, y, z]` offset in metres, Y up; `reference` rotations `[x, y, z, w]`) for
+   * the user's own; `onMessage(kind, body)`; `onEnd(reason)` once the socket closes.
+   */
   constructor(url, topology, { mass = 70, height = 0, onMessage, onEnd }) {
+    const open = typeof topology === 'string'
+      ? { topology, mass, height, pacing: Pacing.real_time }
+      : { skeleton: clientSkeleton(topology.skeleton), mass, height, pacing: Pacing.real_time };
     this.ws = new WebSocket(url);
     this.ws.binaryType = 'arraybuffer';
     this.onMessage = onMessage;
     this.onEnd = onEnd;
     this.opened = new Promise((resolve, reject) => {
       this.ws.onopen = () => {
-        this.send({ open: { topology, mass, height, pacing: Pacing.real_time } });
+        this.send({ open });
       };
       this.ws.onmessage = (ev) => {
         const { kind, body } = decodeServer(new Uint8Array(ev.data));
@@ -38,6 +46,11 @@ export class Session {
     this.send({ playhead: { clip_id: clipId, time } });
   }
 
+  /** A pose of the user's own skeleton (`{time, root, rotations}`, seconds increasing). */
+  pose(p) {
+    this.send({ pose: p });
+  }
+
   /** A push: exertion name (back, waist, left_shoulder, right_shoulder), heading-frame force. */
   push(eventId, exertion, force, duration) {
     this.send({
@@ -48,4 +61,14 @@ export class Session {
   }
 
   close() { this.ws.close(1000, 'page closed the session'); }
+}
+
+/** The `Open.skeleton` message of a skeleton as `/api/v1/bvh` answers it. */
+export function clientSkeleton(skel) {
+  return {
+    joints: skel.joints.map((j) => ({
+      name: j.name, parent: j.parent, offset: { x: j.offset[0], y: j.offset[1], z: j.offset[2] },
+    })),
+    reference: (skel.reference ?? []).map(([x, y, z, w]) => ({ x, y, z, w })),
+  };
 }

@@ -35,6 +35,26 @@ test('poses survive a round trip with every rotation', () => {
   assert.deepEqual(back, pose);
 });
 
+test('an open with a client skeleton writes the root parent -1 as protobuf does', () => {
+  // Joint{name "Hips", parent -1}: name (0a 04 ...), then field 2 varint -1 as ten bytes.
+  const joint = encode(SCHEMA.Joint, { name: 'Hips', parent: -1 });
+  assert.deepEqual([...joint], [...hex('0a0448697073' + '10ffffffffffffffffff01')]);
+  const skeleton = {
+    joints: [
+      { name: 'Hips', parent: -1, offset: { x: 0, y: 0, z: 0 } },
+      { name: 'Spine', parent: 0, offset: { x: 0, y: 0.1, z: 0 } },
+    ],
+    reference: [{ x: 0, y: 0, z: 0, w: 1 }, { x: 0, y: 0, z: 0, w: 1 }],
+  };
+  const open = { mass: 70, pacing: 1, skeleton };
+  const back = decode(SCHEMA.ClientMessage, encodeClient({ open })).open;
+  assert.deepEqual(back.skeleton.joints.map((j) => j.parent), [-1, 0]);
+  assert.equal(back.skeleton.joints[1].name, 'Spine');
+  assert.ok(Math.abs(back.skeleton.joints[1].offset.y - 0.1) < 1e-7);
+  assert.equal(back.skeleton.reference.length, 2);
+  assert.throws(() => encode(SCHEMA.Joint, { parent: 2 ** 31 }), /out of range/);
+});
+
 test('a continuation with its flags and an error frame decode', () => {
   const cont = encode(SCHEMA.ServerMessage[4][2], {
     event_id: 7, frame_time: 0.25, offset: 3, total: 10, poses: [], last: true,
