@@ -261,7 +261,10 @@ async fn a_drained_replica_answers_every_push_before_its_sessions_move_to_the_ot
         active(addr_c).await,
     ];
     assert_eq!(on.iter().sum::<f64>(), SESSIONS as f64);
-    assert!(on.iter().all(|&n| n > 0.0), "least_conn spreads them: {on:?}");
+    assert!(
+        on.iter().all(|&n| n > 0.0),
+        "least_conn spreads them: {on:?}"
+    );
 
     // Every session's reaction is streaming when the drain starts.
     let mut frames = vec![0usize; SESSIONS];

@@ -71,7 +71,10 @@ async fn a_posted_capture_of_another_skeleton_plays_traces_and_opens_a_session()
     assert!((ft - 2.0 * file.frame_time as f64).abs() < 1e-6, "{ft}");
     let poses = imp["poses"].as_array().unwrap();
     assert_eq!(poses.len(), file.frames().div_ceil(2));
-    assert_eq!(imp["frames_in_file"].as_u64().unwrap() as usize, file.frames());
+    assert_eq!(
+        imp["frames_in_file"].as_u64().unwrap() as usize,
+        file.frames()
+    );
     // Y up, in metres: the hips stand at a person's hip height above the floor.
     let hip = f(&poses[0]["root"]["y"]);
     assert!((0.4..1.4).contains(&hip), "hips at {hip} m");

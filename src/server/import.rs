@@ -114,7 +114,9 @@ pub async fn import(
 
 fn imported(s: &Shared, name: String, body: &[u8]) -> Result<Imported, Response> {
     if body.is_empty() {
-        return Err(unprocessable(format!("{name}: the body is empty (post the BVH file)")));
+        return Err(unprocessable(format!(
+            "{name}: the body is empty (post the BVH file)"
+        )));
     }
     let mut clip =
         bvh::parse(body).map_err(|e| unprocessable(format!("{name}:{}: {}", e.line, e.kind)))?;
@@ -154,7 +156,11 @@ fn imported(s: &Shared, name: String, body: &[u8]) -> Result<Imported, Response>
                     }
                 })
                 .collect(),
-            reference: open.reference.iter().map(|q| [q.x, q.y, q.z, q.w]).collect(),
+            reference: open
+                .reference
+                .iter()
+                .map(|q| [q.x, q.y, q.z, q.w])
+                .collect(),
             exertion_joints,
         },
         mapping: MappingInfo {
