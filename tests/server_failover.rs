@@ -170,15 +170,38 @@ async fn reopen(c: &mut client::RecoilClient, open: &pb::Open, pose: &pb::Pose, 
     }
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_killed_replica_loses_only_its_sessions_and_they_reopen_on_the_other() {
+/// A folder holding the small database, or `None` (saying SKIPPED) when nginx is absent.
+async fn with_nginx() -> Option<(tempfile::TempDir, PathBuf)> {
     if !Path::new(NGINX).exists() {
         eprintln!("SKIPPED: {NGINX} is not installed (apt-get install nginx-light; .ci/run does)");
-        return;
+        return None;
     }
     let dir = tempfile::tempdir().unwrap();
-    let db: PathBuf = dir.path().join("recoil.db");
+    let db = dir.path().join("recoil.db");
     small_database(&db).await.unwrap();
+    Some((dir, db))
+}
+
+/// Pushes every session once (event ids from `first`) and reads its reaction: the continuation
+/// length, or the status the session ended with.
+async fn push_each(
+    sessions: &mut [SessionClient],
+    first: u64,
+) -> Vec<Result<usize, tonic::Status>> {
+    let mut out = Vec::new();
+    for (i, s) in sessions.iter_mut().enumerate() {
+        let id = first + i as u64;
+        s.send(push(id)).await;
+        out.push(s.reaction(id).await.map(|r| r.continuation.len()));
+    }
+    out
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_killed_replica_loses_only_its_sessions_and_they_reopen_on_the_other() {
+    let Some((dir, db)) = with_nginx().await else {
+        return;
+    };
     let (a, addr_a) = serve(&db);
     let (_b, addr_b) = serve(&db);
     let (_nginx, port) = nginx(dir.path(), &[addr_a, addr_b]);
@@ -200,12 +223,10 @@ async fn a_killed_replica_loses_only_its_sessions_and_they_reopen_on_the_other()
     let killed = Instant::now();
     drop(a); // SIGKILL
     let (mut lost, mut kept, mut codes) = (0, 0, Vec::new());
-    for (i, s) in sessions.iter_mut().enumerate() {
-        let id = 100 + i as u64;
-        s.send(push(id)).await;
-        match s.reaction(id).await {
-            Ok(r) => {
-                assert!(!r.continuation.is_empty());
+    for r in push_each(&mut sessions, 100).await {
+        match r {
+            Ok(n) => {
+                assert!(n > 0);
                 kept += 1;
             }
             Err(st) => {
@@ -234,13 +255,9 @@ async fn a_killed_replica_loses_only_its_sessions_and_they_reopen_on_the_other()
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_drained_replica_answers_every_push_before_its_sessions_move_to_the_others() {
-    if !Path::new(NGINX).exists() {
-        eprintln!("SKIPPED: {NGINX} is not installed (apt-get install nginx-light; .ci/run does)");
+    let Some((dir, db)) = with_nginx().await else {
         return;
-    }
-    let dir = tempfile::tempdir().unwrap();
-    let db: PathBuf = dir.path().join("recoil.db");
-    small_database(&db).await.unwrap();
+    };
     let env = [("RECOIL_SERVER__SHUTDOWN_GRACE", "10")];
     let (mut a, addr_a) = serve_with(&db, &env);
     let (_b, addr_b) = serve_with(&db, &env);
@@ -301,12 +318,10 @@ async fn a_drained_replica_answers_every_push_before_its_sessions_move_to_the_ot
     );
     // Then the drained replica's sessions end, retryably; the others go on.
     let (mut moved, mut kept) = (0, 0);
-    for (i, s) in sessions.iter_mut().enumerate() {
-        let id = 100 + i as u64;
-        s.send(push(id)).await;
-        match s.reaction(id).await {
-            Ok(r) => {
-                assert!(!r.continuation.is_empty());
+    for r in push_each(&mut sessions, 100).await {
+        match r {
+            Ok(n) => {
+                assert!(n > 0);
                 kept += 1;
             }
             Err(st) => {

@@ -10,7 +10,6 @@
 use std::collections::HashMap;
 use std::sync::Arc;
 
-use axum::Json;
 use axum::body::Bytes;
 use axum::extract::{Query, State};
 use axum::http::StatusCode;
@@ -101,15 +100,7 @@ pub async fn import(
         .cloned()
         .unwrap_or_else(|| "posted.bvh".into());
     // Reading, unit and axis detection and the role solve: off the reactor.
-    match tokio::task::spawn_blocking(move || imported(&s, name, &body)).await {
-        Ok(Ok(i)) => Json(i).into_response(),
-        Ok(Err(r)) => r,
-        Err(e) => (
-            StatusCode::INTERNAL_SERVER_ERROR,
-            format!("import task failed: {e}\n"),
-        )
-            .into_response(),
-    }
+    super::plots::json_off_reactor("import", move || imported(&s, name, &body)).await
 }
 
 fn imported(s: &Shared, name: String, body: &[u8]) -> Result<Imported, Response> {

@@ -73,12 +73,21 @@ pub async fn trace(
     body: Bytes,
 ) -> Response {
     // FK and momenta of up to a minute of poses: off the reactor.
-    match tokio::task::spawn_blocking(move || trace_of(&s, &q, &body)).await {
+    json_off_reactor("trace", move || trace_of(&s, &q, &body)).await
+}
+
+/// Runs `work` on the blocking pool: its value as JSON, its error response as it is, or 500
+/// naming `what` if the task itself failed.
+pub(super) async fn json_off_reactor<T: serde::Serialize + Send + 'static>(
+    what: &str,
+    work: impl FnOnce() -> Result<T, Response> + Send + 'static,
+) -> Response {
+    match tokio::task::spawn_blocking(work).await {
         Ok(Ok(t)) => Json(t).into_response(),
         Ok(Err(r)) => r,
         Err(e) => (
             StatusCode::INTERNAL_SERVER_ERROR,
-            format!("trace task failed: {e}\n"),
+            format!("{what} task failed: {e}\n"),
         )
             .into_response(),
     }
