@@ -10,7 +10,10 @@
 //! - **streamed** (2 s of poses at 30 fps, the engine guesses the future from them): the actor's
 //!   own turns and stops in the next 0.5 s are unknowable from the past (the guess is off by
 //!   decimetres on these LAFAN1 takes), so the push is compared with the same push reversed on
-//!   the same stream: half the difference of the two continuations is what the force did.
+//!   the same stream: half the difference of the two continuations is what the force did;
+//! - **streamed with the intended path** (the same stream, each push carrying the capture's own
+//!   root path after it, as a game's locomotion controller knows where its character goes):
+//!   compared with the capture's future, as when played.
 //!
 //! All in the world frame the poses came in; the test reads the character's facing from its own
 //! hips. Figures are printed (`--nocapture`) beside the assertions.
@@ -19,6 +22,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use glam::Vec3;
+use recoil::engine::nominal::PathPoint;
 use recoil::engine::{Engine, EngineConfig, ForceFrame, IndexHandle, Perturbation, Pose, Session};
 use recoil::labels::{Direction, Exertion, MotionType, Strength};
 use recoil::mocap::manifest::{ClipEntry, Manifest};
@@ -139,6 +143,9 @@ fn stem(rel: &str) -> &str {
 enum Mode {
     Played,
     Streamed,
+    /// Streamed, each push carrying the capture's own root path after it (what a game's
+    /// locomotion controller knows of where its character is going).
+    StreamedWithPath,
 }
 
 /// One push on a held-out clip and what the continuation did.
@@ -190,7 +197,7 @@ fn session_at(engine: &Engine, clip: &Clip, pos: usize, p: usize, mode: Mode) ->
             let n = engine.index.load().clips.len();
             s.set_playhead(pos, p as f32 * dt, n).unwrap();
         }
-        Mode::Streamed => {
+        Mode::Streamed | Mode::StreamedWithPath => {
             for f in p - (HISTORY / dt) as usize..=p {
                 s.push_pose(Pose {
                     time: f as f64 * dt as f64,
@@ -212,6 +219,7 @@ fn push(
     force: Vec3,
     frame: ForceFrame,
     exertion: Exertion,
+    intended_path: &[PathPoint],
 ) -> (Vec<Vec3>, Vec<(f32, f32)>) {
     let r = engine
         .react(
@@ -221,6 +229,7 @@ fn push(
                 force,
                 frame,
                 duration: DURATION,
+                intended_path: intended_path.to_vec(),
             },
         )
         .unwrap();
@@ -262,13 +271,24 @@ fn push_case(
         ForceFrame::Heading => heading_force,
         ForceFrame::World => world_force,
     };
-    let (c, scores) = push(engine, &s, force, k.frame, k.exertion);
+    // The capture's root every 0.1 s for 1.6 s after the push.
+    let path: Vec<PathPoint> = match mode {
+        Mode::StreamedWithPath => (1..=16)
+            .map(|i| ((i as f32 * 0.1 / dt).round() as usize).max(1))
+            .map(|g| PathPoint {
+                time: g as f32 * dt,
+                position: clip.root_translation[p + g],
+            })
+            .collect(),
+        _ => Vec::new(),
+    };
+    let (c, scores) = push(engine, &s, force, k.frame, k.exertion, &path);
     let captured = com_path(&s, &clip.slice(p, p + c.len()));
     let reference = match mode {
-        Mode::Played => captured.clone(),
+        Mode::Played | Mode::StreamedWithPath => captured.clone(),
         // Half-way between this push and the reversed one.
         Mode::Streamed => {
-            let (r, _) = push(engine, &s, -force, k.frame, k.exertion);
+            let (r, _) = push(engine, &s, -force, k.frame, k.exertion, &path);
             c.iter().zip(&r).map(|(a, b)| (*a + *b) / 2.0).collect()
         }
     };
@@ -379,7 +399,7 @@ async fn pushes_on_held_out_clips_move_the_body_along_the_force() {
     let before = Engine::new(handle.clone(), before);
     let mut figures = Vec::new();
     let mut checked = Vec::new();
-    for mode in [Mode::Played, Mode::Streamed] {
+    for mode in [Mode::Played, Mode::Streamed, Mode::StreamedWithPath] {
         let (mut now, mut old) = (Vec::new(), Vec::new());
         for &(pos, motion) in &held {
             let clip = handle.load().clips[pos].clip.clone();
@@ -430,8 +450,17 @@ async fn pushes_on_held_out_clips_move_the_body_along_the_force() {
             "{mode:?}: {:.0} % move along the force",
             along * 100.0
         );
+        // Against the capture, Δv over 0.15–0.25 s also holds how the capture's COM moves
+        // about its root within a stride, which a root path does not say (±0.1 m/s and more,
+        // against J/m = 0.14 m/s at strength A); the reversed-push comparison of plain
+        // streaming isolates the force, and there the bar is the issue's.
+        let bar = if mode == Mode::StreamedWithPath {
+            0.5
+        } else {
+            0.95
+        };
         assert!(
-            dv >= 0.95,
+            dv >= bar,
             "{mode:?}: {:.0} % have Δv within 30 %",
             dv * 100.0
         );

@@ -153,6 +153,7 @@ fn message(f: &'static Fixture) -> impl Strategy<Value = pb::ClientMessage> {
                 }),
                 frame,
                 duration,
+                intended_path: Vec::new(),
             })
         });
     prop_oneof![1 => open, 2 => pose, 1 => playhead, 2 => perturb]

@@ -55,7 +55,23 @@ fn push(target: Option<Target>, force: [f32; 3], frame: i32, duration: f32) -> I
         }),
         frame,
         duration,
+        intended_path: Vec::new(),
     })
+}
+
+/// A good push carrying an intended path of (time, root position) points.
+fn with_path(points: &[(f32, [f32; 3])]) -> In {
+    let mut m = push(back(), [0.0, 0.0, 100.0], pb::ForceFrame::World as i32, 0.1);
+    if let In::Perturb(p) = &mut m {
+        p.intended_path = points
+            .iter()
+            .map(|&(time, [x, y, z])| pb::PathPoint {
+                time,
+                position: Some(pb::Vec3 { x, y, z }),
+            })
+            .collect();
+    }
+    m
 }
 
 fn back() -> Option<Target> {
@@ -309,6 +325,26 @@ async fn bad_perturbations_and_playheads_are_rejected() {
             "perturb.duration",
         ),
         (push(back(), [0.0, 0.0, 100.0], 9, 0.1), "perturb.frame 9"),
+        (
+            with_path(&[(0.1, [0.0, 0.9, 0.1]), (0.1, [0.0, 0.9, 0.2])]),
+            "perturb.intended_path[1].time = 0.1 s must be after 0.1 s",
+        ),
+        (
+            with_path(&[(0.0, [0.0, 0.9, 0.1])]),
+            "perturb.intended_path[0].time = 0 s must be after 0 s",
+        ),
+        (
+            with_path(&[(0.1, [f32::NAN, 0.9, 0.1])]),
+            "perturb.intended_path[0].position is not finite",
+        ),
+        (
+            with_path(&[(0.1, [0.0, 0.9, 0.1]), (0.2, [0.0, 0.9, 50.0])]),
+            "perturb.intended_path[1] is 499.0 m/s from the point before, faster than 15 m/s",
+        ),
+        (
+            with_path(&vec![(0.1, [0.0, 0.9, 0.1]); 65]),
+            "perturb.intended_path has 65 points, more than 64",
+        ),
     ];
     for (m, reason) in cases {
         expect(

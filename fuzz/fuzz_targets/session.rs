@@ -215,6 +215,7 @@ fn write_seeds(w: &World, dir: &std::path::Path) {
             force: Some(pb::Vec3 { x: 0.0, y: 0.0, z }),
             frame: pb::ForceFrame::Heading as i32,
             duration: 0.1,
+            intended_path: Vec::new(),
         })),
     };
     let mut seeds: Vec<(String, Vec<pb::ClientMessage>)> = Vec::new();

@@ -31,6 +31,10 @@ pub struct Args {
     /// Seconds compared after the push.
     #[arg(long, default_value_t = 1.5)]
     pub window: f32,
+    /// Seconds of streamed pose history each query gets before its push (at most; less where
+    /// the clip has less).
+    #[arg(long, default_value_t = EvalOptions::default().history)]
+    pub history: f32,
     /// Name of the data set, for the report (default: the database's file name).
     #[arg(long)]
     pub dataset: Option<String>,
@@ -86,6 +90,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         &EvalOptions {
             window: args.window,
             max_queries: args.max_queries,
+            history: args.history,
             ..Default::default()
         },
     );

@@ -128,12 +128,17 @@ pub enum ForceFrame {
 }
 
 /// A push: where, how hard (N), which way, for how long (s).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Perturbation {
     pub joint: Exertion,
     pub force: Vec3,
     pub frame: ForceFrame,
     pub duration: f32,
+    /// Where the client's character was going (its root, world frame) had it not been pushed,
+    /// times after the push increasing; empty when the client does not say. Streamed poses only
+    /// show the past, so without it the engine guesses the nominal future ([`nominal`]); with
+    /// it the future's root follows this path ([`nominal::follow_path`]).
+    pub intended_path: Vec<nominal::PathPoint>,
 }
 
 /// Microseconds spent per stage.
@@ -273,6 +278,7 @@ pub fn validate_perturbation(p: &Perturbation, mass: f32) -> Result<(), EngineEr
     if impulse <= 0.0 {
         return bad("force is zero".into());
     }
+    nominal::check_path(&p.intended_path).map_err(EngineError::InvalidInput)?;
     let limit = MAX_IMPULSE * mass / 70.0;
     if impulse > limit {
         return bad(format!(

@@ -138,6 +138,86 @@ pub fn periodic(motion: &Clip, p: usize, frames: usize, lag: usize, yaw_turn: f3
     out
 }
 
+/// A point of the path a client's character was going to follow ([`follow_path`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PathPoint {
+    /// Seconds after the push.
+    pub time: f32,
+    /// The root's position then (m, world frame; only its horizontal part is used).
+    pub position: Vec3,
+}
+
+/// At most this many points in an intended path.
+pub const MAX_PATH_POINTS: usize = 64;
+/// Latest time (s after the push) of an intended path's point.
+pub const MAX_PATH_TIME: f32 = 10.0;
+/// Fastest horizontal speed (m/s) between an intended path's points.
+pub const MAX_PATH_SPEED: f32 = 15.0;
+
+/// Checks an intended path: at most [`MAX_PATH_POINTS`] points, finite, times strictly
+/// increasing in (0, [`MAX_PATH_TIME`]] s, and no faster than [`MAX_PATH_SPEED`] between points.
+/// The error says which point is wrong and why.
+pub fn check_path(path: &[PathPoint]) -> Result<(), String> {
+    if path.len() > MAX_PATH_POINTS {
+        return Err(format!(
+            "intended_path has {} points, more than {MAX_PATH_POINTS}",
+            path.len()
+        ));
+    }
+    let mut prev: Option<&PathPoint> = None;
+    for (i, p) in path.iter().enumerate() {
+        if !(p.time.is_finite() && p.position.is_finite()) {
+            return Err(format!("intended_path[{i}] is not finite"));
+        }
+        let after = prev.map_or(0.0, |q| q.time);
+        if !(p.time > after && p.time <= MAX_PATH_TIME) {
+            return Err(format!(
+                "intended_path[{i}].time = {} s must be after {after} s and at most {MAX_PATH_TIME} s",
+                p.time
+            ));
+        }
+        if let Some(q) = prev {
+            let speed = (p.position - q.position).with_y(0.0).length() / (p.time - q.time);
+            if speed > MAX_PATH_SPEED {
+                return Err(format!(
+                    "intended_path[{i}] is {speed:.1} m/s from the point before, faster than {MAX_PATH_SPEED} m/s"
+                ));
+            }
+        }
+        prev = Some(p);
+    }
+    Ok(())
+}
+
+/// Puts the nominal future of `motion` (frame `p` is now) on an intended path: the root's
+/// horizontal position at frame `p + k` becomes the path's at `k·dt` s, linear between its
+/// points, from where the root is now (t = 0) to the first point, and on at the last segment's
+/// velocity after the last point. Heights and joint rotations stay as guessed.
+pub fn follow_path(motion: &mut Clip, p: usize, path: &[PathPoint]) {
+    if path.is_empty() {
+        return;
+    }
+    let dt = motion.frame_time;
+    let now = PathPoint {
+        time: 0.0,
+        position: motion.root_translation[p],
+    };
+    let point = |i: usize| if i == 0 { now } else { path[i - 1] };
+    let last = path.len(); // index of the last point, `now` counting as 0
+    for g in p + 1..motion.frames() {
+        let t = (g - p) as f32 * dt;
+        // The segment [i - 1, i] holding t, or the last one past the end.
+        let i = (1 + path.partition_point(|q| q.time < t)).min(last);
+        let (a, b) = (point(i - 1), point(i));
+        let q = a
+            .position
+            .lerp(b.position, (t - a.time) / (b.time - a.time));
+        let r = &mut motion.root_translation[g];
+        r.x = q.x;
+        r.z = q.z;
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -170,6 +250,75 @@ mod tests {
             clip.rotations.push(Quat::from_rotation_x(0.4 * ph.sin()));
         }
         clip
+    }
+
+    fn point(time: f32, x: f32, z: f32) -> PathPoint {
+        PathPoint {
+            time,
+            position: Vec3::new(x, 5.0, z),
+        }
+    }
+
+    #[test]
+    fn the_future_root_follows_an_intended_path() {
+        let dt = 0.1;
+        let mut clip = walker(1.1, 30, dt);
+        let p = 19;
+        let before = clip.clone();
+        let now = clip.root_translation[p];
+        // Straight on for 0.2 s, then left; then on at the last segment's velocity.
+        let path = [
+            point(0.2, now.x, now.z + 0.2),
+            point(0.4, now.x + 0.4, now.z + 0.2),
+        ];
+        follow_path(&mut clip, p, &path);
+        let at = |k: usize| clip.root_translation[p + k] - now;
+        for (k, want) in [
+            (1, (0.0, 0.1)),
+            (2, (0.0, 0.2)),
+            (3, (0.2, 0.2)),
+            (4, (0.4, 0.2)),
+            (6, (0.8, 0.2)),
+        ] {
+            let d = at(k);
+            assert!(
+                (d.x - want.0).abs() < 1e-5 && (d.z - want.1).abs() < 1e-5,
+                "frame +{k}: {d}"
+            );
+            // Height and joints stay the guessed future's.
+            assert_eq!(
+                clip.root_translation[p + k].y,
+                before.root_translation[p + k].y
+            );
+        }
+        assert_eq!(clip.rotations, before.rotations);
+        assert_eq!(&clip.root_translation[..=p], &before.root_translation[..=p]);
+    }
+
+    #[test]
+    fn bad_intended_paths_are_refused_with_the_reason() {
+        assert!(check_path(&[]).is_ok());
+        assert!(check_path(&[point(0.1, 0.0, 0.1), point(0.5, 0.0, 2.0)]).is_ok());
+        for (path, reason) in [
+            (vec![point(0.0, 0.0, 0.0)], "intended_path[0].time = 0 s"),
+            (
+                vec![point(0.3, 0.0, 0.0), point(0.2, 0.0, 0.0)],
+                "intended_path[1].time = 0.2 s must be after 0.3 s",
+            ),
+            (vec![point(11.0, 0.0, 0.0)], "at most 10 s"),
+            (
+                vec![point(f32::NAN, 0.0, 0.0)],
+                "intended_path[0] is not finite",
+            ),
+            (
+                vec![point(0.1, 0.0, 0.0), point(0.2, 0.0, 3.0)],
+                "intended_path[1] is 30.0 m/s",
+            ),
+            (vec![point(0.1, 0.0, 0.0); 65], "has 65 points"),
+        ] {
+            let e = check_path(&path).unwrap_err();
+            assert!(e.contains(reason), "{e:?} should say {reason:?}");
+        }
     }
 
     #[test]

@@ -225,7 +225,13 @@ pub fn react(
     validate_perturbation(push, session.body.total_mass)?;
     let index = engine.index.load();
     let mut timings = StageTimings::default();
-    let cur = current_motion(engine, session, &index)?;
+    let mut cur = current_motion(engine, session, &index)?;
+    // The client's own plan for its character replaces the guessed future's path (a played
+    // clip's future is the capture's, known already).
+    if !push.intended_path.is_empty() && cur.known_type.is_none() {
+        let p = cur.p;
+        nominal::follow_path(cur.motion.to_mut(), p, &push.intended_path);
+    }
     let no_exclusion = |_: usize| false;
     let exclude = opts.exclude.unwrap_or(&no_exclusion);
     let t = Instant::now();

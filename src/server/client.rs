@@ -231,6 +231,7 @@ pub fn perturb(
         }),
         frame: frame as i32,
         duration,
+        intended_path: Vec::new(),
     })
 }
 

@@ -7,6 +7,7 @@ use tonic::Status;
 use super::catalog;
 use super::proto as pb;
 use crate::engine::index::Index;
+use crate::engine::nominal::PathPoint;
 use crate::engine::{self, ForceFrame, Perturbation, Pose};
 use crate::labels::{Direction, Exertion, MAX_IMPULSE, MotionType, Strength, SubsetKey};
 use crate::mocap::Skeleton;
@@ -197,11 +198,28 @@ pub fn perturbation(p: &pb::Perturb, skel: &Skeleton) -> Result<Perturbation, St
             )));
         }
     };
+    let intended_path = p
+        .intended_path
+        .iter()
+        .enumerate()
+        .map(|(i, q)| {
+            Ok(PathPoint {
+                time: q.time,
+                position: vec3(
+                    q.position.as_ref(),
+                    &format!("perturb.intended_path[{i}].position"),
+                )?,
+            })
+        })
+        .collect::<Result<Vec<_>, Status>>()?;
+    crate::engine::nominal::check_path(&intended_path)
+        .map_err(|e| invalid(format!("perturb.{e}")))?;
     Ok(Perturbation {
         joint,
         force,
         frame,
         duration: p.duration,
+        intended_path,
     })
 }
 

@@ -13,7 +13,7 @@ pub use report::{mean_mpjpe, rows, to_markdown};
 
 use std::time::Instant;
 
-use glam::Vec3;
+use glam::{Quat, Vec3};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -58,10 +58,14 @@ pub enum Method {
     /// As [`Method::OursLayered`], the client playing the query's base capture (a playhead, as
     /// in the paper), so the nominal motion is known instead of extrapolated.
     OursLayeredPlayhead,
+    /// [`Method::Ours`] on streamed poses, the push carrying the path the character was going to
+    /// follow (its base capture's root, as a game's locomotion controller would know it:
+    /// [`crate::engine::Perturbation::intended_path`]).
+    OursIntendedPath,
 }
 
 impl Method {
-    pub const ALL: [Method; 11] = [
+    pub const ALL: [Method; 12] = [
         Method::NoReaction,
         Method::RandomInSubset,
         Method::PoseNearest,
@@ -73,6 +77,7 @@ impl Method {
         Method::OursCrossfade,
         Method::OursLayered,
         Method::OursLayeredPlayhead,
+        Method::OursIntendedPath,
     ];
     pub fn name(self) -> &'static str {
         match self {
@@ -87,6 +92,9 @@ impl Method {
             Method::OursCrossfade => "ours, cross-fade blend",
             Method::OursLayered => "ours, reaction layered on the extrapolated motion",
             Method::OursLayeredPlayhead => "ours, reaction layered, playhead on the base capture",
+            Method::OursIntendedPath => {
+                "ours, streamed, with the intended path (base capture's root)"
+            }
         }
     }
 }
@@ -241,7 +249,15 @@ fn evaluate_query(
     let dt = clip.frame_time;
     let f = ev.frame;
     let n = (opts.window / dt).round() as usize + 1;
-    let hist = ((opts.history / dt) as usize).min(f);
+    // Before its push a simulated window is its base capture, so a history longer than the
+    // window's own lead-in is read from the base capture (the twin) before the window starts.
+    let want = (opts.history / dt) as usize;
+    let lead = match index.twins[q] {
+        Some((_, tf)) if want > f => (want - f).min(tf.saturating_sub(f)),
+        _ => 0,
+    };
+    let hist = f + lead;
+    let hist = hist.min(want);
     if (hist as f32) * dt < opts.min_history
         || hist < 2
         || f + n > clip.frames()
@@ -260,12 +276,30 @@ fn evaluate_query(
         history_seconds: opts.history as f64 + 0.1,
         frame_time: dt,
     };
-    for k in f - hist..=f {
+    // Frame k of the history, k in −lead..=f (negative: the base capture's, before the window).
+    let frame = |k: isize| -> (Vec3, &[Quat]) {
+        match (k < 0, index.twins[q]) {
+            (true, Some((b, tf))) => {
+                let (base, i) = (
+                    &index.clips[b].clip,
+                    (tf as isize - f as isize + k) as usize,
+                );
+                (base.root_translation[i], base.frame_rotations(i))
+            }
+            _ => (
+                clip.root_translation[k as usize],
+                clip.frame_rotations(k as usize),
+            ),
+        }
+    };
+    let first = f as isize - hist as isize;
+    for k in first..=f as isize {
+        let (root, rotations) = frame(k);
         session
             .push_pose(Pose {
-                time: k as f64 * dt as f64,
-                root: clip.root_translation[k],
-                rotations: clip.frame_rotations(k).to_vec(),
+                time: (k - first) as f64 * dt as f64,
+                root,
+                rotations: rotations.to_vec(),
             })
             .ok()?;
     }
@@ -274,6 +308,7 @@ fn evaluate_query(
         force: ev.force_heading,
         frame: ForceFrame::Heading,
         duration: ev.impulse / ev.force_heading.length(),
+        intended_path: Vec::new(),
     };
     // Leave the whole base capture out: every window simulated on it (any push time) and the
     // capture itself, or retrieval finds the same walk pushed a moment earlier.
@@ -498,7 +533,7 @@ fn run_method(
             opts.blend = Some(BlendMethod::Crossfade);
             with(PredictionModel::Chain, engine.config.retrieval.clone())
         }
-        Method::OursLayered | Method::OursLayeredPlayhead => {
+        Method::OursLayered | Method::OursLayeredPlayhead | Method::OursIntendedPath => {
             with(PredictionModel::Chain, engine.config.retrieval.clone())
         }
     };
@@ -516,6 +551,21 @@ fn run_method(
         }
         _ => session,
     };
+    let with_path;
+    let push = match (method, twin) {
+        (Method::OursIntendedPath, Some((clip, frame))) => {
+            with_path = Perturbation {
+                intended_path: base_path(
+                    &index.clips[clip].clip,
+                    frame,
+                    eng.config.predict.horizon,
+                ),
+                ..push.clone()
+            };
+            &with_path
+        }
+        _ => push,
+    };
     let r = react::react(&eng, session, push, &opts).ok()?;
     let event = index
         .events
@@ -527,6 +577,20 @@ fn run_method(
         r.timings,
         Some(r.motion),
     ))
+}
+
+/// The root path of `clip` after frame `f`: the frames nearest every 0.1 s up to `horizon` s
+/// (as far as the clip goes), timed from frame `f`.
+fn base_path(clip: &Clip, f: usize, horizon: f32) -> Vec<super::nominal::PathPoint> {
+    let dt = clip.frame_time;
+    (1..=(horizon / 0.1).round() as usize)
+        .map(|k| ((k as f32 * 0.1 / dt).round() as usize).max(1))
+        .take_while(|&k| f + k < clip.frames())
+        .map(|k| super::nominal::PathPoint {
+            time: k as f32 * dt,
+            position: clip.root_translation[f + k],
+        })
+        .collect()
 }
 
 fn dummy_prediction(cur: &react::Current) -> super::predict::Prediction {
