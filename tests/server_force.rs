@@ -122,3 +122,80 @@ async fn pushes_move_the_body_along_the_force_in_the_clients_world() {
         }
     }
 }
+
+/// A push carrying the path the character was going to take: the continuation follows that
+/// path, not the server's guess from the streamed poses (which would walk straight on).
+#[tokio::test]
+async fn a_push_with_an_intended_path_follows_it() {
+    let s = TestServer::start(small_index().await.unwrap(), Config::default())
+        .await
+        .unwrap();
+    let mut c = client::connect(&s.url()).await.unwrap();
+    let index = s.index.load();
+    let rec = &index.clips[0];
+    let walk = scene(&rec.clip);
+    let open = pb::Open {
+        topology: rec.topology.clone(),
+        mass: 70.0,
+        height: 1.78,
+        pacing: pb::Pacing::AsFastAsPossible as i32,
+        skeleton: None,
+    };
+    let (mut session, _) = SessionClient::open(&mut c, open).await.unwrap();
+    let dt = walk.frame_time;
+    let step = (1.0 / 30.0 / dt).round() as usize;
+    let p = step * 48;
+    for f in (0..=p).step_by(step) {
+        assert!(
+            session
+                .send(In::Pose(client::pose_of(&walk, f, f as f64 * dt as f64)))
+                .await
+        );
+    }
+    // The plan: turn left and walk that way at 1 m/s, a point every 0.1 s.
+    let (_, left) = forward_left(&walk, p);
+    let now = walk.root_translation[p];
+    let planned = |t: f32| now + left * t;
+    let path: Vec<pb::PathPoint> = (1..=16)
+        .map(|k| k as f32 * 0.1)
+        .map(|t| pb::PathPoint {
+            time: t,
+            position: Some(recoil::server::convert::pb_vec3(planned(t))),
+        })
+        .collect();
+    let mut root_at_1s = Vec::new();
+    for (id, path) in [(1, Vec::new()), (2, path)] {
+        // A light push from behind (5 N·s), so the path, not the push, decides.
+        let mut m = client::perturb(
+            id,
+            pb::Exertion::Back,
+            [0.0, 0.0, 50.0],
+            pb::ForceFrame::Heading,
+            0.1,
+        );
+        if let In::Perturb(q) = &mut m {
+            q.intended_path = path;
+        }
+        session.send(m).await;
+        let r = session.reaction(id).await.unwrap();
+        let cont = client::to_clip(walk.skeleton.clone(), r.frame_time, &r.continuation);
+        let k = (1.0 / r.frame_time).round() as usize;
+        root_at_1s.push(cont.root_translation[k]);
+    }
+    let off = |r: Vec3| (r - planned(1.0)).with_y(0.0).length();
+    eprintln!(
+        "root 1 s after the push, from the plan: {:.2} m with the path, {:.2} m without",
+        off(root_at_1s[1]),
+        off(root_at_1s[0])
+    );
+    assert!(
+        off(root_at_1s[1]) < 0.25,
+        "with the path the root is {:.2} m from the plan after 1 s",
+        off(root_at_1s[1])
+    );
+    assert!(
+        off(root_at_1s[0]) > 0.6,
+        "without it the server guessed straight on ({:.2} m from the plan)",
+        off(root_at_1s[0])
+    );
+}
