@@ -51,5 +51,6 @@ pub fn push(i: usize) -> recoil::engine::Perturbation {
         force: d * (100.0 + (i % 3) as f32 * 150.0),
         frame: recoil::engine::ForceFrame::Heading,
         duration: 0.1,
+        intended_path: Vec::new(),
     }
 }
