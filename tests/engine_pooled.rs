@@ -159,6 +159,7 @@ fn push_lafan(engine: &Engine, lafan: &Clip, kind: &str) -> (recoil::engine::Rea
         force: Vec3::new(0.0, 0.0, 200.0),
         frame: ForceFrame::Heading,
         duration: 0.1,
+        intended_path: Vec::new(),
     };
     (engine.react(&s, &push).unwrap(), last.unwrap())
 }

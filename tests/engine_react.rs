@@ -88,6 +88,7 @@ fn back_push(force: Vec3) -> Perturbation {
         force,
         frame: ForceFrame::Heading,
         duration: 0.1,
+        intended_path: Vec::new(),
     }
 }
 

@@ -107,11 +107,16 @@ async fn pushes_move_the_body_along_the_force_in_the_clients_world() {
                 assert!(cost >= 0.0, "cost = {cost}");
             }
             let cont = client::to_clip(walk.skeleton.clone(), r.frame_time, &r.continuation);
-            assert!((r.frame_time - dt).abs() < 1e-6);
-            let k = (0.5 / dt).round() as usize;
+            // Frames come back at the client's rate (30 Hz), not the capture's (120 Hz).
+            assert!(
+                (r.frame_time - step as f32 * dt).abs() < 1e-6,
+                "{}",
+                r.frame_time
+            );
+            let k = (0.5 / r.frame_time).round() as usize;
             let (a, b) = (
                 com_path(&body, &cont.slice(k, k + 1))[0],
-                com_path(&body, &walk.slice(p + k, p + k + 1))[0],
+                com_path(&body, &walk.slice(p + k * step, p + k * step + 1))[0],
             );
             let moved = (a - b).with_y(0.0);
             assert!(

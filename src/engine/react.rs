@@ -110,7 +110,7 @@ pub(crate) fn current_motion<'a>(
             rig,
         });
     }
-    let dt = session.frame_time;
+    let dt = session.stream_frame_time();
     let max = (engine.config.history_seconds / dt) as usize + 1;
     let hist =
         session::history_clip(&session.skeleton, &session.history, dt, max).ok_or_else(|| {

@@ -104,7 +104,40 @@ impl Session {
     pub fn current(&self) -> Option<&Pose> {
         self.history.back()
     }
+
+    /// Frame time (s) of predictions and continuations for streamed poses: the client's own
+    /// pose interval (the median over the history, so a late pose does not change it), within
+    /// [[`MIN_STREAM_FRAME_TIME`], [`MAX_STREAM_FRAME_TIME`]]; the kind's `frame_time` until two
+    /// poses have come. A client streaming at 30 Hz gets 30 frames a second back whatever rate
+    /// the database was captured at, and the push costs what that many frames cost.
+    pub fn stream_frame_time(&self) -> f32 {
+        const N: usize = 64;
+        let n = self.history.len().min(N + 1);
+        if n < 2 {
+            return self.frame_time;
+        }
+        let mut gaps = [0f64; N];
+        let newest = self.history.len() - n;
+        for (i, (a, b)) in self
+            .history
+            .range(newest..)
+            .zip(self.history.range(newest + 1..))
+            .enumerate()
+        {
+            gaps[i] = b.time - a.time;
+        }
+        let gaps = &mut gaps[..n - 1];
+        let mid = gaps.len() / 2;
+        let (_, median, _) = gaps.select_nth_unstable_by(mid, f64::total_cmp);
+        (*median as f32).clamp(MIN_STREAM_FRAME_TIME, MAX_STREAM_FRAME_TIME)
+    }
 }
+
+/// Shortest frame time (s) replies to streamed poses use: at most 125 frames a second (a
+/// 120 Hz stream keeps its rate, clock rounding and all).
+pub const MIN_STREAM_FRAME_TIME: f32 = 1.0 / 125.0;
+/// Longest frame time (s) replies to streamed poses use: at least 10 frames a second.
+pub const MAX_STREAM_FRAME_TIME: f32 = 0.1;
 
 /// Checks a pose's shape and values.
 pub fn validate_pose(pose: &Pose, joints: usize) -> Result<(), EngineError> {
