@@ -171,6 +171,10 @@ pub fn validate_pose(pose: &Pose, joints: usize) -> Result<(), EngineError> {
     Ok(())
 }
 
+/// Interpolation weights this close to a pose take the pose itself (a rotation moves by at most
+/// this fraction of the step between the two poses).
+const ON_POSE: f32 = 1e-4;
+
 /// Resamples timed poses at a fixed frame time ending at the newest pose, as a clip (slerp
 /// between poses). At most `max_frames` frames.
 pub fn history_clip(
@@ -202,8 +206,15 @@ pub fn history_clip(
             0.0
         };
         root_translation.push(a.root.lerp(b.root, w));
-        for j in 0..joints {
-            rotations.push(a.rotations[j].slerp(b.rotations[j], w));
+        // A stream at the frame time lands on its poses (up to clock rounding): copy them.
+        if w <= ON_POSE {
+            rotations.extend_from_slice(&a.rotations);
+        } else if w >= 1.0 - ON_POSE {
+            rotations.extend_from_slice(&b.rotations);
+        } else {
+            for j in 0..joints {
+                rotations.push(a.rotations[j].slerp(b.rotations[j], w));
+            }
         }
     }
     Some(Clip {
