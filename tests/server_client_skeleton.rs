@@ -220,3 +220,71 @@ async fn a_client_skeleton_walk_pushed_from_four_directions() {
     );
     s.shutdown().await.unwrap();
 }
+
+/// A push carrying an intended path, on the client's own skeleton (a child's body, so the
+/// retargeting scales): the path is carried onto the database kind with the poses, and the
+/// continuation's root, back on the client's skeleton, follows it. The plan is the walk's own
+/// future turned 90° about where it stands, so the server cannot have guessed it.
+#[tokio::test]
+async fn a_client_skeleton_push_follows_its_intended_path() {
+    let s = TestServer::start(small_index().await.unwrap(), Config::default())
+        .await
+        .unwrap();
+    let walk = client_walk();
+    let dt = walk.frame_time;
+    let step = (1.0 / 30.0 / dt).round() as usize;
+    let n = 60;
+    let start = straight_stretch(&walk, n * step + (1.7 / dt) as usize);
+    let push_frame = start + (n - 1) * step;
+    let now = walk.root_translation[push_frame];
+    let turn = Quat::from_rotation_y(std::f32::consts::FRAC_PI_2);
+    let planned = |t: f32| {
+        let g = (push_frame + (t / dt).round() as usize).min(walk.frames() - 1);
+        now + turn * (walk.root_translation[g] - now)
+    };
+    let mut off = Vec::new();
+    for with_path in [false, true] {
+        let mut c = client::connect(&s.url()).await.unwrap();
+        let open = pb::Open {
+            topology: String::new(),
+            mass: 0.0,
+            height: 0.0,
+            pacing: pb::Pacing::AsFastAsPossible as i32,
+            skeleton: Some(client_skeleton(&walk.skeleton)),
+        };
+        let (mut session, _) = SessionClient::open(&mut c, open).await.unwrap();
+        for i in 0..n {
+            let p = pose_of(&walk, start + i * step, i as f64 / 30.0);
+            assert!(session.send(In::Pose(p)).await);
+        }
+        let mut m = client::perturb(
+            1,
+            pb::Exertion::Back,
+            [0.0, 0.0, 50.0],
+            pb::ForceFrame::Heading,
+            0.1,
+        );
+        if let (In::Perturb(q), true) = (&mut m, with_path) {
+            q.intended_path = (1..=16)
+                .map(|k| k as f32 * 0.1)
+                .map(|t| pb::PathPoint {
+                    time: t,
+                    position: Some(recoil::server::convert::pb_vec3(planned(t))),
+                })
+                .collect();
+        }
+        session.send(m).await;
+        let r = session.reaction(1).await.unwrap();
+        let ft = r.predicted.as_ref().map_or(1.0 / 30.0, |p| p.frame_time);
+        let k = ((1.0 / ft).round() as usize).min(r.continuation.len() - 1);
+        let got = r.continuation[k].root.unwrap();
+        let got = Vec3::new(got.x, got.y, got.z);
+        off.push((got - planned(k as f32 * ft)).with_y(0.0).length());
+    }
+    eprintln!(
+        "root 1 s after the push, from the plan: {:.2} m with the path, {:.2} m without",
+        off[1], off[0]
+    );
+    assert!(off[1] < 0.2, "with the path: {:.2} m from the plan", off[1]);
+    assert!(off[0] > 0.4, "without it: {:.2} m from the plan", off[0]);
+}

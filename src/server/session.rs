@@ -120,6 +120,9 @@ struct ClientSide {
     /// Floor height (m) under the client's streamed feet: frames sent back are raised so no
     /// foot goes below it.
     floor: Option<f32>,
+    /// The client's last streamed root and where it was mapped to on the database kind: an
+    /// intended path is carried over relative to them.
+    last_root: Option<(glam::Vec3, glam::Vec3)>,
 }
 
 /// Runs one Session stream to its end.
@@ -242,6 +245,7 @@ async fn open(
             resolved,
             last: None,
             floor: None,
+            last_root: None,
         }),
         topology,
         session: Arc::new(Mutex::new(session)),
@@ -640,6 +644,7 @@ impl ClientSide {
         self.floor = Some(self.floor.map_or(lowest, |f| f.min(lowest)));
         let m = r.retarget.map_to_target_from(pose.root, &g);
         self.last = Some(pose.rotations);
+        self.last_root = Some((pose.root, m.root));
         crate::engine::Pose {
             time: pose.time,
             root: m.root,
@@ -647,10 +652,22 @@ impl ClientSide {
         }
     }
 
-    /// `perturb.joint` names a client joint: the database joint it is paired with.
+    /// The push in the database kind's terms: `perturb.joint` names a client joint (the
+    /// database joint it is paired with), and an intended path's points move with the root as
+    /// the poses do (their offsets from the client's last root, scaled by the retargeting's
+    /// body ratio, from where that root was mapped to).
     fn translate_joint(&self, p: &pb::Perturb) -> Result<pb::Perturb, Status> {
         use pb::perturb::Target;
         let mut p = p.clone();
+        if let Some((client, mapped)) = self.last_root {
+            let scale = self.resolved.retarget.scale;
+            for q in &mut p.intended_path {
+                if let Some(v) = q.position.as_mut() {
+                    let at = mapped + (glam::Vec3::new(v.x, v.y, v.z) - client) * scale;
+                    *v = convert::pb_vec3(at);
+                }
+            }
+        }
         if let Some(Target::Joint(name)) = &p.target {
             let db = self.resolved.database_joint(name).ok_or_else(|| {
                 Status::invalid_argument(format!(
