@@ -22,6 +22,17 @@ fn client_walk() -> Clip {
     common::load(&m, "animdrawings/walk/walk.bvh")
 }
 
+/// Opening a session on the client's own skeleton (mass and height from its defaults).
+fn own_skeleton(skel: &Skeleton) -> pb::Open {
+    pb::Open {
+        topology: String::new(),
+        mass: 0.0,
+        height: 0.0,
+        pacing: pb::Pacing::AsFastAsPossible as i32,
+        skeleton: Some(client_skeleton(skel)),
+    }
+}
+
 fn positions(skel: &Skeleton, p: &pb::Pose) -> Vec<Vec3> {
     let r = p.root.unwrap();
     let rot: Vec<Quat> = p
@@ -84,13 +95,7 @@ async fn resolve_skeleton_maps_every_joint_of_an_unknown_family() {
 /// below the streamed floor).
 async fn push_once(s: &TestServer, walk: &Clip, force_heading: Vec3) -> (f32, f32, f32) {
     let mut c = client::connect(&s.url()).await.unwrap();
-    let open = pb::Open {
-        topology: String::new(),
-        mass: 0.0,
-        height: 0.0,
-        pacing: pb::Pacing::AsFastAsPossible as i32,
-        skeleton: Some(client_skeleton(&walk.skeleton)),
-    };
+    let open = own_skeleton(&walk.skeleton);
     let (mut session, opened) = SessionClient::open(&mut c, open).await.unwrap();
     assert_eq!(opened.joints as usize, walk.joints());
     assert!(opened.mapping.is_some());
@@ -245,13 +250,7 @@ async fn a_client_skeleton_push_follows_its_intended_path() {
     let mut off = Vec::new();
     for with_path in [false, true] {
         let mut c = client::connect(&s.url()).await.unwrap();
-        let open = pb::Open {
-            topology: String::new(),
-            mass: 0.0,
-            height: 0.0,
-            pacing: pb::Pacing::AsFastAsPossible as i32,
-            skeleton: Some(client_skeleton(&walk.skeleton)),
-        };
+        let open = own_skeleton(&walk.skeleton);
         let (mut session, _) = SessionClient::open(&mut c, open).await.unwrap();
         for i in 0..n {
             let p = pose_of(&walk, start + i * step, i as f64 / 30.0);

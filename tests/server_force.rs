@@ -29,6 +29,17 @@ fn scene(clip: &Clip) -> Clip {
     out
 }
 
+/// Opening a session of a database kind, 70 kg and 1.78 m, replies as fast as possible.
+fn adult(topology: &str) -> pb::Open {
+    pb::Open {
+        topology: topology.into(),
+        mass: 70.0,
+        height: 1.78,
+        pacing: pb::Pacing::AsFastAsPossible as i32,
+        skeleton: None,
+    }
+}
+
 /// Forward (from the hips, the heading convention) and left (up × forward) at frame `f`.
 fn forward_left(clip: &Clip, f: usize) -> (Vec3, Vec3) {
     let joint = |n: &str| clip.skeleton.index_of(n).expect("a CMU thigh");
@@ -50,13 +61,7 @@ async fn pushes_move_the_body_along_the_force_in_the_clients_world() {
     let rec = &index.clips[0];
     assert_eq!(rec.name, "02_01", "the walk");
     let walk = scene(&rec.clip);
-    let open = pb::Open {
-        topology: rec.topology.clone(),
-        mass: 70.0,
-        height: 1.78,
-        pacing: pb::Pacing::AsFastAsPossible as i32,
-        skeleton: None,
-    };
+    let open = adult(&rec.topology);
     let (mut session, _) = SessionClient::open(&mut c, open).await.unwrap();
     // 1.6 s of the walk at 30 poses/s; the push lands on the last.
     let dt = walk.frame_time;
@@ -139,13 +144,7 @@ async fn a_push_with_an_intended_path_follows_it() {
     let index = s.index.load();
     let rec = &index.clips[0];
     let walk = scene(&rec.clip);
-    let open = pb::Open {
-        topology: rec.topology.clone(),
-        mass: 70.0,
-        height: 1.78,
-        pacing: pb::Pacing::AsFastAsPossible as i32,
-        skeleton: None,
-    };
+    let open = adult(&rec.topology);
     let (mut session, _) = SessionClient::open(&mut c, open).await.unwrap();
     let dt = walk.frame_time;
     let step = (1.0 / 30.0 / dt).round() as usize;

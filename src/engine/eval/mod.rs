@@ -256,8 +256,7 @@ fn evaluate_query(
         Some((_, tf)) if want > f => (want - f).min(tf.saturating_sub(f)),
         _ => 0,
     };
-    let hist = f + lead;
-    let hist = hist.min(want);
+    let hist = (f + lead).min(want);
     if (hist as f32) * dt < opts.min_history
         || hist < 2
         || f + n > clip.frames()
