@@ -102,6 +102,10 @@ fn bench(c: &mut Criterion) {
         );
         return;
     }
+    if std::env::var_os("RECOIL_PUSH_BY_SESSION").is_some() {
+        by_session(&engine, &[("playhead", &playhead), ("streamed", &streamed)]);
+        return;
+    }
     let profiling = std::env::args().any(|a| a.starts_with("--profile-time"));
     for (name, sess) in [
         ("push: playhead", &playhead),
@@ -169,6 +173,45 @@ fn cpu_percentiles(name: &str, mut f: impl FnMut(usize)) {
         h.value_at_quantile(0.99) as f64 / 1e3,
         h.max() as f64 / 1e3
     );
+}
+
+/// Per session (`RECOIL_PUSH_BY_SESSION=1`): its skeleton kind's joint count, frames per second,
+/// the mean thread CPU time of 48 pushes and the mean of each stage's timing, the slowest
+/// sessions first (where the p99 comes from).
+fn by_session(engine: &Engine, groups: &[(&str, &Vec<Session>)]) {
+    for (name, sess) in groups {
+        let mut rows = Vec::new();
+        for (k, s) in sess.iter().enumerate() {
+            let (mut cpu, mut st) = (0u64, [0u64; 5]);
+            let mut fps = 0.0;
+            for i in 0..48 {
+                let t = thread_cpu_ns();
+                let r = black_box(engine.react(s, &common::push(i)).unwrap());
+                cpu += thread_cpu_ns() - t;
+                let tm = &r.timings;
+                for (a, b) in st.iter_mut().zip([
+                    tm.classify_us,
+                    tm.predict_us,
+                    tm.locate_us,
+                    tm.retrieve_us,
+                    tm.blend_us,
+                ]) {
+                    *a += b;
+                }
+                fps = 1.0 / r.frame_time;
+            }
+            rows.push((cpu / 48, k, s.skeleton.len(), fps, st.map(|v| v / 48)));
+        }
+        rows.sort_by(|a, b| b.0.cmp(&a.0));
+        println!("{name}: session joints fps cpu_us | classify predict locate retrieve blend (us)");
+        for (cpu, k, j, fps, st) in rows.iter().take(12) {
+            println!(
+                "  {k:4} {j:3} {fps:5.0} {:7.1} | {:?}",
+                *cpu as f64 / 1e3,
+                st
+            );
+        }
+    }
 }
 
 /// Writes every value of the reactions to a fixed set of pushes, one line a reaction, so two

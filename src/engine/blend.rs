@@ -138,11 +138,9 @@ pub fn align_with(rule: &HeadingRule, target: &mut Clip, character: Heading, sca
     }
 }
 
-/// Critically damped decay of an offset x₀ with velocity v₀ (Holden's spring form).
-fn decay(x0: Vec3, v0: Vec3, half_life: f32, t: f32) -> Vec3 {
-    let y = 2.0 * std::f32::consts::LN_2 / half_life.max(1e-3);
-    let j1 = v0 + x0 * y;
-    (x0 + j1 * t) * (-y * t).exp()
+/// The spring's rate (1/s) for a half-life (s).
+fn decay_rate(half_life: f32) -> f32 {
+    2.0 * std::f32::consts::LN_2 / half_life.max(1e-3)
 }
 
 /// Inertialization from the character's current pose (`cur`, with the pose one frame before,
@@ -198,14 +196,19 @@ pub fn inertialize_onto(
     let root_prev = prev.1 - (target.root_translation[0] * 2.0 - target.root_translation[t1]);
     x0.push(root_off);
     v0.push((root_off - root_prev) / dt);
+    // Every offset x₀ (velocity v₀) decays as a critically damped spring (Holden's form):
+    // x(t) = (x₀ + (v₀ + y·x₀)·t)·e^(−y·t); the exponential is the same for every joint.
+    let y = decay_rate(half_life);
+    let j1: Vec<Vec3> = x0.iter().zip(&v0).map(|(x, v)| *v + *x * y).collect();
     for f in 0..out.frames() {
         let t = f as f32 * dt;
-        for j in 0..n {
-            let o = decay(x0[j], v0[j], half_life, t);
-            let k = f * n + j;
-            out.rotations[k] = (Quat::from_scaled_axis(o) * out.rotations[k]).normalize();
+        let e = (-y * t).exp();
+        let at = |j: usize| (x0[j] + j1[j] * t) * e;
+        let frame = &mut out.rotations[f * n..(f + 1) * n];
+        for (j, q) in frame.iter_mut().enumerate() {
+            *q = (Quat::from_scaled_axis(at(j)) * *q).normalize();
         }
-        out.root_translation[f] += decay(x0[n], v0[n], half_life, t);
+        out.root_translation[f] += at(n);
     }
     out
 }

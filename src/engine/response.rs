@@ -110,37 +110,44 @@ pub fn com_path_window(
     step: usize,
 ) -> Vec<Vec3> {
     let n = frames.min(clip.frames().saturating_sub(first));
+    if n == 0 {
+        return Vec::new();
+    }
     let j = skel.len();
     let step = step.max(1);
-    let (mut pos, mut rot) = (vec![Vec3::ZERO; j], vec![glam::Quat::IDENTITY; j]);
     let root_at = |f: usize| clip.root_translation[first + f];
-    let mut offset = |f: usize| {
-        let root = root_at(f);
-        kinematics::pose_into(
-            skel,
-            root,
-            clip.frame_rotations(first + f),
-            None,
-            &mut pos,
-            &mut rot,
-        );
-        body.com(&pos, &rot) - root
-    };
+    // The sampled frames: every `step`-th, and the last.
+    let mut sampled: Vec<usize> = (0..n).step_by(step).collect();
+    if *sampled.last().unwrap_or(&0) != n - 1 {
+        sampled.push(n - 1);
+    }
+    // Their poses, in one batched pass, and COM offsets from the root.
+    let refs: Vec<kinematics::FrameRef> = sampled
+        .iter()
+        .map(|&f| kinematics::FrameRef {
+            root: root_at(f),
+            rotations: clip.frame_rotations(first + f),
+            translations: None,
+        })
+        .collect();
+    let (mut pos, mut rot) = (
+        vec![Vec3::ZERO; j * refs.len()],
+        vec![glam::Quat::IDENTITY; j * refs.len()],
+    );
+    kinematics::poses_into(skel, &refs, &mut pos, &mut rot);
+    let offsets: Vec<Vec3> = (0..refs.len())
+        .map(|k| body.com(&pos[k * j..(k + 1) * j], &rot[k * j..(k + 1) * j]) - refs[k].root)
+        .collect();
     let mut out = Vec::with_capacity(n);
-    let mut f0 = 0;
-    let mut o0 = if n > 0 { offset(0) } else { Vec3::ZERO };
-    while f0 + 1 < n {
-        let f1 = (f0 + step).min(n - 1);
-        let o1 = offset(f1);
+    for (w, pair) in sampled.windows(2).enumerate() {
+        let (f0, f1) = (pair[0], pair[1]);
+        let (o0, o1) = (offsets[w], offsets[w + 1]);
         for f in f0..f1 {
             let w = (f - f0) as f32 / (f1 - f0) as f32;
             out.push(root_at(f) + o0.lerp(o1, w));
         }
-        (f0, o0) = (f1, o1);
     }
-    if n > 0 {
-        out.push(root_at(n - 1) + o0);
-    }
+    out.push(root_at(n - 1) + offsets[offsets.len() - 1]);
     out
 }
 

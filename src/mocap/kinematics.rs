@@ -3,7 +3,7 @@
 //! One forward pass per frame: joints are depth-first, so every parent is done before its
 //! children. Positions are in metres (world frame, Y up) once the clip is scaled.
 
-use glam::{Quat, Vec3};
+use glam::{Quat, Vec3, Vec3A};
 
 use super::clip::Clip;
 use super::names::{self, Role, Side};
@@ -51,20 +51,85 @@ pub fn pose_into(
     pos: &mut [Vec3],
     rot: &mut [Quat],
 ) {
-    let n = skel.len();
-    for j in 0..n {
-        match skel.parents[j] {
-            None => {
-                pos[j] = root;
-                rot[j] = local_rot[j];
-            }
-            Some(p) => {
-                let t = local_trans.map_or(skel.offsets[j], |t| t[j]);
-                pos[j] = pos[p] + rot[p] * t;
-                rot[j] = rot[p] * local_rot[j];
-            }
+    let frame = FrameRef {
+        root,
+        rotations: local_rot,
+        translations: local_trans,
+    };
+    poses_into(skel, &[frame], pos, rot);
+}
+
+/// One frame for [`poses_into`]: root translation, local rotations and (optionally) the local
+/// translations of every joint.
+#[derive(Clone, Copy, Debug)]
+pub struct FrameRef<'a> {
+    pub root: Vec3,
+    pub rotations: &'a [Quat],
+    pub translations: Option<&'a [Vec3]>,
+}
+
+impl<'a> FrameRef<'a> {
+    /// Frame `f` of `clip`.
+    pub fn of(clip: &'a Clip, f: usize) -> Self {
+        let n = clip.joints();
+        FrameRef {
+            root: clip.root_translation[f],
+            rotations: clip.frame_rotations(f),
+            translations: clip.translations.as_ref().map(|t| &t[f * n..(f + 1) * n]),
         }
     }
+}
+
+/// Frames [`poses_into`] works on side by side.
+const FK_LANES: usize = 8;
+
+/// [`pose_into`] of several frames: frame `k` of `frames` goes to `pos[k·n..(k+1)·n]` and
+/// `rot[k·n..(k+1)·n]` (n joints). The arithmetic of every frame is [`pose_into`]'s, so the
+/// results are bit-identical; the frames are only interleaved joint by joint, so that their
+/// chains of dependent products (each joint waits for its parent) overlap in the CPU instead of
+/// running one after another.
+pub fn poses_into(skel: &Skeleton, frames: &[FrameRef], pos: &mut [Vec3], rot: &mut [Quat]) {
+    let n = skel.len();
+    assert!(pos.len() >= frames.len() * n && rot.len() >= frames.len() * n);
+    // Positions a child reads back are kept as 16-byte `Vec3A`s: a 12-byte `Vec3` just written
+    // is read back with a load that spans two stores, which the CPU cannot forward, and the
+    // whole chain waits on it. The arithmetic is the same (glam turns `Quat * Vec3` into
+    // `Quat * Vec3A`).
+    FK_SCRATCH.with_borrow_mut(|g| {
+        g.clear();
+        g.resize(FK_LANES.min(frames.len()) * n, Vec3A::ZERO);
+        for (c, chunk) in frames.chunks(FK_LANES).enumerate() {
+            let base = c * FK_LANES * n;
+            for j in 0..n {
+                match skel.parents[j] {
+                    None => {
+                        for (k, fr) in chunk.iter().enumerate() {
+                            let o = base + k * n;
+                            g[k * n + j] = Vec3A::from(fr.root);
+                            pos[o + j] = fr.root;
+                            rot[o + j] = fr.rotations[j];
+                        }
+                    }
+                    Some(p) => {
+                        for (k, fr) in chunk.iter().enumerate() {
+                            let o = base + k * n;
+                            let offsets = fr.translations.unwrap_or(&skel.offsets);
+                            let parent = rot[o + p];
+                            let x = g[k * n + p] + parent * Vec3A::from(offsets[j]);
+                            g[k * n + j] = x;
+                            pos[o + j] = Vec3::from(x);
+                            rot[o + j] = parent * fr.rotations[j];
+                        }
+                    }
+                }
+            }
+        }
+    });
+}
+
+thread_local! {
+    /// [`poses_into`]'s positions, one batch of frames.
+    static FK_SCRATCH: std::cell::RefCell<Vec<Vec3A>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
 /// Global orientations of one pose, without positions: `g[j] = g[parent] · local[j]`.
