@@ -102,8 +102,13 @@ fn bench(c: &mut Criterion) {
         );
         return;
     }
-    if std::env::var_os("RECOIL_PUSH_BY_SESSION").is_some() {
-        by_session(&engine, &[("playhead", &playhead), ("streamed", &streamed)]);
+    if let Some(which) = std::env::var_os("RECOIL_PUSH_BY_SESSION") {
+        let groups = [("playhead", &playhead), ("streamed", &streamed)];
+        let groups: Vec<_> = groups
+            .into_iter()
+            .filter(|(name, _)| which == *name || which == "all")
+            .collect();
+        by_session(&engine, &groups);
         return;
     }
     let profiling = std::env::args().any(|a| a.starts_with("--profile-time"));
@@ -175,7 +180,7 @@ fn cpu_percentiles(name: &str, mut f: impl FnMut(usize)) {
     );
 }
 
-/// Per session (`RECOIL_PUSH_BY_SESSION=1`): its skeleton kind's joint count, frames per second,
+/// Per session (`RECOIL_PUSH_BY_SESSION=playhead`, `streamed` or `all`): its skeleton kind's joint count, frames per second,
 /// the mean thread CPU time of 48 pushes and the mean of each stage's timing, the slowest
 /// sessions first (where the p99 comes from).
 fn by_session(engine: &Engine, groups: &[(&str, &Vec<Session>)]) {
@@ -202,7 +207,7 @@ fn by_session(engine: &Engine, groups: &[(&str, &Vec<Session>)]) {
             }
             rows.push((cpu / 48, k, s.skeleton.len(), fps, st.map(|v| v / 48)));
         }
-        rows.sort_by(|a, b| b.0.cmp(&a.0));
+        rows.sort_by_key(|r| std::cmp::Reverse(r.0));
         println!("{name}: session joints fps cpu_us | classify predict locate retrieve blend (us)");
         for (cpu, k, j, fps, st) in rows.iter().take(12) {
             println!(

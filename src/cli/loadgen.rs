@@ -167,7 +167,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if !(args.duration > 0.0 && args.duration <= max) {
         bail!("--duration must be in (0, {max}] s (86400 with --soak)");
     }
-    if args.soak && !(args.report_every >= 0.1) {
+    if args.soak && (args.report_every.is_nan() || args.report_every < 0.1) {
         bail!("--report-every must be at least 0.1 s");
     }
     if args.tls().is_some() && !args.addr.starts_with("https://") {

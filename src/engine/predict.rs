@@ -161,32 +161,43 @@ pub fn predict_with(
     let mut out = motion.slice(start, p + k);
     let skel = motion.skeleton.clone();
     let n = skel.len();
-    let mut rot = vec![Quat::IDENTITY; n];
-    let mut new_rot = vec![Quat::IDENTITY; n];
     let turns_joint = plan.joint_dw != Vec3::ZERO;
+    // Every joint turns by the body's rotation B, the subtree's also by the joint's J first.
+    // A joint turned with its parent keeps its local rotation ((T·g_p)⁻¹·T·g = g_p⁻¹·g), so only
+    // the root's and the subtree's top joint's change: the top's parent turns by B alone.
+    let top = turns_joint
+        .then(|| {
+            (0..n).find(|&j| plan.subtree[j] && skel.parents[j].is_some_and(|q| !plan.subtree[q]))
+        })
+        .flatten();
+    // The top's parent and its ancestors, root first.
+    let mut chain = Vec::new();
+    let mut a = top.and_then(|v| skel.parents[v]);
+    while let Some(j) = a {
+        chain.push(j);
+        a = skel.parents[j];
+    }
+    chain.reverse();
     for f in (p - start)..out.frames() {
         let t = (f - (p - start)) as f32 * dt;
         let ang = cfg.decay * (1.0 - (-t / cfg.decay).exp());
         let lin = cfg.root_decay * (1.0 - (-t / cfg.root_decay).exp());
         out.root_translation[f] += plan.root_dv * lin;
-        // Global orientations of this frame, then the extra rotations, back to local.
         let frame = &mut out.rotations[f * n..(f + 1) * n];
-        kinematics::global_rotations_into(&skel, frame, &mut rot);
         let body_turn = Quat::from_scaled_axis(plan.body_dw * ang);
         let joint_turn = Quat::from_scaled_axis(plan.joint_dw * ang);
-        for j in 0..n {
-            let mut q = body_turn * rot[j];
-            if turns_joint && plan.subtree[j] {
-                q = joint_turn * q;
-            }
-            new_rot[j] = q;
+        if let Some(v) = top {
+            let parent = chain.iter().fold(Quat::IDENTITY, |g, &j| g * frame[j]);
+            let own = parent * frame[v];
+            frame[v] =
+                ((body_turn * parent).conjugate() * (joint_turn * (body_turn * own))).normalize();
         }
-        for j in 0..n {
-            frame[j] = match skel.parents[j] {
-                None => new_rot[j],
-                Some(pj) => (new_rot[pj].conjugate() * new_rot[j]).normalize(),
-            };
-        }
+        let root = body_turn * frame[0];
+        frame[0] = if turns_joint && plan.subtree[0] {
+            joint_turn * root
+        } else {
+            root
+        };
     }
     let t0 = (p - start) as f32 * dt;
     let momenta =

@@ -90,7 +90,7 @@ pub fn com_path(body: &BodyModel, clip: &Clip) -> Vec<Vec3> {
 
 /// Frames per second the engine computes the COM at ([`com_path_sampled`]): between samples
 /// the COM's offset from the root changes smoothly.
-pub const COM_RATE: f32 = 30.0;
+pub const COM_RATE: f32 = 15.0;
 
 /// [`com_path`] with the pose's COM computed every `step` frames (and at the last); between
 /// them the COM's offset from the root is interpolated linearly and added to the frame's own
@@ -268,7 +268,7 @@ mod tests {
         };
         let exact = com_path(&body, &clip);
         let step = sample_step(clip.frame_time);
-        assert_eq!(step, 4);
+        assert_eq!(step, 8);
         let fast = com_path_sampled(&body, &clip, step);
         assert_eq!(fast.len(), n);
         for f in 0..n {
