@@ -1,7 +1,9 @@
 //! A whole push alone (classify, predict, locate, retrieve, blend), for the push-cost figures
 //! and for profiling (`--profile-time N` runs one function under criterion without analysis):
 //! - `push: playhead` — sessions playing every stored clip that has subsets (as
-//!   `benches/engine.rs` does),
+//!   `benches/engine.rs` does), replies at the clip's rate,
+//! - `push: playhead, replies at 30 Hz` — the same sessions asking for 30 Hz replies
+//!   (`Playhead.frame_rate`),
 //! - `push: streamed poses` — sessions that streamed 2 s of poses at 30 Hz from the longest clip
 //!   of each skeleton kind (what `recoil loadgen` does).
 //!
@@ -26,14 +28,16 @@ fn searchable(idx: &Index) -> Vec<usize> {
         .collect()
 }
 
-fn playhead_sessions(engine: &Engine) -> Vec<Session> {
+/// Sessions playing every stored clip that has subsets, replies at `rate` frames per second
+/// (`None`: the clip's own).
+fn playhead_sessions(engine: &Engine, rate: Option<f32>) -> Vec<Session> {
     let idx = engine.index.load();
     searchable(&idx)
         .into_iter()
         .map(|c| {
             let mut s = engine.session(&idx.clips[c].topology, 70.0, 1.78).unwrap();
             let t = (idx.clips[c].clip.duration() * 0.5).min(3.0);
-            s.set_playhead(c, t, idx.clips.len()).unwrap();
+            s.set_playhead_at_rate(c, t, idx.clips.len(), rate).unwrap();
             s
         })
         .collect()
@@ -87,7 +91,8 @@ fn bench(c: &mut Criterion) {
         return;
     };
     let engine = Engine::new(Arc::new(IndexHandle::new(idx)), EngineConfig::default());
-    let playhead = playhead_sessions(&engine);
+    let playhead = playhead_sessions(&engine, None);
+    let playhead30 = playhead_sessions(&engine, Some(30.0));
     let streamed = streamed_sessions(&engine);
     println!(
         "push: {} playhead sessions, {} streamed sessions",
@@ -103,7 +108,11 @@ fn bench(c: &mut Criterion) {
         return;
     }
     if let Some(which) = std::env::var_os("RECOIL_PUSH_BY_SESSION") {
-        let groups = [("playhead", &playhead), ("streamed", &streamed)];
+        let groups = [
+            ("playhead", &playhead),
+            ("playhead30", &playhead30),
+            ("streamed", &streamed),
+        ];
         let groups: Vec<_> = groups
             .into_iter()
             .filter(|(name, _)| which == *name || which == "all")
@@ -114,6 +123,7 @@ fn bench(c: &mut Criterion) {
     let profiling = std::env::args().any(|a| a.starts_with("--profile-time"));
     for (name, sess) in [
         ("push: playhead", &playhead),
+        ("push: playhead, replies at 30 Hz", &playhead30),
         ("push: streamed poses", &streamed),
     ] {
         c.bench_function(name, |b| {
@@ -180,7 +190,7 @@ fn cpu_percentiles(name: &str, mut f: impl FnMut(usize)) {
     );
 }
 
-/// Per session (`RECOIL_PUSH_BY_SESSION=playhead`, `streamed` or `all`): its skeleton kind's joint count, frames per second,
+/// Per session (`RECOIL_PUSH_BY_SESSION=playhead`, `playhead30`, `streamed` or `all`): its skeleton kind's joint count, frames per second,
 /// the mean thread CPU time of 48 pushes and the mean of each stage's timing, the slowest
 /// sessions first (where the p99 comes from).
 fn by_session(engine: &Engine, groups: &[(&str, &Vec<Session>)]) {

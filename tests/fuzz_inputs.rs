@@ -128,12 +128,16 @@ fn message(f: &'static Fixture) -> impl Strategy<Value = pb::ClientMessage> {
             rotations,
         })
     });
-    let playhead = (any::<bool>(), -1.0f64..10.0).prop_map(move |(ours, time)| {
-        In::Playhead(pb::Playhead {
-            clip_id: if ours { f.clip_id } else { 9_999 },
-            time,
-        })
-    });
+    // Reply rates: the clip's own (0), valid ones, and out of range.
+    let rate = prop_oneof![Just(0.0f64), 5.0f64..200.0];
+    let playhead =
+        (any::<bool>(), -1.0f64..10.0, rate).prop_map(move |(ours, time, frame_rate)| {
+            In::Playhead(pb::Playhead {
+                clip_id: if ours { f.clip_id } else { 9_999 },
+                time,
+                frame_rate,
+            })
+        });
     let perturb = (
         any::<u64>(),
         0i32..6,

@@ -224,6 +224,7 @@ async fn playhead_session_with_real_time_pacing() {
         .send(In::Playhead(pb::Playhead {
             clip_id: run.id,
             time: 0.5,
+            frame_rate: 0.0,
         }))
         .await;
     let push = client::perturb(
@@ -256,6 +257,76 @@ async fn playhead_session_with_real_time_pacing() {
         messages, frames,
         "real-time pacing sends one frame per message"
     );
+}
+
+#[tokio::test]
+async fn a_playhead_gets_replies_at_the_rate_it_asks_for() {
+    let s = server().await;
+    let mut c = client::connect(&s.url()).await.unwrap();
+    let index = s.index.load();
+    let run = index.clips.iter().find(|c| c.name == "02_03").unwrap();
+    let dt = run.clip.frame_time;
+    assert!(dt < 1.0 / 100.0, "a 120 Hz capture");
+    let open = pb::Open {
+        topology: run.topology.clone(),
+        mass: 0.0,
+        height: 0.0,
+        pacing: pb::Pacing::AsFastAsPossible as i32,
+        skeleton: None,
+    };
+    let (mut session, _) = SessionClient::open(&mut c, open).await.unwrap();
+    let (now, mut spans) = (0.5f64, Vec::new());
+    for (id, rate) in [(1u64, 0.0f64), (2, 30.0), (3, 60.0)] {
+        session
+            .send(In::Playhead(pb::Playhead {
+                clip_id: run.id,
+                time: now,
+                frame_rate: rate,
+            }))
+            .await;
+        session
+            .send(client::perturb(
+                id,
+                pb::Exertion::LeftShoulder,
+                [120.0, 0.0, 0.0],
+                pb::ForceFrame::World,
+                0.1,
+            ))
+            .await;
+        let r = session.reaction(id).await.unwrap();
+        let want = if rate == 0.0 { dt } else { 1.0 / rate as f32 };
+        assert!(
+            (r.frame_time - want).abs() < 1e-6,
+            "asked for {rate} Hz, got frames {} s apart",
+            r.frame_time
+        );
+        // The predicted motion starts on the clip's pose at the playhead.
+        let predicted = r.predicted.expect("predicted frames").poses;
+        let at = index.clips.iter().position(|c| c.id == run.id).unwrap();
+        let pose = pose_of(
+            &index.clips[at].clip,
+            (now / dt as f64).round() as usize,
+            0.0,
+        );
+        let worst = predicted[0]
+            .rotations
+            .iter()
+            .zip(&pose.rotations)
+            .map(|(a, b)| angle(a, b))
+            .fold(0.0f32, f32::max);
+        assert!(
+            worst < 1e-3,
+            "{rate} Hz: first predicted pose {worst} rad off"
+        );
+        for w in predicted.windows(2).chain(r.continuation.windows(2)) {
+            assert!(((w[1].time - w[0].time) as f32 - want).abs() < 1e-4);
+        }
+        spans.push((r.continuation.len() - 1) as f32 * r.frame_time);
+    }
+    // Whatever the rate, the continuation covers the same time.
+    for span in &spans {
+        assert!((span - spans[0]).abs() < 0.05, "{spans:?}");
+    }
 }
 
 #[tokio::test]

@@ -155,6 +155,7 @@ async fn reload_while_a_session_streams() {
     old.send(In::Playhead(pb::Playhead {
         clip_id: jump.id,
         time: 0.5,
+        frame_rate: 0.0,
     }))
     .await;
     old.send(push(2)).await;
@@ -177,6 +178,7 @@ async fn reload_while_a_session_streams() {
     new.send(In::Playhead(pb::Playhead {
         clip_id: jump.id,
         time: 0.5,
+        frame_rate: 0.0,
     }))
     .await;
     let st = new.finish().await.unwrap_err();

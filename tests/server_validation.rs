@@ -371,6 +371,7 @@ async fn bad_perturbations_and_playheads_are_rejected() {
             pb::Playhead {
                 clip_id: 999,
                 time: 0.0,
+                frame_rate: 0.0,
             },
             "playhead.clip_id 999",
         ),
@@ -378,6 +379,7 @@ async fn bad_perturbations_and_playheads_are_rejected() {
             pb::Playhead {
                 clip_id: id,
                 time: -1.0,
+                frame_rate: 0.0,
             },
             "playhead.time",
         ),
@@ -385,6 +387,7 @@ async fn bad_perturbations_and_playheads_are_rejected() {
             pb::Playhead {
                 clip_id: id,
                 time: 1e9,
+                frame_rate: 0.0,
             },
             "playhead.time",
         ),
@@ -392,8 +395,25 @@ async fn bad_perturbations_and_playheads_are_rejected() {
             pb::Playhead {
                 clip_id: id,
                 time: f64::NAN,
+                frame_rate: 0.0,
             },
             "playhead.time",
+        ),
+        (
+            pb::Playhead {
+                clip_id: id,
+                time: 0.0,
+                frame_rate: 500.0,
+            },
+            "playhead.frame_rate 500",
+        ),
+        (
+            pb::Playhead {
+                clip_id: id,
+                time: 0.0,
+                frame_rate: f64::NAN,
+            },
+            "playhead.frame_rate",
         ),
     ] {
         expect(
@@ -481,6 +501,7 @@ async fn random_garbage_does_not_crash_the_server() {
                 1 => In::Playhead(pb::Playhead {
                     clip_id: rng.random_range(-2..5),
                     time: wild(&mut rng) as f64,
+                    frame_rate: wild(&mut rng) as f64,
                 }),
                 2 => push(
                     Some(Target::Exertion(rng.random_range(-1..6))),

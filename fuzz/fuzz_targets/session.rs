@@ -237,6 +237,7 @@ fn write_seeds(w: &World, dir: &std::path::Path) {
                     msg: Some(In::Playhead(pb::Playhead {
                         clip_id: n as i64,
                         time: 1.0,
+                        frame_rate: 0.0,
                     })),
                 },
                 push(2, pb::Exertion::LeftShoulder, -120.0),

@@ -260,6 +260,7 @@ async fn send_motion(
             .send(In::Playhead(pb::Playhead {
                 clip_id: info.id,
                 time: push_frame as f64 * info.frame_time as f64,
+                frame_rate: 0.0,
             }))
             .await;
         return;

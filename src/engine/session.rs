@@ -26,6 +26,8 @@ pub struct Playhead {
     pub clip: usize,
     /// Seconds from the clip's first frame.
     pub time: f32,
+    /// Frame time (s) of the replies, the client's own; `None`: the clip's.
+    pub frame_time: Option<f32>,
 }
 
 /// A client's session: its skeleton kind, body, and recent motion.
@@ -81,12 +83,36 @@ impl Session {
     }
 
     /// Plays a database clip: the history becomes the clip up to `time`, the future is the clip.
+    /// Replies come at the clip's frame rate ([`Session::set_playhead_at_rate`] for another).
     pub fn set_playhead(
         &mut self,
         clip: usize,
         time: f32,
         clips: usize,
     ) -> Result<(), EngineError> {
+        self.set_playhead_at_rate(clip, time, clips, None)
+    }
+
+    /// [`Session::set_playhead`] with the replies at `frame_rate` frames per second (the
+    /// client's; within [1/[`MAX_STREAM_FRAME_TIME`], 1/[`MIN_STREAM_FRAME_TIME`]] = [10, 125]):
+    /// the clip is resampled at that rate around the playhead. `None`: the clip's own rate.
+    pub fn set_playhead_at_rate(
+        &mut self,
+        clip: usize,
+        time: f32,
+        clips: usize,
+        frame_rate: Option<f32>,
+    ) -> Result<(), EngineError> {
+        if let Some(r) = frame_rate
+            && !(r.is_finite()
+                && (1.0 / MAX_STREAM_FRAME_TIME..=1.0 / MIN_STREAM_FRAME_TIME).contains(&r))
+        {
+            return Err(EngineError::InvalidInput(format!(
+                "playhead frame rate {r} must be within [{}, {}] frames per second",
+                1.0 / MAX_STREAM_FRAME_TIME,
+                1.0 / MIN_STREAM_FRAME_TIME
+            )));
+        }
         if clip >= clips {
             return Err(EngineError::NoData(format!("no clip at position {clip}")));
         }
@@ -96,7 +122,11 @@ impl Session {
             )));
         }
         self.history.clear();
-        self.playhead = Some(Playhead { clip, time });
+        self.playhead = Some(Playhead {
+            clip,
+            time,
+            frame_time: frame_rate.map(|r| 1.0 / r),
+        });
         Ok(())
     }
 

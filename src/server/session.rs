@@ -82,8 +82,9 @@ impl Outgoing {
 /// A pose or playhead waiting for the session while a reaction holds it.
 enum Motion {
     Pose(crate::engine::Pose),
-    /// Position of the clip in the index, seconds.
-    Playhead(usize, f64),
+    /// Position of the clip in the index, seconds, the replies' frame rate (`None`: the
+    /// clip's).
+    Playhead(usize, f64, Option<f32>),
 }
 
 /// Per-stream state.
@@ -417,7 +418,8 @@ impl Driver {
                     );
                 }
                 let pos = self.check_playhead(&p)?;
-                self.apply(Motion::Playhead(pos, p.time), busy)
+                let rate = (p.frame_rate != 0.0).then_some(p.frame_rate as f32);
+                self.apply(Motion::Playhead(pos, p.time, rate), busy)
             }
             Some(In::Perturb(p)) => {
                 if !self.events.take(now) {
@@ -496,6 +498,17 @@ impl Driver {
                 p.time
             )));
         }
+        let (lo, hi) = (
+            1.0 / crate::engine::session::MAX_STREAM_FRAME_TIME as f64,
+            1.0 / crate::engine::session::MIN_STREAM_FRAME_TIME as f64,
+        );
+        if p.frame_rate != 0.0 && !(lo..=hi).contains(&p.frame_rate) {
+            return Err(Status::invalid_argument(format!(
+                "playhead.frame_rate {} must be 0 (the clip's own) or within [{lo}, {hi}] \
+                 frames per second",
+                p.frame_rate
+            )));
+        }
         Ok(pos)
     }
 
@@ -508,9 +521,9 @@ impl Driver {
         let mut s = self.session.lock().expect("session lock");
         match m {
             Motion::Pose(p) => s.push_pose(p).map_err(convert::engine_status),
-            Motion::Playhead(c, t) => {
+            Motion::Playhead(c, t, rate) => {
                 let clips = self.snap.index().clips.len();
-                s.set_playhead(c, t as f32, clips)
+                s.set_playhead_at_rate(c, t as f32, clips, rate)
                     .map_err(convert::engine_status)
             }
         }

@@ -543,6 +543,7 @@ fn run_method(
                 playhead: Some(super::Playhead {
                     clip,
                     time: frame as f32 * index.clips[clip].clip.frame_time,
+                    frame_time: None,
                 }),
                 ..session.clone()
             };
