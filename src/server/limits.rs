@@ -134,8 +134,30 @@ impl Drop for PushPermit {
 /// The threads that compute reactions: a fixed pool, sized to the cores by default, so a burst
 /// of pushes queues for a thread (bounded by [`PushGate`]) instead of starting a thread each and
 /// crowding out the runtime that reads poses and sends frames.
+///
+/// An idle thread sleeps on a condition variable. A work-stealing pool (rayon) spins and yields
+/// for a while after every job looking for the next; pushes arrive one at a time, so that spin
+/// cost a tenth of the server's CPU at 1,000 sessions.
 #[derive(Debug)]
-pub struct EnginePool(rayon::ThreadPool);
+pub struct EnginePool {
+    shared: Arc<PoolShared>,
+    threads: usize,
+}
+
+type PoolJob = Box<dyn FnOnce() + Send>;
+
+#[derive(Default)]
+struct PoolShared {
+    /// Jobs not yet taken, and whether the pool is closing.
+    queue: std::sync::Mutex<(std::collections::VecDeque<PoolJob>, bool)>,
+    ready: std::sync::Condvar,
+}
+
+impl std::fmt::Debug for PoolShared {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PoolShared").finish_non_exhaustive()
+    }
+}
 
 impl EnginePool {
     /// A pool of `threads` threads (0 = one per core).
@@ -144,16 +166,19 @@ impl EnginePool {
             0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
             n => n,
         };
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .thread_name(|i| format!("recoil-engine-{i}"))
-            .build()?;
-        Ok(Self(pool))
+        let shared = Arc::new(PoolShared::default());
+        for i in 0..n {
+            let shared = shared.clone();
+            std::thread::Builder::new()
+                .name(format!("recoil-engine-{i}"))
+                .spawn(move || shared.work())?;
+        }
+        Ok(Self { shared, threads: n })
     }
 
     /// Threads in the pool.
     pub fn threads(&self) -> usize {
-        self.0.current_num_threads()
+        self.threads
     }
 
     /// Runs `f` on the pool; the receiver gets its result, or the panic's message if it panicked
@@ -163,7 +188,7 @@ impl EnginePool {
         f: impl FnOnce() -> T + Send + 'static,
     ) -> tokio::sync::oneshot::Receiver<Result<T, String>> {
         let (tx, rx) = tokio::sync::oneshot::channel();
-        self.0.spawn(move || {
+        let job = Box::new(move || {
             let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).map_err(|p| {
                 p.downcast_ref::<&str>()
                     .map(|s| s.to_string())
@@ -173,7 +198,44 @@ impl EnginePool {
             // A session that went away no longer waits for its answer.
             let _ = tx.send(r);
         });
+        let mut q = self.shared.queue.lock().unwrap_or_else(|e| e.into_inner());
+        q.0.push_back(job);
+        drop(q);
+        self.shared.ready.notify_one();
         rx
+    }
+}
+
+impl PoolShared {
+    /// A thread's loop: the next job, or sleep until there is one; ends once the pool is
+    /// dropped and its queue is empty.
+    fn work(&self) {
+        loop {
+            let job = {
+                let mut q = self.queue.lock().unwrap_or_else(|e| e.into_inner());
+                loop {
+                    if let Some(job) = q.0.pop_front() {
+                        break job;
+                    }
+                    if q.1 {
+                        return;
+                    }
+                    q = self.ready.wait(q).unwrap_or_else(|e| e.into_inner());
+                }
+            };
+            job();
+        }
+    }
+}
+
+impl Drop for EnginePool {
+    fn drop(&mut self) {
+        self.shared
+            .queue
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .1 = true;
+        self.shared.ready.notify_all();
     }
 }
 
@@ -242,6 +304,36 @@ mod tests {
             let (a, b) = (pool.run(|| 1), pool.run(|| 2));
             assert_eq!((a.await.unwrap(), b.await.unwrap()), (Ok(1), Ok(2)));
         });
+    }
+
+    #[test]
+    fn the_engine_pool_runs_jobs_side_by_side_and_its_threads_end_with_it() {
+        let pool = EnginePool::new(2).unwrap();
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .build()
+            .unwrap();
+        rt.block_on(async {
+            // Two jobs that each wait for the other: they finish only on two threads at once.
+            let (a_tx, a_rx) = std::sync::mpsc::channel::<()>();
+            let (b_tx, b_rx) = std::sync::mpsc::channel::<()>();
+            let wait = std::time::Duration::from_secs(5);
+            let a = pool.run(move || {
+                a_tx.send(()).unwrap();
+                b_rx.recv_timeout(wait).is_ok()
+            });
+            let b = pool.run(move || {
+                b_tx.send(()).unwrap();
+                a_rx.recv_timeout(wait).is_ok()
+            });
+            assert_eq!((a.await.unwrap(), b.await.unwrap()), (Ok(true), Ok(true)));
+        });
+        let shared = Arc::downgrade(&pool.shared);
+        drop(pool);
+        let start = Instant::now();
+        while shared.upgrade().is_some() && start.elapsed().as_secs() < 5 {
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+        assert!(shared.upgrade().is_none(), "the pool's threads outlived it");
     }
 
     #[test]
