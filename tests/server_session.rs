@@ -14,6 +14,17 @@ async fn server() -> TestServer {
         .unwrap()
 }
 
+/// An `open` for a stored skeleton kind: body mass (kg) and height (m), 0 for the defaults.
+fn open(topology: &str, mass: f32, height: f32, pacing: pb::Pacing) -> pb::Open {
+    pb::Open {
+        topology: topology.to_string(),
+        mass,
+        height,
+        pacing: pacing as i32,
+        skeleton: None,
+    }
+}
+
 fn angle(a: &pb::Quat, b: &pb::Quat) -> f32 {
     let d = (a.x * b.x + a.y * b.y + a.z * b.z + a.w * b.w)
         .abs()
@@ -120,13 +131,7 @@ async fn full_session_joins_the_current_motion() {
     let mut c = client::connect(&s.url()).await.unwrap();
     let index = s.index.load();
     let walk = &index.clips[0];
-    let open = pb::Open {
-        topology: walk.topology.clone(),
-        mass: 72.0,
-        height: 1.8,
-        pacing: pb::Pacing::AsFastAsPossible as i32,
-        skeleton: None,
-    };
+    let open = open(&walk.topology, 72.0, 1.8, pb::Pacing::AsFastAsPossible);
     let (mut session, opened) = SessionClient::open(&mut c, open).await.unwrap();
     assert_eq!(opened.joints as usize, walk.clip.joints());
     let step = (1.0 / 30.0 / walk.clip.frame_time).round() as usize;
@@ -212,13 +217,7 @@ async fn playhead_session_with_real_time_pacing() {
     let mut c = client::connect(&s.url()).await.unwrap();
     let index = s.index.load();
     let run = index.clips.iter().find(|c| c.name == "02_03").unwrap();
-    let open = pb::Open {
-        topology: run.topology.clone(),
-        mass: 0.0,
-        height: 0.0,
-        pacing: pb::Pacing::RealTime as i32,
-        skeleton: None,
-    };
+    let open = open(&run.topology, 0.0, 0.0, pb::Pacing::RealTime);
     let (mut session, _) = SessionClient::open(&mut c, open).await.unwrap();
     session
         .send(In::Playhead(pb::Playhead {
@@ -267,13 +266,7 @@ async fn a_playhead_gets_replies_at_the_rate_it_asks_for() {
     let run = index.clips.iter().find(|c| c.name == "02_03").unwrap();
     let dt = run.clip.frame_time;
     assert!(dt < 1.0 / 100.0, "a 120 Hz capture");
-    let open = pb::Open {
-        topology: run.topology.clone(),
-        mass: 0.0,
-        height: 0.0,
-        pacing: pb::Pacing::AsFastAsPossible as i32,
-        skeleton: None,
-    };
+    let open = open(&run.topology, 0.0, 0.0, pb::Pacing::AsFastAsPossible);
     let (mut session, _) = SessionClient::open(&mut c, open).await.unwrap();
     let (now, mut spans) = (0.5f64, Vec::new());
     for (id, rate) in [(1u64, 0.0f64), (2, 30.0), (3, 60.0)] {

@@ -89,37 +89,31 @@ pub(crate) fn current_motion<'a>(
         let start = p.saturating_sub(back);
         let end = p + (horizon / dt) as usize + 2;
         let rig = index.rigs[ph.clip].clone();
-        if let Some(ft) = ph.frame_time.filter(|ft| (ft / dt - 1.0).abs() > 1e-3) {
-            // The clip around the playhead resampled at the client's rate, extended past the
-            // clip's end as a stored window would be.
-            let now = ph.time.min(clip.duration());
-            let back = ((engine.config.history_seconds / ft) as usize).min((now / ft) as usize);
-            let first = now - back as f32 * ft;
-            let wanted = back + (horizon / ft) as usize + 2;
-            let inside = ((clip.duration() - first) / ft + 1e-3) as usize + 1;
-            let window = super::blend::resample_clip(clip, first, ft, wanted.min(inside));
-            let (motion, p) = extend(window, back, horizon, engine, &rig);
-            return Ok(Current {
-                end: motion.frames(),
-                motion: Cow::Owned(motion),
-                start: 0,
-                p,
-                known_type: Some(rec.motion),
-                rig,
-            });
-        }
-        if end <= clip.frames() && end - 1 - p >= extension_need(horizon, dt) {
-            return Ok(Current {
-                motion: Cow::Borrowed(clip),
-                start,
-                p,
-                end,
-                known_type: Some(rec.motion),
-                rig,
-            });
-        }
-        // A clip that ends right after the playhead is extended by extrapolation.
-        let (motion, p) = extend(clip.slice(start, end), p - start, horizon, engine, &rig);
+        let (window, at) = match ph.frame_time.filter(|ft| (ft / dt - 1.0).abs() > 1e-3) {
+            // The clip around the playhead resampled at the client's rate.
+            Some(ft) => {
+                let now = ph.time.min(clip.duration());
+                let back = ((engine.config.history_seconds / ft) as usize).min((now / ft) as usize);
+                let first = now - back as f32 * ft;
+                let wanted = back + (horizon / ft) as usize + 2;
+                let inside = ((clip.duration() - first) / ft + 1e-3) as usize + 1;
+                let resampled = super::blend::resample_clip(clip, first, ft, wanted.min(inside));
+                (resampled, back)
+            }
+            None if end <= clip.frames() && end - 1 - p >= extension_need(horizon, dt) => {
+                return Ok(Current {
+                    motion: Cow::Borrowed(clip),
+                    start,
+                    p,
+                    end,
+                    known_type: Some(rec.motion),
+                    rig,
+                });
+            }
+            None => (clip.slice(start, end), p - start),
+        };
+        // A window that ends right after the playhead is extended by extrapolation.
+        let (motion, p) = extend(window, at, horizon, engine, &rig);
         return Ok(Current {
             end: motion.frames(),
             motion: Cow::Owned(motion),
