@@ -190,9 +190,9 @@ fn cpu_percentiles(name: &str, mut f: impl FnMut(usize)) {
     );
 }
 
-/// Per session (`RECOIL_PUSH_BY_SESSION=playhead`, `playhead30`, `streamed` or `all`): its skeleton kind's joint count, frames per second,
-/// the mean thread CPU time of 48 pushes and the mean of each stage's timing, the slowest
-/// sessions first (where the p99 comes from).
+/// Per session (`RECOIL_PUSH_BY_SESSION=playhead`, `playhead30`, `streamed` or `all`): its
+/// skeleton kind's joint count, frames per second, the mean thread CPU time of 48 pushes and the
+/// mean of each stage's timing, the slowest sessions first (where the p99 comes from).
 fn by_session(engine: &Engine, groups: &[(&str, &Vec<Session>)]) {
     for (name, sess) in groups {
         let mut rows = Vec::new();

@@ -118,7 +118,7 @@ pub fn com_path_window(
     let root_at = |f: usize| clip.root_translation[first + f];
     // The sampled frames: every `step`-th, and the last.
     let mut sampled: Vec<usize> = (0..n).step_by(step).collect();
-    if *sampled.last().unwrap_or(&0) != n - 1 {
+    if sampled.last() != Some(&(n - 1)) {
         sampled.push(n - 1);
     }
     // Their poses, in one batched pass, and COM offsets from the root.

@@ -94,8 +94,8 @@ impl Session {
     }
 
     /// [`Session::set_playhead`] with the replies at `frame_rate` frames per second (the
-    /// client's; within [1/[`MAX_STREAM_FRAME_TIME`], 1/[`MIN_STREAM_FRAME_TIME`]] = [10, 125]):
-    /// the clip is resampled at that rate around the playhead. `None`: the clip's own rate.
+    /// client's, within [`REPLY_RATES`]): the clip is resampled at that rate around the
+    /// playhead. `None`: the clip's own rate.
     pub fn set_playhead_at_rate(
         &mut self,
         clip: usize,
@@ -104,13 +104,12 @@ impl Session {
         frame_rate: Option<f32>,
     ) -> Result<(), EngineError> {
         if let Some(r) = frame_rate
-            && !(r.is_finite()
-                && (1.0 / MAX_STREAM_FRAME_TIME..=1.0 / MIN_STREAM_FRAME_TIME).contains(&r))
+            && !REPLY_RATES.contains(&r)
         {
             return Err(EngineError::InvalidInput(format!(
                 "playhead frame rate {r} must be within [{}, {}] frames per second",
-                1.0 / MAX_STREAM_FRAME_TIME,
-                1.0 / MIN_STREAM_FRAME_TIME
+                REPLY_RATES.start(),
+                REPLY_RATES.end()
             )));
         }
         if clip >= clips {
@@ -168,6 +167,11 @@ impl Session {
 pub const MIN_STREAM_FRAME_TIME: f32 = 1.0 / 125.0;
 /// Longest frame time (s) replies to streamed poses use: at least 10 frames a second.
 pub const MAX_STREAM_FRAME_TIME: f32 = 0.1;
+
+/// Frame rates (frames per second) a client may ask its replies at: those of
+/// [[`MAX_STREAM_FRAME_TIME`], [`MIN_STREAM_FRAME_TIME`]], 10–125.
+pub const REPLY_RATES: std::ops::RangeInclusive<f32> =
+    (1.0 / MAX_STREAM_FRAME_TIME)..=(1.0 / MIN_STREAM_FRAME_TIME);
 
 /// Checks a pose's shape and values.
 pub fn validate_pose(pose: &Pose, joints: usize) -> Result<(), EngineError> {

@@ -245,10 +245,8 @@ pub fn sampled_momenta_with(
     for (f0, f1, a) in sample_frames(frames, dt, start, interval, max) {
         let lo = f0.saturating_sub(1);
         let hi = (f1 + 2).min(frames);
-        let mut refs = [kinematics::FrameRef::of(clip, lo); 4];
-        for f in lo..hi {
-            refs[f - lo] = kinematics::FrameRef::of(clip, f);
-        }
+        let refs: [_; 4] =
+            std::array::from_fn(|k| kinematics::FrameRef::of(clip, (lo + k).min(hi - 1)));
         kinematics::poses_into(&clip.skeleton, &refs[..hi - lo], &mut pos, &mut rot);
         // Heading-frame momenta at frame f: central differences (one-sided at the clip's
         // ends), as [`kinematics::angular_velocities`] and [`joint_momenta`] compute them.

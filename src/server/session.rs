@@ -498,10 +498,8 @@ impl Driver {
                 p.time
             )));
         }
-        let (lo, hi) = (
-            1.0 / crate::engine::session::MAX_STREAM_FRAME_TIME as f64,
-            1.0 / crate::engine::session::MIN_STREAM_FRAME_TIME as f64,
-        );
+        let rates = &crate::engine::session::REPLY_RATES;
+        let (lo, hi) = (*rates.start() as f64, *rates.end() as f64);
         if p.frame_rate != 0.0 && !(lo..=hi).contains(&p.frame_rate) {
             return Err(Status::invalid_argument(format!(
                 "playhead.frame_rate {} must be 0 (the clip's own) or within [{lo}, {hi}] \
