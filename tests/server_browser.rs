@@ -122,9 +122,10 @@ async fn the_viewer_plays_a_clip_and_draws_a_push_in_chromium() {
     let summary: serde_json::Value = serde_json::from_str(last).unwrap();
     // The measured figures, for the log (no timed assertion).
     println!(
-        "viewer: {} frames/s drawn (worst gap {} ms); push -> first message {} ms, first drawn \
+        "viewer: {} frames/s drawn at {} of full resolution (worst gap {} ms); push -> first message {} ms, first drawn \
          {} ms; second push {} ms, {} ms (server share {} ms)",
         summary["fps"],
+        summary["resolution"],
         summary["worst_frame_gap_ms"],
         summary["push_to_first_message_ms"],
         summary["push_to_first_drawn_ms"],

@@ -5,7 +5,8 @@ Against a running `recoil serve` (--url): the page loads, lists clips, plays one
 not blank and moves), a scripted push over the page's WebSocket session produces predicted and
 continuation frames, the canvas changes after the push (pixel difference), the plots have data,
 and nothing was logged to the console as an error. Measures the draw rate (requestAnimationFrame
-timestamps) and push -> first reply latency and prints them; asserts no timing.
+timestamps), the drawing resolution the page chose for it, and push -> first reply latency and
+prints them; asserts no timing.
 
     python3 tests/browser/viewer.py --url http://127.0.0.1:PORT [--screenshots docs/] [--token T]
 
@@ -167,7 +168,10 @@ def run(url, shots, token=None, own_bvh=None):
         page.on("console", lambda m: m.type == "error" and console_errors.append(m.text))
         page.on("pageerror", lambda e: console_errors.append(str(e)))
         # With auth on, the token comes in the address's fragment, as a user would paste it.
-        page.goto(url + "/" + (f"#token={token}" if token else ""), wait_until="load")
+        # Screenshots for the docs are drawn at full resolution; otherwise the page lowers its
+        # drawing resolution as software rendering needs (its dynamic resolution).
+        query = "?resolution=full" if shots else ""
+        page.goto(url + "/" + query + (f"#token={token}" if token else ""), wait_until="load")
         page.wait_for_function("window.recoil && window.recoil.ready === true", timeout=LOAD_MS)
         clips = page.evaluate("window.recoil.clips.length")
         options = page.locator("#clip option").count()
@@ -187,6 +191,8 @@ def run(url, shots, token=None, own_bvh=None):
         drawn = page.evaluate("window.recoil.framesDrawn")
         check(drawn > 10, f"only {drawn} frames drawn")
         fps = measure_fps(page)
+        resolution = page.evaluate("window.recoil.resolution")
+        check(0 < resolution <= 1, f"drawing resolution {resolution}")
         if shots:
             page.screenshot(path=os.path.join(shots, "viewer-before-push.png"))
         # The scripted push: right shoulder, from the front, 300 N for 0.1 s (30 N·s, level C).
@@ -255,6 +261,7 @@ def run(url, shots, token=None, own_bvh=None):
     return {
         "clips": clips, "reply": reply, "plots": plots, "pixel_change_after_push": round(diff, 4),
         "fps": round(fps["fps"], 1), "worst_frame_gap_ms": round(fps["worst_ms"], 1),
+        "resolution": round(resolution, 2),
         "push_to_first_message_ms": round(latency.get("sendToMessageMs", -1), 2),
         "push_to_first_drawn_ms": round(latency.get("sendToDrawMs", -1), 2),
         "second_push_to_first_message_ms": round(second.get("sendToMessageMs", -1), 2),

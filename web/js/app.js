@@ -7,7 +7,7 @@
 import * as THREE from 'three';
 import { decode, encode, SCHEMA, MOTION, EXERTION, STRENGTH, DIRECTION } from './proto.js';
 import { strength, forceVector, direction, problem, aimFromDrag } from './push.js';
-import { frameAt, replyFrame, FrameMeter } from './timing.js';
+import { frameAt, replyFrame, poseAt, emptyPose, FrameMeter, ResolutionScaler } from './timing.js';
 import { View, Figure, headingToWorld } from './scene.js';
 import { meanMagnitudes, drawMomentum, drawCom } from './plots.js';
 import { Session } from './session.js';
@@ -26,12 +26,15 @@ const state = {
   clips: [], clip: null, skeleton: null, frames: null, trace: null,
   mode: 'clip', clipStart: 0, clipTime: 0, framesDrawn: 0,
   reply: null, lastReply: null, eventId: 0, errors: [],
-  latency: {}, plots: { bars: 0, comPoints: 0 }, meter: new FrameMeter(240),
+  latency: {}, plots: { bars: 0, comPoints: 0 }, meter: new FrameMeter(240), resolution: 1,
   own: null, posesSent: 0, lastPoseAt: -Infinity,
 };
 window.recoil = state;
 
 const view = new View($('view'));
+// Software rendering (no GPU) can draw the whole view at 30 frames/s or less: the view then
+// draws fewer pixels rather than fewer frames. `?resolution=full` turns that off.
+const scaler = new URLSearchParams(location.search).get('resolution') === 'full' ? null : new ResolutionScaler();
 state.snapshot = () => view.snapshot();
 let figures = null, session = null;
 
@@ -144,6 +147,9 @@ async function show(clip, skel, frames) {
       new Figure(view.scene, skel, { color: 0x3cb371, opacity: 0.35, radius: 0.04 }),
       new Figure(view.scene, skel, { color: 0x8a8f96, opacity: 0.3 }),
     ];
+    // The ghost and the side-by-side figure are hidden until a reply comes: compile their
+    // shaders now, not on the frame that draws the reply.
+    view.compile();
     session?.close();
     session = openSession(clip.own ? { skeleton: skel } : clip.topology);
   }
@@ -302,6 +308,9 @@ function replay() {
   startReply(r, performance.now());
 }
 
+// Poses drawn between two reply frames, reused from frame to frame.
+const between = { ghost: emptyPose(), char: emptyPose() };
+
 /** Draws the reply at time `t` (s); false once it has played out. */
 function drawReply(t) {
   const r = state.reply;
@@ -310,12 +319,12 @@ function drawReply(t) {
   const p = r.predicted?.poses ?? [];
   const gi = r.predicted ? replyFrame(t, r.start, r.predicted.frame_time, p) : null;
   ghost.visible = gi !== null;
-  if (gi !== null) ghost.set(p[gi]);
+  if (gi !== null) ghost.set(poseAt(t, r.start, r.predicted.frame_time, p, between.ghost));
   const frames = r.continuation;
   if (frames.length) {
-    // rAF timestamps can precede the message's arrival time: clamp at the first frame.
-    const i = Math.max(0, Math.min(Math.floor(elapsed / r.frameTime), frames.length - 1));
-    char.set(frames[i]);
+    // Drawn between reply frames; rAF timestamps can precede the message's arrival time,
+    // and frames still on their way hold the last one that came.
+    char.set(poseAt(t, r.start, r.frameTime, frames, between.char));
     const fr = state.frames;
     const k = Math.max(0, Math.min(r.frame + Math.floor(elapsed / fr.frame_time), fr.poses.length - 1));
     side.set(fr.poses[k], SIDE);
@@ -335,6 +344,11 @@ function drawReply(t) {
 function frame(now) {
   requestAnimationFrame(frame);
   state.meter.tick(now);
+  const scale = scaler?.tick(now);
+  if (scale) {
+    view.setScale(scale);
+    state.resolution = scale;
+  }
   view.resize();
   const t = now / 1000;
   if (figures && state.frames) {
@@ -360,7 +374,8 @@ function frame(now) {
   view.render();
   if (state.framesDrawn % 30 === 0) {
     const s = state.meter.stats();
-    $('fps').textContent = `${s.fps.toFixed(0)} frames/s drawn (worst gap ${s.worstMs.toFixed(0)} ms)`;
+    const at = state.resolution < 1 ? ` at ${Math.round(100 * state.resolution)} % resolution` : '';
+    $('fps').textContent = `${s.fps.toFixed(0)} frames/s drawn${at} (worst gap ${s.worstMs.toFixed(0)} ms)`;
   }
 }
 

@@ -33,7 +33,7 @@ Object.assign(SCHEMA, {
     1: ['topology', 'string'], 2: ['mass', 'float'], 3: ['height', 'float'], 4: ['pacing', 'varint'],
     5: ['skeleton', 'msg', SCHEMA.ClientSkeleton],
   },
-  Playhead: { 1: ['clip_id', 'varint'], 2: ['time', 'double'] },
+  Playhead: { 1: ['clip_id', 'varint'], 2: ['time', 'double'], 3: ['frame_rate', 'double'] },
   Perturb: {
     1: ['event_id', 'varint'], 2: ['exertion', 'varint'], 3: ['joint', 'string'],
     4: ['force', 'msg', VEC3], 5: ['frame', 'varint'], 6: ['duration', 'float'],
@@ -65,18 +65,19 @@ SCHEMA.ServerMessage = {
 
 const WIRE = { varint: 0, int32: 0, bool: 0, double: 1, string: 2, msg: 2, float: 5 };
 
-/** Reads bytes of one message. */
+/** Reads the bytes of a message and of the messages nested in it, up to `end`. */
 class Reader {
   constructor(bytes) {
     this.b = bytes;
     this.view = new DataView(bytes.buffer, bytes.byteOffset, bytes.byteLength);
     this.pos = 0;
+    this.end = bytes.length;
   }
   varint() {
     // Numbers up to 2^53 are exact; the page's ids and counts are far below that.
     let v = 0, scale = 1;
     for (let i = 0; i < 10; i++) {
-      if (this.pos >= this.b.length) throw new Error('truncated varint');
+      if (this.pos >= this.end) throw new Error('truncated varint');
       const byte = this.b[this.pos++];
       v += (byte & 0x7f) * scale;
       if (byte < 0x80) return v;
@@ -88,7 +89,7 @@ class Reader {
   int32() {
     let v = 0n, shift = 0n;
     for (let i = 0; i < 10; i++) {
-      if (this.pos >= this.b.length) throw new Error('truncated varint');
+      if (this.pos >= this.end) throw new Error('truncated varint');
       const byte = this.b[this.pos++];
       v |= BigInt(byte & 0x7f) << shift;
       if (byte < 0x80) return Number(BigInt.asIntN(32, v));
@@ -96,34 +97,59 @@ class Reader {
     }
     throw new Error('varint longer than 10 bytes');
   }
-  take(n) {
-    if (this.pos + n > this.b.length) throw new Error(`truncated field: ${n} bytes past the end`);
-    const s = this.b.subarray(this.pos, this.pos + n);
+  /** Checks that `n` more bytes are there; the position they start at. */
+  need(n) {
+    if (this.pos + n > this.end) throw new Error(`truncated field: ${n} bytes past the end`);
+    const at = this.pos;
     this.pos += n;
-    return s;
+    return at;
   }
-  float() { const v = this.view.getFloat32(this.pos, true); this.take(4); return v; }
-  double() { const v = this.view.getFloat64(this.pos, true); this.take(8); return v; }
+  take(n) {
+    const at = this.need(n);
+    return this.b.subarray(at, at + n);
+  }
+  float() { return this.view.getFloat32(this.need(4), true); }
+  double() { return this.view.getFloat64(this.need(8), true); }
   skip(wire) {
     if (wire === 0) this.varint();
-    else if (wire === 1) this.take(8);
-    else if (wire === 2) this.take(this.varint());
-    else if (wire === 5) this.take(4);
+    else if (wire === 1) this.need(8);
+    else if (wire === 2) this.need(this.varint());
+    else if (wire === 5) this.need(4);
     else throw new Error(`unsupported wire type ${wire}`);
   }
 }
 
-/** Decodes `bytes` (Uint8Array) with `schema` into a plain object. */
-export function decode(schema, bytes) {
-  const r = new Reader(bytes);
+// A schema's fields by number in an array, and its repeated fields' names, made once per schema:
+// a reply holds thousands of nested rotations, each decoded with the same small schema.
+const COMPILED = new WeakMap();
+function compiled(schema) {
+  let c = COMPILED.get(schema);
+  if (!c) {
+    const fields = [];
+    const repeated = [];
+    for (const [number, field] of Object.entries(schema)) {
+      fields[Number(number)] = field;
+      if (field[3]) repeated.push(field[0]);
+    }
+    c = { fields, repeated };
+    COMPILED.set(schema, c);
+  }
+  return c;
+}
+
+const UTF8 = new TextDecoder();
+
+/** Decodes the message from the reader's position to its `end` with `schema`. */
+function decodeFields(schema, r) {
+  const { fields, repeated } = compiled(schema);
   const out = {};
-  for (const [, [name, , , repeated]] of Object.entries(schema)) if (repeated) out[name] = [];
-  while (r.pos < bytes.length) {
+  for (const name of repeated) out[name] = [];
+  while (r.pos < r.end) {
     const key = r.varint();
-    const field = schema[Math.floor(key / 8)];
+    const field = fields[Math.floor(key / 8)];
     const wire = key & 7;
     if (!field || WIRE[field[1]] !== wire) { r.skip(wire); continue; }
-    const [name, kind, nested, repeated] = field;
+    const [name, kind, nested, isRepeated] = field;
     let v;
     switch (kind) {
       case 'varint': v = r.varint(); break;
@@ -131,12 +157,26 @@ export function decode(schema, bytes) {
       case 'bool': v = r.varint() !== 0; break;
       case 'float': v = r.float(); break;
       case 'double': v = r.double(); break;
-      case 'string': v = new TextDecoder().decode(r.take(r.varint())); break;
-      case 'msg': v = decode(nested, r.take(r.varint())); break;
+      case 'string': v = UTF8.decode(r.take(r.varint())); break;
+      case 'msg': {
+        const n = r.varint();
+        const outer = r.end;
+        const end = r.need(n) + n;
+        r.pos = end - n;
+        r.end = end;
+        v = decodeFields(nested, r);
+        r.end = outer;
+        break;
+      }
     }
-    if (repeated) out[name].push(v); else out[name] = v;
+    if (isRepeated) out[name].push(v); else out[name] = v;
   }
   return out;
+}
+
+/** Decodes `bytes` (Uint8Array) with `schema` into a plain object. */
+export function decode(schema, bytes) {
+  return decodeFields(schema, new Reader(bytes));
 }
 
 /** Writes one message. */

@@ -121,6 +121,16 @@ export class View {
     this.raycaster = new THREE.Raycaster();
   }
 
+  /** Compiles the shaders of everything in the scene, hidden or not. */
+  compile() {
+    this.renderer.compile(this.scene, this.camera);
+  }
+
+  /** Draws at `scale` of the canvas's CSS pixels (dynamic resolution; the page scales it up). */
+  setScale(scale) {
+    this.renderer.setPixelRatio(scale);
+  }
+
   resize() {
     const c = this.renderer.domElement;
     const w = c.clientWidth, h = c.clientHeight;

@@ -5,6 +5,13 @@
 
 import { decodeServer, encodeClient, Pacing, ForceFrame, Exertion } from './proto.js';
 
+/**
+ * Frames per second of the replies to a played clip. The page draws at 60 and draws between
+ * reply frames; at 30 a reply's predicted frames fit one WebSocket message of ~45 KB, which
+ * a software-rendering browser takes in a frame or two sooner than the ~90 KB at 60.
+ */
+export const REPLY_RATE = 30;
+
 export class Session {
   /**
    * `url`: ws:// address; `topology`: a database kind, or `{ skeleton }` (joints with name,
@@ -41,9 +48,12 @@ export class Session {
     if (this.ws.readyState === WebSocket.OPEN) this.ws.send(encodeClient(msg));
   }
 
-  /** Tells the server where on which stored clip the character is (seconds). */
+  /**
+   * Tells the server where on which stored clip the character is (seconds). Replies come at
+   * REPLY_RATE frames per second, whatever the clip's own rate.
+   */
   playhead(clipId, time) {
-    this.send({ playhead: { clip_id: clipId, time } });
+    this.send({ playhead: { clip_id: clipId, time, frame_rate: REPLY_RATE } });
   }
 
   /** A pose of the user's own skeleton (`{time, root, rotations}`, seconds increasing). */

@@ -4,7 +4,7 @@ import assert from 'node:assert/strict';
 
 import { decode, decodeServer, encode, encodeClient, SCHEMA } from '../js/proto.js';
 import { strength, forceVector, direction, problem, aimFromDrag } from '../js/push.js';
-import { frameAt, replyFrame, FrameMeter } from '../js/timing.js';
+import { frameAt, replyFrame, FrameMeter, ResolutionScaler, blendPoses, poseAt } from '../js/timing.js';
 
 const hex = (s) => Uint8Array.from(s.match(/../g).map((b) => parseInt(b, 16)));
 
@@ -131,4 +131,69 @@ test('a drag aims the push the way it goes, whatever the heading', () => {
   assert.equal(aimFromDrag(5, 0, 0, 0.1).newtons, 2000);
   assert.equal(aimFromDrag(5, 0, 0, 0.5).newtons, 800);
   assert.ok(aimFromDrag(0.3, 0, 0, 0.1).newtons < aimFromDrag(0.6, 0, 0, 0.1).newtons);
+});
+
+test('dynamic resolution drops to what fits, climbs back, and settles', () => {
+  // A display of 60 Hz; a frame costs `ms(scale)` and is shown at the next vsync.
+  const run = (s, ms, frames) => {
+    let now = 0;
+    const scales = [];
+    for (let i = 0; i < frames; i++) {
+      now += Math.max(1000 / 60, ms(s.scale));
+      const next = s.tick(now);
+      if (next !== null) scales.push(next);
+    }
+    return scales;
+  };
+  // Full resolution costs 33 ms (30 frames/s), pixels cost time: a frame at scale k costs 33 k².
+  const slow = new ResolutionScaler();
+  const cost = (k) => 33 * k * k;
+  const seen = run(slow, cost, 3000);
+  assert.ok(seen.length > 0 && seen[0] < 0.75 && seen[0] >= 0.4, `first drop ${seen[0]}`);
+  // It ends where a frame fits in a vsync, not far under it.
+  assert.ok(cost(slow.scale) <= 1000 / 60 / (1 - slow.slack), `ends at ${slow.scale}`);
+  assert.ok(slow.scale > 0.55, `settled too low: ${slow.scale}`);
+  // Rises that fail make the next try wait longer: far fewer changes in the second half.
+  const changes = run(slow, cost, 3000).length;
+  assert.ok(changes < seen.length, `${changes} changes after settling, ${seen.length} before`);
+  // A page that keeps up stays at full resolution; one that cannot stops at the floor.
+  const fast = new ResolutionScaler();
+  assert.deepEqual(run(fast, () => 5, 600), []);
+  assert.equal(fast.scale, 1);
+  const hopeless = new ResolutionScaler({ min: 0.4 });
+  run(hopeless, () => 100, 600);
+  assert.equal(hopeless.scale, 0.4);
+  // One stalled window (a reply decoded, a plot drawn) costs no resolution.
+  const stall = new ResolutionScaler();
+  let at = 0;
+  for (let i = 0; i < 400; i++) {
+    at += i >= 100 && i < 120 ? 40 : 1000 / 60;
+    assert.equal(stall.tick(at), null, `frame ${i}`);
+  }
+  // A long gap (hidden tab) is not a slow frame.
+  const hidden = new ResolutionScaler();
+  let now = 0;
+  for (let i = 0; i < 100; i++) { now += i % 10 === 0 ? 5000 : 1000 / 60; assert.equal(hidden.tick(now), null); }
+});
+
+test('reply frames are drawn between, on the shorter way round', () => {
+  const h = Math.SQRT1_2;
+  const a = { time: 0, root: { x: 0, y: 1, z: 0 }, rotations: [{ x: 0, y: 0, z: 0, w: 1 }, { x: 0, y: 0, z: 0, w: 1 }] };
+  // The second rotation of b is 90° about y written with a negative w: the same turn as +w.
+  const b = { time: 0.1, root: { x: 1, y: 1, z: 0 }, rotations: [{ x: 0, y: h, z: 0, w: h }, { x: 0, y: -h, z: 0, w: -h }] };
+  const m = blendPoses(a, b, 0.5);
+  assert.ok(Math.abs(m.root.x - 0.5) < 1e-12 && Math.abs(m.time - 0.05) < 1e-12);
+  for (const r of m.rotations) {
+    // Halfway is 45° about +y either way the quaternion was written.
+    const angle = 2 * Math.atan2(Math.abs(r.y), Math.abs(r.w));
+    assert.ok(Math.abs(angle - Math.PI / 4) < 1e-9, `angle ${angle}`);
+    assert.ok(Math.abs(Math.hypot(r.x, r.y, r.z, r.w) - 1) < 1e-12);
+  }
+  // The ends are the frames themselves; past the last frame, the last frame.
+  const poses = [a, b];
+  assert.ok(Math.abs(poseAt(0, 0, 0.1, poses).root.x) < 1e-12);
+  assert.equal(poseAt(0.35, 0, 0.1, poses), b);
+  assert.ok(Math.abs(poseAt(0.025, 0, 0.1, poses).root.x - 0.25) < 1e-12);
+  assert.ok(Math.abs(poseAt(-1, 0, 0.1, poses).root.x) < 1e-12, 'before the start: the first frame');
+  assert.equal(poseAt(0, 0, 0.1, []), null);
 });
