@@ -10,6 +10,7 @@
 //! for it.
 //!
 //! Window ground truth (from the whole clip, which the classifier never sees):
+//! `recoil::analysis::motion::WindowTruth`, which `recoil eval` scores the engine against too:
 //! - a window of a walk clip is a walk;
 //! - a window of a run clip is a run if it contains a flight phase or its Froude number (median
 //!   pelvis speed over the window) is at least 0.5, the walk–run transition of people; else a
@@ -17,7 +18,7 @@
 //! - a window of a jump clip is a jump if it contains a flight phase; else a walk (standing,
 //!   stepping, crouching before the take-off).
 //!
-//! A flight phase is ≥ `online::MIN_FLIGHT_S` of consecutive frames in which both feet's lowest
+//! A flight phase is ≥ `motion::MIN_FLIGHT_S` of consecutive frames in which both feet's lowest
 //! points are more than 6 % of the leg length above the floor, the floor being the 5th
 //! percentile of the lower foot's height over the centred 3 s of the clip (more context than the
 //! classifier's window).

@@ -377,3 +377,86 @@ pub fn classify(clip: &Clip) -> MotionType {
         MotionType::Walk
     }
 }
+
+/// What a stretch of a labelled clip really shows, seen with more context than a streamed
+/// window has: the reference that online classification is scored against
+/// (tests/analysis_online.rs and `recoil eval`). A window of a walk clip is a walk; of a run
+/// clip, a run if it holds a flight phase or its Froude number (median pelvis speed) reaches
+/// [`RUN_FROUDE`], else a walk (long takes walk between their runs); of a jump clip, a jump if
+/// it holds a flight phase, else a walk (standing, stepping, crouching before the take-off).
+/// A flight phase is at least [`MIN_FLIGHT_S`] of frames with both feet's lowest points more
+/// than [`CONTACT_SHARE`] of the leg length above the floor, the floor being the 5th
+/// percentile of the lower foot over the centred 3 s of the clip.
+#[derive(Clone, Debug)]
+pub struct WindowTruth {
+    flight: Vec<bool>,
+    /// Pelvis horizontal speed over the leg length (1/s), per frame.
+    speed: Vec<f32>,
+    leg: f32,
+}
+
+impl WindowTruth {
+    /// Per-frame flight and speed of a whole clip (metres, Y up; any frame rate).
+    pub fn of(clip: &Clip) -> WindowTruth {
+        let poses = kinematics::forward_kinematics(clip);
+        let feet = foot_heights(clip, &poses);
+        let leg = leg_length(&clip.skeleton).unwrap_or(0.9);
+        let n = clip.frames();
+        let dt = clip.frame_time;
+        let lower: Vec<f32> = (0..n)
+            .map(|f| {
+                let l = feet[0].get(f).copied().unwrap_or(f32::MAX);
+                l.min(feet[1].get(f).copied().unwrap_or(f32::MAX))
+            })
+            .collect();
+        let half = (1.5 / dt).round() as usize;
+        let stride = ((0.1 / dt).round() as usize).max(1);
+        let mut floor = vec![0.0; n];
+        for s in (0..n).step_by(stride) {
+            let c = (s + stride / 2).min(n - 1);
+            let seg = &lower[c.saturating_sub(half)..(c + half + 1).min(n)];
+            let fl = quantile(seg, 0.05);
+            floor[s..(s + stride).min(n)].fill(fl);
+        }
+        let up: Vec<bool> = (0..n)
+            .map(|f| lower[f] < f32::MAX && lower[f] > floor[f] + CONTACT_SHARE * leg)
+            .collect();
+        let min_run = (MIN_FLIGHT_S / dt).round().max(1.0) as usize;
+        let mut flight = vec![false; n];
+        let mut f = 0;
+        while f < n {
+            let e = (f..n).find(|&k| !up[k]).unwrap_or(n);
+            if e - f >= min_run {
+                flight[f..e].fill(true);
+            }
+            f = e.max(f + 1);
+        }
+        let pelvis = crate::mocap::roles::solve(&clip.skeleton).pelvis;
+        let speed: Vec<f32> = (0..n)
+            .map(|f| {
+                let (a, b) = (f.saturating_sub(1), (f + 1).min(n - 1));
+                let d = poses.position(b, pelvis) - poses.position(a, pelvis);
+                glam::Vec2::new(d.x, d.z).length() / (dt * (b - a).max(1) as f32) / leg
+            })
+            .collect();
+        WindowTruth { flight, speed, leg }
+    }
+
+    /// The motion of frames `a..b` of the clip, which is labelled `label` as a whole.
+    pub fn motion(&self, label: MotionType, a: usize, b: usize) -> MotionType {
+        let b = b.min(self.flight.len());
+        let a = a.min(b);
+        if a == b {
+            return label;
+        }
+        let flies = self.flight[a..b].iter().any(|&x| x);
+        let v = quantile(&self.speed[a..b], 0.5);
+        let froude = v * v * self.leg / 9.81;
+        match label {
+            MotionType::Walk => MotionType::Walk,
+            MotionType::Run if flies || froude >= RUN_FROUDE => MotionType::Run,
+            MotionType::Jump if flies => MotionType::Jump,
+            _ => MotionType::Walk,
+        }
+    }
+}

@@ -114,6 +114,8 @@ pub struct Index {
     pub rigs: Vec<Arc<super::Rig>>,
     /// Built on first use by [`Index::pooled`].
     pooled: OnceLock<Arc<Pooled>>,
+    /// Per clip, built on its first use by [`Index::motion_at`].
+    truths: Vec<OnceLock<crate::analysis::motion::WindowTruth>>,
 }
 
 /// The rig of every clip, solved once per distinct skeleton.
@@ -281,6 +283,7 @@ impl Index {
                 .map(|e| twin_key(e).and_then(|k| found.get(&k).copied().flatten()))
                 .collect()
         };
+        let clips_len = clips.len();
         Index {
             clips,
             events,
@@ -288,9 +291,23 @@ impl Index {
             skeletons,
             pose_features,
             twins,
+            truths: (0..clips_len).map(|_| OnceLock::new()).collect(),
             rigs,
             pooled: OnceLock::new(),
         }
+    }
+
+    /// What stored clip `clip` shows over the `seconds` up to `frame`
+    /// ([`crate::analysis::motion::WindowTruth`]; its label where it shows no other): the
+    /// motion type of a played clip at its playhead, as the events were labelled
+    /// ([`crate::store::prepare::EVENT_MOTION_S`]). The clip's flight and speed are worked out
+    /// on its first call (forward kinematics of the clip: milliseconds) and kept.
+    pub fn motion_at(&self, clip: usize, frame: usize, seconds: f32) -> MotionType {
+        let rec = &self.clips[clip];
+        let truth =
+            self.truths[clip].get_or_init(|| crate::analysis::motion::WindowTruth::of(&rec.clip));
+        let back = (seconds / rec.clip.frame_time).round() as usize;
+        truth.motion(rec.motion, frame.saturating_sub(back), frame + 1)
     }
 
     /// The pooled subsets and mappings ([`Pooled`]), built on the first call (a remap of every

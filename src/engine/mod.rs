@@ -60,8 +60,10 @@ pub struct EngineConfig {
     pub runner_ups: usize,
     /// Motion type assumed when the history is too short to classify.
     pub default_motion: MotionType,
-    /// The motion type of streamed poses is the majority of this many database events nearest
-    /// in pose features; 0 uses the analysis classifier on the history instead.
+    /// 0 (the default): the motion type of streamed poses is the analysis classifier's on the
+    /// history ([`crate::analysis::motion::classify_window`]); N > 0: the majority of the N
+    /// database events nearest in pose features, which knows only the motions the database
+    /// holds.
     pub motion_neighbours: usize,
     pub retrieval: RetrievalConfig,
 }
@@ -113,7 +115,7 @@ impl Default for EngineConfig {
             history_seconds: 2.0,
             runner_ups: 4,
             default_motion: MotionType::Walk,
-            motion_neighbours: 7,
+            motion_neighbours: 0,
             retrieval: RetrievalConfig::default(),
         }
     }

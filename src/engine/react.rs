@@ -89,6 +89,7 @@ pub(crate) fn current_motion<'a>(
         let start = p.saturating_sub(back);
         let end = p + (horizon / dt) as usize + 2;
         let rig = index.rigs[ph.clip].clone();
+        let played_type = index.motion_at(ph.clip, p, crate::store::prepare::EVENT_MOTION_S);
         let (window, at) = match ph.frame_time.filter(|ft| (ft / dt - 1.0).abs() > 1e-3) {
             // The clip around the playhead resampled at the client's rate.
             Some(ft) => {
@@ -106,7 +107,7 @@ pub(crate) fn current_motion<'a>(
                     start,
                     p,
                     end,
-                    known_type: Some(rec.motion),
+                    known_type: Some(played_type),
                     rig,
                 });
             }
@@ -119,7 +120,7 @@ pub(crate) fn current_motion<'a>(
             motion: Cow::Owned(motion),
             start: 0,
             p,
-            known_type: Some(rec.motion),
+            known_type: Some(played_type),
             rig,
         });
     }
@@ -301,12 +302,13 @@ pub fn react(
     let whole;
     let subsets = index.subsets_for(rc.pool_kinds);
     let (key, subset) = match opts.search {
-        Search::Subset => retrieve::locate(subsets, &session.topology, want).ok_or_else(|| {
-            EngineError::NoData(format!(
-                "the database has no perturbation events for skeleton kind {}",
-                session.topology
-            ))
-        })?,
+        Search::Subset => retrieve::locate_with(subsets, &session.topology, want, exclude)
+            .ok_or_else(|| {
+                EngineError::NoData(format!(
+                    "the database has no perturbation events for skeleton kind {}",
+                    session.topology
+                ))
+            })?,
         Search::Whole => {
             whole = retrieve::whole_database(subsets, &session.topology, None);
             (want, &whole)

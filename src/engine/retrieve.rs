@@ -217,14 +217,26 @@ pub fn locate<'a>(
     topology: &'a str,
     want: SubsetKey,
 ) -> Option<(SubsetKey, &'a Subset)> {
+    locate_with(subsets, topology, want, &|_| false)
+}
+
+/// [`locate`] where only events that `exclude` does not name count: a subset whose every event
+/// is excluded is empty (the evaluation leaves a query's own base capture out).
+pub fn locate_with<'a>(
+    subsets: &'a Subsets,
+    topology: &'a str,
+    want: SubsetKey,
+    exclude: &(dyn Fn(usize) -> bool + Sync),
+) -> Option<(SubsetKey, &'a Subset)> {
+    let has_some = |s: &Subset| s.events.iter().any(|&e| !exclude(e));
     if let Some(s) = subsets
         .get(&(topology.to_string(), want))
-        .filter(|s| !s.events.is_empty())
+        .filter(|s| has_some(s))
     {
         return Some((want, s));
     }
     of_topology(subsets, topology)
-        .filter(|(_, s)| !s.events.is_empty())
+        .filter(|(_, s)| has_some(s))
         .min_by_key(|(k, _)| (key_distance(&want, k), **k))
         .map(|(k, s)| (*k, s))
 }

@@ -162,6 +162,7 @@ pub fn prepare(
         local: &local,
         motion,
         base: &base,
+        truth: Default::default(),
     };
     let events = match entry.filter(|e| !e.perturbations.is_empty()) {
         Some(e) => labelled_events(&ctx, e, path)?,
@@ -193,15 +194,34 @@ pub fn prepare(
     })
 }
 
+/// Seconds before an event whose motion labels it: what a session's classifier sees of its
+/// streamed poses at a push.
+pub const EVENT_MOTION_S: f32 = 1.0;
+
 struct EventContext<'a> {
     clip: &'a Clip,
     /// Heading-frame joint momenta, frames × joints.
     local: &'a [Vec3],
+    /// The clip's motion type.
     motion: MotionType,
     base: &'a str,
+    /// Flight and speed per frame of the clip, made on the first event.
+    truth: std::cell::OnceCell<crate::analysis::motion::WindowTruth>,
 }
 
 impl EventContext<'_> {
+    /// An event's motion type: what the clip shows over the [`EVENT_MOTION_S`] before it
+    /// ([`crate::analysis::motion::WindowTruth`]), not the clip's label as a whole. A run take
+    /// walking between its runs is pushed as a walk, and a jump's run-up as a walk: that is
+    /// the subset a session streaming those poses classifies them into.
+    fn motion_at(&self, frame: usize) -> MotionType {
+        let truth = self
+            .truth
+            .get_or_init(|| crate::analysis::motion::WindowTruth::of(self.clip));
+        let back = (EVENT_MOTION_S / self.clip.frame_time).round() as usize;
+        truth.motion(self.motion, frame.saturating_sub(back), frame + 1)
+    }
+
     /// The event-aligned samples: 10 every 1/6 s from the push frame (fewer at the clip's end).
     fn samples(&self, frame: usize) -> Samples {
         let dt = self.clip.frame_time;
@@ -257,7 +277,7 @@ fn labelled_events(
             Ok(PreparedEvent {
                 frame: p.frame,
                 key: SubsetKey {
-                    motion: ctx.motion,
+                    motion: ctx.motion_at(p.frame),
                     exertion: p.exertion,
                     strength: p.strength,
                     direction: p.direction,
@@ -287,7 +307,7 @@ fn detected_events(
         .map(|d| PreparedEvent {
             frame: d.frame,
             key: SubsetKey {
-                motion: ctx.motion,
+                motion: ctx.motion_at(d.frame),
                 exertion: d.exertion,
                 strength: d.strength,
                 direction: d.direction,

@@ -3,22 +3,16 @@
 
 use std::collections::BTreeMap;
 
-use recoil::analysis::motion::{self, MotionFeatures};
+use recoil::analysis::motion::{self, MotionFeatures, WindowTruth};
 use recoil::labels::MotionType;
 use recoil::mocap::Clip;
 use recoil::mocap::kinematics::forward_kinematics;
 use recoil::mocap::manifest::Manifest;
 
-/// Shortest flight phase of the ground truth (s): 2 frames at 30 Hz.
-pub const MIN_FLIGHT_S: f32 = 0.05;
 /// Streamed window length (s).
 pub const WINDOW_S: f32 = 1.0;
 /// Time between classified windows (s).
 pub const HOP_S: f32 = 0.25;
-/// Froude number at and above which a window of a run clip is a run without a flight phase.
-pub const TRUTH_FROUDE: f32 = 0.5;
-/// Share of the leg length above the local floor at which a foot is off the ground.
-pub const TRUTH_CONTACT: f32 = 0.06;
 
 /// One classified window.
 #[derive(Clone, Debug)]
@@ -64,64 +58,9 @@ pub fn resample(c: &Clip, step: usize) -> Clip {
     out
 }
 
-/// Per native frame: is it inside a flight phase of the ground truth; and the pelvis's
-/// horizontal speed over the leg length (1/s).
-fn truth_frames(clip: &Clip) -> (Vec<bool>, Vec<f32>, f32) {
-    let poses = forward_kinematics(clip);
-    let feet = motion::foot_heights(clip, &poses);
-    let leg = motion::leg_length(&clip.skeleton).unwrap_or(0.9);
-    let n = clip.frames();
-    let dt = clip.frame_time;
-    let lower: Vec<f32> = (0..n).map(|f| feet[0][f].min(feet[1][f])).collect();
-    let half = (1.5 / dt).round() as usize;
-    let stride = ((0.1 / dt).round() as usize).max(1);
-    let mut floor = vec![0.0; n];
-    for s in (0..n).step_by(stride) {
-        let c = (s + stride / 2).min(n - 1);
-        let seg = &lower[c.saturating_sub(half)..(c + half + 1).min(n)];
-        let fl = recoil::analysis::signal::quantile(seg, 0.05);
-        floor[s..(s + stride).min(n)].fill(fl);
-    }
-    let up: Vec<bool> = (0..n)
-        .map(|f| lower[f] > floor[f] + TRUTH_CONTACT * leg)
-        .collect();
-    let min_run = (MIN_FLIGHT_S / dt).round().max(1.0) as usize;
-    let mut flight = vec![false; n];
-    let mut f = 0;
-    while f < n {
-        let e = (f..n).find(|&k| !up[k]).unwrap_or(n);
-        if e - f >= min_run {
-            flight[f..e].fill(true);
-        }
-        f = e.max(f + 1);
-    }
-    let pelvis = recoil::mocap::roles::solve(&clip.skeleton).pelvis;
-    let speed: Vec<f32> = (0..n)
-        .map(|f| {
-            let (a, b) = (f.saturating_sub(1), (f + 1).min(n - 1));
-            let d = poses.position(b, pelvis) - poses.position(a, pelvis);
-            glam::Vec2::new(d.x, d.z).length() / (dt * (b - a).max(1) as f32) / leg
-        })
-        .collect();
-    (flight, speed, leg)
-}
-
-/// The ground truth of native frames `a..b` of a clip labelled `label`.
-fn truth(label: MotionType, flight: &[bool], speed: &[f32], leg: f32) -> MotionType {
-    let flies = flight.iter().any(|&x| x);
-    let v = recoil::analysis::signal::quantile(speed, 0.5);
-    let froude = v * v * leg / 9.81;
-    match label {
-        MotionType::Walk => MotionType::Walk,
-        MotionType::Run if flies || froude >= TRUTH_FROUDE => MotionType::Run,
-        MotionType::Jump if flies => MotionType::Jump,
-        _ => MotionType::Walk,
-    }
-}
-
 /// Classifies the streamed windows of a clip at its own rate and at 30 Hz.
 pub fn evaluate(path: &str, label: MotionType, clip: &Clip) -> Vec<Row> {
-    let (flight, speed, leg) = truth_frames(clip);
+    let reference = WindowTruth::of(clip);
     let family = path.split('/').next().unwrap().to_string();
     let native = clip.frame_time;
     let step = ((1.0 / 30.0) / native).round().max(1.0) as usize;
@@ -150,7 +89,7 @@ pub fn evaluate(path: &str, label: MotionType, clip: &Clip) -> Vec<Row> {
                 label,
                 hz: (1.0 / s.frame_time).round() as u32,
                 start_s: (end - w) as f32 * s.frame_time,
-                truth: truth(label, &flight[a..b], &speed[a..b], leg),
+                truth: reference.motion(label, a, b),
                 got,
                 features,
             });

@@ -146,6 +146,8 @@ pub struct Outcome {
     /// Whether the motion type classified from the history was the query's (methods that
     /// classify).
     pub motion_ok: Option<bool>,
+    /// The motion type it classified from the history (methods that classify).
+    pub motion: Option<crate::labels::MotionType>,
     /// Whether the continuation's centre of mass, [`WITH_FORCE_S`] after the push, is further
     /// along the push than the unperturbed base capture's (when the query's twin is known).
     pub with_force: Option<bool>,
@@ -160,12 +162,22 @@ pub const WITH_FORCE_S: f32 = 0.5;
 /// The ground truth's own figures on one query, for reference.
 #[derive(Clone, Debug, Serialize)]
 pub struct Reference {
+    /// Database id of the query's event (as [`Outcome::query`]).
+    pub query: i64,
+    /// The query event's motion type label, as the database has it.
+    pub label: crate::labels::MotionType,
     pub smooth_ratio: f32,
     pub skate_cm: f32,
     /// The ground truth moves with the force (as [`Outcome::with_force`]).
     pub with_force: Option<bool>,
     /// What the push did in the ground truth, when labelled.
     pub outcome: Option<crate::labels::Outcome>,
+    /// The motion the query's history really shows
+    /// ([`crate::analysis::motion::WindowTruth`], from the base capture with its context).
+    pub window_motion: crate::labels::MotionType,
+    /// The analysis classifier's motion type of the history (what the engine uses with
+    /// `motion_neighbours = 0`).
+    pub classified: crate::labels::MotionType,
 }
 
 /// Everything `recoil eval` reports.
@@ -180,6 +192,8 @@ pub struct EvalReport {
     pub window: f32,
     /// The database's skeleton kinds, for the per-kind table.
     pub kinds: Vec<KindInfo>,
+    /// The engine's `motion_neighbours` (0: the classifier decides the motion type).
+    pub motion_neighbours: usize,
 }
 
 /// One skeleton kind of the evaluated database.
@@ -234,6 +248,7 @@ pub fn evaluate(engine: &Engine, opts: &EvalOptions) -> EvalReport {
         outcomes: outcomes.into_iter().flatten().collect(),
         references,
         window: opts.window,
+        motion_neighbours: engine.config.motion_neighbours,
     }
 }
 
@@ -302,6 +317,8 @@ fn evaluate_query(
             })
             .ok()?;
     }
+    let history =
+        crate::engine::session::history_clip(&session.skeleton, &session.history, dt, hist + 1);
     let push = Perturbation {
         joint: ev.key.exertion,
         force: ev.force_heading,
@@ -370,11 +387,14 @@ fn evaluate_query(
             timings,
             total_us,
             motion_ok: motion.map(|m| m == ev.key.motion),
+            motion,
             with_force: along.as_ref().map(|a| a(&cont)),
             same_outcome,
         });
     }
     let reference = Reference {
+        query: ev.id,
+        label: ev.key.motion,
         smooth_ratio: metrics::peak_accel(
             &before,
             &truth,
@@ -384,8 +404,25 @@ fn evaluate_query(
         skate_cm: metrics::foot_skate_cm(&truth, &feet, ground, 0.05),
         with_force: along.as_ref().map(|a| a(&truth)),
         outcome: ev.outcome,
+        window_motion: window_motion(index, q, hist),
+        classified: history.as_ref().map_or(
+            engine.config.default_motion,
+            crate::analysis::motion::classify_window,
+        ),
     };
     Some((out, reference))
+}
+
+/// What the `hist` frames before query `q`'s push really show: the window truth of its base
+/// capture (which has the context before the simulated window began), else of its own clip.
+fn window_motion(index: &super::Index, q: usize, hist: usize) -> crate::labels::MotionType {
+    use crate::analysis::motion::WindowTruth;
+    let ev = &index.events[q];
+    let (clip, f) = match index.twins[q] {
+        Some((b, tf)) => (&index.clips[b].clip, tf),
+        None => (&index.clips[ev.clip].clip, ev.frame),
+    };
+    WindowTruth::of(clip).motion(ev.key.motion, f.saturating_sub(hist), f + 1)
 }
 
 /// A judge of "moves with the force" for query `q`: true when a continuation starting at the

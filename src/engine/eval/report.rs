@@ -2,7 +2,7 @@
 
 use std::fmt::Write as _;
 
-use super::{EvalReport, Method, Outcome};
+use super::{EvalReport, Method, Outcome, Reference};
 
 fn mean(v: &[f32]) -> f32 {
     if v.is_empty() {
@@ -197,24 +197,63 @@ pub fn to_markdown(report: &EvalReport, dataset: &str) -> String {
             count(O::Fall)
         );
     }
-    let typed: Vec<bool> = report
-        .outcomes
-        .iter()
-        .filter(|o| o.method == Method::Ours)
-        .filter_map(|o| o.motion_ok)
-        .collect();
-    if !typed.is_empty() {
-        let _ = writeln!(
-            s,
-            "Motion type classified from the query's history: {:.0} % right ({} of {}).",
-            100.0 * typed.iter().filter(|&&b| b).count() as f32 / typed.len() as f32,
-            typed.iter().filter(|&&b| b).count(),
-            typed.len()
-        );
-    }
+    motion_lines(&mut s, report);
     let _ = writeln!(
         s,
         "\nSmoothness is the peak joint angular acceleration in the blend window over the capture's own 99th percentile (≤ 1: no harsher than the capture). Foot skate sums the horizontal travel of feet within 5 cm of the clip's ground level."
     );
     s
+}
+
+/// How often the motion type of the queries' histories was right: ours (the engine's setting)
+/// and the analysis classifier, against the clip's label and against what the history really
+/// shows ([`crate::analysis::motion::WindowTruth`]).
+fn motion_lines(s: &mut String, report: &EvalReport) {
+    let ours: std::collections::HashMap<i64, crate::labels::MotionType> = report
+        .outcomes
+        .iter()
+        .filter(|o| o.method == Method::Ours)
+        .filter_map(|o| Some((o.query, o.motion?)))
+        .collect();
+    let refs = &report.references;
+    if refs.is_empty() {
+        return;
+    }
+    let pct = |hits: usize, n: usize| {
+        format!(
+            "{:.0} % ({hits} of {n})",
+            100.0 * hits as f32 / n.max(1) as f32
+        )
+    };
+    let rate = |got: &dyn Fn(&Reference) -> Option<crate::labels::MotionType>,
+                want: &dyn Fn(&Reference) -> crate::labels::MotionType| {
+        let judged: Vec<bool> = refs
+            .iter()
+            .filter_map(|r| Some(got(r)? == want(r)))
+            .collect();
+        pct(judged.iter().filter(|&&b| b).count(), judged.len())
+    };
+    let vote = |r: &Reference| ours.get(&r.query).copied();
+    let classifier = |r: &Reference| Some(r.classified);
+    let label = |r: &Reference| r.label;
+    let window = |r: &Reference| r.window_motion;
+    let differ = refs.iter().filter(|r| r.label != r.window_motion).count();
+    let setting = match report.motion_neighbours {
+        0 => "the analysis classifier".to_string(),
+        k => format!("a vote of the {k} pose-nearest events"),
+    };
+    let _ = writeln!(
+        s,
+        "Motion type classified from the query's history, against its event's label / against \
+         what the history itself shows (`motion::WindowTruth` on the base capture, the rule of \
+         tests/analysis_online.rs; {differ} of {} histories show another motion than their \
+         event's label): ours ({setting}, `engine.motion_neighbours = {}`) {} / {}; the \
+         analysis classifier on the same history {} / {}.",
+        refs.len(),
+        report.motion_neighbours,
+        rate(&vote, &label),
+        rate(&vote, &window),
+        rate(&classifier, &label),
+        rate(&classifier, &window),
+    );
 }
