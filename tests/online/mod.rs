@@ -6,7 +6,6 @@ use std::collections::BTreeMap;
 use recoil::analysis::motion::{self, MotionFeatures, WindowTruth};
 use recoil::labels::MotionType;
 use recoil::mocap::Clip;
-use recoil::mocap::kinematics::forward_kinematics;
 use recoil::mocap::manifest::Manifest;
 
 /// Streamed window length (s).

@@ -317,8 +317,13 @@ fn evaluate_query(
             })
             .ok()?;
     }
-    let history =
-        crate::engine::session::history_clip(&session.skeleton, &session.history, dt, hist + 1);
+    // The history as the engine's classifier sees it (its `history_seconds`).
+    let history = crate::engine::session::history_clip(
+        &session.skeleton,
+        &session.history,
+        dt,
+        (engine.config.history_seconds / dt) as usize + 1,
+    );
     let push = Perturbation {
         joint: ev.key.exertion,
         force: ev.force_heading,

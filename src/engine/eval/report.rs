@@ -238,22 +238,29 @@ fn motion_lines(s: &mut String, report: &EvalReport) {
     let label = |r: &Reference| r.label;
     let window = |r: &Reference| r.window_motion;
     let differ = refs.iter().filter(|r| r.label != r.window_motion).count();
-    let setting = match report.motion_neighbours {
-        0 => "the analysis classifier".to_string(),
-        k => format!("a vote of the {k} pose-nearest events"),
-    };
-    let _ = writeln!(
-        s,
+    let against = format!(
         "Motion type classified from the query's history, against its event's label / against \
          what the history itself shows (`motion::WindowTruth` on the base capture, the rule of \
          tests/analysis_online.rs; {differ} of {} histories show another motion than their \
-         event's label): ours ({setting}, `engine.motion_neighbours = {}`) {} / {}; the \
-         analysis classifier on the same history {} / {}.",
-        refs.len(),
-        report.motion_neighbours,
-        rate(&vote, &label),
-        rate(&vote, &window),
-        rate(&classifier, &label),
-        rate(&classifier, &window),
+         event's label)",
+        refs.len()
     );
+    let _ = match report.motion_neighbours {
+        0 => writeln!(
+            s,
+            "{against}: ours (the analysis classifier, `engine.motion_neighbours = 0`) {} / {}.",
+            rate(&vote, &label),
+            rate(&vote, &window),
+        ),
+        k => writeln!(
+            s,
+            "{against}: ours (a vote of the {k} pose-nearest events, \
+             `engine.motion_neighbours = {k}`) {} / {}; the analysis classifier on the same \
+             history {} / {}.",
+            rate(&vote, &label),
+            rate(&vote, &window),
+            rate(&classifier, &label),
+            rate(&classifier, &window),
+        ),
+    };
 }
