@@ -48,6 +48,10 @@ pub struct Args {
     /// Use a playhead on the clip instead of streaming poses.
     #[arg(long)]
     pub playhead: bool,
+    /// With --playhead: frames per second of the reply (10–125; 0 = the clip's own rate).
+    /// Streamed poses get replies at the rate they are sent (--rate).
+    #[arg(long, default_value_t = 0.0)]
+    pub frame_rate: f64,
     /// BVH output (centimetres).
     #[arg(long, default_value = "reaction.bvh")]
     pub out: PathBuf,
@@ -260,7 +264,7 @@ async fn send_motion(
             .send(In::Playhead(pb::Playhead {
                 clip_id: info.id,
                 time: push_frame as f64 * info.frame_time as f64,
-                frame_rate: 0.0,
+                frame_rate: args.frame_rate,
             }))
             .await;
         return;
@@ -310,7 +314,7 @@ fn summary(
         "clip": info.name, "push_at_s": args.push_at, "exertion": args.exertion, "force_n": args.force,
         "frame": args.frame, "duration_s": args.duration,
         "predicted_frames": r.predicted.as_ref().map_or(0, |p| p.poses.len()),
-        "continuation_frames": r.continuation.len(),
+        "continuation_frames": r.continuation.len(), "reply_frame_time_s": r.frame_time,
         "retrieved": { "clip_id": q.clip_id, "clip": q.clip_name, "event_id": q.db_event_id, "score": q.score, "cost": q.cost,
             "fallback": q.fallback, "layered": q.layered, "subset": q.subset.map(key_json), "requested": q.requested.map(key_json),
             "timings_us": q.timings.map(|t| serde_json::json!({ "predict": t.predict_us, "locate": t.locate_us,

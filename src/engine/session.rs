@@ -167,11 +167,13 @@ impl Session {
 pub const MIN_STREAM_FRAME_TIME: f32 = 1.0 / 125.0;
 /// Longest frame time (s) replies to streamed poses use: at least 10 frames a second.
 pub const MAX_STREAM_FRAME_TIME: f32 = 0.1;
+const _: () = assert!(1.0 / *REPLY_RATES.end() == MIN_STREAM_FRAME_TIME);
+const _: () = assert!(1.0 / *REPLY_RATES.start() == MAX_STREAM_FRAME_TIME);
 
 /// Frame rates (frames per second) a client may ask its replies at: those of
-/// [[`MAX_STREAM_FRAME_TIME`], [`MIN_STREAM_FRAME_TIME`]], 10–125.
-pub const REPLY_RATES: std::ops::RangeInclusive<f32> =
-    (1.0 / MAX_STREAM_FRAME_TIME)..=(1.0 / MIN_STREAM_FRAME_TIME);
+/// [[`MAX_STREAM_FRAME_TIME`], [`MIN_STREAM_FRAME_TIME`]], 10–125. Written out, not as
+/// `1.0 / MIN_STREAM_FRAME_TIME`, which rounds to 124.99999 in `f32` and would refuse 125.
+pub const REPLY_RATES: std::ops::RangeInclusive<f32> = 10.0..=125.0;
 
 /// Checks a pose's shape and values.
 pub fn validate_pose(pose: &Pose, joints: usize) -> Result<(), EngineError> {
