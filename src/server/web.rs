@@ -32,6 +32,7 @@ static ASSETS: &[(&str, &[u8])] = &[
     asset!("js/scene.js"),
     asset!("js/plots.js"),
     asset!("js/session.js"),
+    asset!("js/socket-worker.js"),
     asset!("vendor/three/LICENSE"),
     asset!("vendor/three/build/three.module.js"),
     asset!("vendor/three/build/three.core.js"),
@@ -94,10 +95,16 @@ mod tests {
         assert!(html.contains("\"three\": \"/web/vendor/three/build/three.module.js\""));
         for (path, bytes) in ASSETS.iter().filter(|(p, _)| p.starts_with("js/")) {
             let text = std::str::from_utf8(bytes).unwrap();
-            for line in text.lines().filter(|l| l.starts_with("import ")) {
-                let Some(spec) = line.split(['\'', '"']).nth(1) else {
-                    continue;
-                };
+            // Module imports, and scripts started as workers (`new URL('./x.js', import.meta.url)`).
+            let imports = text
+                .lines()
+                .filter(|l| l.starts_with("import "))
+                .filter_map(|l| l.split(['\'', '"']).nth(1));
+            let workers = text
+                .split("new URL(")
+                .skip(1)
+                .filter_map(|rest| rest.split(['\'', '"']).nth(1));
+            for spec in imports.chain(workers) {
                 if let Some(local) = spec.strip_prefix("./") {
                     let want = format!("js/{local}");
                     assert!(

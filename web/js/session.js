@@ -22,30 +22,44 @@ export class Session {
     const open = typeof topology === 'string'
       ? { topology, mass, height, pacing: Pacing.real_time }
       : { skeleton: clientSkeleton(topology.skeleton), mass, height, pacing: Pacing.real_time };
-    this.ws = new WebSocket(url);
-    this.ws.binaryType = 'arraybuffer';
+    // The socket lives in a worker (socket-worker.js): replies reach the page whole, however
+    // busy drawing keeps the main thread.
+    this.worker = new Worker(new URL('./socket-worker.js', import.meta.url), { type: 'module' });
+    this.open = false;
     this.onMessage = onMessage;
     this.onEnd = onEnd;
     this.opened = new Promise((resolve, reject) => {
-      this.ws.onopen = () => {
-        this.send({ open });
+      this.worker.onmessage = ({ data }) => {
+        if (data.opened) {
+          this.open = true;
+          this.send({ open });
+        } else if (data.message) {
+          const { kind, body } = decodeServer(new Uint8Array(data.message));
+          if (kind === 'opened') resolve(body);
+          if (kind === 'error') reject(new Error(`${body.code_name}: ${body.message}`));
+          this.onMessage?.(kind, body);
+        } else if (data.error) {
+          reject(new Error('websocket error'));
+        } else if (data.closed) {
+          this.open = false;
+          const [code, reason] = data.closed;
+          reject(new Error(`closed before opened (${code})`));
+          this.onEnd?.(`${code} ${reason}`);
+          this.worker.terminate();
+        }
       };
-      this.ws.onmessage = (ev) => {
-        const { kind, body } = decodeServer(new Uint8Array(ev.data));
-        if (kind === 'opened') resolve(body);
-        if (kind === 'error') reject(new Error(`${body.code_name}: ${body.message}`));
-        this.onMessage?.(kind, body);
-      };
-      this.ws.onclose = (ev) => {
-        reject(new Error(`closed before opened (${ev.code})`));
-        this.onEnd?.(`${ev.code} ${ev.reason}`);
-      };
-      this.ws.onerror = () => reject(new Error('websocket error'));
+      this.worker.onerror = (e) => reject(new Error(`socket worker: ${e.message}`));
     });
+    this.worker.postMessage({ open: url });
   }
 
   send(msg) {
-    if (this.ws.readyState === WebSocket.OPEN) this.ws.send(encodeClient(msg));
+    if (!this.open) return;
+    const bytes = encodeClient(msg);
+    const buffer = bytes.byteOffset === 0 && bytes.buffer.byteLength === bytes.byteLength
+      ? bytes.buffer
+      : bytes.slice().buffer;
+    this.worker.postMessage({ send: buffer }, [buffer]);
   }
 
   /**
@@ -70,7 +84,7 @@ export class Session {
     });
   }
 
-  close() { this.ws.close(1000, 'page closed the session'); }
+  close() { this.worker.postMessage({ close: [1000, 'page closed the session'] }); }
 }
 
 /** The `Open.skeleton` message of a skeleton as `/api/v1/bvh` answers it. */
