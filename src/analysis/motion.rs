@@ -393,6 +393,7 @@ pub struct WindowTruth {
     /// Pelvis horizontal speed over the leg length (1/s), per frame.
     speed: Vec<f32>,
     leg: f32,
+    frame_time: f32,
 }
 
 impl WindowTruth {
@@ -439,7 +440,18 @@ impl WindowTruth {
                 glam::Vec2::new(d.x, d.z).length() / (dt * (b - a).max(1) as f32) / leg
             })
             .collect();
-        WindowTruth { flight, speed, leg }
+        WindowTruth {
+            flight,
+            speed,
+            leg,
+            frame_time: dt,
+        }
+    }
+
+    /// The motion over the `seconds` up to and including `frame` ([`WindowTruth::motion`]).
+    pub fn before(&self, label: MotionType, frame: usize, seconds: f32) -> MotionType {
+        let back = (seconds / self.frame_time).round() as usize;
+        self.motion(label, frame.saturating_sub(back), frame + 1)
     }
 
     /// The motion of frames `a..b` of the clip, which is labelled `label` as a whole.
@@ -451,7 +463,7 @@ impl WindowTruth {
         }
         let flies = self.flight[a..b].iter().any(|&x| x);
         let v = quantile(&self.speed[a..b], 0.5);
-        let froude = v * v * self.leg / 9.81;
+        let froude = v * v * self.leg / super::support::G;
         match label {
             MotionType::Walk => MotionType::Walk,
             MotionType::Run if flies || froude >= RUN_FROUDE => MotionType::Run,

@@ -304,10 +304,9 @@ impl Index {
     /// on its first call (forward kinematics of the clip: milliseconds) and kept.
     pub fn motion_at(&self, clip: usize, frame: usize, seconds: f32) -> MotionType {
         let rec = &self.clips[clip];
-        let truth =
-            self.truths[clip].get_or_init(|| crate::analysis::motion::WindowTruth::of(&rec.clip));
-        let back = (seconds / rec.clip.frame_time).round() as usize;
-        truth.motion(rec.motion, frame.saturating_sub(back), frame + 1)
+        self.truths[clip]
+            .get_or_init(|| crate::analysis::motion::WindowTruth::of(&rec.clip))
+            .before(rec.motion, frame, seconds)
     }
 
     /// The pooled subsets and mappings ([`Pooled`]), built on the first call (a remap of every

@@ -215,11 +215,9 @@ impl EventContext<'_> {
     /// walking between its runs is pushed as a walk, and a jump's run-up as a walk: that is
     /// the subset a session streaming those poses classifies them into.
     fn motion_at(&self, frame: usize) -> MotionType {
-        let truth = self
-            .truth
-            .get_or_init(|| crate::analysis::motion::WindowTruth::of(self.clip));
-        let back = (EVENT_MOTION_S / self.clip.frame_time).round() as usize;
-        truth.motion(self.motion, frame.saturating_sub(back), frame + 1)
+        self.truth
+            .get_or_init(|| crate::analysis::motion::WindowTruth::of(self.clip))
+            .before(self.motion, frame, EVENT_MOTION_S)
     }
 
     /// The event-aligned samples: 10 every 1/6 s from the push frame (fewer at the clip's end).

@@ -418,16 +418,13 @@ fn evaluate_query(
     Some((out, reference))
 }
 
-/// What the `hist` frames before query `q`'s push really show: the window truth of its base
-/// capture (which has the context before the simulated window began), else of its own clip.
+/// What the `hist` frames before query `q`'s push really show, judged with its clip's own
+/// label ([`super::Index::motion_at`]): on its base capture, which has the context before the
+/// simulated window began, else on its own clip.
 fn window_motion(index: &super::Index, q: usize, hist: usize) -> crate::labels::MotionType {
-    use crate::analysis::motion::WindowTruth;
     let ev = &index.events[q];
-    let (clip, f) = match index.twins[q] {
-        Some((b, tf)) => (&index.clips[b].clip, tf),
-        None => (&index.clips[ev.clip].clip, ev.frame),
-    };
-    WindowTruth::of(clip).motion(ev.key.motion, f.saturating_sub(hist), f + 1)
+    let (clip, f) = index.twins[q].unwrap_or((ev.clip, ev.frame));
+    index.motion_at(clip, f, hist as f32 * index.clips[clip].clip.frame_time)
 }
 
 /// A judge of "moves with the force" for query `q`: true when a continuation starting at the
