@@ -2,6 +2,10 @@
 
 use clap::Parser;
 
+/// Small, short-lived allocations (decoded poses, reply frames) dominate; see Cargo.toml.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() -> std::process::ExitCode {
     let cli = recoil::cli::Cli::parse();
     recoil::cli::init_tracing(cli.verbose);

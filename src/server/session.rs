@@ -323,7 +323,6 @@ async fn join(job: &mut Option<Job>) -> Result<Result<Reaction, EngineError>, St
 impl Driver {
     async fn drive(&mut self, inbound: &mut impl Inbound) -> Result<(), Status> {
         let idle = Duration::from_secs_f64(self.shared.limits.idle_timeout);
-        let shutdown = self.shared.shutdown.clone();
         let mut job: Option<Job> = None;
         let mut out: Option<Outgoing> = None;
         let mut client_done = false;
@@ -331,7 +330,17 @@ impl Driver {
         // server's grace period), nothing more is read, then the stream ends UNAVAILABLE, so a
         // client re-opening elsewhere has lost no reply.
         let mut stopping = false;
+        // The futures that outlive one message are made once, not on every turn of the loop:
+        // a session reads ~30 poses a second, and each new timer or waiter is a registration
+        // (and a lock) in the runtime.
+        let mut stop = std::pin::pin!(super::stopped(self.shared.shutdown.clone()));
+        let closing = self.tx.clone();
+        let mut gone = std::pin::pin!(closing.closed());
+        // The idle timer is armed for the latest possible deadline and, when it fires, moved
+        // on to the last message's deadline if one came since (not re-armed per message).
         let mut last_activity = Instant::now();
+        let mut idle_timer = std::pin::pin!(sleep_until(last_activity + idle));
+        let mut frame_timer = std::pin::pin!(sleep_until(last_activity));
         loop {
             let quiet = job.is_none() && out.is_none() && self.queued.is_empty();
             if quiet && client_done {
@@ -344,11 +353,16 @@ impl Driver {
                 job = self.start_next();
             }
             let due = out.as_ref().map(Outgoing::due);
+            if let Some(d) = due
+                && frame_timer.deadline() != d
+            {
+                frame_timer.as_mut().reset(d);
+            }
             let reading = !client_done && !stopping;
             tokio::select! {
                 biased;
-                _ = super::stopped(shutdown.clone()), if !stopping => stopping = true,
-                _ = self.tx.closed() => return Ok(()),
+                _ = &mut stop, if !stopping => stopping = true,
+                _ = &mut gone => return Ok(()),
                 r = join(&mut job) => {
                     let j = job.take().expect("a finished job");
                     let reaction = r.map_err(|e| Status::internal(format!("engine task failed: {e}")))?
@@ -360,7 +374,7 @@ impl Driver {
                     out = Some(self.answer(j, reaction)?);
                     last_activity = Instant::now();
                 }
-                _ = sleep_until(due.unwrap_or_else(Instant::now)), if due.is_some() => {
+                _ = &mut frame_timer, if due.is_some() => {
                     let o = out.as_mut().expect("outgoing frames");
                     if self.send_frames(o)? {
                         out = None;
@@ -376,8 +390,13 @@ impl Driver {
                     }
                     Err(st) => return Err(st),
                 },
-                _ = sleep_until(last_activity + idle), if reading => {
-                    return Err(Status::deadline_exceeded(format!("no message for {} s (idle timeout)", idle.as_secs_f64())));
+                _ = &mut idle_timer, if reading => {
+                    let deadline = last_activity + idle;
+                    if deadline > Instant::now() {
+                        idle_timer.as_mut().reset(deadline);
+                    } else {
+                        return Err(Status::deadline_exceeded(format!("no message for {} s (idle timeout)", idle.as_secs_f64())));
+                    }
                 }
             }
         }
