@@ -6,6 +6,11 @@ use std::time::Instant;
 
 use hdrhistogram::Histogram;
 
+/// The benches allocate through the server binary's allocator (src/main.rs), so their figures
+/// are what `recoil serve` spends.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 /// Runs `f` up to 3,000 times (at most 20 s) and prints p50, p99 and max of one call.
 pub fn percentiles(name: &str, mut f: impl FnMut(usize)) {
     let mut h = Histogram::<u64>::new(3).unwrap();

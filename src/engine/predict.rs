@@ -108,6 +108,8 @@ pub fn extrapolate(history: &Clip, frames: usize, decay: f32) -> Clip {
     };
     let mut v = (r1 - r0) / dt;
     v.y = 0.0;
+    out.root_translation.reserve_exact(frames);
+    out.rotations.reserve_exact(frames * j);
     for k in 1..=frames {
         let t = k as f32 * dt;
         let s = decay * (1.0 - (-t / decay).exp());
