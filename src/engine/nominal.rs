@@ -28,12 +28,30 @@ pub const SEAM_TIME: f32 = 0.1;
 /// The coarse period search looks at about this many frames per second.
 const COARSE_RATE: f32 = 30.0;
 
+/// A term 1 − |q·q'| of unit quaternions is ≥ 0 but for rounding: never below this.
+const TERM_FLOOR: f32 = -1e-6;
+
 /// Mean joint mismatch (1 − |q·q'|, non-root joints) between the frames of `clip` in the
-/// window ending at `p` and the frames `lag` earlier, sampled every `step` frames.
-fn mismatch(clip: &Clip, p: usize, lag: usize, window: usize, step: usize) -> f32 {
+/// window ending at `p` and the frames `lag` earlier, sampled every `step` frames; or `None` as
+/// soon as the frames compared so far show it cannot come out at or below `bound` (the best
+/// lag's so far), whatever the remaining terms (each ≥ [`TERM_FLOOR`]; a margin of 0.1 % covers
+/// the rounding of the sum). A value returned is the whole window's, summed in the same order.
+fn mismatch_below(
+    clip: &Clip,
+    p: usize,
+    lag: usize,
+    window: usize,
+    step: usize,
+    bound: f32,
+) -> Option<f32> {
     let j = clip.joints();
+    let step = step.max(1);
+    let terms = (j - 1) * (window / step + 1);
+    if terms == 0 {
+        return Some(f32::INFINITY);
+    }
     let (mut sum, mut n) = (0.0, 0usize);
-    for k in (0..=window).step_by(step.max(1)) {
+    for k in (0..=window).step_by(step) {
         let (a, b) = (
             clip.frame_rotations(p - k),
             clip.frame_rotations(p - k - lag),
@@ -42,24 +60,32 @@ fn mismatch(clip: &Clip, p: usize, lag: usize, window: usize, step: usize) -> f3
             sum += 1.0 - a[i].dot(b[i]).abs();
         }
         n += j - 1;
+        let least = sum + TERM_FLOOR * (terms - n) as f32;
+        if least / terms as f32 > bound * (1.0 + 1e-3) {
+            return None;
+        }
     }
-    if n == 0 {
-        f32::INFINITY
-    } else {
-        sum / n as f32
-    }
+    Some(sum / n as f32)
 }
 
 /// The locomotion period at frame `p` of `clip` (frames), if the history before `p` repeats:
 /// [`best_period`] accepted under [`MAX_MISMATCH`].
 pub fn find_period(clip: &Clip, p: usize) -> Option<usize> {
-    best_period(clip, p).and_then(|(lag, err)| (err <= MAX_MISMATCH).then_some(lag))
+    search_period(clip, p, MAX_MISMATCH).and_then(|(lag, err)| (err <= MAX_MISMATCH).then_some(lag))
 }
 
 /// The lag (frames) in [`PERIOD_RANGE`] with the least mean joint mismatch (1 − |q·q'|) between
 /// the [`WINDOW`] before frame `p` and the frames one lag earlier, searched coarsely then refined
 /// frame by frame, and that mismatch; `None` when the history is shorter than the range.
 pub fn best_period(clip: &Clip, p: usize) -> Option<(usize, f32)> {
+    search_period(clip, p, f32::INFINITY)
+}
+
+/// [`best_period`], where a lag whose mismatch is above `limit` need not be found: such lags
+/// stop being compared early, and `None` (or a lag above `limit`) may come back when no lag is
+/// at or below it. The coarse pass is held to `limit` only when it compares every frame (at
+/// ~30 frames/s), where it measures what the refinement does.
+fn search_period(clip: &Clip, p: usize, limit: f32) -> Option<(usize, f32)> {
     let dt = clip.frame_time;
     let window = (WINDOW / dt).round() as usize;
     let lo = (PERIOD_RANGE.0 / dt).round() as usize;
@@ -68,13 +94,38 @@ pub fn best_period(clip: &Clip, p: usize) -> Option<(usize, f32)> {
         return None;
     }
     let step = ((1.0 / (COARSE_RATE * dt)).round() as usize).max(1);
-    let best = |lags: &mut dyn Iterator<Item = usize>, s: usize| {
-        lags.map(|l| (mismatch(clip, p, l, window, s), l))
-            .min_by(|a, b| a.0.total_cmp(&b.0))
+    // The shortest lag of least mismatch. The lags are compared best-looking first (by the
+    // current frame alone), so the bound is tight early and most lags stop after a frame or two.
+    let best = |lags: &mut dyn Iterator<Item = usize>, s: usize, limit: f32| {
+        let j = clip.joints();
+        let now = clip.frame_rotations(p);
+        let mut order: Vec<(f32, usize)> = lags
+            .map(|l| {
+                let back = clip.frame_rotations(p - l);
+                let e: f32 = (1..j).map(|i| 1.0 - now[i].dot(back[i]).abs()).sum();
+                (e, l)
+            })
+            .collect();
+        order.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut best: Option<(f32, usize)> = None;
+        for (_, l) in order {
+            let bound = best.map_or(limit, |b| b.0.min(limit));
+            if let Some(e) = mismatch_below(clip, p, l, window, s, bound)
+                && best.is_none_or(|(be, bl)| match e.total_cmp(&be) {
+                    std::cmp::Ordering::Less => true,
+                    std::cmp::Ordering::Equal => l < bl,
+                    std::cmp::Ordering::Greater => false,
+                })
+            {
+                best = Some((e, l));
+            }
+        }
+        best
     };
-    let (_, coarse) = best(&mut (lo..=hi).step_by(step), step)?;
+    let coarse_limit = if step == 1 { limit } else { f32::INFINITY };
+    let (_, coarse) = best(&mut (lo..=hi).step_by(step), step, coarse_limit)?;
     let around = coarse.saturating_sub(step).max(lo)..=(coarse + step).min(hi);
-    let (err, lag) = best(&mut around.into_iter(), 1)?;
+    let (err, lag) = best(&mut around.into_iter(), 1, limit)?;
     Some((lag, err))
 }
 
@@ -250,6 +301,80 @@ mod tests {
             clip.rotations.push(Quat::from_rotation_x(0.4 * ph.sin()));
         }
         clip
+    }
+
+    /// The period search written out without pruning: every lag's whole mismatch, the first
+    /// least one, coarse then refined.
+    fn exhaustive_period(clip: &Clip, p: usize) -> Option<(usize, f32)> {
+        let dt = clip.frame_time;
+        let window = (WINDOW / dt).round() as usize;
+        let lo = (PERIOD_RANGE.0 / dt).round() as usize;
+        let hi = ((PERIOD_RANGE.1 / dt).round() as usize).min(p.checked_sub(window + 1)?);
+        let step = ((1.0 / (COARSE_RATE * dt)).round() as usize).max(1);
+        let mismatch = |lag: usize, s: usize| {
+            let j = clip.joints();
+            let (mut sum, mut n) = (0.0f32, 0usize);
+            for k in (0..=window).step_by(s) {
+                let (a, b) = (
+                    clip.frame_rotations(p - k),
+                    clip.frame_rotations(p - k - lag),
+                );
+                for i in 1..j {
+                    sum += 1.0 - a[i].dot(b[i]).abs();
+                }
+                n += j - 1;
+            }
+            sum / n as f32
+        };
+        let best = |lags: Vec<usize>, s: usize| {
+            lags.into_iter()
+                .map(|l| (mismatch(l, s), l))
+                .min_by(|a, b| a.0.total_cmp(&b.0))
+        };
+        let (_, coarse) = best((lo..=hi).step_by(step).collect(), step)?;
+        let around = coarse.saturating_sub(step).max(lo)..=(coarse + step).min(hi);
+        let (err, lag) = best(around.collect(), 1)?;
+        Some((lag, err))
+    }
+
+    #[test]
+    fn the_pruned_period_search_finds_what_comparing_every_lag_does() {
+        // Walkers of several periods at 30 and 120 frames/s, with a few joints of pseudo-random
+        // jitter (none, a little, enough that no period passes).
+        let mut seed = 7u32;
+        let mut noise = move || {
+            seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (seed >> 8) as f32 / (1u32 << 24) as f32 - 0.5
+        };
+        let (mut found, mut cases) = (0, 0);
+        for fps in [30.0f32, 120.0] {
+            for period in [0.6f32, 0.93, 1.27] {
+                for jitter in [0.0f32, 0.01, 0.2] {
+                    let dt = 1.0 / fps;
+                    let mut clip = walker(period, (2.2 * fps) as usize, dt);
+                    for q in clip.rotations.iter_mut().skip(1).step_by(2) {
+                        *q = (Quat::from_rotation_z(jitter * noise()) * *q).normalize();
+                    }
+                    for p in [(1.9 * fps) as usize, clip.frames() - 1] {
+                        let want = exhaustive_period(&clip, p);
+                        assert_eq!(
+                            best_period(&clip, p),
+                            want,
+                            "{fps} fps, {period} s, {jitter}"
+                        );
+                        let accepted = want.and_then(|(l, e)| (e <= MAX_MISMATCH).then_some(l));
+                        assert_eq!(find_period(&clip, p), accepted, "{fps} fps, {period} s");
+                        found += accepted.is_some() as usize;
+                        cases += 1;
+                    }
+                }
+            }
+        }
+        // Both outcomes were exercised.
+        assert!(
+            found > 0 && found < cases,
+            "{found} of {cases} found a period"
+        );
     }
 
     fn point(time: f32, x: f32, z: f32) -> PathPoint {
