@@ -11,6 +11,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "proto/recoil/v1/recoil.proto",
     ];
     tonic_prost_build::configure()
+        // Protobuf as prost encodes it, with a stream encode buffer that does not creep up
+        // (src/server/codec.rs).
+        .codec_path("crate::server::codec::ProtoCodec")
         .file_descriptor_set_path(out.join("recoil_v1_descriptor.bin"))
         .compile_protos(&protos, &["proto"])?;
     println!("cargo:rerun-if-changed=proto");

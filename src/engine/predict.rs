@@ -85,9 +85,20 @@ pub struct Prediction {
 
 /// Extends `history` (whose last frame is "now") by `frames` extrapolated frames.
 pub fn extrapolate(history: &Clip, frames: usize, decay: f32) -> Clip {
-    let mut out = history.clone();
     let n = history.frames();
     let j = history.joints();
+    // The history, in buffers made for the frames to come (a clone would be copied again
+    // when they grow).
+    let mut out = Clip {
+        skeleton: history.skeleton.clone(),
+        frame_time: history.frame_time,
+        root_translation: Vec::with_capacity(n + frames),
+        rotations: Vec::with_capacity((n + frames) * j),
+        translations: history.translations.clone(),
+    };
+    out.root_translation
+        .extend_from_slice(&history.root_translation);
+    out.rotations.extend_from_slice(&history.rotations);
     let dt = history.frame_time;
     let last = history.frame_rotations(n - 1).to_vec();
     let prev = if n >= 2 {
@@ -108,8 +119,6 @@ pub fn extrapolate(history: &Clip, frames: usize, decay: f32) -> Clip {
     };
     let mut v = (r1 - r0) / dt;
     v.y = 0.0;
-    out.root_translation.reserve_exact(frames);
-    out.rotations.reserve_exact(frames * j);
     for k in 1..=frames {
         let t = k as f32 * dt;
         let s = decay * (1.0 - (-t / decay).exp());

@@ -13,6 +13,7 @@ pub mod auth;
 pub mod baseline;
 pub mod catalog;
 pub mod client;
+pub mod codec;
 pub mod config;
 pub mod convert;
 pub mod data;
