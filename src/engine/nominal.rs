@@ -46,10 +46,9 @@ fn mismatch_below(
 ) -> Option<f32> {
     let j = clip.joints();
     let step = step.max(1);
+    // At least one frame of at least one non-root joint: `search_period` needs two joints.
+    debug_assert!(j >= 2, "a mismatch needs a joint below the root");
     let terms = (j - 1) * (window / step + 1);
-    if terms == 0 {
-        return Some(f32::INFINITY);
-    }
     let (mut sum, mut n) = (0.0, 0usize);
     for k in (0..=window).step_by(step) {
         let (a, b) = (
@@ -304,27 +303,16 @@ mod tests {
     }
 
     /// The period search written out without pruning: every lag's whole mismatch, the first
-    /// least one, coarse then refined.
+    /// least one in lag order, coarse then refined.
     fn exhaustive_period(clip: &Clip, p: usize) -> Option<(usize, f32)> {
         let dt = clip.frame_time;
         let window = (WINDOW / dt).round() as usize;
         let lo = (PERIOD_RANGE.0 / dt).round() as usize;
         let hi = ((PERIOD_RANGE.1 / dt).round() as usize).min(p.checked_sub(window + 1)?);
         let step = ((1.0 / (COARSE_RATE * dt)).round() as usize).max(1);
+        // With no bound, a lag is never cut short: its whole mismatch.
         let mismatch = |lag: usize, s: usize| {
-            let j = clip.joints();
-            let (mut sum, mut n) = (0.0f32, 0usize);
-            for k in (0..=window).step_by(s) {
-                let (a, b) = (
-                    clip.frame_rotations(p - k),
-                    clip.frame_rotations(p - k - lag),
-                );
-                for i in 1..j {
-                    sum += 1.0 - a[i].dot(b[i]).abs();
-                }
-                n += j - 1;
-            }
-            sum / n as f32
+            mismatch_below(clip, p, lag, window, s, f32::INFINITY).expect("no bound")
         };
         let best = |lags: Vec<usize>, s: usize| {
             lags.into_iter()
