@@ -195,6 +195,11 @@ fn cpu_percentiles(name: &str, mut f: impl FnMut(usize)) {
 /// mean of each stage's timing, the slowest sessions first (where the p99 comes from).
 fn by_session(engine: &Engine, groups: &[(&str, &Vec<Session>)]) {
     for (name, sess) in groups {
+        // A warm-up push on every session first (the first pushes of a run fill caches and
+        // the allocator's pages, which would be charged to the first session).
+        for s in sess.iter() {
+            black_box(engine.react(s, &common::push(0)).unwrap());
+        }
         let mut rows = Vec::new();
         for (k, s) in sess.iter().enumerate() {
             let (mut cpu, mut st) = (0u64, [0u64; 5]);

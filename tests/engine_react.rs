@@ -397,16 +397,23 @@ fn a_simulated_window_finds_its_base_capture_as_twin() {
 
 #[test]
 fn sampled_momenta_equal_the_whole_clip_resampled() {
+    // A 31-joint CMU skeleton and the 43-joint one with fingers and eyes (which carry no mass,
+    // so the samples pose only part of it).
+    for path in ["cmu/walk/07_01.bvh", "cmu/jump/13_11.bvh"] {
+        sampled_momenta_match(&load(path));
+    }
+}
+
+fn sampled_momenta_match(clip: &Clip) {
     use recoil::physics::momentum::{SAMPLE_INTERVAL, clip_momenta, resample, sampled_momenta};
-    let clip = load("cmu/walk/07_01.bvh");
     let body = BodyModel::default_for(&clip.skeleton);
-    let (_, local, _) = clip_momenta(&body, &clip);
+    let (_, local, _) = clip_momenta(&body, clip);
     let j = clip.joints();
     let end = clip.duration();
     // From the first frame, mid-clip between frames, and running off the end (fewer samples).
     for start in [0.0, 0.731, end - 0.9] {
         let want = resample(&local, j, clip.frame_time, start, SAMPLE_INTERVAL, 10);
-        let got = sampled_momenta(&body, &clip, start, SAMPLE_INTERVAL, 10);
+        let got = sampled_momenta(&body, clip, start, SAMPLE_INTERVAL, 10);
         assert_eq!(got.len(), want.len(), "start {start}");
         assert!(want.values.iter().any(|v| v.length() > 0.1));
         for (a, b) in got.values.iter().zip(&want.values) {

@@ -74,3 +74,82 @@ fn feet_touch_the_ground_in_walking_clips() {
         );
     }
 }
+
+#[test]
+fn posing_only_the_joints_the_com_reads_changes_no_bit_of_it() {
+    // One clip of every skeleton the manifest has (by joint names): the COM and heading joints
+    // posed alone (and their ancestors) against the whole skeleton posed, over 11 frames (two
+    // batches of the FK's lanes).
+    use recoil::mocap::kinematics::{FrameRef, HeadingRule, joint_poses_into, poses_into};
+    use recoil::physics::body::BodyModel;
+    let m = common::manifest();
+    let mut seen = std::collections::HashSet::new();
+    let mut pruned = 0;
+    for e in &m.clips {
+        let c = common::load(&m, &e.path.to_string_lossy());
+        if !seen.insert(c.skeleton.names.clone()) {
+            continue;
+        }
+        let (skel, n) = (&c.skeleton, c.joints());
+        let body = BodyModel::default_for(skel);
+        let rule = HeadingRule::for_skeleton(skel);
+        let joints = body.kinematic_joints(skel, &rule.joints());
+        assert!(joints.windows(2).all(|w| w[0] < w[1]) && joints[0] == 0);
+        for &j in &joints {
+            assert!(skel.parents[j].is_none_or(|p| joints.contains(&p)), "{j}");
+        }
+        for j in body.massive_joints() {
+            assert!(
+                joints.contains(&j),
+                "{}: massive joint {j} not posed",
+                e.path.display()
+            );
+        }
+        pruned += usize::from(joints.len() < n);
+        let frames: Vec<FrameRef> = (0..11.min(c.frames()))
+            .map(|f| FrameRef::of(&c, f * (c.frames() / 11).max(1) % c.frames()))
+            .collect();
+        let k = frames.len();
+        let (mut pos, mut rot) = (
+            vec![glam::Vec3::ZERO; k * n],
+            vec![glam::Quat::IDENTITY; k * n],
+        );
+        poses_into(skel, &frames, &mut pos, &mut rot);
+        let (mut p2, mut r2) = (
+            vec![glam::Vec3::splat(f32::NAN); k * n],
+            vec![glam::Quat::from_xyzw(f32::NAN, 0.0, 0.0, 0.0); k * n],
+        );
+        joint_poses_into(skel, &frames, &joints, &mut p2, &mut r2);
+        for f in 0..k {
+            for &j in &joints {
+                let i = f * n + j;
+                assert!(
+                    pos[i].to_array().map(f32::to_bits) == p2[i].to_array().map(f32::to_bits)
+                        && rot[i].to_array().map(f32::to_bits)
+                            == r2[i].to_array().map(f32::to_bits),
+                    "{}: frame {f} joint {j}",
+                    e.path.display()
+                );
+            }
+            let (a, b) = (f * n, (f + 1) * n);
+            let (full, part) = (
+                body.com(&pos[a..b], &rot[a..b]),
+                body.com(&p2[a..b], &r2[a..b]),
+            );
+            assert_eq!(
+                full.to_array().map(f32::to_bits),
+                part.to_array().map(f32::to_bits)
+            );
+            assert_eq!(
+                rule.yaw(&pos[a..b], &rot[a..b]).to_bits(),
+                rule.yaw(&p2[a..b], &r2[a..b]).to_bits()
+            );
+        }
+    }
+    // The skeletons with fingers, eyes or end joints that carry no mass are posed in part.
+    assert!(
+        pruned > 0,
+        "no skeleton of {} had a joint left out",
+        seen.len()
+    );
+}

@@ -341,6 +341,11 @@ pub fn classify_window(window: &Clip) -> MotionType {
     classify_features(&super::window::window_features(window))
 }
 
+/// [`classify_window`] of frames `frames` of `clip`, read in place.
+pub fn classify_frames(clip: &Clip, frames: std::ops::Range<usize>) -> MotionType {
+    classify_features(&super::window::window_features_in(clip, frames))
+}
+
 /// Per-window classification of a clip: (start frame, features, type) for windows of
 /// [`WINDOW_S`] every [`HOP_S`]; a clip shorter than a window is one window.
 pub fn window_votes(clip: &Clip) -> Vec<(usize, MotionFeatures, MotionType)> {

@@ -8,6 +8,7 @@
 //! which do not decide, are NaN.
 
 use std::cell::RefCell;
+use std::ops::Range;
 use std::sync::{Arc, Weak};
 
 use glam::{Quat, Vec2, Vec3};
@@ -15,7 +16,7 @@ use glam::{Quat, Vec2, Vec3};
 use super::motion::MotionFeatures;
 use super::signal::quantile;
 use crate::mocap::names::{Role, Side};
-use crate::mocap::{Clip, Skeleton, roles};
+use crate::mocap::{Clip, Skeleton, kinematics, roles};
 
 /// What the online classifier needs of a skeleton.
 struct Body {
@@ -44,18 +45,11 @@ impl Body {
             .collect()
         };
         let feet = [side(Side::Left), side(Side::Right)];
-        let mut needed = vec![false; skel.len()];
-        for &j in feet.iter().flatten().map(|(j, _)| j).chain([&map.pelvis]) {
-            let mut k = Some(j);
-            while let Some(i) = k {
-                needed[i] = true;
-                k = skel.parents[i];
-            }
-        }
+        let needed = feet.iter().flatten().map(|&(j, _)| j).chain([map.pelvis]);
         Body {
             pelvis: map.pelvis,
             leg: map.leg_length(skel),
-            joints: (0..skel.len()).filter(|&j| needed[j]).collect(),
+            joints: kinematics::with_ancestors(skel, needed),
             feet,
         }
     }
@@ -87,13 +81,13 @@ fn body(skel: &Arc<Skeleton>) -> Arc<Body> {
 }
 
 /// Pelvis positions and each foot's lowest point (m) per frame, from the needed joints only.
-fn track(clip: &Clip, body: &Body) -> (Vec<Vec3>, [Vec<f32>; 2]) {
+fn track(clip: &Clip, frames: Range<usize>, body: &Body) -> (Vec<Vec3>, [Vec<f32>; 2]) {
     let skel = &clip.skeleton;
     let n = clip.joints();
     let (mut pos, mut rot) = (vec![Vec3::ZERO; n], vec![Quat::IDENTITY; n]);
-    let mut pelvis = Vec::with_capacity(clip.frames());
+    let mut pelvis = Vec::with_capacity(frames.len());
     let mut feet = [Vec::new(), Vec::new()];
-    for f in 0..clip.frames() {
+    for f in frames {
         let local = clip.frame_rotations(f);
         let trans = clip.translations.as_ref().map(|t| &t[f * n..(f + 1) * n]);
         for &j in &body.joints {
@@ -120,8 +114,13 @@ fn track(clip: &Clip, body: &Body) -> (Vec<Vec3>, [Vec<f32>; 2]) {
 /// [`super::motion::features`] computes them; `arm_swing_deg` and `root_bob` are NaN. Windows
 /// shorter than 3 frames give zeros.
 pub fn window_features(window: &Clip) -> MotionFeatures {
-    let body = body(&window.skeleton);
-    let (pelvis, feet) = track(window, &body);
+    window_features_in(window, 0..window.frames())
+}
+
+/// [`window_features`] of frames `frames` of `clip`, read in place.
+pub fn window_features_in(clip: &Clip, frames: Range<usize>) -> MotionFeatures {
+    let body = body(&clip.skeleton);
+    let (pelvis, feet) = track(clip, frames, &body);
     let root_y: Vec<f32> = pelvis.iter().map(|p| p.y).collect();
     let leg = body
         .leg
@@ -135,7 +134,7 @@ pub fn window_features(window: &Clip) -> MotionFeatures {
     if pelvis.len() < 3 {
         return out;
     }
-    let dt = window.frame_time;
+    let dt = clip.frame_time;
     out.root_rise = (quantile(&root_y, 0.99) - quantile(&root_y, 0.5)) / leg;
     let speeds: Vec<f32> = pelvis
         .windows(2)

@@ -152,7 +152,18 @@ fn fade(t: f32) -> f32 {
 /// the last cycle repeated ([`find_period`]); `None` without a period. `yaw_turn` is the
 /// heading turn (rad, about +Y) over one period.
 pub fn periodic(motion: &Clip, p: usize, frames: usize, lag: usize, yaw_turn: f32) -> Clip {
-    let mut out = motion.slice(0, p + 1);
+    periodic_onto(motion.slice(0, p + 1), p, frames, lag, yaw_turn)
+}
+
+/// [`periodic`] in place on an owned `motion` (its buffers grow only if they have no room).
+pub fn periodic_onto(motion: Clip, p: usize, frames: usize, lag: usize, yaw_turn: f32) -> Clip {
+    let mut out = motion;
+    out.root_translation.truncate(p + 1);
+    out.rotations.truncate((p + 1) * out.joints());
+    if let Some(t) = out.translations.as_mut() {
+        t.truncate((p + 1) * out.skeleton.len());
+    }
+    let motion = &out;
     let j = motion.joints();
     let dt = motion.frame_time;
     let turn = Quat::from_rotation_y(yaw_turn);

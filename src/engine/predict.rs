@@ -85,8 +85,7 @@ pub struct Prediction {
 
 /// Extends `history` (whose last frame is "now") by `frames` extrapolated frames.
 pub fn extrapolate(history: &Clip, frames: usize, decay: f32) -> Clip {
-    let n = history.frames();
-    let j = history.joints();
+    let (n, j) = (history.frames(), history.joints());
     // The history, in buffers made for the frames to come (a clone would be copied again
     // when they grow).
     let mut out = Clip {
@@ -99,10 +98,20 @@ pub fn extrapolate(history: &Clip, frames: usize, decay: f32) -> Clip {
     out.root_translation
         .extend_from_slice(&history.root_translation);
     out.rotations.extend_from_slice(&history.rotations);
-    let dt = history.frame_time;
-    let last = history.frame_rotations(n - 1).to_vec();
+    extrapolate_onto(out, frames, decay)
+}
+
+/// [`extrapolate`] in place on an owned `history` (its buffers grow only if they have no
+/// room).
+pub fn extrapolate_onto(history: Clip, frames: usize, decay: f32) -> Clip {
+    let mut out = history;
+    let (n, j) = (out.frames(), out.joints());
+    out.root_translation.reserve(frames);
+    out.rotations.reserve(frames * j);
+    let dt = out.frame_time;
+    let last = out.frame_rotations(n - 1).to_vec();
     let prev = if n >= 2 {
-        history.frame_rotations(n - 2).to_vec()
+        out.frame_rotations(n - 2).to_vec()
     } else {
         last.clone()
     };
@@ -111,9 +120,9 @@ pub fn extrapolate(history: &Clip, frames: usize, decay: f32) -> Clip {
         .zip(&prev)
         .map(|(b, a)| kinematics::angular_velocity(*a, *b, dt))
         .collect();
-    let r1 = history.root_translation[n - 1];
+    let r1 = out.root_translation[n - 1];
     let r0 = if n >= 2 {
-        history.root_translation[n - 2]
+        out.root_translation[n - 2]
     } else {
         r1
     };

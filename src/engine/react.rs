@@ -71,12 +71,13 @@ pub(crate) fn current_motion<'a>(
     session: &Session,
     index: &'a Index,
 ) -> Result<Current<'a>, EngineError> {
+    // What the prediction and the continuation read after the push (frames beyond are never
+    // read, so none is made).
     let horizon = engine
         .config
         .predict
         .horizon
-        .max(engine.config.blend.duration)
-        + 0.5;
+        .max(engine.config.blend.duration);
     if let Some(ph) = &session.playhead {
         let rec = index
             .clips
@@ -87,7 +88,7 @@ pub(crate) fn current_motion<'a>(
         let p = ((ph.time / dt).round() as usize).min(clip.frames() - 1);
         let back = (engine.config.history_seconds / dt) as usize;
         let start = p.saturating_sub(back);
-        let end = p + (horizon / dt) as usize + 2;
+        let end = p + extension_need(horizon, dt) + 1;
         let rig = index.rigs[ph.clip].clone();
         let played_type = index.motion_at(ph.clip, p, crate::store::prepare::EVENT_MOTION_S);
         let (window, at) = match ph.frame_time.filter(|ft| (ft / dt - 1.0).abs() > 1e-3) {
@@ -96,12 +97,12 @@ pub(crate) fn current_motion<'a>(
                 let now = ph.time.min(clip.duration());
                 let back = ((engine.config.history_seconds / ft) as usize).min((now / ft) as usize);
                 let first = now - back as f32 * ft;
-                let wanted = back + (horizon / ft) as usize + 2;
+                let wanted = back + extension_need(horizon, ft) + 1;
                 let inside = ((clip.duration() - first) / ft + 1e-3) as usize + 1;
                 let resampled = super::blend::resample_clip(clip, first, ft, wanted.min(inside));
                 (resampled, back)
             }
-            None if end <= clip.frames() && end - 1 - p >= extension_need(horizon, dt) => {
+            None if end <= clip.frames() => {
                 return Ok(Current {
                     motion: Cow::Borrowed(clip),
                     start,
@@ -126,8 +127,9 @@ pub(crate) fn current_motion<'a>(
     }
     let dt = session.stream_frame_time();
     let max = (engine.config.history_seconds / dt) as usize + 1;
-    let hist =
-        session::history_clip(&session.skeleton, &session.history, dt, max).ok_or_else(|| {
+    let room = extension_need(horizon, dt);
+    let hist = session::history_clip(&session.skeleton, &session.history, dt, max, room)
+        .ok_or_else(|| {
             EngineError::NoData(
                 "no poses received yet: stream the character's pose before pushing it".into(),
             )
@@ -159,10 +161,13 @@ fn extend(motion: Clip, p: usize, horizon: f32, engine: &Engine, rig: &Rig) -> (
         && let Some(lag) = nominal::find_period(&motion, last)
     {
         let turn = nominal::cycle_turn_with(&rig.heading, &motion, last, lag);
-        return (nominal::periodic(&motion, last, need - have, lag, turn), p);
+        return (
+            nominal::periodic_onto(motion, last, need - have, lag, turn),
+            p,
+        );
     }
     (
-        predict::extrapolate(&motion, need - have, engine.config.predict.nominal_decay),
+        predict::extrapolate_onto(motion, need - have, engine.config.predict.nominal_decay),
         p,
     )
 }
@@ -192,11 +197,12 @@ pub(crate) fn classify(
     {
         return t;
     }
-    let history = &cur.motion.slice(cur.start, cur.p + 1);
-    if history.duration() < 0.5 {
+    // The history, read in place.
+    let (history, m) = (cur.start..cur.p + 1, &cur.motion);
+    if (history.len() - 1) as f32 * m.frame_time < 0.5 {
         return engine.config.default_motion;
     }
-    crate::analysis::motion::classify_window(history)
+    crate::analysis::motion::classify_frames(m, history)
 }
 
 /// The motion type most of the `k` database events nearest in pose features `q`

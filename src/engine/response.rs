@@ -134,7 +134,9 @@ pub fn com_path_window(
         vec![Vec3::ZERO; j * refs.len()],
         vec![glam::Quat::IDENTITY; j * refs.len()],
     );
-    kinematics::poses_into(skel, &refs, &mut pos, &mut rot);
+    // Only the joints the COM reads are posed.
+    let posed = body.kinematic_joints(skel, &[]);
+    kinematics::joint_poses_into(skel, &refs, &posed, &mut pos, &mut rot);
     let offsets: Vec<Vec3> = (0..refs.len())
         .map(|k| body.com(&pos[k * j..(k + 1) * j], &rot[k * j..(k + 1) * j]) - refs[k].root)
         .collect();

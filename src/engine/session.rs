@@ -212,12 +212,14 @@ pub fn validate_pose(pose: &Pose, joints: usize) -> Result<(), EngineError> {
 const ON_POSE: f32 = 1e-4;
 
 /// Resamples timed poses at a fixed frame time ending at the newest pose, as a clip (slerp
-/// between poses). At most `max_frames` frames.
+/// between poses). At most `max_frames` frames, in buffers with room for `room` more (the
+/// nominal future the engine adds).
 pub fn history_clip(
     skel: &Arc<Skeleton>,
     poses: &VecDeque<Pose>,
     frame_time: f32,
     max_frames: usize,
+    room: usize,
 ) -> Option<Clip> {
     let last = poses.back()?;
     let first = poses.front()?;
@@ -226,8 +228,8 @@ pub fn history_clip(
         .min(max_frames)
         .max(1);
     let joints = skel.len();
-    let mut root_translation = Vec::with_capacity(n);
-    let mut rotations = Vec::with_capacity(n * joints);
+    let mut root_translation = Vec::with_capacity(n + room);
+    let mut rotations = Vec::with_capacity((n + room) * joints);
     let mut k = 0usize;
     for i in 0..n {
         let t = last.time - (n - 1 - i) as f64 * frame_time as f64;

@@ -89,6 +89,51 @@ const FK_LANES: usize = 8;
 /// chains of dependent products (each joint waits for its parent) overlap in the CPU instead of
 /// running one after another.
 pub fn poses_into(skel: &Skeleton, frames: &[FrameRef], pos: &mut [Vec3], rot: &mut [Quat]) {
+    fk_lanes(skel, frames, 0..skel.len(), pos, rot);
+}
+
+/// [`poses_into`] of the listed joints only (ascending, each joint's parent listed before it):
+/// the other joints' slots of `pos` and `rot` are left as they were. The listed joints' results
+/// are bit-identical to [`poses_into`]'s. For quantities that read a few joints of a large
+/// skeleton (the centre of mass needs no finger).
+pub fn joint_poses_into(
+    skel: &Skeleton,
+    frames: &[FrameRef],
+    joints: &[usize],
+    pos: &mut [Vec3],
+    rot: &mut [Quat],
+) {
+    debug_assert!(
+        joints.windows(2).all(|w| w[0] < w[1])
+            && joints
+                .iter()
+                .all(|&j| skel.parents[j].is_none_or(|p| joints.binary_search(&p).is_ok())),
+        "joints must be ascending and closed under parents"
+    );
+    fk_lanes(skel, frames, joints.iter().copied(), pos, rot);
+}
+
+/// The joints that `needed` reads, with every ancestor of theirs: ascending, closed under
+/// parents ([`joint_poses_into`]'s list).
+pub fn with_ancestors(skel: &Skeleton, needed: impl IntoIterator<Item = usize>) -> Vec<usize> {
+    let mut keep = vec![false; skel.len()];
+    for j in needed {
+        let mut a = Some(j);
+        while let Some(k) = a.filter(|&k| !keep[k]) {
+            keep[k] = true;
+            a = skel.parents[k];
+        }
+    }
+    (0..skel.len()).filter(|&j| keep[j]).collect()
+}
+
+fn fk_lanes(
+    skel: &Skeleton,
+    frames: &[FrameRef],
+    joints: impl Iterator<Item = usize> + Clone,
+    pos: &mut [Vec3],
+    rot: &mut [Quat],
+) {
     let n = skel.len();
     assert!(pos.len() >= frames.len() * n && rot.len() >= frames.len() * n);
     // Positions a child reads back are kept as 16-byte `Vec3A`s: a 12-byte `Vec3` just written
@@ -100,7 +145,7 @@ pub fn poses_into(skel: &Skeleton, frames: &[FrameRef], pos: &mut [Vec3], rot: &
         g.resize(FK_LANES.min(frames.len()) * n, Vec3A::ZERO);
         for (c, chunk) in frames.chunks(FK_LANES).enumerate() {
             let base = c * FK_LANES * n;
-            for j in 0..n {
+            for j in joints.clone() {
                 match skel.parents[j] {
                     None => {
                         for (k, fr) in chunk.iter().enumerate() {
@@ -311,6 +356,14 @@ impl HeadingRule {
             }
         }
         Self::RootZ
+    }
+
+    /// The joints whose global pose [`Self::yaw`] reads.
+    pub fn joints(&self) -> [usize; 2] {
+        match *self {
+            Self::LeftRight { left, right } => [left, right],
+            Self::RootZ => [0, 0],
+        }
     }
 
     /// Heading angle (rad, about +Y; 0 faces +Z) of one frame's global pose.

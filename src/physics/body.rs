@@ -14,6 +14,7 @@
 use glam::{Mat3, Quat, Vec3};
 
 use crate::mocap::Skeleton;
+use crate::mocap::kinematics;
 use crate::mocap::names::{self, Role, Side};
 
 /// Default subject mass (kg), the paper's subject.
@@ -221,6 +222,14 @@ impl BodyModel {
             }
         }
         if m > 0.0 { acc / m } else { pos[0] }
+    }
+
+    /// The joints whose global pose [`Self::com`] and the momenta read, with their ancestors
+    /// (the root included): the list [`kinematics::joint_poses_into`] poses. A hand's fingers
+    /// and the eyes carry no mass, so on a skeleton that has them this is about half of it.
+    pub fn kinematic_joints(&self, skel: &Skeleton, also: &[usize]) -> Vec<usize> {
+        let massive = self.massive_joints();
+        kinematics::with_ancestors(skel, massive.chain([0]).chain(also.iter().copied()))
     }
 
     /// Joints that carry mass.

@@ -242,12 +242,14 @@ pub fn sampled_momenta_with(
     let mut l0 = vec![Vec3::ZERO; joints];
     let mut l1 = vec![Vec3::ZERO; joints];
     let mut values = Vec::with_capacity(max * joints);
+    // Only the joints the momenta and the heading read are posed (the others stay unread).
+    let posed = body.kinematic_joints(&clip.skeleton, &rule.joints());
     for (f0, f1, a) in sample_frames(frames, dt, start, interval, max) {
         let lo = f0.saturating_sub(1);
         let hi = (f1 + 2).min(frames);
         let refs: [_; 4] =
             std::array::from_fn(|k| kinematics::FrameRef::of(clip, (lo + k).min(hi - 1)));
-        kinematics::poses_into(&clip.skeleton, &refs[..hi - lo], &mut pos, &mut rot);
+        kinematics::joint_poses_into(&clip.skeleton, &refs[..hi - lo], &posed, &mut pos, &mut rot);
         // Heading-frame momenta at frame f: central differences (one-sided at the clip's
         // ends), as [`kinematics::angular_velocities`] and [`joint_momenta`] compute them.
         let at = |f: usize, out: &mut [Vec3]| {

@@ -323,6 +323,7 @@ fn evaluate_query(
         &session.history,
         dt,
         (engine.config.history_seconds / dt) as usize + 1,
+        0,
     );
     let push = Perturbation {
         joint: ev.key.exertion,
