@@ -225,7 +225,7 @@ pub fn sampled_momenta(
 
 /// [`sampled_momenta`] with the skeleton's heading rule already solved. The arithmetic is
 /// [`clip_momenta`]'s, operation for operation, on the frames the samples need (the results are
-/// bit-identical), with no clip slices and no per-sample allocation.
+/// bit-identical but for the sign of a zero), with no clip slices and no per-sample allocation.
 pub fn sampled_momenta_with(
     body: &BodyModel,
     clip: &crate::mocap::Clip,
@@ -245,8 +245,11 @@ pub fn sampled_momenta_with(
     // Only the joints the momenta and the heading read are posed (the others stay unread).
     let posed = body.kinematic_joints(&clip.skeleton, &rule.joints());
     for (f0, f1, a) in sample_frames(frames, dt, start, interval, max) {
+        // A sample on a frame (a = 0: most of them when the interval is a whole number of
+        // frames) needs that frame's momenta alone.
+        let on_frame = a == 0.0;
         let lo = f0.saturating_sub(1);
-        let hi = (f1 + 2).min(frames);
+        let hi = (if on_frame { f0 } else { f1 } + 2).min(frames);
         let refs: [_; 4] =
             std::array::from_fn(|k| kinematics::FrameRef::of(clip, (lo + k).min(hi - 1)));
         kinematics::joint_poses_into(&clip.skeleton, &refs[..hi - lo], &posed, &mut pos, &mut rot);
@@ -271,6 +274,11 @@ pub fn sampled_momenta_with(
             }
         };
         at(f0, &mut l0);
+        if on_frame {
+            // The lerp's weight 0 gives l0 itself (up to the sign of a zero).
+            values.extend_from_slice(&l0);
+            continue;
+        }
         at(f1, &mut l1);
         for j in 0..joints {
             values.push(l0[j].lerp(l1[j], a));
