@@ -158,13 +158,13 @@ pub fn periodic(motion: &Clip, p: usize, frames: usize, lag: usize, yaw_turn: f3
 /// [`periodic`] in place on an owned `motion` (its buffers grow only if they have no room).
 pub fn periodic_onto(motion: Clip, p: usize, frames: usize, lag: usize, yaw_turn: f32) -> Clip {
     let mut out = motion;
+    let j = out.joints();
     out.root_translation.truncate(p + 1);
-    out.rotations.truncate((p + 1) * out.joints());
+    out.rotations.truncate((p + 1) * j);
     if let Some(t) = out.translations.as_mut() {
-        t.truncate((p + 1) * out.skeleton.len());
+        t.truncate((p + 1) * j);
     }
     let motion = &out;
-    let j = motion.joints();
     let dt = motion.frame_time;
     let turn = Quat::from_rotation_y(yaw_turn);
     // Seam offsets: the current pose against the one a period back (turned).
