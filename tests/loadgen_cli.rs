@@ -57,6 +57,14 @@ async fn loadgen_with_a_client_skeleton_versus_the_baseline() {
     assert_eq!(answered.len(), 2, "{text}");
     assert!(answered.iter().all(|&n| n >= 8), "{answered:?}");
     assert!(text.contains("(its own skeleton)"), "{text}");
+    // The baseline was sent the very frames recoil was (not a canned clip of its own).
+    let clips: Vec<&str> = text
+        .lines()
+        .filter(|l| l.starts_with("loadgen: "))
+        .filter_map(|l| l.rsplit(", clip ").next())
+        .collect();
+    assert_eq!(clips.len(), 2, "{text}");
+    assert_eq!(clips[0], clips[1], "{text}");
     // The comparison table: latency and CPU rows with a ratio each.
     for row in [
         "| push -> predicted p99 |",

@@ -179,27 +179,33 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let rt = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;
-    let ours = rt.block_on(load(args.clone()))?;
+    let (ours, source) = rt.block_on(load(args.clone(), None))?;
     if !args.versus_baseline {
         return Ok(exit(ours.errors));
     }
-    let (mut child, addr) = start_baseline(&args)?;
+    let joints = source.frames.first().map_or(22, |p| p.rotations.len());
+    let (mut child, addr) = start_baseline(joints)?;
     println!("\n--- the same load against the plain baseline server ({addr}) ---");
-    let base = rt.block_on(load(Args {
-        addr: format!("http://{addr}"),
-        server_pid: Some(child.id()),
-        clip: None,
-        // The baseline is plaintext and open.
-        ca: None,
-        domain: None,
-        cert: None,
-        key: None,
-        token: None,
-        ..args.clone()
-    }));
+    // The baseline is sent the very poses recoil was (its own canned clip has identity
+    // rotations, whose zero fields protobuf leaves out: a quarter of the bytes to decode).
+    let base = rt.block_on(load(
+        Args {
+            addr: format!("http://{addr}"),
+            server_pid: Some(child.id()),
+            clip: None,
+            // The baseline is plaintext and open.
+            ca: None,
+            domain: None,
+            cert: None,
+            key: None,
+            token: None,
+            ..args.clone()
+        },
+        Some(source),
+    ));
     let _ = child.kill();
     let _ = child.wait();
-    let base = base?;
+    let (base, _) = base?;
     compare(&ours, &base);
     Ok(exit(ours.errors + base.errors))
 }
@@ -214,14 +220,8 @@ fn exit(errors: u64) -> ExitCode {
 }
 
 /// Starts `recoil baseline-server` on 127.0.0.1:0 with the poses' joint count; its address.
-fn start_baseline(args: &Args) -> anyhow::Result<(std::process::Child, String)> {
+fn start_baseline(joints: usize) -> anyhow::Result<(std::process::Child, String)> {
     use std::io::BufRead as _;
-    let joints = match &args.skeleton {
-        Some(p) => crate::mocap::bvh::read_file(p)
-            .map_err(|e| anyhow::anyhow!("{e}"))?
-            .joints(),
-        None => 22,
-    };
     let mut child = std::process::Command::new(std::env::current_exe()?)
         .args(["baseline-server", "--listen", "127.0.0.1:0", "--joints"])
         .arg(joints.to_string())
@@ -273,7 +273,9 @@ fn compare(ours: &Figures, base: &Figures) {
     }
 }
 
-async fn load(args: Args) -> anyhow::Result<Figures> {
+/// Runs the load; `source` streams given frames instead of a clip picked on the server. Returns
+/// the figures and the frames streamed.
+async fn load(args: Args, source: Option<Arc<Source>>) -> anyhow::Result<(Figures, Arc<Source>)> {
     let conns = if args.connections == 0 {
         args.sessions.div_ceil(100).max(1)
     } else {
@@ -288,10 +290,13 @@ async fn load(args: Args) -> anyhow::Result<Figures> {
                 .with_context(|| format!("connecting to {}", args.addr))?,
         );
     }
-    let source = Arc::new(match &args.skeleton {
-        Some(path) => own_skeleton(path)?,
-        None => pick_clip(&mut clients[0], args.clip.as_deref(), args.token.as_deref()).await?,
-    });
+    let source = match source {
+        Some(s) => s,
+        None => Arc::new(match &args.skeleton {
+            Some(path) => own_skeleton(path)?,
+            None => pick_clip(&mut clients[0], args.clip.as_deref(), args.token.as_deref()).await?,
+        }),
+    };
     let hist = || Histogram::<u64>::new_with_bounds(1, 60_000_000, 3).expect("histogram bounds");
     let stats = Arc::new(Stats {
         poses: AtomicU64::new(0),
@@ -357,7 +362,8 @@ async fn load(args: Args) -> anyhow::Result<Figures> {
         .and_then(cpu_seconds)
         .zip(cpu0)
         .map(|(b, a)| b - a);
-    report(&args, &source.name, &stats, elapsed, (rss0, peak_rss), cpu).await
+    let figures = report(&args, &source.name, &stats, elapsed, (rss0, peak_rss), cpu).await?;
+    Ok((figures, source))
 }
 
 /// User + system CPU seconds of a process so far (from /proc; clock ticks of 1/100 s).

@@ -1,7 +1,7 @@
 //! The plainest server of recoil's proto, for measuring what the transport itself costs: it
 //! decodes every message as recoil does, opens every session, and answers every push at once
-//! with canned frames of the same sizes as a real reply (49 predicted, 62 continuation poses),
-//! with no engine behind it. `recoil baseline-server` runs it; `recoil loadgen --versus-baseline`
+//! with canned frames of the same sizes as a real reply (49 predicted, 62 continuation poses,
+//! every field set, so the same bytes too), with no engine behind it. `recoil baseline-server` runs it; `recoil loadgen --versus-baseline`
 //! loads it and recoil side by side and prints the ratio.
 
 use std::pin::Pin;
@@ -39,18 +39,22 @@ pub struct Baseline {
 impl Baseline {
     /// A baseline whose poses have `joints` joints (a LAFAN1 skeleton has 22).
     pub fn new(joints: usize) -> Self {
+        // A rotation and a root with every component set, so a canned pose is as many bytes as
+        // a captured one (protobuf leaves zero fields out: identity rotations would be a quarter
+        // of the size).
+        let q = glam::Quat::from_xyzw(0.1, -0.2, 0.3, 0.9).normalize();
         let q = pb::Quat {
-            x: 0.0,
-            y: 0.0,
-            z: 0.0,
-            w: 1.0,
+            x: q.x,
+            y: q.y,
+            z: q.z,
+            w: q.w,
         };
         let pose = pb::Pose {
             time: 0.0,
             root: Some(pb::Vec3 {
-                x: 0.0,
+                x: 0.4,
                 y: 0.9,
-                z: 0.0,
+                z: -1.3,
             }),
             rotations: vec![q; joints],
         };
