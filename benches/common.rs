@@ -59,3 +59,17 @@ pub fn push(i: usize) -> recoil::engine::Perturbation {
         intended_path: Vec::new(),
     }
 }
+
+/// `idx` with every event `n` times (distinct groups): the "100× database" of the figures.
+pub fn replicate(idx: &recoil::engine::index::Index, n: usize) -> recoil::engine::index::Index {
+    let mut events = Vec::with_capacity(idx.events.len() * n);
+    for r in 0..n {
+        for e in &idx.events {
+            let mut e = e.clone();
+            e.id = events.len() as i64;
+            e.group = format!("{}#{r}", e.group);
+            events.push(e);
+        }
+    }
+    recoil::engine::index::Index::build(idx.clips.clone(), events)
+}

@@ -85,20 +85,6 @@ fn index(step: usize, replicate: usize) -> Index {
     Index::build(clips, events)
 }
 
-/// `idx` with every event `n` times (distinct groups).
-fn replicate(idx: &Index, n: usize) -> Index {
-    let mut events = Vec::with_capacity(idx.events.len() * n);
-    for r in 0..n {
-        for e in &idx.events {
-            let mut e = e.clone();
-            e.id = events.len() as i64;
-            e.group = format!("{}#{r}", e.group);
-            events.push(e);
-        }
-    }
-    Index::build(idx.clips.clone(), events)
-}
-
 fn sessions(engine: &Engine) -> Vec<Session> {
     let idx = engine.index.load();
     (0..idx.clips.len())
@@ -222,7 +208,7 @@ fn bench(c: &mut Criterion) {
         );
     });
 
-    let big = replicate(&idx, 100);
+    let big = common::replicate(&idx, 100);
     println!(
         "100x index: {} events in {} subsets",
         big.events.len(),

@@ -5,7 +5,9 @@
 //! - `push: playhead, replies at 30 Hz` — the same sessions asking for 30 Hz replies
 //!   (`Playhead.frame_rate`),
 //! - `push: streamed poses` — sessions that streamed 2 s of poses at 30 Hz from the longest clip
-//!   of each skeleton kind (what `recoil loadgen` does).
+//!   of each skeleton kind (what `recoil loadgen` does),
+//! - `push: streamed poses, 100x database` — the same on the database with every event
+//!   replicated 100 times (35,200 events).
 //!
 //! The index is the database of `RECOIL_BENCH_DB` (the sample database of
 //! `recoil db build-sample`); without it the bench does nothing. Besides criterion's means,
@@ -121,10 +123,20 @@ fn bench(c: &mut Criterion) {
         return;
     }
     let profiling = std::env::args().any(|a| a.starts_with("--profile-time"));
-    for (name, sess) in [
-        ("push: playhead", &playhead),
-        ("push: playhead, replies at 30 Hz", &playhead30),
-        ("push: streamed poses", &streamed),
+    // The same streamed sessions on the 100× database (every event replicated 100 times).
+    let big = Engine::new(
+        Arc::new(IndexHandle::new(common::replicate(
+            &engine.index.load(),
+            100,
+        ))),
+        EngineConfig::default(),
+    );
+    let streamed_big = streamed_sessions(&big);
+    for (name, engine, sess) in [
+        ("push: playhead", &engine, &playhead),
+        ("push: playhead, replies at 30 Hz", &engine, &playhead30),
+        ("push: streamed poses", &engine, &streamed),
+        ("push: streamed poses, 100x database", &big, &streamed_big),
     ] {
         c.bench_function(name, |b| {
             let mut i = 0;
