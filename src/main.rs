@@ -12,7 +12,7 @@ fn main() -> std::process::ExitCode {
     match recoil::cli::run(cli) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", recoil::cli::error_text(&e));
             std::process::ExitCode::FAILURE
         }
     }

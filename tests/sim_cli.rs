@@ -69,3 +69,33 @@ fn writes_windows_and_one_manifest() {
     let outcomes = |m: &Manifest| m.clips.iter().map(|c| c.outcome).collect::<Vec<_>>();
     assert_eq!(outcomes(&again), outcomes(&m));
 }
+
+#[test]
+fn a_missing_manifest_is_named_once_with_its_reason() {
+    let out = tempfile::tempdir().unwrap();
+    let missing = out.path().join("no-such-manifest.toml");
+    let run = Command::new(env!("CARGO_BIN_EXE_recoil"))
+        .args(["simulate-pushes", "--input"])
+        .arg(out.path())
+        .arg("--out")
+        .arg(out.path().join("out"))
+        .arg("--manifest")
+        .arg(&missing)
+        .output()
+        .unwrap();
+    assert!(!run.status.success());
+    let err = String::from_utf8_lossy(&run.stderr);
+    let line = err
+        .lines()
+        .find(|l| l.starts_with("error: "))
+        .expect("an error line");
+    assert!(line.contains(&*missing.to_string_lossy()), "{err}");
+    // The reason once (the message already ends with its source; the chain adds nothing).
+    let reason = std::io::Error::from(std::io::ErrorKind::NotFound).to_string();
+    assert_eq!(
+        line.matches("No such file or directory").count(),
+        1,
+        "{err} ({reason})"
+    );
+    assert!(!out.path().join("out").join("manifest.toml").exists());
+}

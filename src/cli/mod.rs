@@ -97,3 +97,43 @@ pub fn init_tracing(verbose: u8) {
         .with_writer(std::io::stderr)
         .try_init();
 }
+
+/// An error as one line for the terminal: the message, then each cause that the text before
+/// it does not already end with (errors that print their source, as most of ours do, would
+/// otherwise show it twice: "x.toml: No such file … (os error 2): No such file … (os error 2)").
+pub fn error_text(e: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in e.chain() {
+        let c = cause.to_string();
+        if text.is_empty() {
+            text = c;
+        } else if !text.ends_with(&c) {
+            text.push_str(": ");
+            text.push_str(&c);
+        }
+    }
+    text
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_error_that_prints_its_source_shows_it_once() {
+        let missing = std::path::Path::new("/no/such/dir/manifest.toml");
+        let e = anyhow::Error::from(crate::mocap::manifest::Manifest::load(missing).unwrap_err());
+        let os = std::io::Error::from(std::io::ErrorKind::NotFound).to_string();
+        let text = error_text(&e);
+        assert!(text.starts_with("/no/such/dir/manifest.toml: "), "{text}");
+        assert_eq!(text.matches("No such file").count(), 1, "{text} ({os})");
+        // A context whose cause it does not repeat keeps it.
+        let e = e.context("loading the base clips");
+        let text = error_text(&e);
+        assert!(
+            text.starts_with("loading the base clips: /no/such/dir/manifest.toml: "),
+            "{text}"
+        );
+        assert_eq!(text.matches("No such file").count(), 1, "{text}");
+    }
+}
