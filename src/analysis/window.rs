@@ -82,23 +82,13 @@ fn body(skel: &Arc<Skeleton>) -> Arc<Body> {
 
 /// Pelvis positions and each foot's lowest point (m) per frame, from the needed joints only.
 fn track(clip: &Clip, frames: Range<usize>, body: &Body) -> (Vec<Vec3>, [Vec<f32>; 2]) {
-    let skel = &clip.skeleton;
     let n = clip.joints();
     let (mut pos, mut rot) = (vec![Vec3::ZERO; n], vec![Quat::IDENTITY; n]);
     let mut pelvis = Vec::with_capacity(frames.len());
     let mut feet = [Vec::new(), Vec::new()];
     for f in frames {
-        let local = clip.frame_rotations(f);
-        let trans = clip.translations.as_ref().map(|t| &t[f * n..(f + 1) * n]);
-        for &j in &body.joints {
-            match skel.parents[j] {
-                None => (pos[j], rot[j]) = (clip.root_translation[f], local[j]),
-                Some(p) => {
-                    let t = trans.map_or(skel.offsets[j], |t| t[j]);
-                    (pos[j], rot[j]) = (pos[p] + rot[p] * t, rot[p] * local[j]);
-                }
-            }
-        }
+        let frame = [kinematics::FrameRef::of(clip, f)];
+        kinematics::joint_poses_into(&clip.skeleton, &frame, &body.joints, &mut pos, &mut rot);
         pelvis.push(pos[body.pelvis]);
         for (out, pts) in feet.iter_mut().zip(&body.feet) {
             if !pts.is_empty() {

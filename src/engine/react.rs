@@ -197,12 +197,11 @@ pub(crate) fn classify(
     {
         return t;
     }
-    // The history, read in place.
-    let (history, m) = (cur.start..cur.p + 1, &cur.motion);
-    if (history.len() - 1) as f32 * m.frame_time < 0.5 {
+    // The history's frames, read in place.
+    if (cur.p - cur.start) as f32 * cur.motion.frame_time < 0.5 {
         return engine.config.default_motion;
     }
-    crate::analysis::motion::classify_frames(m, history)
+    crate::analysis::motion::classify_frames(&cur.motion, cur.start..cur.p + 1)
 }
 
 /// The motion type most of the `k` database events nearest in pose features `q`

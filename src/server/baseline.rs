@@ -1,8 +1,9 @@
 //! The plainest server of recoil's proto, for measuring what the transport itself costs: it
 //! decodes every message as recoil does, opens every session, and answers every push at once
 //! with canned frames of the same sizes as a real reply (49 predicted, 62 continuation poses,
-//! every field set, so the same bytes too), with no engine behind it. `recoil baseline-server` runs it; `recoil loadgen --versus-baseline`
-//! loads it and recoil side by side and prints the ratio.
+//! every field set, so the same bytes too), with no engine behind it. `recoil baseline-server`
+//! runs it; `recoil loadgen --versus-baseline` loads it and recoil side by side (sending both
+//! the same frames) and prints the ratio.
 
 use std::pin::Pin;
 use std::sync::Arc;
