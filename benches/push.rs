@@ -101,12 +101,22 @@ fn bench(c: &mut Criterion) {
         playhead.len(),
         streamed.len()
     );
+    // The same streamed sessions on the 100× database (every event replicated 100 times).
+    let big = Engine::new(
+        Arc::new(IndexHandle::new(common::replicate(
+            &engine.index.load(),
+            100,
+        ))),
+        EngineConfig::default(),
+    );
+    let streamed_big = streamed_sessions(&big);
     if let Some(path) = std::env::var_os("RECOIL_PUSH_DUMP") {
-        dump(
-            &engine,
-            &[&playhead, &streamed],
-            std::path::Path::new(&path),
-        );
+        let path = std::path::Path::new(&path);
+        dump(&engine, &[&playhead, &streamed], path);
+        // The 100× database's reactions beside it (its retrieval scans 100× the events).
+        let mut big_path = path.as_os_str().to_owned();
+        big_path.push(".100x");
+        dump(&big, &[&streamed_big], std::path::Path::new(&big_path));
         return;
     }
     if let Some(which) = std::env::var_os("RECOIL_PUSH_BY_SESSION") {
@@ -120,18 +130,12 @@ fn bench(c: &mut Criterion) {
             .filter(|(name, _)| which == *name || which == "all")
             .collect();
         by_session(&engine, &groups);
+        if which == "streamed100x" || which == "all" {
+            by_session(&big, &[("streamed100x", &streamed_big)]);
+        }
         return;
     }
     let profiling = std::env::args().any(|a| a.starts_with("--profile-time"));
-    // The same streamed sessions on the 100× database (every event replicated 100 times).
-    let big = Engine::new(
-        Arc::new(IndexHandle::new(common::replicate(
-            &engine.index.load(),
-            100,
-        ))),
-        EngineConfig::default(),
-    );
-    let streamed_big = streamed_sessions(&big);
     for (name, engine, sess) in [
         ("push: playhead", &engine, &playhead),
         ("push: playhead, replies at 30 Hz", &engine, &playhead30),
@@ -202,7 +206,8 @@ fn cpu_percentiles(name: &str, mut f: impl FnMut(usize)) {
     );
 }
 
-/// Per session (`RECOIL_PUSH_BY_SESSION=playhead`, `playhead30`, `streamed` or `all`): its
+/// Per session (`RECOIL_PUSH_BY_SESSION=playhead`, `playhead30`, `streamed`, `streamed100x` (the
+/// 100× database) or `all`): its
 /// skeleton kind's joint count, frames per second, the mean thread CPU time of 48 pushes and the
 /// mean of each stage's timing, the slowest sessions first (where the p99 comes from).
 fn by_session(engine: &Engine, groups: &[(&str, &Vec<Session>)]) {
@@ -247,7 +252,8 @@ fn by_session(engine: &Engine, groups: &[(&str, &Vec<Session>)]) {
 }
 
 /// Writes every value of the reactions to a fixed set of pushes, one line a reaction, so two
-/// builds can be compared (`RECOIL_PUSH_DUMP=FILE`): f32s printed exactly.
+/// builds can be compared (`RECOIL_PUSH_DUMP=FILE`, and `FILE.100x` for the 100× database): f32s
+/// printed exactly.
 fn dump(engine: &Engine, groups: &[&Vec<Session>], path: &std::path::Path) {
     use std::fmt::Write;
     let mut out = String::new();

@@ -103,29 +103,35 @@ fn pooled_subsets_hold_every_kind_and_leave_the_own_kind_as_it_was() {
     let (engine, _, cmu, lafan) = engine(true);
     let index = engine.index.load();
     let pooled = &index.pooled().subsets;
-    let moving = |m: &[f32]| m.iter().filter(|&&m| m > 1e-4).count() as f32 / m.len() as f32;
+    // The share of a subset's momenta that move (its lanes' "still" flag is 0).
+    let moving = |s: &recoil::engine::index::Subset| {
+        let n = s.events.len() * s.stride();
+        (0..n)
+            .filter(|&k| !s.still(k / s.stride(), k % s.stride()))
+            .count() as f32
+            / n as f32
+    };
     for kind in [&cmu, &lafan] {
         let joints = index.skeletons[kind].len();
         // The share of this kind's own momenta that move (massless joints never do).
         let own_share = index
             .subsets_of(kind)
-            .map(|(_, s)| moving(&s.magnitudes))
+            .map(|(_, s)| moving(s))
             .next()
             .unwrap();
         for e in [Exertion::Back, Exertion::Waist] {
             let s = &pooled[&(kind.clone(), key(e))];
             assert_eq!(s.joints, joints);
             assert_eq!(s.events.len(), 3, "{kind} {e}");
-            assert_eq!(s.directions.len(), 3 * s.stride());
+            assert_eq!(s.lanes.len(), 3 * s.stride() * recoil::engine::index::LANES);
             // The kind's own events carry exactly the data of its own subsets.
             if let Some(own) = index.subsets.get(&(kind.clone(), key(e))) {
                 assert_eq!(own.events, s.events);
-                assert_eq!(own.directions, s.directions);
-                assert_eq!(own.magnitudes, s.magnitudes);
+                assert_eq!(own.lanes, s.lanes);
             } else {
                 // Another kind's momenta, remapped: about as many of this kind's joints move
                 // as in its own data.
-                let share = moving(&s.magnitudes);
+                let share = moving(s);
                 assert!(
                     share > 0.8 * own_share,
                     "{share} of the remapped momenta move, {own_share} of the kind's own"

@@ -62,17 +62,56 @@ pub struct Subset {
     /// Positions in [`Index::events`].
     pub events: Vec<usize>,
     pub joints: usize,
-    /// `SAMPLES_PER_MATCH × joints` unit vectors per event (zero where the momentum is ~0 or the
-    /// clip ended), in event order.
-    pub directions: Vec<Vec3>,
-    /// The matching magnitudes (kg·m²/s).
-    pub magnitudes: Vec<f32>,
+    /// [`LANES`] floats per sample and joint, `SAMPLES_PER_MATCH × joints` of them per event, in
+    /// event order: the momentum's unit direction (zero where it is ~0 or the clip ended) and a
+    /// 1 where it is ~0 ("still"), else 0. Laid out so that eq. 8 is one dot product with the
+    /// query's weighted lanes ([`super::retrieve::Query`]).
+    pub lanes: Vec<f32>,
+}
+
+/// Floats per sample and joint in [`Subset::lanes`]: x, y, z of the direction, and "still".
+pub const LANES: usize = 4;
+
+/// The lanes of one momentum: its unit direction and 0, or zero and 1 when it is ~0.
+pub fn lanes_of(v: Vec3) -> [f32; LANES] {
+    let m = v.length();
+    if m > MIN_MOMENTUM {
+        let d = v / m;
+        [d.x, d.y, d.z, 0.0]
+    } else {
+        [0.0, 0.0, 0.0, 1.0]
+    }
 }
 
 impl Subset {
-    /// Floats held per event.
+    /// Samples × joints per event.
     pub fn stride(&self) -> usize {
         SAMPLES_PER_MATCH * self.joints
+    }
+
+    /// The lanes of event `e` (position within the subset).
+    pub fn event_lanes(&self, e: usize) -> &[f32] {
+        let n = self.stride() * LANES;
+        &self.lanes[e * n..(e + 1) * n]
+    }
+
+    /// Appends an event: `momentum(k)` for k in 0..stride() (sample-major, joints within).
+    pub fn push_event(&mut self, event: usize, momentum: impl Fn(usize) -> Vec3) {
+        self.events.push(event);
+        for k in 0..self.stride() {
+            self.lanes.extend(lanes_of(momentum(k)));
+        }
+    }
+
+    /// Whether momentum `k` of event `e` is ~0 (below [`MIN_MOMENTUM`]).
+    pub fn still(&self, e: usize, k: usize) -> bool {
+        self.event_lanes(e)[k * LANES + 3] != 0.0
+    }
+
+    /// The unit direction of momentum `k` of event `e` (zero when it is still).
+    pub fn direction(&self, e: usize, k: usize) -> Vec3 {
+        let l = &self.event_lanes(e)[k * LANES..k * LANES + 3];
+        Vec3::new(l[0], l[1], l[2])
     }
 }
 
@@ -227,14 +266,7 @@ impl Index {
                     joints,
                     ..Default::default()
                 });
-            s.events.push(i);
-            for k in 0..SAMPLES_PER_MATCH * joints {
-                let v = e.momenta.get(k).copied().unwrap_or(Vec3::ZERO);
-                let m = v.length();
-                s.directions
-                    .push(if m > MIN_MOMENTUM { v / m } else { Vec3::ZERO });
-                s.magnitudes.push(m);
-            }
+            s.push_event(i, |k| e.momenta.get(k).copied().unwrap_or(Vec3::ZERO));
         }
         let rigs = rigs_of(&clips);
         let pose_features = {
@@ -374,18 +406,12 @@ impl Index {
                         joints: tj,
                         ..Default::default()
                     });
-                sub.events.push(i);
-                for k in 0..SAMPLES_PER_MATCH {
-                    for src in map {
-                        let v = src
-                            .and_then(|j| e.momenta.get(k * sj + j).copied())
-                            .unwrap_or(Vec3::ZERO);
-                        let m = v.length();
-                        sub.directions
-                            .push(if m > MIN_MOMENTUM { v / m } else { Vec3::ZERO });
-                        sub.magnitudes.push(m);
-                    }
-                }
+                sub.push_event(i, |k| {
+                    let (sample, joint) = (k / tj, k % tj);
+                    map[joint]
+                        .and_then(|j| e.momenta.get(sample * sj + j).copied())
+                        .unwrap_or(Vec3::ZERO)
+                });
             }
         }
         Pooled { subsets, retargets }
@@ -402,7 +428,7 @@ impl Index {
     /// Bytes of packed momentum data per event (directions + magnitudes), for a skeleton of
     /// `joints` joints.
     pub fn bytes_per_event(joints: usize) -> usize {
-        SAMPLES_PER_MATCH * joints * (std::mem::size_of::<Vec3>() + std::mem::size_of::<f32>())
+        SAMPLES_PER_MATCH * joints * LANES * std::mem::size_of::<f32>()
     }
 
     /// Heap bytes held for the events: their packed subset data, own momenta, groups and pose
@@ -411,7 +437,7 @@ impl Index {
         let packed: usize = self
             .subsets
             .values()
-            .map(|s| s.directions.len() * 12 + s.magnitudes.len() * 4 + s.events.len() * 8)
+            .map(|s| s.lanes.len() * 4 + s.events.len() * 8)
             .sum();
         let own: usize = self
             .events

@@ -351,9 +351,21 @@ pub fn react(
             let mut all = retrieve::scan_with(&query, subset, top, exclude, &pose_cost);
             let cost = rc.neighbour_cost.unwrap_or(0.0);
             for (_, s) in &neighbours {
-                all.extend(retrieve::scan_with(&query, s, top, exclude, &|e| {
-                    pose_cost(e) + cost
-                }));
+                // What the neighbours must beat to matter: the `top`-th best so far.
+                let floor = if all.len() >= top {
+                    all.iter().map(|c| c.rank()).fold(f32::INFINITY, f32::min)
+                } else {
+                    f32::NEG_INFINITY
+                };
+                all.extend(retrieve::scan_above(
+                    &query,
+                    s,
+                    top,
+                    exclude,
+                    &|e| pose_cost(e) + cost,
+                    floor,
+                ));
+                all = retrieve::best_of(all, top);
             }
             retrieve::best_of(all, top)
         }

@@ -8,7 +8,7 @@
 
 use rayon::prelude::*;
 
-use super::index::{MIN_MOMENTUM, Subset, Subsets, of_topology};
+use super::index::{LANES, Subset, Subsets, lanes_of, of_topology};
 use crate::labels::{Direction, MotionType, SubsetKey};
 use crate::physics::momentum::{SAMPLES_PER_MATCH, Samples};
 
@@ -36,61 +36,54 @@ pub fn joint_weights(depths: &[u32], massive: &[bool], sigma: f32) -> Vec<f32> {
     }
 }
 
-/// A query prepared for scanning: unit directions and a "still" flag per sample and joint.
+/// A query prepared for scanning: per sample and joint, the joint's weight times the lanes of
+/// its momentum ([`super::index::lanes_of`]), so that eq. 8 with an event is one dot product
+/// with the event's lanes: w·(L̂ · L̂') where both move (a still momentum's direction is zero,
+/// so one still and one moving give 0), plus w·1·1 where both are still.
 pub struct Query {
     pub joints: usize,
-    dirs: Vec<glam::Vec3>,
-    still: Vec<bool>,
-    weights: Vec<f32>,
+    lanes: Vec<f32>,
 }
 
 impl Query {
     /// Prepares predicted momenta and joint weights.
     pub fn new(momenta: &Samples, weights: Vec<f32>) -> Self {
         let joints = momenta.joints;
-        let mut dirs = Vec::with_capacity(SAMPLES_PER_MATCH * joints);
-        let mut still = Vec::with_capacity(SAMPLES_PER_MATCH * joints);
+        let mut lanes = Vec::with_capacity(SAMPLES_PER_MATCH * joints * LANES);
         for k in 0..SAMPLES_PER_MATCH * joints {
             let v = momenta.values.get(k).copied().unwrap_or_default();
-            let m = v.length();
-            dirs.push(if m > MIN_MOMENTUM {
-                v / m
-            } else {
-                glam::Vec3::ZERO
-            });
-            still.push(m <= MIN_MOMENTUM);
+            let w = weights.get(k % joints.max(1)).copied().unwrap_or(0.0);
+            lanes.extend(lanes_of(v).map(|x| w * x));
         }
-        Self {
-            joints,
-            dirs,
-            still,
-            weights,
-        }
+        Self { joints, lanes }
     }
 
     /// Similarity with event `e` (position within the subset).
     pub fn score(&self, s: &Subset, e: usize) -> f32 {
-        let stride = s.stride();
-        let dirs = &s.directions[e * stride..(e + 1) * stride];
-        let mags = &s.magnitudes[e * stride..(e + 1) * stride];
-        let mut total = 0.0;
-        for i in 0..SAMPLES_PER_MATCH {
-            for j in 0..self.joints {
-                let w = self.weights[j];
-                if w == 0.0 {
-                    continue;
-                }
-                let k = i * self.joints + j;
-                let cand_still = mags[k] <= MIN_MOMENTUM;
-                total += w * match (self.still[k], cand_still) {
-                    (true, true) => 1.0,
-                    (false, false) => self.dirs[k].dot(dirs[k]),
-                    _ => 0.0,
-                };
-            }
-        }
-        total / SAMPLES_PER_MATCH as f32
+        dot(&self.lanes, s.event_lanes(e)) / SAMPLES_PER_MATCH as f32
     }
+}
+
+/// Σ aᵢbᵢ over the shorter slice, in eight independent partial sums so the compiler can use
+/// vector registers (the lane counts are multiples of 8: 4 lanes × an even number of samples).
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    const W: usize = 8;
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0f32; W];
+    let (ac, bc) = (a.chunks_exact(W), b.chunks_exact(W));
+    let tail: f32 = ac
+        .remainder()
+        .iter()
+        .zip(bc.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in ac.zip(bc) {
+        for l in 0..W {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    acc.iter().sum::<f32>() + tail
 }
 
 /// One scored candidate.
@@ -134,23 +127,66 @@ pub fn scan_with(
     exclude: &(dyn Fn(usize) -> bool + Sync),
     cost: &(dyn Fn(usize) -> f32 + Sync),
 ) -> Vec<Candidate> {
-    let score = |i: usize| {
-        let event = subset.events[i];
-        (!exclude(event)).then(|| Candidate {
-            event,
-            score: query.score(subset, i),
-            cost: cost(event),
-        })
+    scan_above(query, subset, top, exclude, cost, f32::NEG_INFINITY)
+}
+
+/// The most S of eq. 8 can be, with room for rounding: a mean of weighted dot products of unit
+/// vectors (and 1s), the weights summing to 1.
+const SCORE_BOUND: f32 = 1.001;
+
+/// Events scored between two updates of the pruning bar: one at a time would update it most
+/// often, but each update selects the best `top` again.
+const SCAN_CHUNK: usize = 32;
+/// The same in parallel, for subsets of [`PARALLEL_SCAN_MIN`] events or more.
+const PARALLEL_SCAN_CHUNK: usize = 512;
+
+/// [`scan_with`], pruned: events are scored in order of their cost, and scoring stops once no
+/// event left can rank ([`SCORE_BOUND`] − cost) at or above both `floor` and the `top`-th best
+/// rank found so far. The result is what [`scan_with`] returns, except that candidates ranked
+/// below `floor` may be missing (pass the `top`-th rank of other subsets searched with this one:
+/// the best `top` of the union are unchanged). Costs are cheap next to eq. 8 (the pose term is
+/// a 33-float distance), so with the pose term on most of a large subset is never scored.
+pub fn scan_above(
+    query: &Query,
+    subset: &Subset,
+    top: usize,
+    exclude: &(dyn Fn(usize) -> bool + Sync),
+    cost: &(dyn Fn(usize) -> f32 + Sync),
+    floor: f32,
+) -> Vec<Candidate> {
+    // (cost, position in the subset) of every event not excluded, cheapest first; ties in
+    // position order so the scoring order is deterministic.
+    let mut order: Vec<(f32, usize)> = (0..subset.events.len())
+        .filter(|&i| !exclude(subset.events[i]))
+        .map(|i| (cost(subset.events[i]), i))
+        .collect();
+    order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    let parallel = order.len() >= PARALLEL_SCAN_MIN;
+    let score = |&(c, i): &(f32, usize)| Candidate {
+        event: subset.events[i],
+        score: query.score(subset, i),
+        cost: c,
     };
-    let all: Vec<Candidate> = if subset.events.len() >= PARALLEL_SCAN_MIN {
-        (0..subset.events.len())
-            .into_par_iter()
-            .filter_map(score)
-            .collect()
-    } else {
-        (0..subset.events.len()).filter_map(score).collect()
-    };
-    best_of(all, top)
+    let mut kept: Vec<Candidate> = Vec::new();
+    let mut bar = floor;
+    for chunk in order.chunks(if parallel { PARALLEL_SCAN_CHUNK } else { SCAN_CHUNK }) {
+        // The first event that cannot reach the bar ends the scan: every one after it costs
+        // as much or more. Its rank is below the bar strictly, so ties are all scored.
+        let n = chunk.partition_point(|&(c, _)| SCORE_BOUND - c >= bar);
+        if parallel {
+            kept.par_extend(chunk[..n].par_iter().map(score));
+        } else {
+            kept.extend(chunk[..n].iter().map(score));
+        }
+        kept = best_of(kept, top);
+        if top > 0 && kept.len() >= top {
+            bar = bar.max(kept[top - 1].rank());
+        }
+        if n < chunk.len() {
+            break;
+        }
+    }
+    kept
 }
 
 /// The best `top` candidates by [`Candidate::rank`], ties broken by the lower event position.
@@ -250,8 +286,7 @@ pub fn whole_database(subsets: &Subsets, topology: &str, motion: Option<MotionTy
         }
         out.joints = s.joints;
         out.events.extend_from_slice(&s.events);
-        out.directions.extend_from_slice(&s.directions);
-        out.magnitudes.extend_from_slice(&s.magnitudes);
+        out.lanes.extend_from_slice(&s.lanes);
     }
     out
 }
@@ -307,13 +342,11 @@ mod tests {
         let q = Query::new(&momenta, vec![1.0]);
         // Event 0 agrees everywhere (S = 1), event 1 is opposite (S = −1).
         let mut s = Subset {
-            events: vec![0, 1],
             joints: 1,
             ..Default::default()
         };
-        for d in [Vec3::X, Vec3::NEG_X] {
-            s.directions.extend(std::iter::repeat_n(d, n));
-            s.magnitudes.extend(std::iter::repeat_n(1.0, n));
+        for (e, d) in [Vec3::X, Vec3::NEG_X].into_iter().enumerate() {
+            s.push_event(e, |_| d);
         }
         let top = scan_with(&q, &s, 2, &|_| false, &|e| if e == 0 { 2.5 } else { 0.0 });
         // Ranked by S − cost: −1 − 0 beats 1 − 2.5, but each keeps its own S and cost.
