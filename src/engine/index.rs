@@ -62,11 +62,26 @@ pub struct Subset {
     /// Positions in [`Index::events`].
     pub events: Vec<usize>,
     pub joints: usize,
-    /// [`LANES`] floats per sample and joint, `SAMPLES_PER_MATCH × joints` of them per event, in
-    /// event order: the momentum's unit direction (zero where it is ~0 or the clip ended) and a
-    /// 1 where it is ~0 ("still"), else 0. Laid out so that eq. 8 is one dot product with the
-    /// query's weighted lanes ([`super::retrieve::Query`]).
+    /// The joints whose momenta are held, ascending: those that carry mass in the kind's body
+    /// ([`massive_joints`]). The others' momenta are zero and eq. 8 weighs them 0.
+    pub packed: Vec<usize>,
+    /// [`LANES`] floats per sample and packed joint, `SAMPLES_PER_MATCH × packed.len()` of them
+    /// per event, in event order: the momentum's unit direction (zero where it is ~0 or the
+    /// clip ended) and a 1 where it is ~0 ("still"), else 0. Laid out so that eq. 8 is one dot
+    /// product with the query's weighted lanes ([`super::retrieve::Query`]).
     pub lanes: Vec<f32>,
+}
+
+/// The joints of a skeleton (metres) that carry mass in its default body, ascending: the ones
+/// retrieval compares.
+pub fn massive_joints(skeleton: &crate::mocap::Skeleton) -> Vec<usize> {
+    crate::physics::body::BodyModel::default_for(skeleton)
+        .segments
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| s.mass > 0.0)
+        .map(|(j, _)| j)
+        .collect()
 }
 
 /// Floats per sample and joint in [`Subset::lanes`]: x, y, z of the direction, and "still".
@@ -84,9 +99,18 @@ pub fn lanes_of(v: Vec3) -> [f32; LANES] {
 }
 
 impl Subset {
-    /// Samples × joints per event.
+    /// An empty subset of a kind of `joints` joints that holds the momenta of `packed`.
+    pub fn new(joints: usize, packed: Vec<usize>) -> Self {
+        Self {
+            joints,
+            packed,
+            ..Default::default()
+        }
+    }
+
+    /// Samples × packed joints per event.
     pub fn stride(&self) -> usize {
-        SAMPLES_PER_MATCH * self.joints
+        SAMPLES_PER_MATCH * self.packed.len()
     }
 
     /// The lanes of event `e` (position within the subset).
@@ -95,20 +119,24 @@ impl Subset {
         &self.lanes[e * n..(e + 1) * n]
     }
 
-    /// Appends an event: `momentum(k)` for k in 0..stride() (sample-major, joints within).
-    pub fn push_event(&mut self, event: usize, momentum: impl Fn(usize) -> Vec3) {
+    /// Appends an event: `momentum(sample, joint)` for every sample and packed joint.
+    pub fn push_event(&mut self, event: usize, momentum: impl Fn(usize, usize) -> Vec3) {
         self.events.push(event);
-        for k in 0..self.stride() {
-            self.lanes.extend(lanes_of(momentum(k)));
+        for i in 0..SAMPLES_PER_MATCH {
+            for &j in &self.packed {
+                self.lanes.extend(lanes_of(momentum(i, j)));
+            }
         }
     }
 
-    /// Whether momentum `k` of event `e` is ~0 (below [`MIN_MOMENTUM`]).
+    /// Whether momentum `k` (sample-major over the packed joints) of event `e` is ~0 (below
+    /// [`MIN_MOMENTUM`]).
     pub fn still(&self, e: usize, k: usize) -> bool {
         self.event_lanes(e)[k * LANES + 3] != 0.0
     }
 
-    /// The unit direction of momentum `k` of event `e` (zero when it is still).
+    /// The unit direction of momentum `k` (as in [`Subset::still`]) of event `e` (zero when it
+    /// is still).
     pub fn direction(&self, e: usize, k: usize) -> Vec3 {
         let l = &self.event_lanes(e)[k * LANES..k * LANES + 3];
         Vec3::new(l[0], l[1], l[2])
@@ -256,17 +284,20 @@ impl Index {
                 .entry(c.topology.clone())
                 .or_insert_with(|| c.clip.skeleton.clone());
         }
+        let packed: HashMap<String, Vec<usize>> = skeletons
+            .iter()
+            .map(|(k, s)| (k.clone(), massive_joints(s)))
+            .collect();
         let mut subsets: BTreeMap<(String, SubsetKey), Subset> = BTreeMap::new();
         for (i, e) in events.iter().enumerate() {
             let c = &clips[e.clip];
             let joints = c.clip.joints();
             let s = subsets
                 .entry((c.topology.clone(), e.key))
-                .or_insert_with(|| Subset {
-                    joints,
-                    ..Default::default()
-                });
-            s.push_event(i, |k| e.momenta.get(k).copied().unwrap_or(Vec3::ZERO));
+                .or_insert_with(|| Subset::new(joints, packed[&c.topology].clone()));
+            s.push_event(i, |i, j| {
+                e.momenta.get(i * joints + j).copied().unwrap_or(Vec3::ZERO)
+            });
         }
         let rigs = rigs_of(&clips);
         let pose_features = {
@@ -384,6 +415,7 @@ impl Index {
         let mut subsets = Subsets::new();
         for &target in &kinds {
             let tj = self.skeletons[target].len();
+            let target_packed = massive_joints(&self.skeletons[target]);
             // Per source kind: the source joint whose momentum stands for each target joint.
             let maps: HashMap<&String, Vec<Option<usize>>> = kinds
                 .iter()
@@ -402,12 +434,8 @@ impl Index {
                 let sj = c.clip.joints();
                 let sub = subsets
                     .entry((target.clone(), e.key))
-                    .or_insert_with(|| Subset {
-                        joints: tj,
-                        ..Default::default()
-                    });
-                sub.push_event(i, |k| {
-                    let (sample, joint) = (k / tj, k % tj);
+                    .or_insert_with(|| Subset::new(tj, target_packed.clone()));
+                sub.push_event(i, |sample, joint| {
                     map[joint]
                         .and_then(|j| e.momenta.get(sample * sj + j).copied())
                         .unwrap_or(Vec3::ZERO)

@@ -6,6 +6,8 @@
 //! joint depth (root heaviest), normalized over the joints that carry mass. A joint whose
 //! momentum is ~0 in both counts as agreeing (1), in one only as 0.
 
+use std::borrow::Cow;
+
 use rayon::prelude::*;
 
 use super::index::{LANES, Subset, Subsets, lanes_of, of_topology};
@@ -36,12 +38,16 @@ pub fn joint_weights(depths: &[u32], massive: &[bool], sigma: f32) -> Vec<f32> {
     }
 }
 
-/// A query prepared for scanning: per sample and joint, the joint's weight times the lanes of
-/// its momentum ([`super::index::lanes_of`]), so that eq. 8 with an event is one dot product
-/// with the event's lanes: w·(L̂ · L̂') where both move (a still momentum's direction is zero,
-/// so one still and one moving give 0), plus w·1·1 where both are still.
+/// A query prepared for scanning: per sample and weighted joint, the joint's weight times the
+/// lanes of its momentum ([`super::index::lanes_of`]), so that eq. 8 with an event is one dot
+/// product with the event's lanes: w·(L̂ · L̂') where both move (a still momentum's direction is
+/// zero, so one still and one moving give 0), plus w·1·1 where both are still. Joints of weight
+/// 0 (massless) add nothing and are left out, as subsets leave them out
+/// ([`Subset::packed`]).
 pub struct Query {
     pub joints: usize,
+    /// The joints of nonzero weight, ascending.
+    packed: Vec<usize>,
     lanes: Vec<f32>,
 }
 
@@ -49,19 +55,56 @@ impl Query {
     /// Prepares predicted momenta and joint weights.
     pub fn new(momenta: &Samples, weights: Vec<f32>) -> Self {
         let joints = momenta.joints;
-        let mut lanes = Vec::with_capacity(SAMPLES_PER_MATCH * joints * LANES);
-        for k in 0..SAMPLES_PER_MATCH * joints {
-            let v = momenta.values.get(k).copied().unwrap_or_default();
-            let w = weights.get(k % joints.max(1)).copied().unwrap_or(0.0);
-            lanes.extend(lanes_of(v).map(|x| w * x));
+        let packed: Vec<usize> = (0..joints)
+            .filter(|&j| weights.get(j).is_some_and(|&w| w != 0.0))
+            .collect();
+        let mut lanes = Vec::with_capacity(SAMPLES_PER_MATCH * packed.len() * LANES);
+        for i in 0..SAMPLES_PER_MATCH {
+            for &j in &packed {
+                let v = momenta.values.get(i * joints + j).copied().unwrap_or_default();
+                lanes.extend(lanes_of(v).map(|x| weights[j] * x));
+            }
         }
-        Self { joints, lanes }
+        Self {
+            joints,
+            packed,
+            lanes,
+        }
+    }
+
+    /// The query's lanes laid out as `subset`'s: its own when both hold the same joints (the
+    /// session's body and its kind's agree on which joints carry mass), else rearranged onto
+    /// the subset's joints (zero for those the query weighs 0; a weighted joint the subset does
+    /// not hold, which a body of the kind never has, is dropped).
+    pub fn lanes_for(&self, subset: &Subset) -> Cow<'_, [f32]> {
+        if self.packed == subset.packed {
+            return Cow::Borrowed(&self.lanes);
+        }
+        let mut out = Vec::with_capacity(subset.stride() * LANES);
+        let n = self.packed.len();
+        for i in 0..SAMPLES_PER_MATCH {
+            for j in &subset.packed {
+                match self.packed.binary_search(j) {
+                    Ok(p) => {
+                        let k = (i * n + p) * LANES;
+                        out.extend_from_slice(&self.lanes[k..k + LANES]);
+                    }
+                    Err(_) => out.extend([0.0; LANES]),
+                }
+            }
+        }
+        Cow::Owned(out)
     }
 
     /// Similarity with event `e` (position within the subset).
     pub fn score(&self, s: &Subset, e: usize) -> f32 {
-        dot(&self.lanes, s.event_lanes(e)) / SAMPLES_PER_MATCH as f32
+        score_lanes(&self.lanes_for(s), s, e)
     }
+}
+
+/// S of eq. 8 of event `e` of `s`, from the query's lanes laid out as `s`'s.
+fn score_lanes(lanes: &[f32], s: &Subset, e: usize) -> f32 {
+    dot(lanes, s.event_lanes(e)) / SAMPLES_PER_MATCH as f32
 }
 
 /// Σ aᵢbᵢ over the shorter slice, in eight independent partial sums so the compiler can use
@@ -162,9 +205,10 @@ pub fn scan_above(
         .collect();
     order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
     let parallel = order.len() >= PARALLEL_SCAN_MIN;
+    let lanes = query.lanes_for(subset);
     let score = |&(c, i): &(f32, usize)| Candidate {
         event: subset.events[i],
-        score: query.score(subset, i),
+        score: score_lanes(&lanes, subset, i),
         cost: c,
     };
     let mut kept: Vec<Candidate> = Vec::new();
@@ -285,6 +329,7 @@ pub fn whole_database(subsets: &Subsets, topology: &str, motion: Option<MotionTy
             continue;
         }
         out.joints = s.joints;
+        out.packed.clone_from(&s.packed);
         out.events.extend_from_slice(&s.events);
         out.lanes.extend_from_slice(&s.lanes);
     }
@@ -341,12 +386,9 @@ mod tests {
         };
         let q = Query::new(&momenta, vec![1.0]);
         // Event 0 agrees everywhere (S = 1), event 1 is opposite (S = −1).
-        let mut s = Subset {
-            joints: 1,
-            ..Default::default()
-        };
+        let mut s = Subset::new(1, vec![0]);
         for (e, d) in [Vec3::X, Vec3::NEG_X].into_iter().enumerate() {
-            s.push_event(e, |_| d);
+            s.push_event(e, |_, _| d);
         }
         let top = scan_with(&q, &s, 2, &|_| false, &|e| if e == 0 { 2.5 } else { 0.0 });
         // Ranked by S − cost: −1 − 0 beats 1 − 2.5, but each keeps its own S and cost.
