@@ -399,6 +399,103 @@ mod tests {
     }
 
     #[test]
+    fn eq8_is_the_same_whichever_joints_the_query_and_the_subset_hold() {
+        use glam::Vec3;
+        let n = SAMPLES_PER_MATCH;
+        // Three joints: 0 and 2 carry mass in the subset's kind, 1 does not (its momenta are 0).
+        let m = |i: usize, j: usize| match j {
+            0 => Vec3::new(1.0, 0.2 * i as f32, 0.0),
+            1 => Vec3::ZERO,
+            _ => Vec3::new(0.0, 1.0, -0.1 * i as f32),
+        };
+        let mut s = Subset::new(3, vec![0, 2]);
+        s.push_event(0, m);
+        let query = |momenta: &dyn Fn(usize, usize) -> Vec3| Samples {
+            interval: 1.0 / 6.0,
+            start: 0.0,
+            joints: 3,
+            values: (0..n * 3).map(|k| momenta(k / 3, k % 3)).collect(),
+        };
+        // eq. 8 written out: unit directions, 1 where both are still, 0 where one is.
+        let direct = |q: &Samples, w: &[f32]| {
+            let mut total = 0.0;
+            for i in 0..n {
+                for j in [0, 2] {
+                    let (a, b) = (q.values[i * 3 + j], m(i, j));
+                    total += w[j] * match (a.length() > 1e-4, b.length() > 1e-4) {
+                        (true, true) => a.normalize().dot(b.normalize()),
+                        (false, false) => 1.0,
+                        _ => 0.0,
+                    };
+                }
+            }
+            total / n as f32
+        };
+        let q = query(&|i, j| m(i, j) + Vec3::new(0.3, -0.2 * j as f32, 0.1 * i as f32));
+        // The subset's own joints weighted (the fast layout), one of them not weighted (laid
+        // out onto the subset's), and a still joint in the query.
+        for w in [[0.6, 0.0, 0.4], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]] {
+            let got = Query::new(&q, w.to_vec()).score(&s, 0);
+            assert!((got - direct(&q, &w)).abs() < 1e-6, "{w:?}: {got}");
+        }
+        let still = query(&|i, j| if j == 2 { Vec3::ZERO } else { m(i, j) });
+        let got = Query::new(&still, vec![0.5, 0.0, 0.5]).score(&s, 0);
+        assert!((got - direct(&still, &[0.5, 0.0, 0.5])).abs() < 1e-6);
+        assert!((got - 0.5).abs() < 1e-6, "joint 0 agrees (0.5), joint 2 still in one only (0)");
+        // A weighted joint the subset does not hold adds nothing.
+        let got = Query::new(&q, vec![0.5, 0.2, 0.3]).score(&s, 0);
+        assert!((got - direct(&q, &[0.5, 0.0, 0.3])).abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_pruned_scan_finds_what_scoring_every_event_finds() {
+        use glam::Vec3;
+        let n = SAMPLES_PER_MATCH;
+        let mut seed = 7u32;
+        let mut r = move || {
+            seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (seed >> 8) as f32 / (1u32 << 24) as f32 * 2.0 - 1.0
+        };
+        let joints = 4;
+        let mut s = Subset::new(joints, (0..joints).collect());
+        let events = 3000; // past PARALLEL_SCAN_MIN too
+        for e in 0..events {
+            let m: Vec<Vec3> = (0..n * joints)
+                .map(|_| Vec3::new(r(), r(), r()) * if r() > -0.8 { 1.0 } else { 0.0 })
+                .collect();
+            s.push_event(e, |i, j| m[i * joints + j]);
+        }
+        let costs: Vec<f32> = (0..events).map(|_| (r() + 1.0) * 0.6).collect();
+        let q = Query::new(
+            &Samples {
+                interval: 1.0 / 6.0,
+                start: 0.0,
+                joints,
+                values: (0..n * joints).map(|_| Vec3::new(r(), r(), r())).collect(),
+            },
+            vec![0.4, 0.3, 0.2, 0.1],
+        );
+        for (top, cut) in [(1, 0), (5, 0), (5, 40), (50, 0)] {
+            let exclude = |e: usize| e % 97 == cut;
+            let every: Vec<Candidate> = (0..events)
+                .filter(|&e| !exclude(e))
+                .map(|e| Candidate {
+                    event: e,
+                    score: q.score(&s, e),
+                    cost: costs[e],
+                })
+                .collect();
+            let want = best_of(every, top);
+            let got = scan_with(&q, &s, top, &exclude, &|e| costs[e]);
+            assert_eq!(got, want, "top {top}");
+            // With a floor at the 3rd best rank, the best 3 are still there.
+            let floor = want[2.min(want.len() - 1)].rank();
+            let above = scan_above(&q, &s, top, &exclude, &|e| costs[e], floor);
+            assert_eq!(above[..3.min(top)], want[..3.min(top)]);
+        }
+    }
+
+    #[test]
     fn weights_are_gaussian_and_skip_massless() {
         let w = joint_weights(&[0, 1, 2, 3], &[true, true, true, false], 1.5);
         assert!(w[0] > w[1] && w[1] > w[2]);
