@@ -47,6 +47,26 @@ fn writes_windows_and_one_manifest() {
         assert!(capture.exists(), "{}", capture.display());
     }
     assert!(out.path().join("detector.md").exists());
+    // The plots carry their text: a title across the top strip, labels beside the axes.
+    let pngs: Vec<_> = walk(out.path())
+        .into_iter()
+        .filter(|p| p.extension().is_some_and(|e| e == "png"))
+        .collect();
+    assert!(!pngs.is_empty(), "no plot written");
+    for png in &pngs {
+        let img = image::open(png).unwrap().to_rgb8();
+        assert_eq!(img.dimensions(), (900, 1100), "{}", png.display());
+        let dark = |x0: u32, x1: u32, y0: u32, y1: u32| {
+            (y0..y1)
+                .flat_map(|y| (x0..x1).map(move |x| (x, y)))
+                .filter(|&(x, y)| img.get_pixel(x, y).0.iter().all(|&c| c < 100))
+                .count()
+        };
+        // The title (the figure has no line or marker up there).
+        assert!(dark(0, 900, 0, 24) > 300, "{}: no title", png.display());
+        // The top panel's y axis: its unit and tick values, left of the axis line (x = 68).
+        assert!(dark(0, 60, 40, 270) > 50, "{}: no axis labels", png.display());
+    }
     // The outcome summary counts every window once.
     let summary = std::fs::read_to_string(out.path().join("outcomes.md")).unwrap();
     let counted: usize = summary
@@ -98,4 +118,18 @@ fn a_missing_manifest_is_named_once_with_its_reason() {
         "{err} ({reason})"
     );
     assert!(!out.path().join("out").join("manifest.toml").exists());
+}
+
+/// Every file under `dir`.
+fn walk(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_dir() {
+            out.extend(walk(&p));
+        } else {
+            out.push(p);
+        }
+    }
+    out
 }

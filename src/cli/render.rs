@@ -1,5 +1,5 @@
 //! `recoil render FILE.bvh --out frames.png [--gif]`: offline pictures of a capture for reports
-//! and CI, drawn without text (plotters has no fonts here).
+//! and CI, drawn without text (the push plots of `simulate-pushes --plot` have theirs).
 //!
 //! The PNG is a contact sheet: a row of stick-figure panels at evenly spaced frames (side view,
 //! looking across the clip's direction of travel; ground line grey, left limbs blue, right

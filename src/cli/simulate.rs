@@ -259,6 +259,23 @@ fn plot_choice(jobs: &[Job], bases: &[Base], on: bool) -> Vec<bool> {
 }
 
 /// File stem of a result: base clip, push frame and labels.
+/// A plot's title: the clip, the push and its outcome.
+fn plot_title(base: &Base, job: &Job, r: &crate::physics::sim::SimResult) -> String {
+    let outcome = r.outcome.map_or("no outcome".to_string(), |o| o.to_string());
+    let name = base
+        .rel
+        .file_stem()
+        .map_or("clip".into(), |s| s.to_string_lossy().into_owned());
+    format!(
+        "{name} at {:.2} s: {} push, {:.0} N·s, at the {} from the {} → {outcome}",
+        job.push.frame as f32 * base.clip.frame_time,
+        job.strength.to_string().to_uppercase(),
+        job.push.impulse,
+        job.push.exertion,
+        job.direction,
+    )
+}
+
 fn stem(base: &Base, job: &Job) -> String {
     let name = base
         .rel
@@ -304,7 +321,8 @@ fn run_job(
         write_side_by_side(&capture, &r, &file)?;
     }
     if plot_it {
-        plot::write(&file.with_extension("png"), &capture, &r, &base.body)?;
+        let title = plot_title(base, job, &r);
+        plot::write(&file.with_extension("png"), &title, &capture, &r, &base.body)?;
     }
     let push_frames = (job.push.duration / r.clip.frame_time).round() as usize;
     let label = (job.direction, job.strength);
@@ -338,7 +356,8 @@ fn run_job(
     })
 }
 
-/// For the first walk of every outcome: simulates it again (deterministic) and plots it to
+/// For the first walk of every outcome (of the strength that most often ends that way, when
+/// there is one): simulates it again (deterministic) and plots it to
 /// `out/plots/walk_<outcome>.png`.
 fn plot_outcomes(
     jobs: &[Job],
@@ -349,10 +368,23 @@ fn plot_outcomes(
 ) -> anyhow::Result<()> {
     let dir = out.join("plots");
     std::fs::create_dir_all(&dir)?;
-    for o in crate::labels::Outcome::ALL {
-        let Some(i) = (0..jobs.len()).find(|&i| {
-            bases[jobs[i].clip].motion == MotionType::Walk && reactions[i].outcome == Some(*o)
-        }) else {
+    use crate::labels::{Outcome, Strength};
+    for o in Outcome::ALL {
+        // The strength that usually ends this way first (a sway from a nudge, a fall from a
+        // shove), else any walk that ended so.
+        let typical = match o {
+            Outcome::Sway => Strength::A,
+            Outcome::Step => Strength::B,
+            Outcome::Stumble | Outcome::Fall => Strength::C,
+        };
+        let walk = |i: &usize| {
+            bases[jobs[*i].clip].motion == MotionType::Walk && reactions[*i].outcome == Some(*o)
+        };
+        let Some(i) = (0..jobs.len())
+            .filter(walk)
+            .find(|&i| jobs[i].strength == typical)
+            .or_else(|| (0..jobs.len()).find(walk))
+        else {
             continue;
         };
         let (job, base) = (&jobs[i], &bases[jobs[i].clip]);
@@ -361,7 +393,7 @@ fn plot_outcomes(
             .clip
             .slice(r.window_start, r.window_start + r.clip.frames());
         let file = dir.join(format!("walk_{o}.png"));
-        plot::write(&file, &capture, &r, &base.body)?;
+        plot::write(&file, &plot_title(base, job, &r), &capture, &r, &base.body)?;
         eprintln!(
             "plot {}: {} {} {} {}, peak COM deviation {:.0} cm",
             file.display(),

@@ -1,4 +1,5 @@
-//! A PNG of one simulated push, drawn without text (no fonts are available to plotters here):
+//! A PNG of one simulated push, titled with the push and its outcome, each panel with its own
+//! caption, axes and legend (text in DejaVu Sans, embedded: no system font is assumed):
 //! top, the COM deviation from the capture (heading frame at the push: red = sideways X,
 //! blue = forward Z, green = vertical Y, m); middle, the ground seen from above in the heading
 //! frame of the push (right = the body's left, +X; up = forward, +Z; equal scales, one dot
@@ -25,20 +26,43 @@ use crate::physics::sim::SimResult;
 
 const SIZE: (u32, u32) = (900, 1100);
 
-pub fn write(path: &Path, capture: &Clip, r: &SimResult, body: &BodyModel) -> anyhow::Result<()> {
-    draw(path, capture, r, body)
+/// The font family every label is drawn in.
+pub(super) const FONT: &str = "sans-serif";
+
+/// Registers the embedded font with plotters (once per process).
+pub(super) fn fonts() -> anyhow::Result<()> {
+    static DONE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let ok = *DONE.get_or_init(|| {
+        plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular()).is_ok()
+    });
+    anyhow::ensure!(ok, "the embedded font (DejaVu Sans) did not load");
+    Ok(())
+}
+
+/// Writes the plot of push `r` on `capture` to `path`, titled `title` (the push and its outcome).
+pub fn write(
+    path: &Path,
+    title: &str,
+    capture: &Clip,
+    r: &SimResult,
+    body: &BodyModel,
+) -> anyhow::Result<()> {
+    fonts()?;
+    draw(path, title, capture, r, body)
         .map_err(|e| anyhow::anyhow!("{e}"))
         .with_context(|| format!("plotting {}", path.display()))
 }
 
 fn draw(
     path: &Path,
+    title: &str,
     capture: &Clip,
     r: &SimResult,
     body: &BodyModel,
 ) -> Result<(), Box<dyn std::error::Error>> {
     let root = BitMapBackend::new(path, SIZE).into_drawing_area();
     root.fill(&WHITE)?;
+    let root = root.titled(title, (FONT, 18))?;
     let (top, rest) = root.split_vertically(SIZE.1 / 4);
     let (middle, bottom) = rest.split_vertically(SIZE.1 / 2);
     let dt = r.clip.frame_time;
@@ -65,10 +89,20 @@ fn draw(
         .iter()
         .map(|v| v.abs().max_element())
         .fold(0.01f32, f32::max);
-    panel(&top, t_end, (-span, span), t_push, r, |c| {
-        for (k, color) in [(0, RED), (2, BLUE), (1, GREEN)] {
+    let text = Labels {
+        caption: "COM deviation from the capture (heading frame at the push)",
+        y: "m",
+    };
+    panel(&top, text, t_end, (-span, span), t_push, r, |c| {
+        for (k, color, name) in [
+            (0, RED, "sideways (+X = left)"),
+            (2, BLUE, "forward (+Z)"),
+            (1, GREEN, "vertical (+Y)"),
+        ] {
             let pts = t.iter().zip(&dev).map(|(x, v)| (*x, v[k]));
-            c.draw_series(LineSeries::new(pts, color.stroke_width(2)))?;
+            c.draw_series(LineSeries::new(pts, color.stroke_width(2)))?
+                .label(name)
+                .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], color.stroke_width(2)));
         }
         Ok(())
     })?;
@@ -78,30 +112,36 @@ fn draw(
     let (_, cap_l, _) = momentum::clip_momenta(body, capture);
     let n = r.clip.joints();
     let skel = &capture.skeleton;
-    let mut joints: Vec<(usize, RGBColor)> = Vec::new();
-    for (j, col) in [
-        (Some(0), BLACK),
-        (Some(r.joint), RED),
-        (names::find(skel, Role::UpperArm, Side::Left), BLUE),
-        (names::find(skel, Role::UpperArm, Side::Right), MAGENTA),
+    let mut joints: Vec<(usize, RGBColor, &str)> = Vec::new();
+    for (j, col, name) in [
+        (Some(0), BLACK, "root"),
+        (Some(r.joint), RED, "struck joint"),
+        (names::find(skel, Role::UpperArm, Side::Left), BLUE, "left upper arm"),
+        (names::find(skel, Role::UpperArm, Side::Right), MAGENTA, "right upper arm"),
     ] {
-        if let Some(j) = j.filter(|j| !joints.iter().any(|(k, _)| k == j)) {
-            joints.push((j, col));
+        if let Some(j) = j.filter(|j| !joints.iter().any(|(k, _, _)| k == j)) {
+            joints.push((j, col, name));
         }
     }
     let top_l = joints
         .iter()
-        .flat_map(|&(j, _)| (0..r.clip.frames()).map(move |f| f * n + j))
+        .flat_map(|&(j, _, _)| (0..r.clip.frames()).map(move |f| f * n + j))
         .map(|k| sim_l[k].length().max(cap_l[k].length()))
         .fold(0.01f32, f32::max);
-    panel(&bottom, t_end, (0.0, top_l), t_push, r, |c| {
-        for &(j, col) in &joints {
+    let text = Labels {
+        caption: "angular momentum |L| per joint (thick: simulated, thin: capture)",
+        y: "kg·m²/s",
+    };
+    panel(&bottom, text, t_end, (0.0, top_l), t_push, r, |c| {
+        for &(j, col, name) in &joints {
             let series = |l: &[Vec3]| {
                 (0..r.clip.frames())
                     .map(|f| (t[f], l[f * n + j].length()))
                     .collect::<Vec<_>>()
             };
-            c.draw_series(LineSeries::new(series(&sim_l), col.stroke_width(3)))?;
+            c.draw_series(LineSeries::new(series(&sim_l), col.stroke_width(3)))?
+                .label(name)
+                .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], col.stroke_width(3)));
             c.draw_series(LineSeries::new(
                 series(&cap_l),
                 col.mix(0.5).stroke_width(1),
@@ -119,9 +159,18 @@ type Chart<'a, 'b> = ChartContext<
     Cartesian2d<plotters::coord::types::RangedCoordf32, plotters::coord::types::RangedCoordf32>,
 >;
 
-/// One panel: zero line, push start/end lines, then the caller's series.
+/// A time panel's caption and its y axis's unit.
+#[derive(Clone, Copy)]
+struct Labels {
+    caption: &'static str,
+    y: &'static str,
+}
+
+/// One panel: caption, axes (time in s), zero line, push start/end lines, the caller's series
+/// and their legend.
 fn panel<'b>(
     area: &DrawingArea<BitMapBackend<'b>, plotters::coord::Shift>,
+    text: Labels,
     t_end: f32,
     y: (f32, f32),
     t_push: f32,
@@ -130,7 +179,16 @@ fn panel<'b>(
 ) -> Result<(), Box<dyn std::error::Error>> {
     let mut c = ChartBuilder::on(area)
         .margin(12)
+        .caption(text.caption, (FONT, 15))
+        .x_label_area_size(32)
+        .y_label_area_size(56)
         .build_cartesian_2d(0f32..t_end, y.0 * 1.1..y.1 * 1.1)?;
+    c.configure_mesh()
+        .light_line_style(RGBColor(235, 235, 235))
+        .x_desc("time (s); grey lines: the push starts and ends")
+        .y_desc(text.y)
+        .label_style((FONT, 12))
+        .draw()?;
     let grey = RGBColor(160, 160, 160);
     let t_stop = t_push + r.push_duration;
     for x in [t_push, t_stop] {
@@ -143,5 +201,12 @@ fn panel<'b>(
     // One tick per second on the zero line.
     let ticks = (0..=t_end as usize).map(|s| (s as f32, 0.0));
     c.draw_series(ticks.map(|p| Circle::new(p, 3, BLACK.filled())))?;
-    series(&mut c)
+    series(&mut c)?;
+    c.configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(200, 200, 200))
+        .label_font((FONT, 12))
+        .draw()?;
+    Ok(())
 }

@@ -55,9 +55,23 @@ pub fn draw(
         .max(0.3);
     let half_x = half_z * aspect;
     // Seen from above with forward up: the body's left (+X) is on the screen's left.
+    let font = super::plot::FONT;
     let mut c = ChartBuilder::on(area)
         .margin(12)
+        .caption(
+            "from above, heading frame at the push: COM simulated (black, red after the push) \
+             and captured (grey); feet after the push",
+            (font, 15),
+        )
+        .x_label_area_size(32)
+        .y_label_area_size(56)
         .build_cartesian_2d((cx + half_x)..(cx - half_x), (cz - half_z)..(cz + half_z))?;
+    c.configure_mesh()
+        .disable_mesh()
+        .x_desc("X, to the body's left (m)")
+        .y_desc("Z, forward (m)")
+        .label_style((font, 12))
+        .draw()?;
     let grey = RGBColor(170, 170, 170);
     c.draw_series(LineSeries::new(cap.iter().copied(), grey.stroke_width(1)))?;
     c.draw_series(LineSeries::new(
@@ -79,6 +93,25 @@ pub fn draw(
         8,
         BLACK.stroke_width(2),
     )))?;
+    // The legend of the markers, drawn once each (off the data: nothing is at the origin's
+    // far corner), then the markers themselves.
+    let legend: [(&str, ShapeStyle, bool); 4] = [
+        ("push (at the COM)", BLACK.stroke_width(2), false),
+        ("left foot lands: simulated (filled), captured (ring)", BLUE.filled(), true),
+        ("right foot lands: simulated (filled), captured (ring)", MAGENTA.filled(), true),
+        ("recovery step (black ring)", BLACK.stroke_width(2), true),
+    ];
+    for (name, style, round) in legend {
+        c.draw_series(std::iter::empty::<Circle<(f32, f32), i32>>())?
+            .label(name)
+            .legend(move |(x, y)| -> DynElement<'static, BitMapBackend<'_>, (i32, i32)> {
+                if round {
+                    Circle::new((x + 8, y), 5, style).into_dyn()
+                } else {
+                    Cross::new((x + 8, y), 5, style).into_dyn()
+                }
+            });
+    }
     for (at, captured, side, recovery) in steps {
         let col = if side == 0 { BLUE } else { MAGENTA };
         if let Some(p) = captured {
@@ -89,5 +122,11 @@ pub fn draw(
             c.draw_series(std::iter::once(Circle::new(at, 9, BLACK.stroke_width(2))))?;
         }
     }
+    c.configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(200, 200, 200))
+        .label_font((font, 12))
+        .draw()?;
     Ok(())
 }
