@@ -232,7 +232,8 @@ fn bench(c: &mut Criterion) {
 
 criterion_group! {
     name = benches;
-    config = Criterion::default().sample_size(30).measurement_time(std::time::Duration::from_secs(3)).warm_up_time(std::time::Duration::from_secs(1));
+    // criterion's charts draw text: the embedded font first.
+    config = { recoil::cli::plot_fonts().expect("the plot font"); Criterion::default().sample_size(30).measurement_time(std::time::Duration::from_secs(3)).warm_up_time(std::time::Duration::from_secs(1)) };
     targets = bench
 }
 criterion_main!(benches);

@@ -88,7 +88,8 @@ fn fk_momentum(c: &mut Criterion<CpuTime>) {
 
 criterion_group! {
     name = benches;
-    config = Criterion::default().with_measurement(CpuTime);
+    // criterion's charts draw text: the embedded font first.
+    config = { recoil::cli::plot_fonts().expect("the plot font"); Criterion::default().with_measurement(CpuTime) };
     targets = fk_momentum
 }
 criterion_main!(benches);

@@ -143,5 +143,10 @@ fn bench_load(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_ingest, bench_load);
+criterion_group! {
+    name = benches;
+    // criterion's charts draw text: the embedded font first.
+    config = { recoil::cli::plot_fonts().expect("the plot font"); Criterion::default() };
+    targets = bench_ingest, bench_load
+}
 criterion_main!(benches);

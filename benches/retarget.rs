@@ -113,5 +113,10 @@ fn bench(c: &mut Criterion) {
     );
 }
 
-criterion_group!(benches, bench);
+criterion_group! {
+    name = benches;
+    // criterion's charts draw text: the embedded font first.
+    config = { recoil::cli::plot_fonts().expect("the plot font"); Criterion::default() };
+    targets = bench
+}
 criterion_main!(benches);

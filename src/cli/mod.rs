@@ -115,6 +115,26 @@ pub fn error_text(e: &anyhow::Error) -> String {
     text
 }
 
+/// The font family plots draw their text in: plotters' (and criterion's) sans-serif.
+pub const PLOT_FONT: &str = "sans-serif";
+
+/// Registers the embedded DejaVu Sans with plotters as [`PLOT_FONT`], once per process. Plots
+/// with text need it (no system font is assumed). Anything else in the process that draws text
+/// with plotters needs it too: criterion's charts in the benchmarks call it before they run.
+pub fn plot_fonts() -> anyhow::Result<()> {
+    static DONE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let ok = *DONE.get_or_init(|| {
+        plotters::style::register_font(
+            PLOT_FONT,
+            plotters::style::FontStyle::Normal,
+            dejavu::sans::regular(),
+        )
+        .is_ok()
+    });
+    anyhow::ensure!(ok, "the embedded font (DejaVu Sans) did not load");
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -27,17 +27,7 @@ use crate::physics::sim::SimResult;
 const SIZE: (u32, u32) = (900, 1100);
 
 /// The font family every label is drawn in.
-pub(super) const FONT: &str = "sans-serif";
-
-/// Registers the embedded font with plotters (once per process).
-pub(super) fn fonts() -> anyhow::Result<()> {
-    static DONE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    let ok = *DONE.get_or_init(|| {
-        plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular()).is_ok()
-    });
-    anyhow::ensure!(ok, "the embedded font (DejaVu Sans) did not load");
-    Ok(())
-}
+pub(super) const FONT: &str = crate::cli::PLOT_FONT;
 
 /// Writes the plot of push `r` on `capture` to `path`, titled `title` (the push and its outcome).
 pub fn write(
@@ -47,7 +37,7 @@ pub fn write(
     r: &SimResult,
     body: &BodyModel,
 ) -> anyhow::Result<()> {
-    fonts()?;
+    crate::cli::plot_fonts()?;
     draw(path, title, capture, r, body)
         .map_err(|e| anyhow::anyhow!("{e}"))
         .with_context(|| format!("plotting {}", path.display()))
