@@ -453,8 +453,8 @@ impl Index {
         of_topology(&self.subsets, topology)
     }
 
-    /// Bytes of packed momentum data per event (directions + magnitudes), for a skeleton of
-    /// `joints` joints.
+    /// Bytes of packed momentum data per event ([`Subset::lanes`]) for `joints` packed joints
+    /// (those that carry mass).
     pub fn bytes_per_event(joints: usize) -> usize {
         SAMPLES_PER_MATCH * joints * LANES * std::mem::size_of::<f32>()
     }
