@@ -65,7 +65,11 @@ fn writes_windows_and_one_manifest() {
         // The title (the figure has no line or marker up there).
         assert!(dark(0, 900, 0, 24) > 300, "{}: no title", png.display());
         // The top panel's y axis: its unit and tick values, left of the axis line (x = 68).
-        assert!(dark(0, 60, 40, 270) > 50, "{}: no axis labels", png.display());
+        assert!(
+            dark(0, 60, 40, 270) > 50,
+            "{}: no axis labels",
+            png.display()
+        );
     }
     // The outcome summary counts every window once.
     let summary = std::fs::read_to_string(out.path().join("outcomes.md")).unwrap();

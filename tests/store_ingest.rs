@@ -161,7 +161,10 @@ async fn ingest_reopen_and_compare_with_memory() {
     let cmu = index.clips.iter().find(|c| c.name == "09_03").unwrap();
     let sub = &index.subsets[&(cmu.topology.clone(), key)];
     assert_eq!(sub.events.len(), 2);
-    assert_eq!(sub.lanes.len(), 2 * sub.stride() * recoil::engine::index::LANES);
+    assert_eq!(
+        sub.lanes.len(),
+        2 * sub.stride() * recoil::engine::index::LANES
+    );
 
     // The same clip and momenta, computed in memory from the file.
     let mut clip = bvh::read_file(d.join("cmu/run/09_03.bvh")).unwrap();

@@ -258,16 +258,21 @@ fn plot_choice(jobs: &[Job], bases: &[Base], on: bool) -> Vec<bool> {
         .collect()
 }
 
-/// File stem of a result: base clip, push frame and labels.
+/// The base clip's file name without its extension.
+fn clip_name(base: &Base) -> String {
+    base.rel
+        .file_stem()
+        .map_or("clip".into(), |s| s.to_string_lossy().into_owned())
+}
+
 /// A plot's title: the clip, the push and its outcome.
 fn plot_title(base: &Base, job: &Job, r: &crate::physics::sim::SimResult) -> String {
-    let outcome = r.outcome.map_or("no outcome".to_string(), |o| o.to_string());
-    let name = base
-        .rel
-        .file_stem()
-        .map_or("clip".into(), |s| s.to_string_lossy().into_owned());
+    let outcome = r
+        .outcome
+        .map_or("no outcome".to_string(), |o| o.to_string());
     format!(
-        "{name} at {:.2} s: {} push, {:.0} N·s, at the {} from the {} → {outcome}",
+        "{} at {:.2} s: {} push, {:.0} N·s, at the {} from the {} → {outcome}",
+        clip_name(base),
         job.push.frame as f32 * base.clip.frame_time,
         job.strength.to_string().to_uppercase(),
         job.push.impulse,
@@ -276,14 +281,15 @@ fn plot_title(base: &Base, job: &Job, r: &crate::physics::sim::SimResult) -> Str
     )
 }
 
+/// File stem of a result: base clip, push frame and labels.
 fn stem(base: &Base, job: &Job) -> String {
-    let name = base
-        .rel
-        .file_stem()
-        .map_or("clip".into(), |s| s.to_string_lossy().into_owned());
     format!(
-        "{name}_f{}_{}_{}_{}",
-        job.push.frame, job.push.exertion, job.strength, job.direction
+        "{}_f{}_{}_{}_{}",
+        clip_name(base),
+        job.push.frame,
+        job.push.exertion,
+        job.strength,
+        job.direction
     )
 }
 
@@ -322,7 +328,13 @@ fn run_job(
     }
     if plot_it {
         let title = plot_title(base, job, &r);
-        plot::write(&file.with_extension("png"), &title, &capture, &r, &base.body)?;
+        plot::write(
+            &file.with_extension("png"),
+            &title,
+            &capture,
+            &r,
+            &base.body,
+        )?;
     }
     let push_frames = (job.push.duration / r.clip.frame_time).round() as usize;
     let label = (job.direction, job.strength);

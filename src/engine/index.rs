@@ -76,11 +76,7 @@ pub struct Subset {
 /// retrieval compares.
 pub fn massive_joints(skeleton: &crate::mocap::Skeleton) -> Vec<usize> {
     crate::physics::body::BodyModel::default_for(skeleton)
-        .segments
-        .iter()
-        .enumerate()
-        .filter(|(_, s)| s.mass > 0.0)
-        .map(|(j, _)| j)
+        .massive_joints()
         .collect()
 }
 

@@ -351,12 +351,12 @@ pub fn react(
             let mut all = retrieve::scan_with(&query, subset, top, exclude, &pose_cost);
             let cost = rc.neighbour_cost.unwrap_or(0.0);
             for (_, s) in &neighbours {
-                // What the neighbours must beat to matter: the `top`-th best so far.
-                let floor = if all.len() >= top {
-                    all.iter().map(|c| c.rank()).fold(f32::INFINITY, f32::min)
-                } else {
-                    f32::NEG_INFINITY
-                };
+                // What the neighbours must beat to matter: the `top`-th best so far (`all` is
+                // ranked, best first).
+                let floor = all
+                    .get(top.saturating_sub(1))
+                    .filter(|_| top > 0)
+                    .map_or(f32::NEG_INFINITY, |c| c.rank());
                 all.extend(retrieve::scan_above(
                     &query,
                     s,

@@ -61,7 +61,11 @@ impl Query {
         let mut lanes = Vec::with_capacity(SAMPLES_PER_MATCH * packed.len() * LANES);
         for i in 0..SAMPLES_PER_MATCH {
             for &j in &packed {
-                let v = momenta.values.get(i * joints + j).copied().unwrap_or_default();
+                let v = momenta
+                    .values
+                    .get(i * joints + j)
+                    .copied()
+                    .unwrap_or_default();
                 lanes.extend(lanes_of(v).map(|x| weights[j] * x));
             }
         }
@@ -213,7 +217,11 @@ pub fn scan_above(
     };
     let mut kept: Vec<Candidate> = Vec::new();
     let mut bar = floor;
-    for chunk in order.chunks(if parallel { PARALLEL_SCAN_CHUNK } else { SCAN_CHUNK }) {
+    for chunk in order.chunks(if parallel {
+        PARALLEL_SCAN_CHUNK
+    } else {
+        SCAN_CHUNK
+    }) {
         // The first event that cannot reach the bar ends the scan: every one after it costs
         // as much or more. Its rank is below the bar strictly, so ties are all scored.
         let n = chunk.partition_point(|&(c, _)| SCORE_BOUND - c >= bar);
@@ -422,11 +430,12 @@ mod tests {
             for i in 0..n {
                 for j in [0, 2] {
                     let (a, b) = (q.values[i * 3 + j], m(i, j));
-                    total += w[j] * match (a.length() > 1e-4, b.length() > 1e-4) {
-                        (true, true) => a.normalize().dot(b.normalize()),
-                        (false, false) => 1.0,
-                        _ => 0.0,
-                    };
+                    total += w[j]
+                        * match (a.length() > 1e-4, b.length() > 1e-4) {
+                            (true, true) => a.normalize().dot(b.normalize()),
+                            (false, false) => 1.0,
+                            _ => 0.0,
+                        };
                 }
             }
             total / n as f32
@@ -441,7 +450,10 @@ mod tests {
         let still = query(&|i, j| if j == 2 { Vec3::ZERO } else { m(i, j) });
         let got = Query::new(&still, vec![0.5, 0.0, 0.5]).score(&s, 0);
         assert!((got - direct(&still, &[0.5, 0.0, 0.5])).abs() < 1e-6);
-        assert!((got - 0.5).abs() < 1e-6, "joint 0 agrees (0.5), joint 2 still in one only (0)");
+        assert!(
+            (got - 0.5).abs() < 1e-6,
+            "joint 0 agrees (0.5), joint 2 still in one only (0)"
+        );
         // A weighted joint the subset does not hold adds nothing.
         let got = Query::new(&q, vec![0.5, 0.2, 0.3]).score(&s, 0);
         assert!((got - direct(&q, &[0.5, 0.0, 0.3])).abs() < 1e-6);

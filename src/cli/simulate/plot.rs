@@ -92,7 +92,9 @@ fn draw(
             let pts = t.iter().zip(&dev).map(|(x, v)| (*x, v[k]));
             c.draw_series(LineSeries::new(pts, color.stroke_width(2)))?
                 .label(name)
-                .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], color.stroke_width(2)));
+                .legend(move |(x, y)| {
+                    PathElement::new([(x, y), (x + 20, y)], color.stroke_width(2))
+                });
         }
         Ok(())
     })?;
@@ -106,8 +108,16 @@ fn draw(
     for (j, col, name) in [
         (Some(0), BLACK, "root"),
         (Some(r.joint), RED, "struck joint"),
-        (names::find(skel, Role::UpperArm, Side::Left), BLUE, "left upper arm"),
-        (names::find(skel, Role::UpperArm, Side::Right), MAGENTA, "right upper arm"),
+        (
+            names::find(skel, Role::UpperArm, Side::Left),
+            BLUE,
+            "left upper arm",
+        ),
+        (
+            names::find(skel, Role::UpperArm, Side::Right),
+            MAGENTA,
+            "right upper arm",
+        ),
     ] {
         if let Some(j) = j.filter(|j| !joints.iter().any(|(k, _, _)| k == j)) {
             joints.push((j, col, name));
@@ -143,7 +153,7 @@ fn draw(
     Ok(())
 }
 
-type Chart<'a, 'b> = ChartContext<
+pub(super) type Chart<'a, 'b> = ChartContext<
     'a,
     BitMapBackend<'b>,
     Cartesian2d<plotters::coord::types::RangedCoordf32, plotters::coord::types::RangedCoordf32>,
@@ -192,6 +202,11 @@ fn panel<'b>(
     let ticks = (0..=t_end as usize).map(|s| (s as f32, 0.0));
     c.draw_series(ticks.map(|p| Circle::new(p, 3, BLACK.filled())))?;
     series(&mut c)?;
+    legend(&mut c)
+}
+
+/// The legend of a chart's labelled series, in its upper right corner.
+pub(super) fn legend<'a, 'b: 'a>(c: &mut Chart<'a, 'b>) -> Result<(), Box<dyn std::error::Error>> {
     c.configure_series_labels()
         .position(SeriesLabelPosition::UpperRight)
         .background_style(WHITE.mix(0.85))

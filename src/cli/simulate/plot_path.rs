@@ -97,20 +97,30 @@ pub fn draw(
     // far corner), then the markers themselves.
     let legend: [(&str, ShapeStyle, bool); 4] = [
         ("push (at the COM)", BLACK.stroke_width(2), false),
-        ("left foot lands: simulated (filled), captured (ring)", BLUE.filled(), true),
-        ("right foot lands: simulated (filled), captured (ring)", MAGENTA.filled(), true),
+        (
+            "left foot lands: simulated (filled), captured (ring)",
+            BLUE.filled(),
+            true,
+        ),
+        (
+            "right foot lands: simulated (filled), captured (ring)",
+            MAGENTA.filled(),
+            true,
+        ),
         ("recovery step (black ring)", BLACK.stroke_width(2), true),
     ];
     for (name, style, round) in legend {
         c.draw_series(std::iter::empty::<Circle<(f32, f32), i32>>())?
             .label(name)
-            .legend(move |(x, y)| -> DynElement<'static, BitMapBackend<'_>, (i32, i32)> {
-                if round {
-                    Circle::new((x + 8, y), 5, style).into_dyn()
-                } else {
-                    Cross::new((x + 8, y), 5, style).into_dyn()
-                }
-            });
+            .legend(
+                move |(x, y)| -> DynElement<'static, BitMapBackend<'_>, (i32, i32)> {
+                    if round {
+                        Circle::new((x + 8, y), 5, style).into_dyn()
+                    } else {
+                        Cross::new((x + 8, y), 5, style).into_dyn()
+                    }
+                },
+            );
     }
     for (at, captured, side, recovery) in steps {
         let col = if side == 0 { BLUE } else { MAGENTA };
@@ -122,11 +132,5 @@ pub fn draw(
             c.draw_series(std::iter::once(Circle::new(at, 9, BLACK.stroke_width(2))))?;
         }
     }
-    c.configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(RGBColor(200, 200, 200))
-        .label_font((font, 12))
-        .draw()?;
-    Ok(())
+    super::plot::legend(&mut c)
 }
