@@ -68,6 +68,45 @@ async fn the_sample_database_holds_every_shared_capture_and_a_simulated_labelled
         detected > 0,
         "the analysis detector finds pushes in the LAFAN1 push takes"
     );
+    // Detected pushes come only from the takes recorded with pushes (the manifest's
+    // `pushes = "detect"`), and only the confident ones: a clean jump's landing or a run's
+    // cut is no push, and a weak find on a pushed take is as likely the take's own gait.
+    {
+        let pool = store::open(&opts.db_path).await.unwrap();
+        let found: Vec<(String, f64)> = sqlx::query_as(
+            "SELECT c.source_path, e.score FROM events e JOIN clips c ON c.id = e.clip_id
+             WHERE e.labelled = 0",
+        )
+        .fetch_all(&pool)
+        .await
+        .unwrap();
+        pool.close().await;
+        assert_eq!(found.len() as i64, detected);
+        let searched: Vec<String> = m
+            .clips
+            .iter()
+            .filter(|c| c.pushes == Some(recoil::mocap::manifest::PushSearch::Detect))
+            .map(|c| c.path.file_name().unwrap().to_string_lossy().into_owned())
+            .collect();
+        assert!(
+            (10..m.clips.len() / 2).contains(&searched.len()),
+            "{searched:?}"
+        );
+        let least = m
+            .defaults
+            .min_push_score
+            .expect("the sample's confidence floor");
+        for (path, score) in &found {
+            assert!(
+                searched.iter().any(|f| path.ends_with(f.as_str())),
+                "a push detected in {path}, a capture without pushes"
+            );
+            assert!(
+                *score >= least as f64,
+                "{path}: a push of confidence {score} kept"
+            );
+        }
+    }
 
     // Again: nothing new.
     let again = store::sample::build(&opts, Arc::new(NoProgress))

@@ -453,6 +453,7 @@ fn entry(base: &Base, job: &Job, r: &SimResult, rel: PathBuf) -> ClipEntry {
         subject_mass: Some(base.body.total_mass),
         subject_height: Some(base.body.height),
         source: Some(base.rel.clone()),
+        pushes: None,
         outcome: r.outcome,
         perturbations: vec![PerturbationLabel {
             frame: r.push_frame_in_window,

@@ -8,6 +8,8 @@
 //! [defaults]            # optional; applies to every clip that does not say otherwise
 //! subject_mass = 70.0   # kg
 //! subject_height = 1.78 # m
+//! pushes = "none"       # detect | none: look for pushes in clips that label none (detect)
+//! min_push_score = 8.0  # least detector confidence of a push kept (absent: every detection)
 //!
 //! [[clip]]
 //! path = "cmu/jump/16_01.bvh"  # relative to the manifest's folder (or `root`)
@@ -17,6 +19,7 @@
 //! scale = 0.05644              # metres per file unit; absent = estimated
 //! up = "z"                     # the file's up axis (y, z, x, neg_y, ...); absent = detected
 //! held_out = true              # not ingested by `db build-sample` (evaluation input)
+//! pushes = "detect"            # overrides the default (a take recorded with pushes)
 //! source = "cmu/jump/13_11.bvh" # the base capture this clip was made from (simulated clips)
 //! outcome = "step"             # what its push did: sway | step | stumble | fall (simulated)
 //!
@@ -51,6 +54,24 @@ pub struct Defaults {
     pub fps: Option<f32>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub skip_frames: Option<usize>,
+    /// Whether ingest looks for pushes in clips that label none; absent = it does.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pushes: Option<PushSearch>,
+    /// Least robust z-score (the detector's confidence) of a detected push that is stored;
+    /// absent = every detection the detector reports.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_push_score: Option<f32>,
+}
+
+/// Whether ingest runs the perturbation detector on a clip whose entry labels no push.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PushSearch {
+    /// Its pushes are detected and stored as detected events with their confidence.
+    Detect,
+    /// A capture known to hold none: whatever the detector found there would be the motion's
+    /// own accelerations (a landing, a cut), not a push.
+    None,
 }
 
 /// A labelled push in a clip.
@@ -97,6 +118,9 @@ pub struct ClipEntry {
     pub subject_height: Option<f32>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub source: Option<PathBuf>,
+    /// Overrides [`Defaults::pushes`] for this clip.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pushes: Option<PushSearch>,
     /// What the clip's push did to the body (a simulated window holds one push); absent in
     /// manifests written before outcomes were labelled, and for captures.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -162,6 +186,16 @@ impl Manifest {
         }
         m.validate(path)?;
         Ok(m)
+    }
+
+    /// Whether ingest looks for pushes in `entry` (when it labels none), and the least
+    /// confidence of one it keeps.
+    pub fn push_search(&self, entry: Option<&ClipEntry>) -> (PushSearch, Option<f32>) {
+        let search = entry
+            .and_then(|e| e.pushes)
+            .or(self.defaults.pushes)
+            .unwrap_or(PushSearch::Detect);
+        (search, self.defaults.min_push_score)
     }
 
     /// Parses manifest text (paths stay as written).

@@ -9,7 +9,7 @@ use sha2::{Digest, Sha256};
 use super::detect::Detector;
 use crate::labels::{MotionType, SubsetKey};
 use crate::mocap::kinematics::Heading;
-use crate::mocap::manifest::{ClipEntry, Manifest};
+use crate::mocap::manifest::{ClipEntry, Manifest, PushSearch};
 use crate::mocap::{Clip, LoadOptions, bvh};
 use crate::physics::body::{BodyModel, DEFAULT_HEIGHT, DEFAULT_MASS};
 use crate::physics::momentum::{self, SAMPLE_INTERVAL, SAMPLES_PER_MATCH, Samples};
@@ -164,9 +164,12 @@ pub fn prepare(
         base: &base,
         truth: Default::default(),
     };
+    let (search, min_score) = manifest.map_or((PushSearch::Detect, None), |m| m.push_search(entry));
     let events = match entry.filter(|e| !e.perturbations.is_empty()) {
         Some(e) => labelled_events(&ctx, e, path)?,
-        None if source.is_none() => detected_events(&ctx, detector, &body),
+        None if source.is_none() && search == PushSearch::Detect => {
+            detected_events(&ctx, detector, &body, min_score)
+        }
         None => Vec::new(),
     };
     let samples = momentum::resample(&local, j, dt, 0.0, SAMPLE_INTERVAL, usize::MAX);
@@ -297,11 +300,12 @@ fn detected_events(
     ctx: &EventContext,
     detector: &dyn Detector,
     body: &BodyModel,
+    min_score: Option<f32>,
 ) -> Vec<PreparedEvent> {
     detector
         .perturbations(ctx.clip, body)
         .into_iter()
-        .filter(|d| d.frame < ctx.clip.frames())
+        .filter(|d| d.frame < ctx.clip.frames() && min_score.is_none_or(|m| d.score >= m))
         .map(|d| PreparedEvent {
             frame: d.frame,
             key: SubsetKey {

@@ -235,14 +235,27 @@ def run(url, shots, token=None, own_bvh=None):
         page.wait_for_function("window.recoil.mode === 'clip'", timeout=REPLY_MS)
         set_range(page, "angle", 0)
         set_range(page, "force", 100)
-        at = page.evaluate("window.recoil.screenOf('back')")
-        dragged = None
-        if check(at is not None, "no screen position for the back"):
+        dragged, at, pressed = None, None, False
+        # The character walks on while the test reads where its back is and presses there; on
+        # a loaded machine the press can land where the back was. A press that picked no body
+        # part starts no drag (window.recoil.drag stays null): read the position again and
+        # press again, a few times.
+        for _ in range(5):
+            at = page.evaluate("window.recoil.screenOf('back')")
+            if at is None:
+                break
             page.mouse.move(at["x"], at["y"])
             page.mouse.down()
+            pressed = page.evaluate("window.recoil.drag != null")
+            if not pressed:
+                page.mouse.up()
+                continue
             for k in range(1, 9):
                 page.mouse.move(at["x"] + 8 * k, at["y"] + 2 * k)
             page.mouse.up()
+            break
+        if check(at is not None, "no screen position for the back") and \
+                check(pressed, "five presses on the character's back picked no body part"):
             try:
                 page.wait_for_function("window.recoil.reply && window.recoil.reply.id === 3 "
                                        "&& window.recoil.reply.done", timeout=REPLY_MS)
