@@ -19,10 +19,13 @@ use anyhow::{Context as _, bail};
 use hdrhistogram::Histogram;
 use tokio::sync::Mutex;
 
-use crate::server::client::{self, RecoilClient, SessionClient};
+use crate::server::client::{self, RecoilClient};
 use crate::server::proto as pb;
 use crate::server::proto::client_message::Msg as In;
-use crate::server::proto::server_message::Msg as Out;
+use reply::{Kind, LoadSession};
+use tonic::transport::Channel;
+
+mod reply;
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct Args {
@@ -285,7 +288,7 @@ async fn load(args: Args, source: Option<Arc<Source>>) -> anyhow::Result<(Figure
     let tls = args.tls();
     for _ in 0..conns {
         clients.push(
-            client::connect_with(&args.addr, tls.as_ref())
+            client::channel_with(&args.addr, tls.as_ref())
                 .await
                 .with_context(|| format!("connecting to {}", args.addr))?,
         );
@@ -294,7 +297,11 @@ async fn load(args: Args, source: Option<Arc<Source>>) -> anyhow::Result<(Figure
         Some(s) => s,
         None => Arc::new(match &args.skeleton {
             Some(path) => own_skeleton(path)?,
-            None => pick_clip(&mut clients[0], args.clip.as_deref(), args.token.as_deref()).await?,
+            None => {
+                let mut c =
+                    RecoilClient::new(clients[0].clone()).max_decoding_message_size(64 << 20);
+                pick_clip(&mut c, args.clip.as_deref(), args.token.as_deref()).await?
+            }
         }),
     };
     let hist = || Histogram::<u64>::new_with_bounds(1, 60_000_000, 3).expect("histogram bounds");
@@ -485,7 +492,7 @@ async fn pick_clip(
 
 /// One session until `end`: a writer loop of poses and pushes, and a reader loop of replies.
 async fn one_session(
-    mut c: RecoilClient,
+    c: Channel,
     source: &Source,
     stats: &Stats,
     args: &Args,
@@ -500,14 +507,8 @@ async fn one_session(
         let retry = |st: &tonic::Status| {
             args.reconnect && client::retryable(st) && Instant::now() + backoff(st, 0) < end
         };
-        let mut s = match SessionClient::open_with_token(
-            &mut c,
-            source.open.clone(),
-            args.token.as_deref(),
-        )
-        .await
-        {
-            Ok((s, _)) => s,
+        let mut s = match LoadSession::open(&c, source.open.clone(), args.token.as_deref()).await {
+            Ok(s) => s,
             Err(st) if retry(&st) => {
                 lost.get_or_insert_with(Instant::now);
                 tokio::time::sleep(backoff(&st, attempt)).await;
@@ -562,7 +563,7 @@ fn backoff(st: &tonic::Status, attempt: u32) -> Duration {
 /// `n` counts the poses sent, across re-opens: a re-opened session first gets the last second
 /// of them again, so the server has a history to push from.
 async fn stream(
-    s: &mut SessionClient,
+    s: &mut LoadSession,
     source: &Source,
     stats: &Stats,
     args: &Args,
@@ -604,11 +605,11 @@ async fn stream(
             }
             m = s.next() => match m? {
                 None => return Ok(()),
-                Some(Out::Predicted(p)) => if let Some(t) = sent.get(&p.event_id) {
+                Some(p) if p.kind == Kind::Predicted => if let Some(t) = sent.get(&p.event_id) {
                     let _ = stats.predicted.lock().await.record(t.elapsed().as_micros() as u64);
                 },
-                Some(Out::Continuation(m)) => {
-                    stats.frames.fetch_add(m.poses.len() as u64, Ordering::Relaxed);
+                Some(m) if m.kind == Kind::Continuation => {
+                    stats.frames.fetch_add(m.poses as u64, Ordering::Relaxed);
                     if !got_first.contains_key(&m.event_id) && let Some(t) = sent.get(&m.event_id) {
                         got_first.insert(m.event_id, true);
                         let us = t.elapsed().as_micros() as u64;

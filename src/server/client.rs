@@ -38,10 +38,23 @@ pub struct TlsOptions {
 /// Connects to `url` with `tls` (an `https://` URL needs a CA, or the server's certificate must
 /// chain to one the CA file holds); plaintext `http://` when `tls` is `None`.
 pub async fn connect_with(url: &str, tls: Option<&TlsOptions>) -> anyhow::Result<RecoilClient> {
+    Ok(
+        pb::recoil_client::RecoilClient::new(channel_with(url, tls).await?)
+            .max_decoding_message_size(64 << 20),
+    )
+}
+
+/// The channel [`connect_with`] wraps in the generated client (for calls made with another
+/// codec, as `recoil loadgen` reads its replies).
+pub async fn channel_with(url: &str, tls: Option<&TlsOptions>) -> anyhow::Result<Channel> {
     use anyhow::Context as _;
     use tonic::transport::{Certificate, ClientTlsConfig, Identity};
     let Some(t) = tls else {
-        return Ok(connect(url).await?);
+        return Ok(Channel::from_shared(url.to_string())
+            .with_context(|| format!("{url:?} is not a URL"))?
+            .tcp_nodelay(true)
+            .connect()
+            .await?);
     };
     let mut cfg = ClientTlsConfig::new();
     if let Some(ca) = &t.ca {
@@ -64,7 +77,7 @@ pub async fn connect_with(url: &str, tls: Option<&TlsOptions>) -> anyhow::Result
         .connect()
         .await
         .with_context(|| format!("connecting to {url} over TLS"))?;
-    Ok(pb::recoil_client::RecoilClient::new(ch).max_decoding_message_size(64 << 20))
+    Ok(ch)
 }
 
 /// `msg` as a request carrying `Authorization: Bearer TOKEN` when a token is given.
