@@ -260,3 +260,59 @@ fn a_nudge_on_a_run_is_kept() {
         r.outcome
     );
 }
+
+/// The simulated reaction goes where the push sends it, from each side, in the middle of a
+/// swing as at a landing: 0.5 s and 1.5 s after a push, the centre of mass is further along the
+/// force than the capture's (heading frame at the push), on a 120 Hz CMU walk, a 30 Hz LAFAN1
+/// walk and a LAFAN1 run (the CMU runs are too short for 1.5 s after a push). A quick step that fast-forwarded the capture once sent both side pushes
+/// of `07_01` at frame 118 to the same side, and left a push from behind 8 cm behind.
+#[test]
+fn the_body_goes_the_way_it_is_pushed_from_every_side() {
+    use recoil::mocap::kinematics;
+    let clips = [
+        ("cmu/walk/07_01.bvh", 1, [70, 95, 118]),
+        ("lafan1/segments/walk1_subject1_walk2.bvh", 0, [60, 97, 140]),
+        ("lafan1/segments/run2_subject4_run2.bvh", 0, [60, 151, 302]),
+    ];
+    let cfg = SimConfig::physical();
+    let (mut cases, mut against) = (0, Vec::new());
+    for (rel, skip, frames) in clips {
+        let clip = load(rel, skip, 0.01);
+        let body = BodyModel::default_for(&clip.skeleton);
+        for frame in frames {
+            for strength in [Strength::A, Strength::B] {
+                for &dir in Direction::ALL {
+                    let spec = push(frame, Exertion::Back, strength.nominal_impulse(), dir);
+                    let r = simulate_push(&clip, &body, &spec, &cfg).unwrap();
+                    let cap = clip.slice(r.window_start, r.window_start + r.clip.frames());
+                    let g = kinematics::forward_kinematics(&cap);
+                    let com = recoil::physics::momentum::whole_body(&body, &g, clip.frame_time).com;
+                    let pf = r.push_frame_in_window;
+                    let h = kinematics::headings(&cap.skeleton, &g)[pf];
+                    for after in [0.5f32, 1.5] {
+                        let f =
+                            (pf + (after / clip.frame_time).round() as usize).min(r.com.len() - 1);
+                        let d = h.to_local_dir(r.com[f] - com[f]);
+                        let along = d.x * dir.unit_force().x + d.z * dir.unit_force().z;
+                        cases += 1;
+                        if along <= 0.0 {
+                            against.push(format!(
+                                "{rel} frame {frame} {strength:?} from {dir:?}, {after} s: {:.3} m along ({:?})",
+                                along, r.outcome
+                            ));
+                        }
+                    }
+                }
+            }
+        }
+    }
+    eprintln!(
+        "{} of {cases} against the force: {against:#?}",
+        against.len()
+    );
+    assert!(
+        against.len() * 100 <= cases,
+        "{} of {cases} cases end against the push: {against:#?}",
+        against.len()
+    );
+}

@@ -57,6 +57,41 @@ pub fn contacts(ankles: &[[Vec3; 2]], dt: f32, leg: f32) -> Vec<[bool; 2]> {
     out
 }
 
+/// `planted` (per frame, `[left, right]`, frames `dt` s apart) without flicker: a swing
+/// shorter than `min_swing` s is a foot that stayed down, then a contact shorter than
+/// `min_stance` s is a foot that never landed. A 120 Hz capture's ankle speed crosses
+/// [`STILL_SPEED`] back and forth around a heel strike, which [`contacts`] reports as landings a
+/// few frames apart; the first and last frames keep what [`contacts`] said of them.
+pub fn debounced(
+    planted: &[[bool; 2]],
+    dt: f32,
+    min_swing: f32,
+    min_stance: f32,
+) -> Vec<[bool; 2]> {
+    let mut out = planted.to_vec();
+    for side in 0..2 {
+        let mut runs = |value: bool, shortest: f32| {
+            let n = out.len();
+            let mut f = 0;
+            while f < n {
+                let start = f;
+                while f < n && out[f][side] == out[start][side] {
+                    f += 1;
+                }
+                let inner = start > 0 && f < n;
+                if out[start][side] == value && inner && ((f - start) as f32 * dt) < shortest {
+                    for g in &mut out[start..f] {
+                        g[side] = !value;
+                    }
+                }
+            }
+        };
+        runs(false, min_swing);
+        runs(true, min_stance);
+    }
+    out
+}
+
 /// Turns the thigh and shin of `chain` (thigh, shin, foot) so the foot joint reaches `goal`
 /// (as near as the leg's length allows), keeping the foot's world orientation.
 pub fn two_bone(skel: &Skeleton, root: Vec3, local: &mut [Quat], chain: [usize; 3], goal: Vec3) {
@@ -181,6 +216,31 @@ mod tests {
             channels: vec![vec![Channel::Xrotation]; 3],
             reference: None,
         }
+    }
+
+    #[test]
+    fn flicker_is_debounced_and_real_phases_are_kept() {
+        // 120 Hz: the left foot's heel strike flickers (down 2 frames, up 3, down for good);
+        // the right foot has a real 0.4 s swing and a one-frame blip inside its stance.
+        let on = |spans: &[(usize, usize)], n: usize| -> Vec<bool> {
+            (0..n)
+                .map(|f| spans.iter().any(|&(a, b)| (a..b).contains(&f)))
+                .collect()
+        };
+        let n = 120;
+        let left = on(&[(0, 20), (40, 42), (45, 120)], n);
+        let right = on(&[(0, 30), (78, 79), (80, 90), (91, 120)], n);
+        let planted: Vec<[bool; 2]> = (0..n).map(|f| [left[f], right[f]]).collect();
+        let out = debounced(&planted, 1.0 / 120.0, 0.1, 0.05);
+        let side = |s: usize| out.iter().map(|p| p[s]).collect::<Vec<_>>();
+        // Left: the 3-frame swing inside the landing is filled, then the 2+3+75 contact is one.
+        assert_eq!(side(0), on(&[(0, 20), (40, 120)], n));
+        // Right: its 48-frame swing stays; the 1-frame gap at 90 is filled; the lone frame at
+        // 78 joins the stance after a 1-frame gap, so the landing is at 78.
+        assert_eq!(side(1), on(&[(0, 30), (78, 120)], n));
+        // Nothing to do on clean contacts; the first and last runs are left alone.
+        let clean: Vec<[bool; 2]> = (0..n).map(|f| [f < 60, f >= 3]).collect();
+        assert_eq!(debounced(&clean, 1.0 / 120.0, 0.1, 0.05), clean);
     }
 
     #[test]

@@ -68,7 +68,12 @@ pub struct PendulumConfig {
     pub stumble_steps: usize,
     /// A quick step: when the capture point leaves the stance foot, the capture's swing is
     /// played faster so the foot lands within this many seconds, at most `max_rate` times the
-    /// capture's speed.
+    /// capture's speed. Off by default (`max_rate` 1): while the capture runs ahead, the body
+    /// keeps its own speed, so it lands a step behind the capture for good. On the sample's
+    /// walks a push from behind then ended 8 cm *behind* the capture 1.5 s later, a strength-A
+    /// push from the right took a 48 cm "recovery step" (the fast-forwarded foot pulled back
+    /// within reach), and both side pushes on `07_01` fell to the same side. Without it the
+    /// swing lands when the capture's does, where the stepping rule puts it.
     pub quick_step: f32,
     pub max_rate: f32,
     /// Recovered: the deviation's speed under this (leg lengths per second), its capture point
@@ -77,6 +82,18 @@ pub struct PendulumConfig {
     pub min_free: f32,
     /// Integration steps per frame.
     pub substeps: usize,
+    /// The capture's foot contacts without flicker ([`footlock::debounced`]): a swing shorter
+    /// than `min_swing` s is no swing, a contact shorter than `min_stance` s no landing. Each
+    /// landing re-aims the foot and ends a quick step, so a heel strike that the contact rule
+    /// sees three times in 40 ms moved the foot three times and warped the capture's time
+    /// back and forth.
+    pub min_swing: f32,
+    pub min_stance: f32,
+    /// Gaussian smoothing (s) of the capture's COM before its velocity and acceleration are
+    /// taken. A quick step subtracts (rate² − 1) times the capture's acceleration from the
+    /// deviation's; a heel strike's spike in a 120 Hz capture's second difference, times 8,
+    /// kicked the body by tenths of a metre per second within a frame.
+    pub derivative_smoothing: f32,
 }
 
 impl Default for PendulumConfig {
@@ -97,9 +114,12 @@ impl Default for PendulumConfig {
             stumble_steps: 2,
             recover_speed: 0.12,
             quick_step: 0.15,
-            max_rate: 3.0,
+            max_rate: 1.0,
             min_free: 0.3,
             substeps: 8,
+            min_swing: 0.1,
+            min_stance: 0.05,
+            derivative_smoothing: 0.04,
         }
     }
 }
@@ -177,6 +197,7 @@ pub(super) fn react(
         body,
         (legs, leg),
         pf,
+        cfg,
     );
     if cap.frames() < frames {
         return sim;
@@ -236,6 +257,8 @@ struct Captured {
     planted: Vec<[bool; 2]>,
     ankles: Vec<[Vec3; 2]>,
     com: Vec<Vec3>,
+    /// `com` smoothed ([`PendulumConfig::derivative_smoothing`]), for its derivatives.
+    com_smooth: Vec<Vec3>,
     root: Vec<Vec3>,
     /// The heading frame's +X (left) and +Z (forward) in the world, at the push.
     heading: [Vec3; 2],
@@ -249,11 +272,15 @@ impl Captured {
         body: &BodyModel,
         (legs, leg): ([[usize; 3]; 2], f32),
         at: usize,
+        cfg: &PendulumConfig,
     ) -> Captured {
         let poses = kinematics::forward_kinematics(clip);
         let n = clip.frames();
         let ankles: Vec<[Vec3; 2]> = (0..n)
             .map(|f| [poses.position(f, legs[0][2]), poses.position(f, legs[1][2])])
+            .collect();
+        let com: Vec<Vec3> = (0..n)
+            .map(|f| body.com(poses.frame_positions(f), poses.frame_orientations(f)))
             .collect();
         let heading = if n > 0 {
             let at = at.min(n - 1);
@@ -267,10 +294,18 @@ impl Captured {
             [Vec3::X, Vec3::Z]
         };
         Captured {
-            planted: footlock::contacts(&ankles, clip.frame_time, leg),
-            com: (0..n)
-                .map(|f| body.com(poses.frame_positions(f), poses.frame_orientations(f)))
-                .collect(),
+            planted: footlock::debounced(
+                &footlock::contacts(&ankles, clip.frame_time, leg),
+                clip.frame_time,
+                cfg.min_swing,
+                cfg.min_stance,
+            ),
+            com_smooth: crate::analysis::signal::smooth(
+                &com,
+                clip.frame_time,
+                cfg.derivative_smoothing,
+            ),
+            com,
             root: clip.root_translation.clone(),
             ankles,
             heading,
@@ -320,7 +355,7 @@ impl Captured {
         if a == b {
             return Vec3::ZERO;
         }
-        (self.com[b] - self.com[a]) / ((b - a) as f32 * self.dt)
+        (self.com_smooth[b] - self.com_smooth[a]) / ((b - a) as f32 * self.dt)
     }
 
     /// The capture's COM acceleration (m/s², at its own speed) at `tau`: a second difference
@@ -336,7 +371,9 @@ impl Captured {
         if ha <= 0.0 || hb <= 0.0 {
             return Vec3::ZERO;
         }
-        ((self.com[b] - self.com[k]) / hb - (self.com[k] - self.com[a]) / ha) / (0.5 * (ha + hb))
+        ((self.com_smooth[b] - self.com_smooth[k]) / hb
+            - (self.com_smooth[k] - self.com_smooth[a]) / ha)
+            / (0.5 * (ha + hb))
     }
 }
 
@@ -477,7 +514,15 @@ impl Model<'_> {
             if rate == 1.0 && reacted && stance.len() == 1 {
                 let (o, s) = (stance[0], 1 - stance[0]);
                 let xi = capture_point(d, v, rate, tau);
-                if !self.holds(xi, off[o]) && lift[s].is_some() {
+                // The swing foot cannot land beyond the stance foot's outer side, so an error
+                // that way is no reason to hurry it: the stance foot's pressure and the next
+                // landing of the stance foot itself take it.
+                let mut e = self.plane.to_heading(xi - off[o]);
+                let outer = if o == 0 { 1.0 } else { -1.0 };
+                if e.x * outer > 0.0 {
+                    e.x = 0.0;
+                }
+                if !e.abs().cmple(fbox).all() && lift[s].is_some() {
                     let k = cap.at(tau).0;
                     if let Some(td) = (k..cap.frames()).find(|&g| cap.planted[g][s]) {
                         let left = (td as f32 - tau) * self.dt;
