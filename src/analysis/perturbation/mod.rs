@@ -38,21 +38,24 @@
 //! [`crate::mocap::roles::solve`], the stride range from the leg length; accelerations (m/s²)
 //! need no scaling, bodies of any size that move alike (equal Froude number) accelerate alike.
 //!
-//! Measured (`recoil simulate-pushes --preset sample --seed 1|2`, assisted mode, then
+//! Measured (`recoil simulate-pushes --preset sample --seed 1|2 --physical`, then
 //! `recoil detector-eval`; tuned on seed 1 over the tuning half of the base clips, figures on
 //! seed 2 over the held-out half; push frame ±2 frames / within the push; false alarms on the
 //! part's clean CMU and LAFAN1 walks and runs, 2.0 and 1.6 minutes):
 //!
 //! | setting | part | A | B | C | false alarms |
 //! |---|---|---|---|---|---|
-//! | default | tune | 0 / 0 % | 2 / 2 % | 31 / 31 % | 1.0 /min |
-//! | default | held out | 0 / 2 % | 2 / 2 % | 34 / 36 % | 2.5 /min |
-//! | sensitive | tune | 0 / 2 % | 40 / 50 % | 73 / 77 % | 6.0 /min |
-//! | sensitive | held out | 2 / 9 % | 30 / 34 % | 57 / 75 % | 8.1 /min |
+//! | default | tune | 0 / 0 % | 4 / 4 % | 38 / 38 % | 1.0 /min |
+//! | default | held out | 0 / 2 % | 2 / 2 % | 41 / 43 % | 2.5 /min |
+//! | sensitive | tune | 10 / 14 % | 37 / 50 % | 60 / 65 % | 6.0 /min |
+//! | sensitive | held out | 2 / 11 % | 23 / 25 % | 39 / 57 % | 8.1 /min |
 //!
-//! The targets (≥ 90 % of B and C and ≥ 60 % of A at ±2 frames, ≤ 0.5 false alarms a minute)
-//! are not met. Per motion (sensitive, held out): walks B 57 %, C 57 % (79 % within the
-//! push); runs B 21 %, C 57 %; jumps B 12 %, C 56 %. What stands in the way: strength A is
+//! (Re-measured on 2026-12-21 after quick steps were turned off in the push simulation,
+//! `docs/physical-reactions.md`; before, on windows whose reactions carried the quick steps'
+//! kicks, the sensitive setting found held-out B 30 % and C 57 % at ±2 frames, the default C
+//! 34 %.) The targets (≥ 90 % of B and C and ≥ 60 % of A at ±2 frames, ≤ 0.5 false alarms a
+//! minute) are not met. Per motion (sensitive, held out): walks B 29 %, C 50 % (79 % within the
+//! push); runs B 21 %, C 50 %; jumps B 19 %, C 19 %. What stands in the way: strength A is
 //! 1.3 m/s² for 0.1 s, below the stride-to-stride variation of gait's own acceleration; CMU's
 //! 120 Hz captures jitter by ~1 m/s² from frame to frame at light smoothing; an irregular LAFAN1
 //! run (run2_subject4_run2) changes its stride often enough that its touchdowns are not cancelled
