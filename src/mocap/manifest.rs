@@ -209,6 +209,14 @@ impl Manifest {
     }
 
     fn validate(&self, path: &Path) -> Result<(), ManifestError> {
+        if let Some(z) = self.defaults.min_push_score
+            && !z.is_finite()
+        {
+            return Err(ManifestError::Parse {
+                path: path.into(),
+                message: format!("[defaults] min_push_score {z} must be a finite z-score"),
+            });
+        }
         for (index, c) in self.clips.iter().enumerate() {
             let bad = |message: String| ManifestError::Invalid {
                 path: path.into(),
@@ -312,8 +320,33 @@ mod tests {
             (Exertion::Back, Strength::B, Direction::Front)
         );
         assert_eq!(m.clips[0].outcome, Some(Outcome::Step));
+        // The clip overrides the default push search; the confidence floor is the default's.
+        assert_eq!(
+            m.push_search(Some(&m.clips[0])),
+            (PushSearch::Detect, Some(8.0))
+        );
+        assert_eq!(m.push_search(None), (PushSearch::None, Some(8.0)));
+        assert_eq!(
+            Manifest::default().push_search(None),
+            (PushSearch::Detect, None)
+        );
         let back = Manifest::from_toml(&m.to_toml()).unwrap();
         assert_eq!(back, m);
+    }
+
+    #[test]
+    fn a_confidence_floor_that_is_no_number_is_rejected() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("m.toml");
+        std::fs::write(&path, "[defaults]\nmin_push_score = nan\n").unwrap();
+        let e = Manifest::load(&path).unwrap_err().to_string();
+        assert!(e.contains("min_push_score") && e.contains("m.toml"), "{e}");
+        std::fs::write(
+            &path,
+            "[defaults]\nmin_push_score = 8.0\npushes = \"none\"\n",
+        )
+        .unwrap();
+        assert!(Manifest::load(&path).is_ok());
     }
 
     #[test]
