@@ -298,8 +298,7 @@ async fn load(args: Args, source: Option<Arc<Source>>) -> anyhow::Result<(Figure
         None => Arc::new(match &args.skeleton {
             Some(path) => own_skeleton(path)?,
             None => {
-                let mut c =
-                    RecoilClient::new(clients[0].clone()).max_decoding_message_size(64 << 20);
+                let mut c = client::client_on(clients[0].clone());
                 pick_clip(&mut c, args.clip.as_deref(), args.token.as_deref()).await?
             }
         }),

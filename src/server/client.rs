@@ -13,6 +13,15 @@ use crate::mocap::Clip;
 
 pub type RecoilClient = pb::recoil_client::RecoilClient<Channel>;
 
+/// Largest server message a client decodes (bytes): a long reply of a many-joint skeleton at a
+/// high frame rate, with room to spare.
+pub const MAX_REPLY_BYTES: usize = 64 << 20;
+
+/// The generated client on `ch`, decoding replies up to [`MAX_REPLY_BYTES`].
+pub fn client_on(ch: Channel) -> RecoilClient {
+    pb::recoil_client::RecoilClient::new(ch).max_decoding_message_size(MAX_REPLY_BYTES)
+}
+
 /// Connects to `url` (e.g. `http://127.0.0.1:50051`).
 pub async fn connect(url: &str) -> Result<RecoilClient, tonic::transport::Error> {
     let ch = Channel::from_shared(url.to_string())
@@ -20,7 +29,7 @@ pub async fn connect(url: &str) -> Result<RecoilClient, tonic::transport::Error>
         .tcp_nodelay(true)
         .connect()
         .await?;
-    Ok(pb::recoil_client::RecoilClient::new(ch).max_decoding_message_size(64 << 20))
+    Ok(client_on(ch))
 }
 
 /// How to reach a server over TLS and who to be: the CA that signed its certificate, the name
@@ -38,10 +47,7 @@ pub struct TlsOptions {
 /// Connects to `url` with `tls` (an `https://` URL needs a CA, or the server's certificate must
 /// chain to one the CA file holds); plaintext `http://` when `tls` is `None`.
 pub async fn connect_with(url: &str, tls: Option<&TlsOptions>) -> anyhow::Result<RecoilClient> {
-    Ok(
-        pb::recoil_client::RecoilClient::new(channel_with(url, tls).await?)
-            .max_decoding_message_size(64 << 20),
-    )
+    Ok(client_on(channel_with(url, tls).await?))
 }
 
 /// The channel [`connect_with`] wraps in the generated client (for calls made with another

@@ -17,7 +17,7 @@ use tokio_stream::wrappers::ReceiverStream;
 use tonic::transport::Channel;
 use tonic::{Status, Streaming};
 
-use crate::server::client::authorized;
+use crate::server::client::{MAX_REPLY_BYTES, authorized};
 use crate::server::codec::ProtoCodec;
 use crate::server::proto as pb;
 
@@ -142,7 +142,8 @@ impl LoadSession {
         token: Option<&str>,
     ) -> Result<Self, Status> {
         use tonic::codegen::http::uri::PathAndQuery;
-        let mut grpc = tonic::client::Grpc::new(channel.clone());
+        let mut grpc =
+            tonic::client::Grpc::new(channel.clone()).max_decoding_message_size(MAX_REPLY_BYTES);
         grpc.ready()
             .await
             .map_err(|e| Status::unavailable(format!("connection not ready: {e}")))?;

@@ -85,7 +85,7 @@ pub struct PendulumConfig {
     /// The capture's foot contacts without flicker ([`footlock::debounced`]): a swing shorter
     /// than `min_swing` s is no swing, a contact shorter than `min_stance` s no landing. Each
     /// landing re-aims the foot and ends a quick step, so a heel strike that the contact rule
-    /// sees three times in 40 ms moved the foot three times and warped the capture's time
+    /// sees four times in 80 ms moved the foot four times and warped the capture's time
     /// back and forth.
     pub min_swing: f32,
     pub min_stance: f32,
