@@ -50,6 +50,9 @@ pub enum Layering {
     Never,
     /// When the character's nominal future is known: a playhead on a stored clip.
     Playhead,
+    /// When the character's nominal future is a capture's: a playhead on a stored clip, or the
+    /// motion library's match for streamed poses ([`crate::engine::library`]).
+    Known,
     /// Also on an extrapolated future (streamed poses).
     Always,
 }
@@ -61,7 +64,7 @@ impl Default for BlendConfig {
             half_life: 0.12,
             crossfade: 0.3,
             duration: 2.0,
-            layer: Layering::Playhead,
+            layer: Layering::Known,
         }
     }
 }

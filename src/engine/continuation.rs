@@ -19,7 +19,7 @@ use glam::{Quat, Vec3};
 use super::blend::{self, BlendMethod};
 use super::index::{ClipRecord, EventRecord, Index};
 use super::predict::{Prediction, Push};
-use super::react::Current;
+use super::react::{Current, Future};
 use super::response;
 use super::session::Session;
 use super::{Engine, heading_with};
@@ -31,6 +31,7 @@ pub(crate) fn layering(engine: &Engine, cur: &Current) -> bool {
     match engine.config.blend.layer {
         blend::Layering::Never => false,
         blend::Layering::Playhead => cur.known_type.is_some(),
+        blend::Layering::Known => matches!(cur.future, Future::Played | Future::Library),
         blend::Layering::Always => true,
     }
 }

@@ -175,6 +175,9 @@ pub struct Index {
     /// The rig ([`super::Rig`]) of every clip's skeleton, parallel to `clips` (clips sharing a
     /// skeleton share it).
     pub rigs: Vec<Arc<super::Rig>>,
+    /// Every unperturbed capture's sampled frames: where the nominal future of streamed poses
+    /// comes from ([`super::library`]).
+    pub library: super::library::Library,
     /// Built on first use by [`Index::pooled`].
     pooled: OnceLock<Arc<Pooled>>,
     /// Per clip, built on its first use by [`Index::motion_at`].
@@ -343,7 +346,9 @@ impl Index {
                 .collect()
         };
         let clips_len = clips.len();
+        let library = super::library::Library::build(&clips, &events, &rigs);
         Index {
+            library,
             clips,
             events,
             subsets,
@@ -483,7 +488,7 @@ impl Index {
                     + c.clip.translations.as_ref().map_or(0, |t| t.len() * 12)
             })
             .sum();
-        self.event_bytes() + clips
+        self.event_bytes() + clips + self.library.heap_bytes()
     }
 }
 

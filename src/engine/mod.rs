@@ -7,6 +7,7 @@ mod continuation;
 pub mod eval;
 pub mod features;
 pub mod index;
+pub mod library;
 pub mod nominal;
 pub mod predict;
 pub mod response;

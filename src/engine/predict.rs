@@ -49,6 +49,10 @@ pub struct PredictConfig {
     /// The nominal future of streamed poses repeats the last locomotion cycle when the history
     /// has one ([`super::nominal`]); false (or no cycle) extrapolates constant velocities.
     pub periodic_nominal: bool,
+    /// The nominal future of streamed poses is what the database's nearest unperturbed capture
+    /// did next ([`super::library`]), when the skeleton kind has one; before the last cycle
+    /// repeated and constant velocities.
+    pub library_nominal: bool,
 }
 
 impl Default for PredictConfig {
@@ -60,6 +64,7 @@ impl Default for PredictConfig {
             root_decay: 0.5,
             nominal_decay: 0.3,
             periodic_nominal: true,
+            library_nominal: true,
         }
     }
 }

@@ -45,6 +45,9 @@ pub struct Options<'a> {
     pub pick: Pick,
     /// Events (positions in the index) that may not be retrieved.
     pub exclude: Option<&'a (dyn Fn(usize) -> bool + Sync)>,
+    /// Clips (positions in the index) whose motion may not be the streamed poses' nominal
+    /// future ([`super::library`]).
+    pub exclude_clip: Option<&'a (dyn Fn(usize) -> bool + Sync)>,
     /// Use this motion type instead of classifying the history.
     pub motion: Option<MotionType>,
     /// Use this blend method instead of the configured one.
@@ -64,12 +67,28 @@ pub(crate) struct Current<'a> {
     pub known_type: Option<MotionType>,
     /// The rig of `motion`'s skeleton.
     pub rig: Arc<Rig>,
+    /// Where the frames after `p` come from.
+    pub future: Future,
+}
+
+/// Where the character's nominal future (the frames after the push) comes from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Future {
+    /// The played clip's own frames (a playhead).
+    Played,
+    /// The motion library's nearest capture ([`super::library`]).
+    Library,
+    /// The last locomotion cycle repeated ([`nominal::periodic_onto`]).
+    Periodic,
+    /// Constant velocities ([`predict::extrapolate_onto`]).
+    Velocities,
 }
 
 pub(crate) fn current_motion<'a>(
     engine: &Engine,
     session: &Session,
     index: &'a Index,
+    exclude_clip: &(dyn Fn(usize) -> bool + Sync),
 ) -> Result<Current<'a>, EngineError> {
     // What the prediction and the continuation read after the push (frames beyond are never
     // read, so none is made).
@@ -110,12 +129,13 @@ pub(crate) fn current_motion<'a>(
                     end,
                     known_type: Some(played_type),
                     rig,
+                    future: Future::Played,
                 });
             }
             None => (clip.slice(start, end), p - start),
         };
         // A window that ends right after the playhead is extended by extrapolation.
-        let (motion, p) = extend(window, at, horizon, engine, &rig);
+        let (motion, p, _) = extend(window, at, horizon, engine, &rig);
         return Ok(Current {
             end: motion.frames(),
             motion: Cow::Owned(motion),
@@ -123,6 +143,7 @@ pub(crate) fn current_motion<'a>(
             p,
             known_type: Some(played_type),
             rig,
+            future: Future::Played,
         });
     }
     let dt = session.stream_frame_time();
@@ -135,7 +156,39 @@ pub(crate) fn current_motion<'a>(
             )
         })?;
     let p = hist.frames() - 1;
-    let (motion, p) = extend(hist, p, horizon, engine, &session.rig);
+    // The character's own cycle first (its own style), then the library's nearest capture, then
+    // constant velocities.
+    let cfg = &engine.config.predict;
+    let need = extension_need(horizon, dt);
+    let lag = cfg
+        .periodic_nominal
+        .then(|| nominal::find_period(&hist, p))
+        .flatten();
+    let matched = || {
+        cfg.library_nominal
+            .then(|| {
+                let q = super::library::features(&session.rig, &hist, p);
+                index.library.nearest(&session.topology, &q, exclude_clip)
+            })
+            .flatten()
+    };
+    let (motion, future) = match (lag, lag.is_none().then(matched).flatten()) {
+        (Some(lag), _) => {
+            let turn = nominal::cycle_turn_with(&session.rig.heading, &hist, p, lag);
+            (
+                nominal::periodic_onto(hist, p, need, lag, turn),
+                Future::Periodic,
+            )
+        }
+        (None, Some(m)) => (
+            library_onto(hist, p, horizon, engine, &session.rig, index, m),
+            Future::Library,
+        ),
+        (None, None) => (
+            predict::extrapolate_onto(hist, need, cfg.nominal_decay),
+            Future::Velocities,
+        ),
+    };
     Ok(Current {
         end: motion.frames(),
         motion: Cow::Owned(motion),
@@ -143,19 +196,26 @@ pub(crate) fn current_motion<'a>(
         p,
         known_type: None,
         rig: session.rig.clone(),
+        future,
     })
 }
 
-/// `motion` with at least `horizon` seconds after frame `p`: a stored clip's own future, else
-/// the last locomotion cycle repeated ([`nominal::periodic`], when
+/// A played window `motion` with at least `horizon` seconds after frame `p`: a stored clip's own
+/// future, else the last locomotion cycle repeated ([`nominal::periodic`], when
 /// [`super::PredictConfig::periodic_nominal`] and the history has a cycle), else constant
 /// velocities ([`predict::extrapolate`]).
-fn extend(motion: Clip, p: usize, horizon: f32, engine: &Engine, rig: &Rig) -> (Clip, usize) {
+fn extend(
+    motion: Clip,
+    p: usize,
+    horizon: f32,
+    engine: &Engine,
+    rig: &Rig,
+) -> (Clip, usize, Future) {
     let need = extension_need(horizon, motion.frame_time);
     let last = motion.frames() - 1;
     let have = last - p;
     if have >= need {
-        return (motion, p);
+        return (motion, p, Future::Played);
     }
     if engine.config.predict.periodic_nominal
         && let Some(lag) = nominal::find_period(&motion, last)
@@ -164,12 +224,53 @@ fn extend(motion: Clip, p: usize, horizon: f32, engine: &Engine, rig: &Rig) -> (
         return (
             nominal::periodic_onto(motion, last, need - have, lag, turn),
             p,
+            Future::Periodic,
         );
     }
     (
         predict::extrapolate_onto(motion, need - have, engine.config.predict.nominal_decay),
         p,
+        Future::Velocities,
     )
+}
+
+/// `motion` up to frame `p` followed by what the library's capture `m` did after its matched
+/// frame ([`super::library`]): resampled at `motion`'s frame time, moved, turned and scaled onto
+/// the character, and inertialized from its last two frames, [`extension_need`] frames of it.
+fn library_onto(
+    motion: Clip,
+    p: usize,
+    horizon: f32,
+    engine: &Engine,
+    rig: &Rig,
+    index: &Index,
+    m: super::library::Match,
+) -> Clip {
+    use super::blend;
+    let dt = motion.frame_time;
+    let need = extension_need(horizon, dt);
+    let src = &index.clips[m.clip].clip;
+    let mut target = blend::resample_clip(src, m.frame as f32 * src.frame_time, dt, need + 1);
+    target.skeleton = motion.skeleton.clone();
+    let character = heading_with(&rig.heading, &motion, p);
+    let scale = rig.leg_length / index.rigs[m.clip].leg_length.max(1e-3);
+    blend::align_with(&rig.heading, &mut target, character, scale);
+    let pf = p.saturating_sub(1);
+    let target = blend::inertialize_onto(
+        (motion.frame_rotations(pf), motion.root_translation[pf]),
+        (motion.frame_rotations(p), motion.root_translation[p]),
+        target,
+        engine.config.blend.half_life,
+    );
+    let mut out = motion;
+    let j = out.joints();
+    out.root_translation.truncate(p + 1);
+    out.rotations.truncate((p + 1) * j);
+    out.translations = None;
+    out.root_translation
+        .extend_from_slice(&target.root_translation[1..]);
+    out.rotations.extend_from_slice(&target.rotations[j..]);
+    out
 }
 
 /// Frames [`extend`] wants after the push.
@@ -244,7 +345,13 @@ pub fn react(
     validate_perturbation(push, session.body.total_mass)?;
     let index = engine.index.load();
     let mut timings = StageTimings::default();
-    let mut cur = current_motion(engine, session, &index)?;
+    let no_clip_excluded = |_: usize| false;
+    let mut cur = current_motion(
+        engine,
+        session,
+        &index,
+        opts.exclude_clip.unwrap_or(&no_clip_excluded),
+    )?;
     // The client's own plan for its character replaces the guessed future's path (a played
     // clip's future is the capture's, known already).
     if !push.intended_path.is_empty() && cur.known_type.is_none() {

@@ -45,18 +45,22 @@ pub enum Method {
     /// whole-body turn and root impulse).
     Chain,
     /// The chain prediction, eq. 8 plus the pose term, over the subset and its neighbouring
-    /// strength levels: the engine's default ([`crate::engine::RetrievalConfig::default`]).
+    /// strength levels ([`crate::engine::RetrievalConfig::default`]), blended as the engine's
+    /// configuration says: by default the reaction layered onto the nominal future from the
+    /// motion library ([`crate::engine::Layering::Known`]).
     Ours,
     /// [`Method::Ours`] retrieving from every skeleton kind of the database, not only the
     /// query's ([`crate::engine::RetrievalConfig::pool_kinds`]).
     OursPooled,
-    /// [`Method::Ours`] with a cross-fade instead of inertialization (to compare transitions).
+    /// [`Method::OursReplaced`] with a cross-fade instead of inertialization (to compare
+    /// transitions).
     OursCrossfade,
-    /// [`Method::Ours`] with the retrieved reaction layered onto the character's own motion
-    /// ([`crate::engine::blend::layer`]): the engine's default when the event has a twin.
-    OursLayered,
-    /// As [`Method::OursLayered`], the client playing the query's base capture (a playhead, as
-    /// in the paper), so the nominal motion is known instead of extrapolated.
+    /// [`Method::Ours`] with the character's motion replaced by the retrieved clip (aligned and
+    /// inertialized), never layered: the engine's streamed default before the motion library.
+    OursReplaced,
+    /// [`Method::Ours`] layered ([`crate::engine::blend::layer`]), the client playing the
+    /// query's base capture (a playhead, as in the paper), so the nominal motion is known
+    /// instead of matched.
     OursLayeredPlayhead,
     /// [`Method::Ours`] on streamed poses, the push carrying the path the character was going to
     /// follow (its base capture's root, as a game's locomotion controller would know it:
@@ -75,7 +79,7 @@ impl Method {
         Method::Ours,
         Method::OursPooled,
         Method::OursCrossfade,
-        Method::OursLayered,
+        Method::OursReplaced,
         Method::OursLayeredPlayhead,
         Method::OursIntendedPath,
     ];
@@ -87,10 +91,12 @@ impl Method {
             Method::WholeDatabase => "whole database (eq. 8, no subsets)",
             Method::Paper => "paper (subset + eq. 8, ΔL at struck joint)",
             Method::Chain => "subset + eq. 8, chain prediction",
-            Method::Ours => "ours (chain + eq. 8 + pose term, neighbour strengths)",
+            Method::Ours => {
+                "ours (chain + eq. 8 + pose term, neighbour strengths, layered on the library's future)"
+            }
             Method::OursPooled => "ours, every skeleton kind pooled",
-            Method::OursCrossfade => "ours, cross-fade blend",
-            Method::OursLayered => "ours, reaction layered on the extrapolated motion",
+            Method::OursCrossfade => "ours, retrieved clip cross-faded in",
+            Method::OursReplaced => "ours, retrieved clip blended in (no layering)",
             Method::OursLayeredPlayhead => "ours, reaction layered, playhead on the base capture",
             Method::OursIntendedPath => {
                 "ours, streamed, with the intended path (base capture's root)"
@@ -341,6 +347,8 @@ fn evaluate_query(
             || (base.is_some() && base_of(e) == base)
             || base.is_some_and(|b| index.clips[index.events[e].clip].name == b)
     };
+    // Nor may the base capture (or the query's own clip) be the streamed poses' nominal future.
+    let exclude_clip = |c: usize| c == ev.clip || base.is_some_and(|b| index.clips[c].name == b);
     let along = moves_with_force(index, q, &push);
     let joints: Vec<usize> = session.body.massive_joints().collect();
     let feet = metrics::feet(clip);
@@ -358,6 +366,7 @@ fn evaluate_query(
             session: &session,
             push: &push,
             exclude: &exclude,
+            exclude_clip: &exclude_clip,
         };
         let (cont, event, timings, motion) = run_method(&ctx, method, opts.seed ^ q as u64)?;
         let total_us = t.elapsed().as_micros() as u64;
@@ -476,6 +485,7 @@ struct Ctx<'a> {
     session: &'a Session,
     push: &'a Perturbation,
     exclude: &'a (dyn Fn(usize) -> bool + Sync),
+    exclude_clip: &'a (dyn Fn(usize) -> bool + Sync),
 }
 
 /// Runs one method; returns its continuation, the retrieved event (if any), the timings and the
@@ -498,6 +508,7 @@ fn run_method(
         session,
         push,
         exclude,
+        exclude_clip,
     } = *ctx;
     let with = |model: PredictionModel, retrieval: RetrievalConfig| {
         let mut config = engine.config.clone();
@@ -506,7 +517,9 @@ fn run_method(
         // The paper as it is: the retrieved clip's own path, not steered by the force.
         config.response.enabled = method != Method::Paper;
         config.blend.layer = match method {
-            Method::OursLayered => Layering::Always,
+            Method::Ours | Method::OursPooled | Method::OursIntendedPath => {
+                engine.config.blend.layer
+            }
             Method::OursLayeredPlayhead => Layering::Playhead,
             _ => Layering::Never,
         };
@@ -517,12 +530,13 @@ fn run_method(
     };
     let mut opts = Options {
         exclude: Some(exclude),
+        exclude_clip: Some(exclude_clip),
         ..Default::default()
     };
     let eng = match method {
         Method::NoReaction => {
             return Some((
-                no_reaction(engine, index, session, query_clip)?,
+                no_reaction(engine, index, session, query_clip, exclude_clip)?,
                 None,
                 StageTimings::default(),
                 None,
@@ -530,7 +544,7 @@ fn run_method(
         }
         Method::PoseNearest => {
             let t = Instant::now();
-            let cur = react::current_motion(engine, session, index).ok()?;
+            let cur = react::current_motion(engine, session, index, exclude_clip).ok()?;
             let e = pose_nearest(index, session, &cur, exclude)?;
             let pred = dummy_prediction(&cur);
             let replace = with(PredictionModel::Chain, RetrievalConfig::PAPER);
@@ -572,7 +586,7 @@ fn run_method(
             opts.blend = Some(BlendMethod::Crossfade);
             with(PredictionModel::Chain, engine.config.retrieval.clone())
         }
-        Method::OursLayered | Method::OursLayeredPlayhead | Method::OursIntendedPath => {
+        Method::OursReplaced | Method::OursLayeredPlayhead | Method::OursIntendedPath => {
             with(PredictionModel::Chain, engine.config.retrieval.clone())
         }
     };
@@ -654,8 +668,9 @@ fn no_reaction(
     index: &super::Index,
     session: &Session,
     query_clip: usize,
+    exclude_clip: &(dyn Fn(usize) -> bool + Sync),
 ) -> Option<Clip> {
-    let cur = react::current_motion(engine, session, index).ok()?;
+    let cur = react::current_motion(engine, session, index, exclude_clip).ok()?;
     let hist = &cur.motion.slice(cur.start, cur.p + 1);
     let mut simulated = vec![false; index.clips.len()];
     for e in index.events.iter().filter(|e| e.labelled) {

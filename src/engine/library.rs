@@ -1,0 +1,192 @@
+//! The nominal future of streamed poses from the database's own unperturbed captures, motion
+//! matching style: the frame of a capture whose pose, velocities and recent path are nearest
+//! the character's now, and what that capture did next.
+//!
+//! A streamed character's future is unknown. Repeating its last cycle ([`super::nominal`])
+//! needs a whole cycle of steady history (1.25 s and more for a walk), and constant velocities
+//! freeze the pose within a few tenths of a second: on the evaluation's streamed queries, most
+//! of which have well under a second of history, that future was 14–15 cm (MPJPE) from the
+//! capture's own over 1.5 s. Captures of the same skeleton kind walking, running or jumping
+//! at the same phase know better.
+//!
+//! The library holds every capture with no perturbation event (simulated windows and mined
+//! pushes are reactions, not nominal motion), sampled at [`SAMPLE_RATE`] wherever at least
+//! [`FUTURE_S`] seconds follow. A query is a brute-force scan of one skeleton kind's rows:
+//! tens of thousands of [`FEATURES`]-wide rows, a fraction of a millisecond.
+
+use std::collections::HashMap;
+
+use glam::Vec3;
+use rayon::prelude::*;
+
+use super::Rig;
+use super::index::{ClipRecord, EventRecord};
+use crate::mocap::Clip;
+use crate::mocap::kinematics::{Heading, frame_pose};
+
+/// Frames per second at which the captures are sampled.
+pub const SAMPLE_RATE: f32 = 30.0;
+/// Seconds of capture a row needs after it (the continuation's length).
+pub const FUTURE_S: f32 = 2.0;
+/// Seconds back of the two past root positions in the features.
+pub const PAST_S: [f32; 2] = [0.2, 0.4];
+
+/// Features summed before a row is compared with the best so far.
+const EARLY: usize = 9;
+
+/// The rows of one skeleton kind.
+#[derive(Clone, Debug, Default)]
+struct Kind {
+    width: usize,
+    features: Vec<f32>,
+    /// (clip position in the index, frame) of every row.
+    rows: Vec<(u32, u32)>,
+}
+
+/// Every unperturbed capture's sampled frames, per skeleton kind.
+#[derive(Clone, Debug, Default)]
+pub struct Library {
+    kinds: HashMap<String, Kind>,
+}
+
+/// A match: the capture (position in the index), its frame, and the squared feature distance.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Match {
+    pub clip: usize,
+    pub frame: usize,
+    pub distance2: f32,
+}
+
+/// The features of `clip` at frame `f`: [`super::features::pose_features_with`] and the root's
+/// horizontal position [`PAST_S`] seconds before, in the heading frame at `f` (clamped to the
+/// clip's first frame). Empty for a clip of one frame.
+pub fn features(rig: &Rig, clip: &Clip, f: usize) -> Vec<f32> {
+    let mut out = super::features::pose_features_with(rig, clip, f);
+    if out.is_empty() {
+        return out;
+    }
+    let f = f.clamp(1, clip.frames() - 1);
+    let (p, r) = frame_pose(clip, f);
+    let h = Heading::of(&rig.heading, &p, &r);
+    for s in PAST_S {
+        let back = f.saturating_sub((s / clip.frame_time).round() as usize);
+        let d = clip.root_translation[back] - clip.root_translation[f];
+        let d = h.to_local_dir(Vec3::new(d.x, 0.0, d.z));
+        out.extend([d.x, d.z]);
+    }
+    out
+}
+
+impl Library {
+    /// Samples every clip of `clips` that no event of `events` lies on.
+    pub fn build(
+        clips: &[ClipRecord],
+        events: &[EventRecord],
+        rigs: &[std::sync::Arc<Rig>],
+    ) -> Self {
+        let mut perturbed = vec![false; clips.len()];
+        for e in events {
+            perturbed[e.clip] = true;
+        }
+        let sampled: Vec<(usize, Vec<(usize, Vec<f32>)>)> = clips
+            .par_iter()
+            .enumerate()
+            .filter(|(i, _)| !perturbed[*i])
+            .map(|(i, rec)| {
+                let c = &rec.clip;
+                let dt = c.frame_time;
+                let step = ((1.0 / (SAMPLE_RATE * dt)).round() as usize).max(1);
+                let future = (FUTURE_S / dt).ceil() as usize + 1;
+                let first = (PAST_S[1] / dt).round() as usize;
+                let rows = (first.max(1)..c.frames().saturating_sub(future))
+                    .step_by(step)
+                    .map(|f| (f, features(&rigs[i], c, f)))
+                    .filter(|(_, x)| !x.is_empty() && x.iter().all(|v| v.is_finite()))
+                    .collect();
+                (i, rows)
+            })
+            .collect();
+        let mut kinds: HashMap<String, Kind> = HashMap::new();
+        for (i, rows) in sampled {
+            for (f, x) in rows {
+                let k = kinds.entry(clips[i].topology.clone()).or_default();
+                if k.rows.is_empty() {
+                    k.width = x.len();
+                }
+                if x.len() != k.width {
+                    continue;
+                }
+                k.features.extend_from_slice(&x);
+                k.rows.push((i as u32, f as u32));
+            }
+        }
+        Self { kinds }
+    }
+
+    /// Rows of skeleton kind `topology` (0 for an unknown kind).
+    pub fn rows(&self, topology: &str) -> usize {
+        self.kinds.get(topology).map_or(0, |k| k.rows.len())
+    }
+
+    /// Every kind's rows.
+    pub fn len(&self) -> usize {
+        self.kinds.values().map(|k| k.rows.len()).sum()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Heap bytes held.
+    pub fn heap_bytes(&self) -> usize {
+        self.kinds
+            .values()
+            .map(|k| k.features.len() * 4 + k.rows.len() * 8)
+            .sum()
+    }
+
+    /// The row of kind `topology` nearest `q` ([`features`]), over clips `exclude` lets through.
+    pub fn nearest(
+        &self,
+        topology: &str,
+        q: &[f32],
+        exclude: &(dyn Fn(usize) -> bool + Sync),
+    ) -> Option<Match> {
+        let k = self.kinds.get(topology)?;
+        if q.len() != k.width || k.width == 0 {
+            return None;
+        }
+        let mut best: Option<(f32, usize)> = None;
+        let mut skipped: Option<u32> = None;
+        for (r, x) in k.features.chunks_exact(k.width).enumerate() {
+            let clip = k.rows[r].0;
+            if skipped == Some(clip) {
+                continue;
+            }
+            let bound = best.map_or(f32::INFINITY, |b| b.0);
+            // The first terms (root velocity, head) rule most rows out.
+            let (head, tail) = x.split_at(EARLY.min(x.len()));
+            let d: f32 = head.iter().zip(q).map(|(a, b)| (a - b) * (a - b)).sum();
+            if d >= bound {
+                continue;
+            }
+            let d = d + tail
+                .iter()
+                .zip(&q[head.len()..])
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum::<f32>();
+            if d < bound {
+                if exclude(clip as usize) {
+                    skipped = Some(clip);
+                    continue;
+                }
+                best = Some((d, r));
+            }
+        }
+        best.map(|(d, r)| Match {
+            clip: k.rows[r].0 as usize,
+            frame: k.rows[r].1 as usize,
+            distance2: d,
+        })
+    }
+}
