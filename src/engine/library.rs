@@ -11,8 +11,10 @@
 //!
 //! The library holds every capture with no perturbation event (simulated windows and mined
 //! pushes are reactions, not nominal motion), sampled at [`SAMPLE_RATE`] wherever at least
-//! [`FUTURE_S`] seconds follow. A query is a brute-force scan of one skeleton kind's rows:
-//! tens of thousands of [`FEATURES`]-wide rows, a fraction of a millisecond.
+//! [`FUTURE_S`] seconds follow; a future longer than its capture goes on from the match of the
+//! capture's last frame. A query is a brute-force scan of one skeleton kind's rows ([`features`]:
+//! 40-odd floats each; about 17,000 rows for the sample database's LAFAN1 kind), with most rows
+//! given up after their first few features.
 
 use std::collections::HashMap;
 
@@ -20,14 +22,16 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use super::Rig;
-use super::index::{ClipRecord, EventRecord};
+use super::blend;
+use super::index::{ClipRecord, EventRecord, Index};
 use crate::mocap::Clip;
 use crate::mocap::kinematics::{Heading, frame_pose};
 
 /// Frames per second at which the captures are sampled.
 pub const SAMPLE_RATE: f32 = 30.0;
-/// Seconds of capture a row needs after it (the continuation's length).
-pub const FUTURE_S: f32 = 2.0;
+/// Seconds of capture a row needs after it (a continuation longer than what follows its match
+/// goes on from the match of the capture's last frame: [`continue_onto`]).
+pub const FUTURE_S: f32 = 0.5;
 /// Seconds back of the two past root positions in the features.
 pub const PAST_S: [f32; 2] = [0.2, 0.4];
 
@@ -189,4 +193,65 @@ impl Library {
             distance2: d,
         })
     }
+}
+
+/// `motion` up to frame `p`, followed by `frames` frames of what the library's capture `m` did
+/// after its matched frame: resampled at `motion`'s frame time, moved, turned and scaled (by
+/// leg length) onto the character, and inertialized from the two frames before with
+/// `half_life` (s). A capture that ends first is followed by the match of its last frame
+/// ([`Library::nearest`] over the clips `exclude` lets through), as motion matching searches
+/// again when the clip it plays runs out; with no match left, constant velocities
+/// ([`super::predict::extrapolate_onto`]). `rig` is `motion`'s skeleton's; `m` a match of
+/// `index.library` for kind `topology`.
+#[allow(clippy::too_many_arguments)]
+pub fn continue_onto(
+    index: &Index,
+    motion: Clip,
+    p: usize,
+    frames: usize,
+    rig: &Rig,
+    topology: &str,
+    m: Match,
+    exclude: &(dyn Fn(usize) -> bool + Sync),
+    half_life: f32,
+) -> Clip {
+    let dt = motion.frame_time;
+    let j = motion.joints();
+    let mut out = motion;
+    out.root_translation.truncate(p + 1);
+    out.rotations.truncate((p + 1) * j);
+    out.translations = None;
+    let (mut at, mut left, mut next) = (p, frames, Some(m));
+    while left > 0 {
+        let Some(m) = next else {
+            return super::predict::extrapolate_onto(out, left, 0.3);
+        };
+        let src = &index.clips[m.clip].clip;
+        let t0 = m.frame as f32 * src.frame_time;
+        // Frames of the capture after the match at the character's rate (≥ 1).
+        let has = (((src.duration() - t0) / dt + 1e-3) as usize).max(1);
+        let take = left.min(has);
+        let mut target = blend::resample_clip(src, t0, dt, take + 1);
+        target.skeleton = out.skeleton.clone();
+        let character = super::heading_with(&rig.heading, &out, at);
+        let scale = rig.leg_length / index.rigs[m.clip].leg_length.max(1e-3);
+        blend::align_with(&rig.heading, &mut target, character, scale);
+        let pf = at.saturating_sub(1);
+        let target = blend::inertialize_onto(
+            (out.frame_rotations(pf), out.root_translation[pf]),
+            (out.frame_rotations(at), out.root_translation[at]),
+            target,
+            half_life,
+        );
+        out.root_translation
+            .extend_from_slice(&target.root_translation[1..]);
+        out.rotations.extend_from_slice(&target.rotations[j..]);
+        at += take;
+        left -= take;
+        if left > 0 {
+            let q = features(rig, &out, at);
+            next = index.library.nearest(topology, &q, exclude);
+        }
+    }
+    out
 }

@@ -181,7 +181,17 @@ pub(crate) fn current_motion<'a>(
             )
         }
         (None, Some(m)) => (
-            library_onto(hist, p, horizon, engine, &session.rig, index, m),
+            super::library::continue_onto(
+                index,
+                hist,
+                p,
+                need,
+                &session.rig,
+                &session.topology,
+                m,
+                exclude_clip,
+                engine.config.blend.half_life,
+            ),
             Future::Library,
         ),
         (None, None) => (
@@ -232,45 +242,6 @@ fn extend(
         p,
         Future::Velocities,
     )
-}
-
-/// `motion` up to frame `p` followed by what the library's capture `m` did after its matched
-/// frame ([`super::library`]): resampled at `motion`'s frame time, moved, turned and scaled onto
-/// the character, and inertialized from its last two frames, [`extension_need`] frames of it.
-fn library_onto(
-    motion: Clip,
-    p: usize,
-    horizon: f32,
-    engine: &Engine,
-    rig: &Rig,
-    index: &Index,
-    m: super::library::Match,
-) -> Clip {
-    use super::blend;
-    let dt = motion.frame_time;
-    let need = extension_need(horizon, dt);
-    let src = &index.clips[m.clip].clip;
-    let mut target = blend::resample_clip(src, m.frame as f32 * src.frame_time, dt, need + 1);
-    target.skeleton = motion.skeleton.clone();
-    let character = heading_with(&rig.heading, &motion, p);
-    let scale = rig.leg_length / index.rigs[m.clip].leg_length.max(1e-3);
-    blend::align_with(&rig.heading, &mut target, character, scale);
-    let pf = p.saturating_sub(1);
-    let target = blend::inertialize_onto(
-        (motion.frame_rotations(pf), motion.root_translation[pf]),
-        (motion.frame_rotations(p), motion.root_translation[p]),
-        target,
-        engine.config.blend.half_life,
-    );
-    let mut out = motion;
-    let j = out.joints();
-    out.root_translation.truncate(p + 1);
-    out.rotations.truncate((p + 1) * j);
-    out.translations = None;
-    out.root_translation
-        .extend_from_slice(&target.root_translation[1..]);
-    out.rotations.extend_from_slice(&target.rotations[j..]);
-    out
 }
 
 /// Frames [`extend`] wants after the push.

@@ -1,0 +1,188 @@
+//! The nominal future of streamed poses from the motion library ([`recoil::engine::library`]),
+//! on real CMU and LAFAN1 walks and LAFAN1 runs, leave one clip out: with 0.6 s of history (less than a gait
+//! cycle, so there is no cycle to repeat), what the nearest other capture did next is nearer the
+//! held-out clip's own next 1.5 s than constant velocities are, for walks and for runs, and the
+//! held-out clip is never the match.
+
+use std::sync::Arc;
+
+use recoil::engine::eval::metrics;
+use recoil::engine::index::ClipRecord;
+use recoil::engine::{Index, Rig, library, predict};
+use recoil::labels::MotionType;
+use recoil::mocap::Clip;
+use recoil::mocap::manifest::{ClipEntry, Manifest};
+use recoil::physics::body::BodyModel;
+
+/// (path, motion, skip_frames): CMU's walks (their runs last 1.2 s: too short here) and
+/// LAFAN1's clean walk and run segments.
+const CLIPS: [(&str, MotionType, usize); 18] = [
+    ("cmu/walk/02_01.bvh", MotionType::Walk, 1),
+    ("cmu/walk/07_01.bvh", MotionType::Walk, 1),
+    ("cmu/walk/07_02.bvh", MotionType::Walk, 1),
+    ("cmu/walk/07_03.bvh", MotionType::Walk, 1),
+    ("cmu/walk/07_06.bvh", MotionType::Walk, 1),
+    ("cmu/walk/07_12.bvh", MotionType::Walk, 1),
+    ("cmu/walk/08_01.bvh", MotionType::Walk, 1),
+    ("cmu/walk/08_02.bvh", MotionType::Walk, 1),
+    ("cmu/walk/08_03.bvh", MotionType::Walk, 1),
+    ("cmu/walk/12_01.bvh", MotionType::Walk, 1),
+    (
+        "lafan1/segments/walk1_subject1_walk2.bvh",
+        MotionType::Walk,
+        0,
+    ),
+    (
+        "lafan1/segments/walk2_subject1_walk.bvh",
+        MotionType::Walk,
+        0,
+    ),
+    (
+        "lafan1/segments/walk3_subject1_walk2.bvh",
+        MotionType::Walk,
+        0,
+    ),
+    (
+        "lafan1/segments/multipleActions1_subject1_run.bvh",
+        MotionType::Run,
+        0,
+    ),
+    (
+        "lafan1/segments/multipleActions1_subject1_run2.bvh",
+        MotionType::Run,
+        0,
+    ),
+    (
+        "lafan1/segments/multipleActions1_subject1_run3.bvh",
+        MotionType::Run,
+        0,
+    ),
+    (
+        "lafan1/segments/obstacles2_subject2_run.bvh",
+        MotionType::Run,
+        0,
+    ),
+    ("lafan1/segments/run2_subject4_run2.bvh", MotionType::Run, 0),
+];
+
+fn load(rel: &str, skip: usize) -> Clip {
+    let m = Manifest {
+        root: recoil::mocap::data_dir(),
+        clips: vec![ClipEntry {
+            path: rel.into(),
+            skip_frames: Some(skip),
+            scale: Some(0.01),
+            ..Default::default()
+        }],
+        ..Default::default()
+    };
+    let mut clip = recoil::mocap::bvh::read_file(m.resolve(&m.clips[0])).unwrap();
+    clip.apply(&m.load_options(&m.clips[0]));
+    clip
+}
+
+#[test]
+fn the_nearest_other_capture_predicts_a_held_out_walk_or_run() {
+    let clips: Vec<ClipRecord> = CLIPS
+        .iter()
+        .enumerate()
+        .map(|(i, (rel, motion, skip))| {
+            let clip = load(rel, *skip);
+            ClipRecord {
+                id: i as i64 + 1,
+                name: rel.to_string(),
+                topology: clip.skeleton.topology_id(),
+                motion: *motion,
+                clip: Arc::new(clip),
+                mass: 70.0,
+                height: 1.78,
+            }
+        })
+        .collect();
+    let kinds: std::collections::BTreeSet<String> =
+        clips.iter().map(|c| c.topology.clone()).collect();
+    assert_eq!(kinds.len(), 2, "CMU and LAFAN1 are two skeleton kinds");
+    let index = Index::build(clips, Vec::new());
+    for k in &kinds {
+        assert!(
+            index.library.rows(k) > 500,
+            "{k}: {}",
+            index.library.rows(k)
+        );
+    }
+    let (history, window) = (0.6, 1.5);
+    // (library, constant velocities) error sums and counts: CMU walks, LAFAN1 walks, LAFAN1
+    // runs.
+    let mut sums = [[0.0f32; 2]; 3];
+    let mut counts = [0usize; 3];
+    for (c, rec) in index.clips.iter().enumerate() {
+        let clip = &rec.clip;
+        let dt = clip.frame_time;
+        let rig = Rig::of(&clip.skeleton);
+        let joints: Vec<usize> = BodyModel::default_for(&clip.skeleton)
+            .massive_joints()
+            .collect();
+        let (h, n) = ((history / dt) as usize, (window / dt).round() as usize + 1);
+        let family = match (rec.name.starts_with("cmu/"), rec.motion) {
+            (true, _) => 0,
+            (false, MotionType::Walk) => 1,
+            _ => 2,
+        };
+        // A push every 0.4 s from 0.6 s in, 40 at most a clip.
+        let mut p = h;
+        let mut pushes = 0;
+        while p + n < clip.frames() && pushes < 40 {
+            pushes += 1;
+            let hist = clip.slice(p - h, p + 1);
+            let last = hist.frames() - 1;
+            let truth = clip.slice(p, p + n);
+            let q = library::features(&rig, &hist, last);
+            let m = index
+                .library
+                .nearest(&rec.topology, &q, &|i| i == c)
+                .expect("a match in the other clips");
+            assert_ne!(m.clip, c, "the held-out clip was matched");
+            let held_out = |i: usize| i == c;
+            let matched = library::continue_onto(
+                &index,
+                hist.clone(),
+                last,
+                n,
+                &rig,
+                &rec.topology,
+                m,
+                &held_out,
+                0.12,
+            )
+            .slice(last, last + n);
+            let constant = predict::extrapolate(&hist, n, 0.3).slice(last, last + n);
+            sums[family][0] += metrics::mpjpe_cm(&matched, &truth, &joints);
+            sums[family][1] += metrics::mpjpe_cm(&constant, &truth, &joints);
+            counts[family] += 1;
+            p += (0.4 / dt) as usize;
+        }
+    }
+    // The steady CMU walks are predicted within a few centimetres; LAFAN1's actors turn, slow
+    // down and look around, and the nearest other take knows less of what comes next (measured
+    // on this set: CMU walks 3.0 against 12.7 cm, LAFAN1 walks 8.1 against 9.5 cm, LAFAN1 runs
+    // 13.3 against 17.2 cm).
+    let most = [0.5, 1.0, 0.85];
+    for (family, name) in ["CMU walks", "LAFAN1 walks", "LAFAN1 runs"]
+        .iter()
+        .enumerate()
+    {
+        let n = counts[family] as f32;
+        let (lib, vel) = (sums[family][0] / n, sums[family][1] / n);
+        eprintln!(
+            "{name}: {} pushes, MPJPE over {window} s: library {lib:.2} cm, constant velocities \
+             {vel:.2} cm",
+            counts[family]
+        );
+        assert!(counts[family] >= 10, "{name}: {} pushes", counts[family]);
+        assert!(
+            lib < most[family] * vel,
+            "{name}: library {lib} cm vs {vel} cm (at most {}×)",
+            most[family]
+        );
+    }
+}
