@@ -141,6 +141,9 @@ pub fn align_with(rule: &HeadingRule, target: &mut Clip, character: Heading, sca
     }
 }
 
+/// An inertialization offset below this (rad, m) is not applied.
+const NEGLIGIBLE_OFFSET: f32 = 1e-6;
+
 /// The spring's rate (1/s) for a half-life (s).
 fn decay_rate(half_life: f32) -> f32 {
     2.0 * std::f32::consts::LN_2 / half_life.max(1e-3)
@@ -203,9 +206,18 @@ pub fn inertialize_onto(
     // x(t) = (x₀ + (v₀ + y·x₀)·t)·e^(−y·t); the exponential is the same for every joint.
     let y = decay_rate(half_life);
     let j1: Vec<Vec3> = x0.iter().zip(&v0).map(|(x, v)| *v + *x * y).collect();
+    // No offset is larger than (max|x₀| + max|j₁|·t)·e^(−y·t): once that is below
+    // [`NEGLIGIBLE_OFFSET`] the frames are the target's (to well within a float's rounding of a
+    // pose: 1e-6 rad at the joint, 1e-6 m at the root).
+    let (xm, jm) = x0.iter().zip(&j1).fold((0.0f32, 0.0f32), |(a, b), (x, j)| {
+        (a.max(x.length()), b.max(j.length()))
+    });
     for f in 0..out.frames() {
         let t = f as f32 * dt;
         let e = (-y * t).exp();
+        if t > 0.0 && (xm + jm * t) * e < NEGLIGIBLE_OFFSET {
+            break;
+        }
         let at = |j: usize| (x0[j] + j1[j] * t) * e;
         let frame = &mut out.rotations[f * n..(f + 1) * n];
         for (j, q) in frame.iter_mut().enumerate() {

@@ -12,9 +12,11 @@
 //! The library holds every capture with no perturbation event (simulated windows and mined
 //! pushes are reactions, not nominal motion), sampled at [`SAMPLE_RATE`] wherever at least
 //! [`FUTURE_S`] seconds follow; a future longer than its capture goes on from the match of the
-//! capture's last frame. A query is a brute-force scan of one skeleton kind's rows ([`features`]:
-//! 40-odd floats each; about 17,000 rows for the sample database's LAFAN1 kind), with most rows
-//! given up after their first few features.
+//! capture's last frame. A query compares one skeleton kind's rows ([`features`]: 40-odd floats
+//! each; about 17,000 rows for the sample database's LAFAN1 kind) block by block: runs of
+//! [`BLOCK`] consecutive rows of a clip under a bounding box; the rows of the nearest box first,
+//! then those of every box that could hold a nearer row (the bounding-box search of game motion
+//! matching, one level of it).
 
 use std::collections::HashMap;
 
@@ -35,8 +37,8 @@ pub const FUTURE_S: f32 = 0.5;
 /// Seconds back of the two past root positions in the features.
 pub const PAST_S: [f32; 2] = [0.2, 0.4];
 
-/// Features summed before a row is compared with the best so far.
-const EARLY: usize = 9;
+/// Consecutive rows of one clip under one bounding box.
+const BLOCK: usize = 16;
 
 /// The rows of one skeleton kind.
 #[derive(Clone, Debug, Default)]
@@ -45,6 +47,37 @@ struct Kind {
     features: Vec<f32>,
     /// (clip position in the index, frame) of every row.
     rows: Vec<(u32, u32)>,
+    /// Runs of at most [`BLOCK`] consecutive rows of one clip: (first row, end row), with the
+    /// feature-wise minimum and maximum of their rows in `lo`/`hi` (`width` floats a block).
+    blocks: Vec<(u32, u32)>,
+    lo: Vec<f32>,
+    hi: Vec<f32>,
+}
+
+impl Kind {
+    /// Closes the blocks over the rows (after every row is in).
+    fn bound(&mut self) {
+        let w = self.width;
+        let mut start = 0;
+        while start < self.rows.len() {
+            let clip = self.rows[start].0;
+            let mut end = start + 1;
+            while end < self.rows.len() && end - start < BLOCK && self.rows[end].0 == clip {
+                end += 1;
+            }
+            let (mut lo, mut hi) = (vec![f32::INFINITY; w], vec![f32::NEG_INFINITY; w]);
+            for x in self.features[start * w..end * w].chunks_exact(w) {
+                for (i, v) in x.iter().enumerate() {
+                    lo[i] = lo[i].min(*v);
+                    hi[i] = hi[i].max(*v);
+                }
+            }
+            self.blocks.push((start as u32, end as u32));
+            self.lo.extend(lo);
+            self.hi.extend(hi);
+            start = end;
+        }
+    }
 }
 
 /// Every unperturbed capture's sampled frames, per skeleton kind.
@@ -124,6 +157,9 @@ impl Library {
                 k.rows.push((i as u32, f as u32));
             }
         }
+        for k in kinds.values_mut() {
+            k.bound();
+        }
         Self { kinds }
     }
 
@@ -145,7 +181,7 @@ impl Library {
     pub fn heap_bytes(&self) -> usize {
         self.kinds
             .values()
-            .map(|k| k.features.len() * 4 + k.rows.len() * 8)
+            .map(|k| (k.features.len() + k.lo.len() + k.hi.len()) * 4 + k.rows.len() * 8)
             .sum()
     }
 
@@ -160,31 +196,41 @@ impl Library {
         if q.len() != k.width || k.width == 0 {
             return None;
         }
+        let w = k.width;
+        // Every block's least possible distance (to its bounding box). The rows of the block
+        // nearest by it are compared first; then a block whose bound is no better than the best
+        // row so far holds no better row.
+        let bounds: Vec<f32> = (0..k.blocks.len())
+            .map(|b| {
+                let (lo, hi) = (&k.lo[b * w..(b + 1) * w], &k.hi[b * w..(b + 1) * w]);
+                q.iter()
+                    .zip(lo.iter().zip(hi))
+                    .map(|(v, (l, h))| {
+                        let e = (l - v).max(v - h).max(0.0);
+                        e * e
+                    })
+                    .sum()
+            })
+            .collect();
+        let allowed = |b: usize| !exclude(k.rows[k.blocks[b].0 as usize].0 as usize);
+        let first = (0..bounds.len())
+            .filter(|&b| allowed(b))
+            .min_by(|&a, &b| bounds[a].total_cmp(&bounds[b]))?;
         let mut best: Option<(f32, usize)> = None;
-        let mut skipped: Option<u32> = None;
-        for (r, x) in k.features.chunks_exact(k.width).enumerate() {
-            let clip = k.rows[r].0;
-            if skipped == Some(clip) {
-                continue;
-            }
-            let bound = best.map_or(f32::INFINITY, |b| b.0);
-            // The first terms (root velocity, head) rule most rows out.
-            let (head, tail) = x.split_at(EARLY.min(x.len()));
-            let d: f32 = head.iter().zip(q).map(|(a, b)| (a - b) * (a - b)).sum();
-            if d >= bound {
-                continue;
-            }
-            let d = d + tail
-                .iter()
-                .zip(&q[head.len()..])
-                .map(|(a, b)| (a - b) * (a - b))
-                .sum::<f32>();
-            if d < bound {
-                if exclude(clip as usize) {
-                    skipped = Some(clip);
-                    continue;
+        let scan = |b: usize, best: &mut Option<(f32, usize)>| {
+            let (start, end) = k.blocks[b];
+            for r in start as usize..end as usize {
+                let x = &k.features[r * w..(r + 1) * w];
+                let d: f32 = x.iter().zip(q).map(|(a, b)| (a - b) * (a - b)).sum();
+                if best.is_none_or(|(bd, br)| d < bd || (d == bd && r < br)) {
+                    *best = Some((d, r));
                 }
-                best = Some((d, r));
+            }
+        };
+        scan(first, &mut best);
+        for (b, bound) in bounds.iter().enumerate() {
+            if b != first && best.is_some_and(|(d, _)| *bound <= d) && allowed(b) {
+                scan(b, &mut best);
             }
         }
         best.map(|(d, r)| Match {
