@@ -105,7 +105,7 @@ fn the_nearest_other_capture_predicts_a_held_out_walk_or_run() {
     let index = Index::build(clips, Vec::new());
     for k in &kinds {
         assert!(
-            index.library.rows(k) > 500,
+            index.library.rows(k) > 200,
             "{k}: {}",
             index.library.rows(k)
         );

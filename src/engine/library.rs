@@ -13,10 +13,10 @@
 //! pushes are reactions, not nominal motion), sampled at [`SAMPLE_RATE`] wherever at least
 //! [`FUTURE_S`] seconds follow; a future longer than its capture goes on from the match of the
 //! capture's last frame. A query compares one skeleton kind's rows ([`features`]: 40-odd floats
-//! each; about 17,000 rows for the sample database's LAFAN1 kind) block by block: runs of
-//! [`BLOCK`] consecutive rows of a clip under a bounding box; the rows of the nearest box first,
-//! then those of every box that could hold a nearer row (the bounding-box search of game motion
-//! matching, one level of it).
+//! each; about 17,000 rows for the sample database's LAFAN1 kind) box by box: runs of [`BLOCK`]
+//! consecutive rows of a clip under a bounding box, runs of [`SUPER`] boxes under another; the
+//! nearest block of the nearest box first, then every box and block that could hold a nearer
+//! row (the bounding-box search of game motion matching).
 
 use std::collections::HashMap;
 
@@ -30,7 +30,7 @@ use crate::mocap::Clip;
 use crate::mocap::kinematics::{Heading, frame_pose};
 
 /// Frames per second at which the captures are sampled.
-pub const SAMPLE_RATE: f32 = 30.0;
+pub const SAMPLE_RATE: f32 = 15.0;
 /// Seconds of capture a row needs after it (a continuation longer than what follows its match
 /// goes on from the match of the capture's last frame: [`continue_onto`]).
 pub const FUTURE_S: f32 = 0.5;
@@ -39,6 +39,8 @@ pub const PAST_S: [f32; 2] = [0.2, 0.4];
 
 /// Consecutive rows of one clip under one bounding box.
 const BLOCK: usize = 16;
+/// Consecutive blocks under one bounding box of the second level.
+const SUPER: usize = 8;
 
 /// The rows of one skeleton kind.
 #[derive(Clone, Debug, Default)]
@@ -52,6 +54,53 @@ struct Kind {
     blocks: Vec<(u32, u32)>,
     lo: Vec<f32>,
     hi: Vec<f32>,
+    /// Runs of at most [`SUPER`] consecutive blocks (first block, end block), with their boxes'
+    /// union in `super_lo`/`super_hi`.
+    supers: Vec<(u32, u32)>,
+    super_lo: Vec<f32>,
+    super_hi: Vec<f32>,
+}
+
+/// Lanes of the distance sums: eight partial sums, so the compiler can keep them in one SIMD
+/// register (a float sum in order cannot be vectorized).
+const LANES: usize = 8;
+
+/// Squared distance of two rows of features.
+fn distance2(a: &[f32], b: &[f32]) -> f32 {
+    let (ac, ar) = a.as_chunks::<LANES>();
+    let (bc, br) = b.as_chunks::<LANES>();
+    let mut acc = [0.0f32; LANES];
+    for (x, y) in ac.iter().zip(bc) {
+        for l in 0..LANES {
+            let d = x[l] - y[l];
+            acc[l] += d * d;
+        }
+    }
+    let rest: f32 = ar.iter().zip(br).map(|(x, y)| (x - y) * (x - y)).sum();
+    acc.iter().sum::<f32>() + rest
+}
+
+/// Squared distance from `q` to the box `lo`..`hi`: no point of it is nearer.
+fn box_distance2(q: &[f32], lo: &[f32], hi: &[f32]) -> f32 {
+    let gap = |v: f32, l: f32, h: f32| {
+        let e = (l - v).max(v - h).max(0.0);
+        e * e
+    };
+    let (qc, qr) = q.as_chunks::<LANES>();
+    let (lc, lr) = lo.as_chunks::<LANES>();
+    let (hc, hr) = hi.as_chunks::<LANES>();
+    let mut acc = [0.0f32; LANES];
+    for ((v, l), h) in qc.iter().zip(lc).zip(hc) {
+        for i in 0..LANES {
+            acc[i] += gap(v[i], l[i], h[i]);
+        }
+    }
+    let rest: f32 = qr
+        .iter()
+        .zip(lr.iter().zip(hr))
+        .map(|(v, (l, h))| gap(*v, *l, *h))
+        .sum();
+    acc.iter().sum::<f32>() + rest
 }
 
 impl Kind {
@@ -76,6 +125,19 @@ impl Kind {
             self.lo.extend(lo);
             self.hi.extend(hi);
             start = end;
+        }
+        for first in (0..self.blocks.len()).step_by(SUPER) {
+            let end = (first + SUPER).min(self.blocks.len());
+            let (mut lo, mut hi) = (vec![f32::INFINITY; w], vec![f32::NEG_INFINITY; w]);
+            for b in first..end {
+                for i in 0..w {
+                    lo[i] = lo[i].min(self.lo[b * w + i]);
+                    hi[i] = hi[i].max(self.hi[b * w + i]);
+                }
+            }
+            self.supers.push((first as u32, end as u32));
+            self.super_lo.extend(lo);
+            self.super_hi.extend(hi);
         }
     }
 }
@@ -197,40 +259,53 @@ impl Library {
             return None;
         }
         let w = k.width;
-        // Every block's least possible distance (to its bounding box). The rows of the block
-        // nearest by it are compared first; then a block whose bound is no better than the best
-        // row so far holds no better row.
-        let bounds: Vec<f32> = (0..k.blocks.len())
-            .map(|b| {
-                let (lo, hi) = (&k.lo[b * w..(b + 1) * w], &k.hi[b * w..(b + 1) * w]);
-                q.iter()
-                    .zip(lo.iter().zip(hi))
-                    .map(|(v, (l, h))| {
-                        let e = (l - v).max(v - h).max(0.0);
-                        e * e
-                    })
-                    .sum()
-            })
-            .collect();
+        let block_bound =
+            |b: usize| box_distance2(q, &k.lo[b * w..(b + 1) * w], &k.hi[b * w..(b + 1) * w]);
         let allowed = |b: usize| !exclude(k.rows[k.blocks[b].0 as usize].0 as usize);
-        let first = (0..bounds.len())
-            .filter(|&b| allowed(b))
-            .min_by(|&a, &b| bounds[a].total_cmp(&bounds[b]))?;
-        let mut best: Option<(f32, usize)> = None;
+        // Rows of block `b` nearer than the best so far (ties: the first row).
         let scan = |b: usize, best: &mut Option<(f32, usize)>| {
             let (start, end) = k.blocks[b];
             for r in start as usize..end as usize {
-                let x = &k.features[r * w..(r + 1) * w];
-                let d: f32 = x.iter().zip(q).map(|(a, b)| (a - b) * (a - b)).sum();
+                let d = distance2(&k.features[r * w..(r + 1) * w], q);
                 if best.is_none_or(|(bd, br)| d < bd || (d == bd && r < br)) {
                     *best = Some((d, r));
                 }
             }
         };
-        scan(first, &mut best);
-        for (b, bound) in bounds.iter().enumerate() {
-            if b != first && best.is_some_and(|(d, _)| *bound <= d) && allowed(b) {
+        // Every second-level box's least possible distance. The nearest block of the nearest
+        // box is compared first; then a box (or block) whose bound is above the best row so far
+        // holds no nearer row.
+        let supers: Vec<f32> = (0..k.supers.len())
+            .map(|s| {
+                box_distance2(
+                    q,
+                    &k.super_lo[s * w..(s + 1) * w],
+                    &k.super_hi[s * w..(s + 1) * w],
+                )
+            })
+            .collect();
+        let mut best: Option<(f32, usize)> = None;
+        let mut seeded = None;
+        if let Some(s) = (0..supers.len()).min_by(|&a, &b| supers[a].total_cmp(&supers[b])) {
+            let (first, end) = k.supers[s];
+            if let Some(b) = (first as usize..end as usize)
+                .filter(|&b| allowed(b))
+                .min_by(|&a, &b| block_bound(a).total_cmp(&block_bound(b)))
+            {
                 scan(b, &mut best);
+                seeded = Some(b);
+            }
+        }
+        for (s, bound) in supers.iter().enumerate() {
+            if best.is_some_and(|(d, _)| *bound > d) {
+                continue;
+            }
+            let (first, end) = k.supers[s];
+            for b in first as usize..end as usize {
+                if Some(b) != seeded && best.is_none_or(|(d, _)| block_bound(b) <= d) && allowed(b)
+                {
+                    scan(b, &mut best);
+                }
             }
         }
         best.map(|(d, r)| Match {
