@@ -8,8 +8,13 @@
 //! the nominal future's plus the impulse's displacement plus, when the twin is known, the
 //! retrieved reaction's own deviation across its push ([`response::across_deviation`]).
 //!
-//! The cost: when the pose is blended onto a retrieved clip (no twin, or no layering, as for
-//! streamed poses by default), its legs step at the retrieved clip's pace while the root goes
+//! Layering applies by default ([`blend::Layering::Known`]) when the nominal future is a
+//! capture's: a playhead's frames, or for streamed poses the motion library's match
+//! ([`super::library`]); streamed poses with no match (a skeleton kind with no unperturbed
+//! capture) get the replaced motion.
+//!
+//! The cost: when the pose is blended onto a retrieved clip (no twin, or no layering), its legs
+//! step at the retrieved clip's pace while the root goes
 //! where the character and the push go, so the feet can slide until a contact fix pins them
 //! (on the held-out LAFAN1 streams of `tests/engine_force.rs`, 2.5 m of foot travel in contact
 //! over 1.5 s against 0.95 m before; layered continuations stay at the capture's own level).
