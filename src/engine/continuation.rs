@@ -10,8 +10,8 @@
 //!
 //! Layering applies by default ([`blend::Layering::Known`]) when the nominal future is a
 //! capture's: a playhead's frames, or for streamed poses the motion library's match
-//! ([`super::library`]); streamed poses with no match (a skeleton kind with no unperturbed
-//! capture) get the replaced motion.
+//! ([`super::library`]). Streamed poses whose future is their own cycle repeated or constant
+//! velocities (no match: a skeleton kind with no unperturbed capture) get the replaced motion.
 //!
 //! The cost: when the pose is blended onto a retrieved clip (no twin, or no layering), its legs
 //! step at the retrieved clip's pace while the root goes
