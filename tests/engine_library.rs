@@ -10,84 +10,54 @@ use recoil::engine::eval::metrics;
 use recoil::engine::index::ClipRecord;
 use recoil::engine::{Index, Rig, library, predict};
 use recoil::labels::MotionType;
-use recoil::mocap::Clip;
-use recoil::mocap::manifest::{ClipEntry, Manifest};
 use recoil::physics::body::BodyModel;
 
-/// (path, motion, skip_frames): CMU's walks (their runs last 1.2 s: too short here) and
-/// LAFAN1's clean walk and run segments.
-const CLIPS: [(&str, MotionType, usize); 18] = [
-    ("cmu/walk/02_01.bvh", MotionType::Walk, 1),
-    ("cmu/walk/07_01.bvh", MotionType::Walk, 1),
-    ("cmu/walk/07_02.bvh", MotionType::Walk, 1),
-    ("cmu/walk/07_03.bvh", MotionType::Walk, 1),
-    ("cmu/walk/07_06.bvh", MotionType::Walk, 1),
-    ("cmu/walk/07_12.bvh", MotionType::Walk, 1),
-    ("cmu/walk/08_01.bvh", MotionType::Walk, 1),
-    ("cmu/walk/08_02.bvh", MotionType::Walk, 1),
-    ("cmu/walk/08_03.bvh", MotionType::Walk, 1),
-    ("cmu/walk/12_01.bvh", MotionType::Walk, 1),
-    (
-        "lafan1/segments/walk1_subject1_walk2.bvh",
-        MotionType::Walk,
-        0,
-    ),
-    (
-        "lafan1/segments/walk2_subject1_walk.bvh",
-        MotionType::Walk,
-        0,
-    ),
-    (
-        "lafan1/segments/walk3_subject1_walk2.bvh",
-        MotionType::Walk,
-        0,
-    ),
+#[path = "foundation_common.rs"]
+mod common;
+
+/// (path, motion): CMU's walks (their runs last 1.2 s: too short here) and LAFAN1's clean walk
+/// and run segments, loaded as config/mocap-sample.toml says.
+const CLIPS: [(&str, MotionType); 18] = [
+    ("cmu/walk/02_01.bvh", MotionType::Walk),
+    ("cmu/walk/07_01.bvh", MotionType::Walk),
+    ("cmu/walk/07_02.bvh", MotionType::Walk),
+    ("cmu/walk/07_03.bvh", MotionType::Walk),
+    ("cmu/walk/07_06.bvh", MotionType::Walk),
+    ("cmu/walk/07_12.bvh", MotionType::Walk),
+    ("cmu/walk/08_01.bvh", MotionType::Walk),
+    ("cmu/walk/08_02.bvh", MotionType::Walk),
+    ("cmu/walk/08_03.bvh", MotionType::Walk),
+    ("cmu/walk/12_01.bvh", MotionType::Walk),
+    ("lafan1/segments/walk1_subject1_walk2.bvh", MotionType::Walk),
+    ("lafan1/segments/walk2_subject1_walk.bvh", MotionType::Walk),
+    ("lafan1/segments/walk3_subject1_walk2.bvh", MotionType::Walk),
     (
         "lafan1/segments/multipleActions1_subject1_run.bvh",
         MotionType::Run,
-        0,
     ),
     (
         "lafan1/segments/multipleActions1_subject1_run2.bvh",
         MotionType::Run,
-        0,
     ),
     (
         "lafan1/segments/multipleActions1_subject1_run3.bvh",
         MotionType::Run,
-        0,
     ),
     (
         "lafan1/segments/obstacles2_subject2_run.bvh",
         MotionType::Run,
-        0,
     ),
-    ("lafan1/segments/run2_subject4_run2.bvh", MotionType::Run, 0),
+    ("lafan1/segments/run2_subject4_run2.bvh", MotionType::Run),
 ];
-
-fn load(rel: &str, skip: usize) -> Clip {
-    let m = Manifest {
-        root: recoil::mocap::data_dir(),
-        clips: vec![ClipEntry {
-            path: rel.into(),
-            skip_frames: Some(skip),
-            scale: Some(0.01),
-            ..Default::default()
-        }],
-        ..Default::default()
-    };
-    let mut clip = recoil::mocap::bvh::read_file(m.resolve(&m.clips[0])).unwrap();
-    clip.apply(&m.load_options(&m.clips[0]));
-    clip
-}
 
 #[test]
 fn the_nearest_other_capture_predicts_a_held_out_walk_or_run() {
+    let manifest = common::manifest();
     let clips: Vec<ClipRecord> = CLIPS
         .iter()
         .enumerate()
-        .map(|(i, (rel, motion, skip))| {
-            let clip = load(rel, *skip);
+        .map(|(i, (rel, motion))| {
+            let clip = common::load(&manifest, rel);
             ClipRecord {
                 id: i as i64 + 1,
                 name: rel.to_string(),

@@ -148,12 +148,11 @@ pub struct Library {
     kinds: HashMap<String, Kind>,
 }
 
-/// A match: the capture (position in the index), its frame, and the squared feature distance.
+/// A match: the capture (position in the index) and its frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Match {
     pub clip: usize,
     pub frame: usize,
-    pub distance2: f32,
 }
 
 /// The features of `clip` at frame `f`: [`super::features::pose_features_with`] and the root's
@@ -230,15 +229,6 @@ impl Library {
         self.kinds.get(topology).map_or(0, |k| k.rows.len())
     }
 
-    /// Every kind's rows.
-    pub fn len(&self) -> usize {
-        self.kinds.values().map(|k| k.rows.len()).sum()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-
     /// Heap bytes held.
     pub fn heap_bytes(&self) -> usize {
         self.kinds
@@ -288,9 +278,10 @@ impl Library {
         let mut seeded = None;
         if let Some(s) = (0..supers.len()).min_by(|&a, &b| supers[a].total_cmp(&supers[b])) {
             let (first, end) = k.supers[s];
-            if let Some(b) = (first as usize..end as usize)
+            if let Some((_, b)) = (first as usize..end as usize)
                 .filter(|&b| allowed(b))
-                .min_by(|&a, &b| block_bound(a).total_cmp(&block_bound(b)))
+                .map(|b| (block_bound(b), b))
+                .min_by(|a, b| a.0.total_cmp(&b.0))
             {
                 scan(b, &mut best);
                 seeded = Some(b);
@@ -308,10 +299,9 @@ impl Library {
                 }
             }
         }
-        best.map(|(d, r)| Match {
+        best.map(|(_, r)| Match {
             clip: k.rows[r].0 as usize,
             frame: k.rows[r].1 as usize,
-            distance2: d,
         })
     }
 }

@@ -135,7 +135,7 @@ pub(crate) fn current_motion<'a>(
             None => (clip.slice(start, end), p - start),
         };
         // A window that ends right after the playhead is extended by extrapolation.
-        let (motion, p, _) = extend(window, at, horizon, engine, &rig);
+        let (motion, p, _) = extend(window, at, horizon, engine, &rig, None);
         return Ok(Current {
             end: motion.frames(),
             motion: Cow::Owned(motion),
@@ -156,49 +156,12 @@ pub(crate) fn current_motion<'a>(
             )
         })?;
     let p = hist.frames() - 1;
-    // The character's own cycle first (its own style), then the library's nearest capture, then
-    // constant velocities.
-    let cfg = &engine.config.predict;
-    let need = extension_need(horizon, dt);
-    let lag = cfg
-        .periodic_nominal
-        .then(|| nominal::find_period(&hist, p))
-        .flatten();
-    let matched = || {
-        cfg.library_nominal
-            .then(|| {
-                let q = super::library::features(&session.rig, &hist, p);
-                index.library.nearest(&session.topology, &q, exclude_clip)
-            })
-            .flatten()
+    let library = LibrarySearch {
+        index,
+        topology: &session.topology,
+        exclude: exclude_clip,
     };
-    let (motion, future) = match (lag, lag.is_none().then(matched).flatten()) {
-        (Some(lag), _) => {
-            let turn = nominal::cycle_turn_with(&session.rig.heading, &hist, p, lag);
-            (
-                nominal::periodic_onto(hist, p, need, lag, turn),
-                Future::Periodic,
-            )
-        }
-        (None, Some(m)) => (
-            super::library::continue_onto(
-                index,
-                hist,
-                p,
-                need,
-                &session.rig,
-                &session.topology,
-                m,
-                exclude_clip,
-                engine.config.blend.half_life,
-            ),
-            Future::Library,
-        ),
-        (None, None) => (
-            predict::extrapolate_onto(hist, need, cfg.nominal_decay),
-            Future::Velocities,
-        ),
-    };
+    let (motion, p, future) = extend(hist, p, horizon, engine, &session.rig, Some(library));
     Ok(Current {
         end: motion.frames(),
         motion: Cow::Owned(motion),
@@ -210,24 +173,36 @@ pub(crate) fn current_motion<'a>(
     })
 }
 
-/// A played window `motion` with at least `horizon` seconds after frame `p`: a stored clip's own
-/// future, else the last locomotion cycle repeated ([`nominal::periodic`], when
-/// [`super::PredictConfig::periodic_nominal`] and the history has a cycle), else constant
-/// velocities ([`predict::extrapolate`]).
+/// Where [`extend`] may look for a streamed character's future: the index's motion library,
+/// the session's skeleton kind, and the clips it must not use.
+struct LibrarySearch<'a> {
+    index: &'a Index,
+    topology: &'a str,
+    exclude: &'a (dyn Fn(usize) -> bool + Sync),
+}
+
+/// `motion` with at least `horizon` seconds after frame `p`: a stored clip's own future, else
+/// the last locomotion cycle repeated ([`nominal::periodic`], when
+/// [`super::PredictConfig::periodic_nominal`] and the history has a cycle: the character's own
+/// style), else what the library's nearest capture did next (with `library` given and
+/// [`super::PredictConfig::library_nominal`]: [`super::library`]), else constant velocities
+/// ([`predict::extrapolate`]).
 fn extend(
     motion: Clip,
     p: usize,
     horizon: f32,
     engine: &Engine,
     rig: &Rig,
+    library: Option<LibrarySearch>,
 ) -> (Clip, usize, Future) {
+    let cfg = &engine.config.predict;
     let need = extension_need(horizon, motion.frame_time);
     let last = motion.frames() - 1;
     let have = last - p;
     if have >= need {
         return (motion, p, Future::Played);
     }
-    if engine.config.predict.periodic_nominal
+    if cfg.periodic_nominal
         && let Some(lag) = nominal::find_period(&motion, last)
     {
         let turn = nominal::cycle_turn_with(&rig.heading, &motion, last, lag);
@@ -237,8 +212,25 @@ fn extend(
             Future::Periodic,
         );
     }
+    if let Some(lib) = library.filter(|_| cfg.library_nominal) {
+        let q = super::library::features(rig, &motion, last);
+        if let Some(m) = lib.index.library.nearest(lib.topology, &q, lib.exclude) {
+            let future = super::library::continue_onto(
+                lib.index,
+                motion,
+                last,
+                need - have,
+                rig,
+                lib.topology,
+                m,
+                lib.exclude,
+                engine.config.blend.half_life,
+            );
+            return (future, p, Future::Library);
+        }
+    }
     (
-        predict::extrapolate_onto(motion, need - have, engine.config.predict.nominal_decay),
+        predict::extrapolate_onto(motion, need - have, cfg.nominal_decay),
         p,
         Future::Velocities,
     )
