@@ -424,3 +424,86 @@ fn sampled_momenta_match(clip: &Clip) {
         }
     }
 }
+
+#[test]
+fn streamed_poses_layer_onto_captured_futures_only() {
+    // A base capture with no event (so the motion library holds it) and a window of it with a
+    // labelled push whose twin is the base: a reaction that can be layered.
+    let base = load("cmu/walk/07_01.bvh");
+    let window = base.slice(20, 200);
+    let topology = base.skeleton.topology_id();
+    let body = BodyModel::default_for(&base.skeleton);
+    let rec = |id: i64, name: &str, clip: Clip| ClipRecord {
+        id,
+        name: name.into(),
+        topology: topology.clone(),
+        motion: MotionType::Walk,
+        clip: Arc::new(clip),
+        mass: 70.0,
+        height: 1.78,
+    };
+    let event = EventRecord {
+        id: 1,
+        clip: 1,
+        frame: 50,
+        key: key(Exertion::Back, Strength::B, Direction::Front),
+        force_heading: Vec3::new(0.0, 0.0, -200.0),
+        impulse: 20.0,
+        labelled: true,
+        group: "07_01@0.417".into(),
+        outcome: None,
+        momenta: event_momenta(&body, &window, 50),
+    };
+    let index = Index::build(
+        vec![
+            rec(1, "07_01", base.clone()),
+            rec(2, "07_01_f70_back_b_front", window),
+        ],
+        vec![event],
+    );
+    assert!(index.twins[0].is_some());
+    let handle = Arc::new(IndexHandle::new(index));
+    // Streams `seconds` of the base capture up to 2.2 s in, then pushes.
+    let layered = |seconds: f32, periodic: bool, library: bool| {
+        let mut config = EngineConfig::default();
+        config.predict.periodic_nominal = periodic;
+        config.predict.library_nominal = library;
+        let engine = Engine::new(handle.clone(), config);
+        let mut s = engine.session(&topology, 70.0, 1.78).unwrap();
+        let dt = base.frame_time;
+        let end = (2.2 / dt) as usize;
+        for f in end - (seconds / dt) as usize..=end {
+            s.push_pose(Pose {
+                time: f as f64 * dt as f64,
+                root: base.root_translation[f],
+                rotations: base.frame_rotations(f).to_vec(),
+            })
+            .unwrap();
+        }
+        let r = engine
+            .react(&s, &back_push(Vec3::new(0.0, 0.0, -200.0)))
+            .unwrap();
+        assert_eq!(r.retrieval.event_id, 1);
+        r.retrieval.layered
+    };
+    // Two seconds of a steady walk hold a cycle: the future is the character's own cycle
+    // repeated, and the reaction is layered onto it.
+    assert!(
+        layered(2.0, true, false),
+        "not layered onto the repeated cycle"
+    );
+    // Under a cycle of history: the library's match.
+    assert!(
+        layered(0.6, true, true),
+        "not layered onto the library's match"
+    );
+    // Neither: constant velocities, a guess too poor to layer onto.
+    assert!(
+        !layered(0.6, true, false),
+        "layered onto constant velocities"
+    );
+    assert!(
+        !layered(2.0, false, false),
+        "layered onto constant velocities"
+    );
+}

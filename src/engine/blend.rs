@@ -50,10 +50,11 @@ pub enum Layering {
     Never,
     /// When the character's nominal future is known: a playhead on a stored clip.
     Playhead,
-    /// When the character's nominal future is a capture's: a playhead on a stored clip, or the
-    /// motion library's match for streamed poses ([`crate::engine::library`]).
+    /// When the character's nominal future is captured motion: a playhead on a stored clip, or
+    /// for streamed poses their own last cycle repeated ([`crate::engine::nominal`]) or the
+    /// motion library's match ([`crate::engine::library`]).
     Known,
-    /// Also on an extrapolated future (streamed poses).
+    /// Also on constant velocities (streamed poses with neither).
     Always,
 }
 

@@ -8,10 +8,11 @@
 //! the nominal future's plus the impulse's displacement plus, when the twin is known, the
 //! retrieved reaction's own deviation across its push ([`response::across_deviation`]).
 //!
-//! Layering applies by default ([`blend::Layering::Known`]) when the nominal future is a
-//! capture's: a playhead's frames, or for streamed poses the motion library's match
-//! ([`super::library`]). Streamed poses whose future is their own cycle repeated or constant
-//! velocities (no match: a skeleton kind with no unperturbed capture) get the replaced motion.
+//! Layering applies by default ([`blend::Layering::Known`]) when the nominal future is motion
+//! that was captured: a playhead's frames, or for streamed poses the character's own last cycle
+//! repeated ([`super::nominal`]) or the motion library's match ([`super::library`]). Streamed
+//! poses whose future is constant velocities (no cycle and no match: a skeleton kind with no
+//! unperturbed capture) get the replaced motion.
 //!
 //! The cost: when the pose is blended onto a retrieved clip (no twin, or no layering), its legs
 //! step at the retrieved clip's pace while the root goes
@@ -36,7 +37,10 @@ pub(crate) fn layering(engine: &Engine, cur: &Current) -> bool {
     match engine.config.blend.layer {
         blend::Layering::Never => false,
         blend::Layering::Playhead => cur.known_type.is_some(),
-        blend::Layering::Known => matches!(cur.future, Future::Played | Future::Library),
+        blend::Layering::Known => matches!(
+            cur.future,
+            Future::Played | Future::Library | Future::Periodic
+        ),
         blend::Layering::Always => true,
     }
 }

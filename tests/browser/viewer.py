@@ -150,6 +150,19 @@ def own_capture(page, path, check, shots=None):
     return {"file": os.path.basename(path), "joints": joints, "poses_streamed_1_2s": streamed, **reply}
 
 
+def wait_reply(page, condition, console_errors):
+    """Waits for a push's reply; on a timeout, fails with what the page knew of it (its status
+    line, the reply so far, its errors), not only the condition that did not come true."""
+    try:
+        page.wait_for_function(condition, timeout=REPLY_MS)
+    except Exception as e:  # noqa: BLE001 - re-raised with the page's state
+        state = page.evaluate("""() => { const r = window.recoil.reply; return {
+            status: document.querySelector('#status')?.textContent, errors: window.recoil.errors,
+            reply: r && { id: r.id, predicted: !!r.predicted, retrieval: !!r.retrieval,
+                          continuation: r.continuation.length, total: r.total, done: !!r.done } } }""")
+        raise RuntimeError(f"no reply within {REPLY_MS} ms: {state}, console {console_errors}") from e
+
+
 def run(url, shots, token=None, own_bvh=None):
     from playwright.sync_api import sync_playwright
 
@@ -203,7 +216,7 @@ def run(url, shots, token=None, own_bvh=None):
         check(level.startswith("C"), f"30 N·s shows level {level!r}")
         before = canvas_pixels(page)
         page.click("#push")
-        page.wait_for_function("window.recoil.reply && window.recoil.reply.done", timeout=REPLY_MS)
+        wait_reply(page, "window.recoil.reply && window.recoil.reply.done", console_errors)
         reply = page.evaluate("""() => { const r = window.recoil.reply; return {
             predicted: r.predicted ? r.predicted.poses.length : 0, continuation: r.continuation.length,
             total: r.total, clip: r.retrieval && r.retrieval.clip_name } }""")
