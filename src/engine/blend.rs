@@ -77,14 +77,13 @@ pub fn leg_length(skel: &Skeleton) -> f32 {
         .unwrap_or_else(|| skel.bone_lengths().iter().sum::<f32>() / 4.0)
 }
 
-/// `a.slerp(b, w)`, but between close rotations (|a·b| > 0.99, as a capture's neighbouring
-/// frames are) the normalized lerp, with no trigonometry. The two differ by about
-/// w(1 − w)·θ³/6 for a half-angle θ between `a` and `b`: under 1.2e-4 rad there, and under 5e-7
-/// where a sample falls on a frame (`w` within 1e-3 of 0 or 1), as resampling at a clip's own
-/// rate does (up to rounding) on every frame.
+/// `a.slerp(b, w)`, but where a sample falls on a frame (`w` within 1e-3 of 0 or 1) between
+/// close rotations (|a·b| > 0.99) the normalized lerp, with no trigonometry: resampling at a
+/// clip's own rate lands there (up to rounding) on every frame. The two differ by about
+/// w(1 − w)·θ³/6 for a half-angle θ between `a` and `b`: under 5e-7 within those bounds.
 #[inline]
 pub fn slerp_near_frames(a: Quat, b: Quat, w: f32) -> Quat {
-    if a.dot(b).abs() > 0.99 {
+    if !(1e-3..=1.0 - 1e-3).contains(&w) && a.dot(b).abs() > 0.99 {
         a.lerp(b, w)
     } else {
         a.slerp(b, w)
@@ -307,23 +306,7 @@ mod tests {
             }
         }
         assert!(worst < 5e-7, "worst difference {worst}");
-        // Between frames, within the bound of the doc comment.
-        let mut between = 0.0f32;
-        for i in 0..=40 {
-            let a = Quat::from_rotation_x(i as f32 * 0.1);
-            let b = Quat::from_axis_angle(Vec3::new(1.0, 1.0, 0.0).normalize(), 0.28) * a;
-            for k in 1..20 {
-                let w = k as f32 / 20.0;
-                let (fast, exact) = (slerp_near_frames(a, b, w), a.slerp(b, w));
-                // Chord length: twice the rotation angle's difference (half-angle) for small ones.
-                between = between.max((fast - exact).length().min((fast + exact).length()) * 2.0);
-            }
-        }
-        assert!(
-            between < 1.2e-4,
-            "worst difference between frames {between} rad"
-        );
-        // Farther apart it is the slerp itself.
+        // Elsewhere it is the slerp itself.
         let (a, b) = (Quat::IDENTITY, Quat::from_rotation_y(0.3));
         assert_eq!(slerp_near_frames(a, b, 0.5), a.slerp(b, 0.5));
     }
