@@ -46,8 +46,9 @@ pub enum Method {
     Chain,
     /// The chain prediction, eq. 8 plus the pose term, over the subset and its neighbouring
     /// strength levels ([`crate::engine::RetrievalConfig::default`]), blended as the engine's
-    /// configuration says: by default the reaction layered onto the nominal future from the
-    /// motion library ([`crate::engine::Layering::Known`]).
+    /// configuration says: by default the reaction layered onto the nominal future, which for
+    /// the evaluation's short histories is nearly always the motion library's match (a history
+    /// holding a whole cycle gets that cycle repeated; [`crate::engine::Layering::Known`]).
     Ours,
     /// [`Method::Ours`] retrieving from every skeleton kind of the database, not only the
     /// query's ([`crate::engine::RetrievalConfig::pool_kinds`]).
