@@ -5,7 +5,7 @@ use std::sync::Arc;
 
 use glam::Vec3;
 use recoil::engine::index::{ClipRecord, EventRecord, Index, IndexHandle, event_momenta};
-use recoil::engine::{Engine, EngineConfig, EngineError, ForceFrame, Perturbation, Pose};
+use recoil::engine::{Engine, EngineConfig, EngineError, ForceFrame, Perturbation, Pose, Session};
 use recoil::labels::{Direction, Exertion, MotionType, Strength, SubsetKey};
 use recoil::mocap::kinematics::quat_angle;
 use recoil::mocap::{Clip, LoadOptions, Scale, bvh};
@@ -43,7 +43,6 @@ fn engine() -> (Engine, String) {
     let mut events = Vec::new();
     for (i, n) in names.iter().enumerate() {
         let clip = load(n);
-        let topology = clip.skeleton.topology_id();
         let body = BodyModel::default_for(&clip.skeleton);
         for (k, frame) in [40usize, 90, 120].into_iter().enumerate() {
             let exertion = if i == 2 && k == 2 {
@@ -64,15 +63,7 @@ fn engine() -> (Engine, String) {
                 momenta: event_momenta(&body, &clip, frame),
             });
         }
-        clips.push(ClipRecord {
-            id: i as i64 + 1,
-            name: n.to_string(),
-            topology,
-            motion: MotionType::Walk,
-            clip: Arc::new(clip),
-            mass: 70.0,
-            height: 1.78,
-        });
+        clips.push(walk_record(i as i64 + 1, n, clip));
     }
     let topology = clips[0].topology.clone();
     let index = Index::build(clips, events);
@@ -89,6 +80,48 @@ fn back_push(force: Vec3) -> Perturbation {
         frame: ForceFrame::Heading,
         duration: 0.1,
         intended_path: Vec::new(),
+    }
+}
+
+/// A CMU walk as a clip record of a test index.
+fn walk_record(id: i64, name: &str, clip: Clip) -> ClipRecord {
+    ClipRecord {
+        id,
+        name: name.into(),
+        topology: clip.skeleton.topology_id(),
+        motion: MotionType::Walk,
+        clip: Arc::new(clip),
+        mass: 70.0,
+        height: 1.78,
+    }
+}
+
+/// A labelled back push from the front (strength B) at frame 50 of `window`, the index's clip
+/// `clip` (also the event's id), simulated on the base capture that `group` names.
+fn window_event(clip: usize, window: &Clip, group: &str) -> EventRecord {
+    EventRecord {
+        id: clip as i64,
+        clip,
+        frame: 50,
+        key: key(Exertion::Back, Strength::B, Direction::Front),
+        force_heading: Vec3::new(0.0, 0.0, -200.0),
+        impulse: 20.0,
+        labelled: true,
+        group: group.into(),
+        outcome: None,
+        momenta: event_momenta(&BodyModel::default_for(&window.skeleton), window, 50),
+    }
+}
+
+/// Streams `clip`'s frames `frames` into `s` at the clip's own times.
+fn stream(s: &mut Session, clip: &Clip, frames: impl Iterator<Item = usize>) {
+    for f in frames {
+        s.push_pose(Pose {
+            time: f as f64 * clip.frame_time as f64,
+            root: clip.root_translation[f],
+            rotations: clip.frame_rotations(f).to_vec(),
+        })
+        .unwrap();
     }
 }
 
@@ -157,14 +190,7 @@ fn streamed_poses_work_like_a_playhead() {
     let (engine, topo) = engine();
     let clip = engine.index.load().clips[1].clip.clone();
     let mut s = engine.session(&topo, 70.0, 1.78).unwrap();
-    for f in 0..60 {
-        s.push_pose(Pose {
-            time: f as f64 * clip.frame_time as f64,
-            root: clip.root_translation[f],
-            rotations: clip.frame_rotations(f).to_vec(),
-        })
-        .unwrap();
-    }
+    stream(&mut s, &clip, 0..60);
     let r = engine
         .react(&s, &back_push(Vec3::new(0.0, 0.0, -200.0)))
         .unwrap();
@@ -356,40 +382,16 @@ fn layering_adds_only_the_reaction_to_the_characters_motion() {
 fn a_simulated_window_finds_its_base_capture_as_twin() {
     let base = load("cmu/walk/07_01.bvh");
     let window = base.slice(20, 200);
-    let topology = base.skeleton.topology_id();
-    let body = BodyModel::default_for(&base.skeleton);
-    let rec = |id: i64, name: &str, clip: Clip| ClipRecord {
-        id,
-        name: name.into(),
-        topology: topology.clone(),
-        motion: MotionType::Walk,
-        clip: Arc::new(clip),
-        mass: 70.0,
-        height: 1.78,
-    };
-    let momenta = event_momenta(&body, &window, 50);
-    let event = |clip: usize, frame: usize, group: &str| EventRecord {
-        id: clip as i64,
-        clip,
-        frame,
-        key: key(Exertion::Back, Strength::B, Direction::Front),
-        force_heading: Vec3::new(0.0, 0.0, -200.0),
-        impulse: 20.0,
-        labelled: true,
-        group: group.into(),
-        outcome: None,
-        momenta: momenta.clone(),
-    };
     let index = Index::build(
         vec![
-            rec(1, "07_01", base.clone()),
-            rec(2, "07_01_f70_back_b_front", window.clone()),
-            rec(3, "07_02_f70_back_b_front", window),
+            walk_record(1, "07_01", base.clone()),
+            walk_record(2, "07_01_f70_back_b_front", window.clone()),
+            walk_record(3, "07_02_f70_back_b_front", window.clone()),
         ],
         vec![
-            event(1, 50, "07_01@0.417"),
+            window_event(1, &window, "07_01@0.417"),
             // Its base is not in the index: no twin.
-            event(2, 50, "07_02@0.417"),
+            window_event(2, &window, "07_02@0.417"),
         ],
     );
     assert_eq!(index.twins, vec![Some((0, 70)), None]);
@@ -432,32 +434,11 @@ fn streamed_poses_layer_onto_captured_futures_only() {
     let base = load("cmu/walk/07_01.bvh");
     let window = base.slice(20, 200);
     let topology = base.skeleton.topology_id();
-    let body = BodyModel::default_for(&base.skeleton);
-    let rec = |id: i64, name: &str, clip: Clip| ClipRecord {
-        id,
-        name: name.into(),
-        topology: topology.clone(),
-        motion: MotionType::Walk,
-        clip: Arc::new(clip),
-        mass: 70.0,
-        height: 1.78,
-    };
-    let event = EventRecord {
-        id: 1,
-        clip: 1,
-        frame: 50,
-        key: key(Exertion::Back, Strength::B, Direction::Front),
-        force_heading: Vec3::new(0.0, 0.0, -200.0),
-        impulse: 20.0,
-        labelled: true,
-        group: "07_01@0.417".into(),
-        outcome: None,
-        momenta: event_momenta(&body, &window, 50),
-    };
+    let event = window_event(1, &window, "07_01@0.417");
     let index = Index::build(
         vec![
-            rec(1, "07_01", base.clone()),
-            rec(2, "07_01_f70_back_b_front", window),
+            walk_record(1, "07_01", base.clone()),
+            walk_record(2, "07_01_f70_back_b_front", window),
         ],
         vec![event],
     );
@@ -472,14 +453,7 @@ fn streamed_poses_layer_onto_captured_futures_only() {
         let mut s = engine.session(&topology, 70.0, 1.78).unwrap();
         let dt = base.frame_time;
         let end = (2.2 / dt) as usize;
-        for f in end - (seconds / dt) as usize..=end {
-            s.push_pose(Pose {
-                time: f as f64 * dt as f64,
-                root: base.root_translation[f],
-                rotations: base.frame_rotations(f).to_vec(),
-            })
-            .unwrap();
-        }
+        stream(&mut s, &base, end - (seconds / dt) as usize..=end);
         let r = engine
             .react(&s, &back_push(Vec3::new(0.0, 0.0, -200.0)))
             .unwrap();
