@@ -219,7 +219,7 @@ fn by_session(engine: &Engine, groups: &[(&str, &Vec<Session>)]) {
         }
         let mut rows = Vec::new();
         for (k, s) in sess.iter().enumerate() {
-            let (mut cpu, mut st) = (0u64, [0u64; 5]);
+            let (mut cpu, mut st) = (0u64, [0u64; 6]);
             let mut fps = 0.0;
             for i in 0..48 {
                 let t = thread_cpu_ns();
@@ -227,6 +227,7 @@ fn by_session(engine: &Engine, groups: &[(&str, &Vec<Session>)]) {
                 cpu += thread_cpu_ns() - t;
                 let tm = &r.timings;
                 for (a, b) in st.iter_mut().zip([
+                    tm.motion_us,
                     tm.classify_us,
                     tm.predict_us,
                     tm.locate_us,
@@ -240,7 +241,9 @@ fn by_session(engine: &Engine, groups: &[(&str, &Vec<Session>)]) {
             rows.push((cpu / 48, k, s.skeleton.len(), fps, st.map(|v| v / 48)));
         }
         rows.sort_by_key(|r| std::cmp::Reverse(r.0));
-        println!("{name}: session joints fps cpu_us | classify predict locate retrieve blend (us)");
+        println!(
+            "{name}: session joints fps cpu_us | motion classify predict locate retrieve blend (us)"
+        );
         for (cpu, k, j, fps, st) in rows.iter().take(12) {
             println!(
                 "  {k:4} {j:3} {fps:5.0} {:7.1} | {:?}",

@@ -346,6 +346,15 @@ pub fn classify_frames(clip: &Clip, frames: std::ops::Range<usize>) -> MotionTyp
     classify_features(&super::window::window_features_in(clip, frames))
 }
 
+/// [`classify_frames`] with the skeleton's [`super::window::WindowBody`] already solved.
+pub fn classify_frames_with(
+    body: &super::window::WindowBody,
+    clip: &Clip,
+    frames: std::ops::Range<usize>,
+) -> MotionType {
+    classify_features(&super::window::window_features_with(body, clip, frames))
+}
+
 /// Per-window classification of a clip: (start frame, features, type) for windows of
 /// [`WINDOW_S`] every [`HOP_S`]; a clip shorter than a window is one window.
 pub fn window_votes(clip: &Clip) -> Vec<(usize, MotionFeatures, MotionType)> {

@@ -3,7 +3,10 @@
 //!
 //! Only what [`super::motion::classify_features`] decides on is computed: forward kinematics of
 //! the pelvis and the legs only (not the arms nor the heading), and the skeleton's roles and leg
-//! length solved once per skeleton (a small per-thread cache keyed by the skeleton's `Arc`).
+//! length solved once per skeleton: by the caller, who keeps a [`WindowBody`]
+//! ([`window_features_with`]; the engine's per-session rig does), or else in a small per-thread
+//! cache keyed by the skeleton's `Arc` (which misses when more skeletons than it holds take
+//! turns, as thousands of sessions' scaled copies do).
 //! The decision features equal those of [`super::motion::features`]; arm swing and root bob,
 //! which do not decide, are NaN.
 
@@ -18,8 +21,10 @@ use super::signal::quantile;
 use crate::mocap::names::{Role, Side};
 use crate::mocap::{Clip, Skeleton, kinematics, roles};
 
-/// What the online classifier needs of a skeleton.
-struct Body {
+/// What the online classifier needs of a skeleton, solved once per skeleton
+/// ([`WindowBody::of`]: the joint roles, a few tens of µs).
+#[derive(Clone, Debug, PartialEq)]
+pub struct WindowBody {
     pelvis: usize,
     /// Leg length (m) of the solved roles; `None` when no leg is found.
     leg: Option<f32>,
@@ -31,8 +36,8 @@ struct Body {
     feet: [Vec<(usize, Vec3)>; 2],
 }
 
-impl Body {
-    fn of(skel: &Skeleton) -> Self {
+impl WindowBody {
+    pub fn of(skel: &Skeleton) -> Self {
         let map = roles::solve(skel);
         let side = |s: Side| -> Vec<(usize, Vec3)> {
             let js = (0..skel.len()).filter(|&j| {
@@ -46,7 +51,7 @@ impl Body {
         };
         let feet = [side(Side::Left), side(Side::Right)];
         let needed = feet.iter().flatten().map(|&(j, _)| j).chain([map.pelvis]);
-        Body {
+        WindowBody {
             pelvis: map.pelvis,
             leg: map.leg_length(skel),
             joints: kinematics::with_ancestors(skel, needed),
@@ -58,19 +63,19 @@ impl Body {
 thread_local! {
     /// The bodies of the skeletons seen last on this thread (a `Weak` keeps the address from
     /// being reused by another skeleton while the entry lives).
-    static BODIES: RefCell<Vec<(Weak<Skeleton>, Arc<Body>)>> = const { RefCell::new(Vec::new()) };
+    static BODIES: RefCell<Vec<(Weak<Skeleton>, Arc<WindowBody>)>> = const { RefCell::new(Vec::new()) };
 }
 
 /// Skeletons remembered per thread.
 const CACHED: usize = 8;
 
-fn body(skel: &Arc<Skeleton>) -> Arc<Body> {
+fn body(skel: &Arc<Skeleton>) -> Arc<WindowBody> {
     BODIES.with(|cache| {
         let mut cache = cache.borrow_mut();
         if let Some((_, b)) = cache.iter().find(|(w, _)| w.as_ptr() == Arc::as_ptr(skel)) {
             return b.clone();
         }
-        let b = Arc::new(Body::of(skel));
+        let b = Arc::new(WindowBody::of(skel));
         cache.retain(|(w, _)| w.strong_count() > 0);
         if cache.len() >= CACHED {
             cache.remove(0);
@@ -81,7 +86,7 @@ fn body(skel: &Arc<Skeleton>) -> Arc<Body> {
 }
 
 /// Pelvis positions and each foot's lowest point (m) per frame, from the needed joints only.
-fn track(clip: &Clip, frames: Range<usize>, body: &Body) -> (Vec<Vec3>, [Vec<f32>; 2]) {
+fn track(clip: &Clip, frames: Range<usize>, body: &WindowBody) -> (Vec<Vec3>, [Vec<f32>; 2]) {
     let n = clip.joints();
     let (mut pos, mut rot) = (vec![Vec3::ZERO; n], vec![Quat::IDENTITY; n]);
     let mut pelvis = Vec::with_capacity(frames.len());
@@ -109,8 +114,17 @@ pub fn window_features(window: &Clip) -> MotionFeatures {
 
 /// [`window_features`] of frames `frames` of `clip`, read in place.
 pub fn window_features_in(clip: &Clip, frames: Range<usize>) -> MotionFeatures {
-    let body = body(&clip.skeleton);
-    let (pelvis, feet) = track(clip, frames, &body);
+    window_features_with(&body(&clip.skeleton), clip, frames)
+}
+
+/// [`window_features_in`] with the skeleton's [`WindowBody`] already solved (it must be of
+/// `clip`'s skeleton, or a copy of it scaled).
+pub fn window_features_with(
+    body: &WindowBody,
+    clip: &Clip,
+    frames: Range<usize>,
+) -> MotionFeatures {
+    let (pelvis, feet) = track(clip, frames, body);
     let root_y: Vec<f32> = pelvis.iter().map(|p| p.y).collect();
     let leg = body
         .leg

@@ -317,7 +317,7 @@ fn summary(
         "continuation_frames": r.continuation.len(), "reply_frame_time_s": r.frame_time,
         "retrieved": { "clip_id": q.clip_id, "clip": q.clip_name, "event_id": q.db_event_id, "score": q.score, "cost": q.cost,
             "fallback": q.fallback, "layered": q.layered, "subset": q.subset.map(key_json), "requested": q.requested.map(key_json),
-            "timings_us": q.timings.map(|t| serde_json::json!({ "predict": t.predict_us, "locate": t.locate_us,
+            "timings_us": q.timings.map(|t| serde_json::json!({ "motion": t.motion_us, "classify": t.classify_us, "predict": t.predict_us, "locate": t.locate_us,
                 "retrieve": t.retrieve_us, "blend": t.blend_us, "total": t.total_us })) },
         "latency_ms": { "predicted": t_pred.map(|d| d.as_secs_f64() * 1e3), "first_continuation": t_cont.map(|d| d.as_secs_f64() * 1e3) },
         "first_frame_offset_m": jump, "bvh": args.out, "bvh_frames": frames,

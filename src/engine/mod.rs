@@ -147,6 +147,9 @@ pub struct Perturbation {
 /// Microseconds spent per stage.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct StageTimings {
+    /// The character's motion around the push: the history and its nominal future (for
+    /// streamed poses the cycle, library match or extrapolation of [`nominal`]).
+    pub motion_us: u64,
     pub classify_us: u64,
     pub predict_us: u64,
     pub locate_us: u64,

@@ -265,7 +265,11 @@ pub(crate) fn classify(
     if (cur.p - cur.start) as f32 * cur.motion.frame_time < 0.5 {
         return engine.config.default_motion;
     }
-    crate::analysis::motion::classify_frames(&cur.motion, cur.start..cur.p + 1)
+    crate::analysis::motion::classify_frames_with(
+        &cur.rig.window,
+        &cur.motion,
+        cur.start..cur.p + 1,
+    )
 }
 
 /// The motion type most of the `k` database events nearest in pose features `q`
@@ -308,6 +312,7 @@ pub fn react(
     validate_perturbation(push, session.body.total_mass)?;
     let index = engine.index.load();
     let mut timings = StageTimings::default();
+    let t = Instant::now();
     let no_clip_excluded = |_: usize| false;
     let mut cur = current_motion(
         engine,
@@ -321,6 +326,7 @@ pub fn react(
         let p = cur.p;
         nominal::follow_path(cur.motion.to_mut(), p, &push.intended_path);
     }
+    timings.motion_us = micros(t);
     let no_exclusion = |_: usize| false;
     let exclude = opts.exclude.unwrap_or(&no_exclusion);
     let t = Instant::now();

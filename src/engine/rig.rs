@@ -1,11 +1,12 @@
 //! What the engine reads off a skeleton on every push, solved once per skeleton: the heading
-//! rule, the leg length (the body-size measure of blending), the joints of the pose features and
-//! the joint of every exertion point.
+//! rule, the leg length (the body-size measure of blending), the joints of the pose features,
+//! the joint of every exertion point and what the online motion type reads.
 //!
 //! All of them come from the joint roles ([`crate::mocap::names::roles`]), whose solver walks
 //! the hierarchy and matches names: a few tens of microseconds a call, which a push used to pay
 //! a dozen times over. A session keeps the rig of its skeleton, the index one per clip.
 
+use crate::analysis::window::WindowBody;
 use crate::labels::Exertion;
 use crate::mocap::Skeleton;
 use crate::mocap::kinematics::HeadingRule;
@@ -24,6 +25,8 @@ pub struct Rig {
     pub feature_joints: Vec<usize>,
     /// [`Exertion::joint`] of every exertion point, in [`Exertion::ALL`] order.
     exertion_joints: Vec<Option<usize>>,
+    /// What the online motion type reads ([`crate::analysis::window::WindowBody`]).
+    pub window: WindowBody,
 }
 
 impl Rig {
@@ -35,6 +38,7 @@ impl Rig {
             leg_length: super::blend::leg_length(skel),
             feature_joints: feature_joints(&roles),
             exertion_joints: Exertion::ALL.iter().map(|e| e.joint(skel)).collect(),
+            window: WindowBody::of(skel),
         }
     }
 

@@ -316,6 +316,7 @@ pub fn pb_retrieval(
             })
             .collect(),
         timings: Some(pb::StageTimings {
+            motion_us: t.motion_us as u32,
             classify_us: t.classify_us as u32,
             predict_us: t.predict_us as u32,
             locate_us: t.locate_us as u32,

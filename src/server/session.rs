@@ -574,6 +574,7 @@ impl Driver {
     fn answer(&self, j: Job, r: Reaction) -> Result<Outgoing, Status> {
         let t = &r.timings;
         for (stage, us) in [
+            ("motion", t.motion_us),
             ("classify", t.classify_us),
             ("predict", t.predict_us),
             ("locate", t.locate_us),

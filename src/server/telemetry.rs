@@ -2,7 +2,7 @@
 //!
 //! Names: `recoil_sessions_active` (gauge), `recoil_sessions_total`, `recoil_events_total`,
 //! `recoil_poses_total`, `recoil_errors_total{code}` (counters), `recoil_stage_seconds{stage}`
-//! (histogram: predict, locate, retrieve, blend, engine) and `recoil_reaction_seconds`
+//! (histogram: motion, classify, predict, locate, retrieve, blend, engine) and `recoil_reaction_seconds`
 //! (perturbation received → first continuation frame sent). Overload: `recoil_pushes_shed_total`,
 //! `recoil_clients_cut_total`, `recoil_pushes_in_flight` (gauge), `recoil_connections_aged_total`.
 //! The database: `recoil_snapshot_info{sha256}` (1 for the one served) and

@@ -262,7 +262,7 @@ function showRetrieval(r) {
   $('r-score').textContent = `S = ${r.score?.toFixed(3)}, cost ${(r.cost ?? 0).toFixed(3)}`;
   $('r-flags').textContent = [r.fallback ? 'fallback' : null, r.layered ? 'layered' : 'blended'].filter(Boolean).join(', ');
   const t = r.timings ?? {};
-  $('r-timings').textContent = `classify ${t.classify_us ?? 0} · predict ${t.predict_us ?? 0} · locate ${t.locate_us ?? 0} · ` +
+  $('r-timings').textContent = `motion ${t.motion_us ?? 0} · classify ${t.classify_us ?? 0} · predict ${t.predict_us ?? 0} · locate ${t.locate_us ?? 0} · ` +
     `retrieve ${t.retrieve_us ?? 0} · blend ${t.blend_us ?? 0} · total ${t.total_us ?? 0} µs`;
 }
 

@@ -13,6 +13,7 @@ const SUBSET = {
 const TIMINGS = {
   1: ['predict_us', 'varint'], 2: ['locate_us', 'varint'], 3: ['retrieve_us', 'varint'],
   4: ['blend_us', 'varint'], 5: ['total_us', 'varint'], 6: ['classify_us', 'varint'],
+  7: ['motion_us', 'varint'],
 };
 const CANDIDATE = {
   1: ['clip_id', 'varint'], 2: ['db_event_id', 'varint'], 3: ['score', 'float'], 4: ['cost', 'float'],

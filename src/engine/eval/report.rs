@@ -166,8 +166,9 @@ pub fn to_markdown(report: &EvalReport, dataset: &str) -> String {
         let g = |h: fn(&Outcome) -> u64| mean(&os.iter().map(|o| h(o) as f32).collect::<Vec<_>>());
         let _ = writeln!(
             s,
-            "- {}: classify {:.0}, predict {:.0}, locate {:.0}, retrieve {:.0}, blend {:.0}",
+            "- {}: motion {:.0}, classify {:.0}, predict {:.0}, locate {:.0}, retrieve {:.0}, blend {:.0}",
             m.name(),
+            g(|o| o.timings.motion_us),
             g(|o| o.timings.classify_us),
             g(|o| o.timings.predict_us),
             g(|o| o.timings.locate_us),
