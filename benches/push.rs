@@ -9,6 +9,9 @@
 //! - `push: streamed poses, 100x database` — the same on the database with every event
 //!   replicated 100 times (35,200 events).
 //!
+//! `RECOIL_PUSH_COUNT=N` makes N streamed pushes and stops, for instruction counts:
+//! `valgrind --tool=callgrind --collect-atstart=no --toggle-collect='recoil::engine::react::react'`.
+//!
 //! The index is the database of `RECOIL_BENCH_DB` (the sample database of
 //! `recoil db build-sample`); without it the bench does nothing. Besides criterion's means,
 //! prints p50/p99 (HDR histogram, bounded iterations).
@@ -101,6 +104,16 @@ fn bench(c: &mut Criterion) {
         playhead.len(),
         streamed.len()
     );
+    // `RECOIL_PUSH_COUNT=N`: N pushes on the streamed sessions, round robin, and nothing else:
+    // for counting instructions (`valgrind --tool=callgrind`), which unlike times do not move
+    // with the host's load, so two builds compare in one run each.
+    if let Some(n) = std::env::var("RECOIL_PUSH_COUNT").ok().and_then(|n| n.parse().ok()) {
+        for i in 0..n {
+            black_box(engine.react(&streamed[i % streamed.len()], &common::push(i)).unwrap());
+        }
+        println!("push: {n} pushes on the streamed sessions");
+        return;
+    }
     // The same streamed sessions on the 100× database (every event replicated 100 times).
     let big = Engine::new(
         Arc::new(IndexHandle::new(common::replicate(
@@ -136,12 +149,30 @@ fn bench(c: &mut Criterion) {
         return;
     }
     let profiling = std::env::args().any(|a| a.starts_with("--profile-time"));
+    // criterion's name filter, for the percentiles too: a substring, or with a trailing `$`
+    // the whole name.
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let filter = args
+        .iter()
+        .enumerate()
+        .find(|(i, a)| !a.starts_with('-') && (*i == 0 || args[i - 1] != "--profile-time"))
+        .map(|(_, a)| a.clone());
+    let wanted = |name: &str| match filter.as_deref() {
+        None => true,
+        Some(f) => match f.strip_suffix('$') {
+            Some(whole) => name == whole,
+            None => name.contains(f),
+        },
+    };
     for (name, engine, sess) in [
         ("push: playhead", &engine, &playhead),
         ("push: playhead, replies at 30 Hz", &engine, &playhead30),
         ("push: streamed poses", &engine, &streamed),
         ("push: streamed poses, 100x database", &big, &streamed_big),
     ] {
+        if !wanted(name) {
+            continue;
+        }
         c.bench_function(name, |b| {
             let mut i = 0;
             b.iter(|| {

@@ -90,8 +90,14 @@ pub fn slerp_near_frames(a: Quat, b: Quat, w: f32) -> Quat {
     }
 }
 
+/// A sample this close to a frame (interpolation weight within it of 0 or 1) takes the frame's
+/// rotations as they are: a rotation then moves by at most this fraction of one frame's step
+/// (at 120 frames/s, 1e-5 of a few hundredths of a radian). Resampling at a divisor of a clip's
+/// rate lands there on every frame, up to the rounding of the sample times.
+const ON_FRAME: f32 = 1e-5;
+
 /// Samples a clip at `n` times `t0 + k·dt` (s), slerping between frames; past the end the last
-/// frame is held.
+/// frame is held. Samples on a frame ([`ON_FRAME`]) copy it.
 pub fn resample_clip(clip: &Clip, t0: f32, dt: f32, n: usize) -> Clip {
     let j = clip.joints();
     let last = clip.frames() - 1;
@@ -109,8 +115,14 @@ pub fn resample_clip(clip: &Clip, t0: f32, dt: f32, n: usize) -> Clip {
         out.root_translation
             .push(clip.root_translation[f0].lerp(clip.root_translation[f1], w));
         let (a, b) = (clip.frame_rotations(f0), clip.frame_rotations(f1));
-        for i in 0..j {
-            out.rotations.push(slerp_near_frames(a[i], b[i], w));
+        if w <= ON_FRAME {
+            out.rotations.extend_from_slice(a);
+        } else if w >= 1.0 - ON_FRAME {
+            out.rotations.extend_from_slice(b);
+        } else {
+            for i in 0..j {
+                out.rotations.push(slerp_near_frames(a[i], b[i], w));
+            }
         }
     }
     out
