@@ -100,7 +100,6 @@ const ON_FRAME: f32 = 1e-5;
 /// frame is held. Samples on a frame ([`ON_FRAME`]) copy it.
 pub fn resample_clip(clip: &Clip, t0: f32, dt: f32, n: usize) -> Clip {
     let j = clip.joints();
-    let last = clip.frames() - 1;
     let mut out = Clip {
         skeleton: clip.skeleton.clone(),
         frame_time: dt,
@@ -108,24 +107,62 @@ pub fn resample_clip(clip: &Clip, t0: f32, dt: f32, n: usize) -> Clip {
         rotations: Vec::with_capacity(n * j),
         translations: None,
     };
+    let mut scratch = Vec::new();
     for k in 0..n {
-        let x = ((t0 + k as f32 * dt) / clip.frame_time).clamp(0.0, last as f32);
-        let (f0, w) = (x.floor() as usize, x.fract());
-        let f1 = (f0 + 1).min(last);
-        out.root_translation
-            .push(clip.root_translation[f0].lerp(clip.root_translation[f1], w));
-        let (a, b) = (clip.frame_rotations(f0), clip.frame_rotations(f1));
-        if w <= ON_FRAME {
-            out.rotations.extend_from_slice(a);
-        } else if w >= 1.0 - ON_FRAME {
-            out.rotations.extend_from_slice(b);
-        } else {
-            for i in 0..j {
-                out.rotations.push(slerp_near_frames(a[i], b[i], w));
-            }
-        }
+        let s = Sample::of(clip, t0 + k as f32 * dt);
+        out.root_translation.push(s.root(clip));
+        out.rotations
+            .extend_from_slice(s.rotations(clip, &mut scratch));
     }
     out
+}
+
+/// Where [`resample_clip`] samples a clip at one time: between frames `f0` and `f1`, at weight
+/// `w` from `f0`.
+struct Sample {
+    f0: usize,
+    f1: usize,
+    w: f32,
+}
+
+impl Sample {
+    /// The sample at `t` seconds (clamped to the clip).
+    #[inline]
+    fn of(clip: &Clip, t: f32) -> Self {
+        let last = clip.frames() - 1;
+        let x = (t / clip.frame_time).clamp(0.0, last as f32);
+        let (f0, w) = (x.floor() as usize, x.fract());
+        Self {
+            f0,
+            f1: (f0 + 1).min(last),
+            w,
+        }
+    }
+
+    #[inline]
+    fn root(&self, clip: &Clip) -> Vec3 {
+        clip.root_translation[self.f0].lerp(clip.root_translation[self.f1], self.w)
+    }
+
+    /// The local rotations: a frame's own on a frame ([`ON_FRAME`]), else interpolated into
+    /// `scratch`.
+    #[inline]
+    fn rotations<'a>(&self, clip: &'a Clip, scratch: &'a mut Vec<Quat>) -> &'a [Quat] {
+        let (a, b) = (clip.frame_rotations(self.f0), clip.frame_rotations(self.f1));
+        if self.w <= ON_FRAME {
+            a
+        } else if self.w >= 1.0 - ON_FRAME {
+            b
+        } else {
+            scratch.clear();
+            scratch.extend(
+                a.iter()
+                    .zip(b)
+                    .map(|(a, b)| slerp_near_frames(*a, *b, self.w)),
+            );
+            scratch
+        }
+    }
 }
 
 /// Moves, turns and scales `target` so that its frame 0 stands where `character` (a pose's
@@ -270,6 +307,59 @@ pub fn layer(nominal: &Clip, pushed: &Clip, twin: &Clip, turn: Quat, scale: f32)
     layer_onto(nominal.clone(), pushed, twin, turn, scale)
 }
 
+/// [`layer`] of `pushed` and `twin` resampled ([`resample_clip`] at the character's frame time,
+/// `n` frames from `t_pushed` and `t_twin` seconds) onto `nominal`'s frames from `p` on, read
+/// in place: the same values, without making the three clips.
+#[allow(clippy::too_many_arguments)]
+pub fn layer_sampled(
+    nominal: &Clip,
+    p: usize,
+    (pushed, t_pushed): (&Clip, f32),
+    (twin, t_twin): (&Clip, f32),
+    n: usize,
+    turn: Quat,
+    scale: f32,
+) -> Clip {
+    let (j, dt) = (nominal.joints(), nominal.frame_time);
+    let n = n.min(nominal.frames().saturating_sub(p));
+    let mut out = Clip {
+        skeleton: nominal.skeleton.clone(),
+        frame_time: dt,
+        root_translation: Vec::with_capacity(n),
+        rotations: Vec::with_capacity(n * j),
+        translations: nominal
+            .translations
+            .as_ref()
+            .map(|t| t[p * j..(p + n) * j].to_vec()),
+    };
+    let (mut s_pushed, mut s_twin) = (Vec::new(), Vec::new());
+    for k in 0..n {
+        let at = k as f32 * dt;
+        let (a, b) = (
+            Sample::of(pushed, t_pushed + at),
+            Sample::of(twin, t_twin + at),
+        );
+        let d = a.root(pushed) - b.root(twin);
+        out.root_translation
+            .push(nominal.root_translation[p + k] + turn * (d * scale));
+        let (ra, rb) = (
+            a.rotations(pushed, &mut s_pushed),
+            b.rotations(twin, &mut s_twin),
+        );
+        let now = nominal.frame_rotations(p + k);
+        out.rotations.extend((0..j).map(|i| {
+            let delta = ra[i] * rb[i].inverse();
+            let delta = if i == 0 {
+                turn * delta * turn.inverse()
+            } else {
+                delta
+            };
+            (delta * now[i]).normalize()
+        }));
+    }
+    out
+}
+
 /// [`layer`] in place on an owned `nominal`.
 pub fn layer_onto(nominal: Clip, pushed: &Clip, twin: &Clip, turn: Quat, scale: f32) -> Clip {
     let mut out = nominal;
@@ -300,6 +390,57 @@ pub fn layer_onto(nominal: Clip, pushed: &Clip, twin: &Clip, turn: Quat, scale: 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A two-joint clip of `frames` frames at `fps`, turning by `rate` (rad per frame).
+    fn swinging(frames: usize, fps: f32, rate: f32) -> Clip {
+        let skel = crate::mocap::Skeleton {
+            names: vec!["hip".into(), "leg".into()],
+            parents: vec![None, Some(0)],
+            offsets: vec![Vec3::ZERO, Vec3::new(0.0, -0.9, 0.0)],
+            end_sites: vec![],
+            channels: vec![vec![], vec![]],
+            reference: None,
+        };
+        Clip {
+            skeleton: std::sync::Arc::new(skel),
+            frame_time: 1.0 / fps,
+            root_translation: (0..frames)
+                .map(|f| Vec3::new(0.01 * f as f32, 1.0, 0.02 * f as f32))
+                .collect(),
+            rotations: (0..frames)
+                .flat_map(|f| {
+                    let a = rate * f as f32;
+                    [Quat::from_rotation_y(0.5 * a), Quat::from_rotation_x((3.0 * a).sin())]
+                })
+                .collect(),
+            translations: None,
+        }
+    }
+
+    #[test]
+    fn layering_samples_in_place_as_the_resampled_clips_would() {
+        // A 30 Hz character; the event at 120 Hz (on frames, and between them), past its end.
+        let nominal = swinging(90, 30.0, 0.05);
+        let (pushed, twin) = (swinging(200, 120.0, 0.013), swinging(240, 120.0, 0.011));
+        let turn = Quat::from_rotation_y(0.7);
+        for (tp, tt) in [(0.5, 0.75), (0.504, 0.7513), (1.2, 1.9)] {
+            let (p, n) = (20, 61);
+            let dt = nominal.frame_time;
+            let expected = layer(
+                &nominal.slice(p, p + n),
+                &resample_clip(&pushed, tp, dt, n),
+                &resample_clip(&twin, tt, dt, n),
+                turn,
+                1.3,
+            );
+            let got = layer_sampled(&nominal, p, (&pushed, tp), (&twin, tt), n, turn, 1.3);
+            assert_eq!(got.root_translation, expected.root_translation, "from {tp} s");
+            assert_eq!(got.rotations, expected.rotations, "from {tp} s");
+            // Near the end of the character's own frames, fewer come back.
+            let short = layer_sampled(&nominal, 60, (&pushed, tp), (&twin, tt), n, turn, 1.3);
+            assert_eq!(short.frames(), 30);
+        }
+    }
 
     #[test]
     fn next_to_a_frame_the_lerp_is_the_slerp_within_5e_7() {

@@ -97,6 +97,24 @@ pub(crate) fn continue_from(
         None => c,
     };
     let mut out = match r.twin {
+        Some((tc, tf))
+            if layering(engine, cur)
+                && index
+                    .pooled_retarget(&rec.topology, &session.topology)
+                    .is_none() =>
+        {
+            let twin = &index.clips[tc].clip;
+            blend::layer_sampled(
+                &cur.motion,
+                cur.p,
+                (&rec.clip, r.t_event),
+                (twin, tf as f32 * twin.frame_time),
+                n,
+                r.turn,
+                r.scale,
+            )
+        }
+        // Another skeleton kind's event: its clips carried onto the session's first.
         Some((tc, tf)) if layering(engine, cur) => {
             let twin = &index.clips[tc].clip;
             let pushed = onto_session(blend::resample_clip(&rec.clip, r.t_event, dt, n));
