@@ -88,17 +88,28 @@ fn body(skel: &Arc<Skeleton>) -> Arc<WindowBody> {
 /// Pelvis positions and each foot's lowest point (m) per frame, from the needed joints only.
 fn track(clip: &Clip, frames: Range<usize>, body: &WindowBody) -> (Vec<Vec3>, [Vec<f32>; 2]) {
     let n = clip.joints();
-    let (mut pos, mut rot) = (vec![Vec3::ZERO; n], vec![Quat::IDENTITY; n]);
+    // A few frames posed side by side per call ([`kinematics::joint_poses_into`]).
+    const BATCH: usize = 8;
+    let (mut pos, mut rot) = (
+        vec![Vec3::ZERO; BATCH * n],
+        vec![Quat::IDENTITY; BATCH * n],
+    );
     let mut pelvis = Vec::with_capacity(frames.len());
     let mut feet = [Vec::new(), Vec::new()];
-    for f in frames {
-        let frame = [kinematics::FrameRef::of(clip, f)];
-        kinematics::joint_poses_into(&clip.skeleton, &frame, &body.joints, &mut pos, &mut rot);
-        pelvis.push(pos[body.pelvis]);
-        for (out, pts) in feet.iter_mut().zip(&body.feet) {
-            if !pts.is_empty() {
-                let low = pts.iter().map(|&(j, o)| (pos[j] + rot[j] * o).y);
-                out.push(low.fold(f32::MAX, f32::min));
+    let mut batch = Vec::with_capacity(BATCH);
+    let frames: Vec<usize> = frames.collect();
+    for chunk in frames.chunks(BATCH) {
+        batch.clear();
+        batch.extend(chunk.iter().map(|&f| kinematics::FrameRef::of(clip, f)));
+        kinematics::joint_poses_into(&clip.skeleton, &batch, &body.joints, &mut pos, &mut rot);
+        for k in 0..chunk.len() {
+            let (pos, rot) = (&pos[k * n..(k + 1) * n], &rot[k * n..(k + 1) * n]);
+            pelvis.push(pos[body.pelvis]);
+            for (out, pts) in feet.iter_mut().zip(&body.feet) {
+                if !pts.is_empty() {
+                    let low = pts.iter().map(|&(j, o)| (pos[j] + rot[j] * o).y);
+                    out.push(low.fold(f32::MAX, f32::min));
+                }
             }
         }
     }
