@@ -48,8 +48,14 @@ async fn metrics_change_as_sessions_run() {
     assert_eq!(metric(&during, "recoil_sessions_active"), 1.0, "{during}");
     assert!(metric(&during, "recoil_events_total") >= metric(&before, "recoil_events_total") + 1.0);
     assert!(metric(&during, "recoil_poses_total") >= metric(&before, "recoil_poses_total") + 1.0);
-    let count = |p: &str| metric(p, "recoil_stage_seconds_count{stage=\"retrieve\"}");
-    assert!(count(&during) >= count(&before) + 1.0, "{during}");
+    // Every stage of the push is timed, the character's motion around it too.
+    for stage in [
+        "motion", "classify", "predict", "locate", "retrieve", "blend", "engine",
+    ] {
+        let key = format!("recoil_stage_seconds_count{{stage=\"{stage}\"}}");
+        let count = |p: &str| metric(p, &key);
+        assert!(count(&during) >= count(&before) + 1.0, "{stage}: {during}");
+    }
     assert!(metric(&during, "recoil_reaction_seconds_count") >= 1.0);
     // A bad message counts as an error by code.
     session.send(In::Pose(pb::Pose::default())).await;

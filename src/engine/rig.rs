@@ -104,5 +104,18 @@ mod tests {
                 (Role::Foot, Side::Right),
             ]
         );
+        // The online motion type's features with the rig's skeleton facts are the ones its
+        // own per-skeleton solve gives.
+        use crate::analysis::window::{window_features_in, window_features_with};
+        let frames = 30..clip.frames().min(150);
+        let (with_rig, own) = (
+            window_features_with(&rig.window, &clip, frames.clone()),
+            window_features_in(&clip, frames),
+        );
+        assert!(
+            with_rig.speed > 0.0 && with_rig.speed.is_finite(),
+            "{with_rig:?}"
+        );
+        assert_eq!(format!("{with_rig:?}"), format!("{own:?}"));
     }
 }
