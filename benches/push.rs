@@ -107,9 +107,16 @@ fn bench(c: &mut Criterion) {
     // `RECOIL_PUSH_COUNT=N`: N pushes on the streamed sessions, round robin, and nothing else:
     // for counting instructions (`valgrind --tool=callgrind`), which unlike times do not move
     // with the host's load, so two builds compare in one run each.
-    if let Some(n) = std::env::var("RECOIL_PUSH_COUNT").ok().and_then(|n| n.parse().ok()) {
+    if let Some(n) = std::env::var("RECOIL_PUSH_COUNT")
+        .ok()
+        .and_then(|n| n.parse().ok())
+    {
         for i in 0..n {
-            black_box(engine.react(&streamed[i % streamed.len()], &common::push(i)).unwrap());
+            black_box(
+                engine
+                    .react(&streamed[i % streamed.len()], &common::push(i))
+                    .unwrap(),
+            );
         }
         println!("push: {n} pushes on the streamed sessions");
         return;

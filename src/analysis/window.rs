@@ -90,10 +90,7 @@ fn track(clip: &Clip, frames: Range<usize>, body: &WindowBody) -> (Vec<Vec3>, [V
     let n = clip.joints();
     // A few frames posed side by side per call ([`kinematics::joint_poses_into`]).
     const BATCH: usize = 8;
-    let (mut pos, mut rot) = (
-        vec![Vec3::ZERO; BATCH * n],
-        vec![Quat::IDENTITY; BATCH * n],
-    );
+    let (mut pos, mut rot) = (vec![Vec3::ZERO; BATCH * n], vec![Quat::IDENTITY; BATCH * n]);
     let mut pelvis = Vec::with_capacity(frames.len());
     let mut feet = [Vec::new(), Vec::new()];
     let mut batch = Vec::with_capacity(BATCH);

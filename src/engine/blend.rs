@@ -410,7 +410,10 @@ mod tests {
             rotations: (0..frames)
                 .flat_map(|f| {
                     let a = rate * f as f32;
-                    [Quat::from_rotation_y(0.5 * a), Quat::from_rotation_x((3.0 * a).sin())]
+                    [
+                        Quat::from_rotation_y(0.5 * a),
+                        Quat::from_rotation_x((3.0 * a).sin()),
+                    ]
                 })
                 .collect(),
             translations: None,
@@ -434,7 +437,10 @@ mod tests {
                 1.3,
             );
             let got = layer_sampled(&nominal, p, (&pushed, tp), (&twin, tt), n, turn, 1.3);
-            assert_eq!(got.root_translation, expected.root_translation, "from {tp} s");
+            assert_eq!(
+                got.root_translation, expected.root_translation,
+                "from {tp} s"
+            );
             assert_eq!(got.rotations, expected.rotations, "from {tp} s");
             // Near the end of the character's own frames, fewer come back.
             let short = layer_sampled(&nominal, 60, (&pushed, tp), (&twin, tt), n, turn, 1.3);
