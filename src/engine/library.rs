@@ -65,19 +65,26 @@ struct Kind {
 /// register (a float sum in order cannot be vectorized).
 const LANES: usize = 8;
 
-/// Squared distance of two rows of features.
-fn distance2(a: &[f32], b: &[f32]) -> f32 {
+/// Squared distance of two rows of features, or `None` once the sum so far is above `bound`:
+/// the lanes' partial sums only grow (non-negative terms, each lane rounded in the same order),
+/// so a row given up on is farther than `bound`, and a row summed to the end gets the value it
+/// would have had with no bound.
+fn distance2_within(a: &[f32], b: &[f32], bound: f32) -> Option<f32> {
     let (ac, ar) = a.as_chunks::<LANES>();
     let (bc, br) = b.as_chunks::<LANES>();
     let mut acc = [0.0f32; LANES];
-    for (x, y) in ac.iter().zip(bc) {
+    for (c, (x, y)) in ac.iter().zip(bc).enumerate() {
         for l in 0..LANES {
             let d = x[l] - y[l];
             acc[l] += d * d;
         }
+        // Every other chunk: the check costs a horizontal sum.
+        if c % 2 == 1 && acc.iter().sum::<f32>() > bound {
+            return None;
+        }
     }
     let rest: f32 = ar.iter().zip(br).map(|(x, y)| (x - y) * (x - y)).sum();
-    acc.iter().sum::<f32>() + rest
+    Some(acc.iter().sum::<f32>() + rest)
 }
 
 /// Squared distance from `q` to the box `lo`..`hi`: no point of it is nearer.
@@ -256,7 +263,10 @@ impl Library {
         let scan = |b: usize, best: &mut Option<(f32, usize)>| {
             let (start, end) = k.blocks[b];
             for r in start as usize..end as usize {
-                let d = distance2(&k.features[r * w..(r + 1) * w], q);
+                let bound = best.map_or(f32::INFINITY, |(bd, _)| bd);
+                let Some(d) = distance2_within(&k.features[r * w..(r + 1) * w], q, bound) else {
+                    continue;
+                };
                 if best.is_none_or(|(bd, br)| d < bd || (d == bd && r < br)) {
                     *best = Some((d, r));
                 }
@@ -365,4 +375,40 @@ pub fn continue_onto(
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_bounded_distance_gives_up_only_on_rows_farther_than_its_bound() {
+        // Rows of the library's width (40-odd floats: five chunks and a rest).
+        let mut x = 12345u32;
+        let mut next = || {
+            x = x.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (x >> 8) as f32 / (1 << 24) as f32 - 0.5
+        };
+        let (mut gave_up, mut kept) = (0, 0);
+        for _ in 0..500 {
+            let a: Vec<f32> = (0..43).map(|_| next()).collect();
+            let b: Vec<f32> = (0..43).map(|_| next()).collect();
+            let full = distance2_within(&a, &b, f32::INFINITY).unwrap();
+            let plain: f32 = a.iter().zip(&b).map(|(x, y)| (x - y) * (x - y)).sum();
+            assert!((full - plain).abs() <= 1e-5 * plain, "{full} against {plain}");
+            for bound in [0.25 * full, 0.9 * full, full, 1.1 * full] {
+                match distance2_within(&a, &b, bound) {
+                    None => {
+                        assert!(full > bound, "gave up on {full} under the bound {bound}");
+                        gave_up += 1;
+                    }
+                    Some(d) => {
+                        assert_eq!(d, full, "bound {bound}");
+                        kept += 1;
+                    }
+                }
+            }
+        }
+        assert!(gave_up > 100 && kept > 1000, "{gave_up} given up, {kept} kept");
+    }
 }
