@@ -192,7 +192,7 @@ pub fn align_with(rule: &HeadingRule, target: &mut Clip, character: Heading, sca
 }
 
 /// An inertialization offset below this (rad, m) is not applied.
-const NEGLIGIBLE_OFFSET: f32 = 1e-6;
+pub(crate) const NEGLIGIBLE_OFFSET: f32 = 1e-6;
 
 /// The spring's rate (1/s) for a half-life (s).
 fn decay_rate(half_life: f32) -> f32 {
@@ -259,9 +259,16 @@ pub fn inertialize_onto(
     // No offset is larger than (max|x₀| + max|j₁|·t)·e^(−y·t): once that is below
     // [`NEGLIGIBLE_OFFSET`] the frames are the target's (to well within a float's rounding of a
     // pose: 1e-6 rad at the joint, 1e-6 m at the root).
-    let (xm, jm) = x0.iter().zip(&j1).fold((0.0f32, 0.0f32), |(a, b), (x, j)| {
-        (a.max(x.length()), b.max(j.length()))
-    });
+    // The same bound joint by joint: a joint whose own offset is below it keeps the target's
+    // rotation (most of a large skeleton's joints settle well before the slowest one).
+    let bounds: Vec<(f32, f32)> = x0
+        .iter()
+        .zip(&j1)
+        .map(|(x, j)| (x.length(), j.length()))
+        .collect();
+    let (xm, jm) = bounds
+        .iter()
+        .fold((0.0f32, 0.0f32), |(a, b), (x, j)| (a.max(*x), b.max(*j)));
     for f in 0..out.frames() {
         let t = f as f32 * dt;
         let e = (-y * t).exp();
@@ -271,6 +278,10 @@ pub fn inertialize_onto(
         let at = |j: usize| (x0[j] + j1[j] * t) * e;
         let frame = &mut out.rotations[f * n..(f + 1) * n];
         for (j, q) in frame.iter_mut().enumerate() {
+            let (xj, jj) = bounds[j];
+            if t > 0.0 && (xj + jj * t) * e < NEGLIGIBLE_OFFSET {
+                continue;
+            }
             *q = (Quat::from_scaled_axis(at(j)) * *q).normalize();
         }
         out.root_translation[f] += at(n);
@@ -310,7 +321,6 @@ pub fn layer(nominal: &Clip, pushed: &Clip, twin: &Clip, turn: Quat, scale: f32)
 /// [`layer`] of `pushed` and `twin` resampled ([`resample_clip`] at the character's frame time,
 /// `n` frames from `t_pushed` and `t_twin` seconds) onto `nominal`'s frames from `p` on, read
 /// in place: the same values, without making the three clips.
-#[allow(clippy::too_many_arguments)]
 pub fn layer_sampled(
     nominal: &Clip,
     p: usize,

@@ -180,6 +180,8 @@ pub fn periodic_onto(motion: Clip, p: usize, frames: usize, lag: usize, yaw_turn
         })
         .collect();
     let height = motion.root_translation[p].y - motion.root_translation[p - lag].y;
+    // A joint's seam offset below the inertialization's negligible one (rad) is not applied.
+    let seam_size: Vec<f32> = seam.iter().map(|s| s.length()).collect();
     out.root_translation.reserve(frames);
     out.rotations.reserve(frames * j);
     for k in 1..=frames {
@@ -192,8 +194,12 @@ pub fn periodic_onto(motion: Clip, p: usize, frames: usize, lag: usize, yaw_turn
         for i in 0..j {
             let src = out.rotations[s * j + i];
             let src = if i == 0 { turn * src } else { src };
-            out.rotations
-                .push((Quat::from_scaled_axis(seam[i] * w) * src).normalize());
+            let q = if seam_size[i] * w < super::blend::NEGLIGIBLE_OFFSET {
+                src
+            } else {
+                Quat::from_scaled_axis(seam[i] * w) * src
+            };
+            out.rotations.push(q.normalize());
         }
     }
     out

@@ -55,6 +55,15 @@ test('an open with a client skeleton writes the root parent -1 as protobuf does'
   assert.throws(() => encode(SCHEMA.Joint, { parent: 2 ** 31 }), /out of range/);
 });
 
+test('a retrieval decodes its stage timings, the motion stage too', () => {
+  // ServerMessage{retrieval{timings{motion_us 300, classify_us 20, total_us 500}}}.
+  const timings = hex('38ac02' + '3014' + '28f403');
+  const retrieval = new Uint8Array([0x52, timings.length, ...timings]);
+  const { kind, body } = decodeServer(new Uint8Array([0x1a, retrieval.length, ...retrieval]));
+  assert.equal(kind, 'retrieval');
+  assert.deepEqual(body.timings, { motion_us: 300, classify_us: 20, total_us: 500 });
+});
+
 test('a continuation with its flags and an error frame decode', () => {
   const cont = encode(SCHEMA.ServerMessage[4][2], {
     event_id: 7, frame_time: 0.25, offset: 3, total: 10, poses: [], last: true,
