@@ -395,7 +395,10 @@ mod tests {
             let b: Vec<f32> = (0..43).map(|_| next()).collect();
             let full = distance2_within(&a, &b, f32::INFINITY).unwrap();
             let plain: f32 = a.iter().zip(&b).map(|(x, y)| (x - y) * (x - y)).sum();
-            assert!((full - plain).abs() <= 1e-5 * plain, "{full} against {plain}");
+            assert!(
+                (full - plain).abs() <= 1e-5 * plain,
+                "{full} against {plain}"
+            );
             for bound in [0.25 * full, 0.9 * full, full, 1.1 * full] {
                 match distance2_within(&a, &b, bound) {
                     None => {
@@ -409,6 +412,9 @@ mod tests {
                 }
             }
         }
-        assert!(gave_up > 100 && kept > 1000, "{gave_up} given up, {kept} kept");
+        assert!(
+            gave_up > 100 && kept > 1000,
+            "{gave_up} given up, {kept} kept"
+        );
     }
 }
