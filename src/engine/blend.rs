@@ -403,16 +403,8 @@ mod tests {
 
     /// A two-joint clip of `frames` frames at `fps`, turning by `rate` (rad per frame).
     fn swinging(frames: usize, fps: f32, rate: f32) -> Clip {
-        let skel = crate::mocap::Skeleton {
-            names: vec!["hip".into(), "leg".into()],
-            parents: vec![None, Some(0)],
-            offsets: vec![Vec3::ZERO, Vec3::new(0.0, -0.9, 0.0)],
-            end_sites: vec![],
-            channels: vec![vec![], vec![]],
-            reference: None,
-        };
         Clip {
-            skeleton: std::sync::Arc::new(skel),
+            skeleton: std::sync::Arc::new(crate::mocap::Skeleton::hip_and_leg()),
             frame_time: 1.0 / fps,
             root_translation: (0..frames)
                 .map(|f| Vec3::new(0.01 * f as f32, 1.0, 0.02 * f as f32))

@@ -92,17 +92,13 @@ pub(crate) fn continue_from(
         heading,
     };
     // A clip of another skeleton kind (pooled retrieval) is carried onto the session's.
-    let onto_session = |c: Clip| match index.pooled_retarget(&rec.topology, &session.topology) {
+    let retarget = index.pooled_retarget(&rec.topology, &session.topology);
+    let onto_session = |c: Clip| match retarget {
         Some(m) => m.clip_to_target(&c),
         None => c,
     };
     let mut out = match r.twin {
-        Some((tc, tf))
-            if layering(engine, cur)
-                && index
-                    .pooled_retarget(&rec.topology, &session.topology)
-                    .is_none() =>
-        {
+        Some((tc, tf)) if layering(engine, cur) && retarget.is_none() => {
             let twin = &index.clips[tc].clip;
             blend::layer_sampled(
                 &cur.motion,

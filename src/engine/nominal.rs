@@ -294,16 +294,8 @@ mod tests {
     /// A two-joint "walker": joint 1 swings with period `period` s, the root goes +Z at 1 m/s
     /// with a lateral sway of the same period.
     fn walker(period: f32, frames: usize, dt: f32) -> Clip {
-        let skel = Skeleton {
-            names: vec!["hip".into(), "leg".into()],
-            parents: vec![None, Some(0)],
-            offsets: vec![Vec3::ZERO, Vec3::new(0.0, -0.9, 0.0)],
-            end_sites: vec![],
-            channels: vec![vec![], vec![]],
-            reference: None,
-        };
         let mut clip = Clip {
-            skeleton: Arc::new(skel),
+            skeleton: Arc::new(Skeleton::hip_and_leg()),
             frame_time: dt,
             root_translation: Vec::new(),
             rotations: Vec::new(),

@@ -248,12 +248,8 @@ mod tests {
         use crate::mocap::{Clip, Skeleton};
         use glam::Quat;
         let skel = Skeleton {
-            names: vec!["hip".into(), "leg".into()],
-            parents: vec![None, Some(0)],
-            offsets: vec![Vec3::ZERO, Vec3::new(0.0, -0.9, 0.0)],
             end_sites: vec![(1, Vec3::new(0.0, -0.1, 0.0))],
-            channels: vec![vec![], vec![]],
-            reference: None,
+            ..Skeleton::hip_and_leg()
         };
         let body = BodyModel::default_for(&skel);
         let n = 50;

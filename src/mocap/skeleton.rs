@@ -81,6 +81,20 @@ pub struct Skeleton {
 }
 
 impl Skeleton {
+    /// A two-joint skeleton for unit tests: a root "hip" and a "leg" 0.9 m below it, no End
+    /// Site.
+    #[cfg(test)]
+    pub(crate) fn hip_and_leg() -> Self {
+        Self {
+            names: vec!["hip".into(), "leg".into()],
+            parents: vec![None, Some(0)],
+            offsets: vec![glam::Vec3::ZERO, glam::Vec3::new(0.0, -0.9, 0.0)],
+            end_sites: vec![],
+            channels: vec![vec![], vec![]],
+            reference: None,
+        }
+    }
+
     /// Number of joints.
     pub fn len(&self) -> usize {
         self.names.len()
