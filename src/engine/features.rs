@@ -6,7 +6,8 @@
 
 use super::Rig;
 use crate::mocap::Clip;
-use crate::mocap::kinematics::{Heading, frame_pose};
+use crate::mocap::kinematics::{FrameRef, Heading, joint_poses_into};
+use glam::{Quat, Vec3};
 
 /// Seconds a velocity is scaled by, so velocities and positions weigh alike.
 pub const VELOCITY_HORIZON: f32 = 0.1;
@@ -18,16 +19,32 @@ pub fn pose_features(clip: &Clip, f: usize) -> Vec<f32> {
 
 /// [`pose_features`] with the skeleton's roles already solved.
 pub fn pose_features_with(rig: &Rig, clip: &Clip, f: usize) -> Vec<f32> {
+    pose_features_heading(rig, clip, f).map_or_else(Vec::new, |(v, _)| v)
+}
+
+/// [`pose_features_with`] and the heading at the (clamped) frame; `None` for a one-frame clip.
+pub fn pose_features_heading(rig: &Rig, clip: &Clip, f: usize) -> Option<(Vec<f32>, Heading)> {
     if clip.frames() < 2 {
-        return vec![];
+        return None;
     }
     let f = f.clamp(1, clip.frames() - 1);
-    let (p0, _) = frame_pose(clip, f - 1);
-    let (p1, r1) = frame_pose(clip, f);
-    let h = Heading::of(&rig.heading, &p1, &r1);
+    // The two frames, only the joints the features and the heading read.
+    let n = clip.joints();
+    let (mut pos, mut rot) = (vec![Vec3::ZERO; 2 * n], vec![Quat::IDENTITY; 2 * n]);
+    let refs = [FrameRef::of(clip, f - 1), FrameRef::of(clip, f)];
+    joint_poses_into(
+        &clip.skeleton,
+        &refs,
+        &rig.feature_posed,
+        &mut pos,
+        &mut rot,
+    );
+    let (p0, p1) = pos.split_at(n);
+    let h = Heading::of(&rig.heading, p1, &rot[n..]);
     let dt = clip.frame_time;
     let root_v = (p1[0] - p0[0]) / dt;
-    let mut out = Vec::with_capacity(3 + 6 * rig.feature_joints.len());
+    // Room for the motion library's two past root positions after them.
+    let mut out = Vec::with_capacity(3 + 6 * rig.feature_joints.len() + 4);
     out.extend(h.to_local_dir(root_v * VELOCITY_HORIZON).to_array());
     for &j in &rig.feature_joints {
         let p = p1[j] - p1[0];
@@ -35,7 +52,7 @@ pub fn pose_features_with(rig: &Rig, clip: &Clip, f: usize) -> Vec<f32> {
         out.extend(h.to_local_dir(p).to_array());
         out.extend(h.to_local_dir(v * VELOCITY_HORIZON).to_array());
     }
-    out
+    Some((out, h))
 }
 
 /// Squared distance of two feature vectors (m²); infinite when their lengths differ (different

@@ -27,7 +27,6 @@ use super::Rig;
 use super::blend;
 use super::index::{ClipRecord, EventRecord, Index};
 use crate::mocap::Clip;
-use crate::mocap::kinematics::{Heading, frame_pose};
 
 /// Frames per second at which the captures are sampled.
 pub const SAMPLE_RATE: f32 = 15.0;
@@ -166,13 +165,10 @@ pub struct Match {
 /// horizontal position [`PAST_S`] seconds before, in the heading frame at `f` (clamped to the
 /// clip's first frame). Empty for a clip of one frame.
 pub fn features(rig: &Rig, clip: &Clip, f: usize) -> Vec<f32> {
-    let mut out = super::features::pose_features_with(rig, clip, f);
-    if out.is_empty() {
-        return out;
-    }
+    let Some((mut out, h)) = super::features::pose_features_heading(rig, clip, f) else {
+        return Vec::new();
+    };
     let f = f.clamp(1, clip.frames() - 1);
-    let (p, r) = frame_pose(clip, f);
-    let h = Heading::of(&rig.heading, &p, &r);
     for s in PAST_S {
         let back = f.saturating_sub((s / clip.frame_time).round() as usize);
         let d = clip.root_translation[back] - clip.root_translation[f];

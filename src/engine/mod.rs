@@ -317,8 +317,7 @@ pub fn heading_at(clip: &Clip, f: usize) -> Heading {
 
 /// [`heading_at`] with the skeleton's heading rule already solved ([`Rig::heading`]).
 pub fn heading_with(rule: &HeadingRule, clip: &Clip, f: usize) -> Heading {
-    let (pos, rot) = kinematics::frame_pose(clip, f);
-    Heading::of(rule, &pos, &rot)
+    kinematics::frame_heading(rule, clip, f)
 }
 
 /// Frames of a clip as timed poses starting at `t0`.

@@ -23,6 +23,9 @@ pub struct Rig {
     /// joints of [`super::features::pose_features`]. The order is by role, not by joint index,
     /// so the features of two skeleton kinds line up (pooled retrieval compares them).
     pub feature_joints: Vec<usize>,
+    /// The joints the pose features and the heading read, with their ancestors (the list
+    /// [`crate::mocap::kinematics::joint_poses_into`] poses for them).
+    pub feature_posed: Vec<usize>,
     /// [`Exertion::joint`] of every exertion point, in [`Exertion::ALL`] order.
     exertion_joints: Vec<Option<usize>>,
     /// What the online motion type reads ([`crate::analysis::window::WindowBody`]).
@@ -33,10 +36,21 @@ impl Rig {
     /// Solves the rig of a skeleton.
     pub fn of(skel: &Skeleton) -> Self {
         let roles = names::roles(skel);
+        let heading = HeadingRule::for_skeleton(skel);
+        let feature_joints = feature_joints(&roles);
+        let feature_posed = crate::mocap::kinematics::with_ancestors(
+            skel,
+            feature_joints
+                .iter()
+                .copied()
+                .chain(heading.joints())
+                .chain([0]),
+        );
         Self {
-            heading: HeadingRule::for_skeleton(skel),
+            heading,
             leg_length: super::blend::leg_length(skel),
-            feature_joints: feature_joints(&roles),
+            feature_joints,
+            feature_posed,
             exertion_joints: Exertion::ALL.iter().map(|e| e.joint(skel)).collect(),
             window: WindowBody::of(skel),
         }

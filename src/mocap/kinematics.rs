@@ -3,9 +3,10 @@
 //! One forward pass per frame: joints are depth-first, so every parent is done before its
 //! children. Positions are in metres (world frame, Y up) once the clip is scaled.
 
-use glam::{Quat, Vec3, Vec3A};
+use glam::{Quat, Vec3};
 
 use super::clip::Clip;
+use super::lanes::{LANES, QuatLanes, Vec3Lanes};
 use super::names::{self, Role, Side};
 use super::skeleton::Skeleton;
 
@@ -80,16 +81,12 @@ impl<'a> FrameRef<'a> {
     }
 }
 
-/// Frames [`poses_into`] works on side by side.
-const FK_LANES: usize = 8;
-
 /// [`pose_into`] of several frames: frame `k` of `frames` goes to `pos[k·n..(k+1)·n]` and
-/// `rot[k·n..(k+1)·n]` (n joints). The arithmetic of every frame is [`pose_into`]'s, so the
-/// results are bit-identical; the frames are only interleaved joint by joint, so that their
-/// chains of dependent products (each joint waits for its parent) overlap in the CPU instead of
-/// running one after another.
+/// `rot[k·n..(k+1)·n]` (n joints). The frames are posed [`LANES`] at a time, one per lane
+/// ([`poses_visit`]); every lane's arithmetic is [`pose_into`]'s one frame at a time with glam,
+/// so the results are the same.
 pub fn poses_into(skel: &Skeleton, frames: &[FrameRef], pos: &mut [Vec3], rot: &mut [Quat]) {
-    fk_lanes(skel, frames, 0..skel.len(), pos, rot);
+    scatter(skel, frames, 0..skel.len(), pos, rot);
 }
 
 /// [`poses_into`] of the listed joints only (ascending, each joint's parent listed before it):
@@ -110,7 +107,7 @@ pub fn joint_poses_into(
                 .all(|&j| skel.parents[j].is_none_or(|p| joints.binary_search(&p).is_ok())),
         "joints must be ascending and closed under parents"
     );
-    fk_lanes(skel, frames, joints.iter().copied(), pos, rot);
+    scatter(skel, frames, joints.iter().copied(), pos, rot);
 }
 
 /// The joints that `needed` reads, with every ancestor of theirs: ascending, closed under
@@ -127,7 +124,7 @@ pub fn with_ancestors(skel: &Skeleton, needed: impl IntoIterator<Item = usize>) 
     (0..skel.len()).filter(|&j| keep[j]).collect()
 }
 
-fn fk_lanes(
+fn scatter(
     skel: &Skeleton,
     frames: &[FrameRef],
     joints: impl Iterator<Item = usize> + Clone,
@@ -136,45 +133,132 @@ fn fk_lanes(
 ) {
     let n = skel.len();
     assert!(pos.len() >= frames.len() * n && rot.len() >= frames.len() * n);
-    // Positions a child reads back are kept as 16-byte `Vec3A`s: a 12-byte `Vec3` just written
-    // is read back with a load that spans two stores, which the CPU cannot forward, and the
-    // whole chain waits on it. The arithmetic is the same (glam turns `Quat * Vec3` into
-    // `Quat * Vec3A`).
-    FK_SCRATCH.with_borrow_mut(|g| {
-        g.clear();
-        g.resize(FK_LANES.min(frames.len()) * n, Vec3A::ZERO);
-        for (c, chunk) in frames.chunks(FK_LANES).enumerate() {
-            let base = c * FK_LANES * n;
-            for j in joints.clone() {
-                match skel.parents[j] {
-                    None => {
-                        for (k, fr) in chunk.iter().enumerate() {
-                            let o = base + k * n;
-                            g[k * n + j] = Vec3A::from(fr.root);
-                            pos[o + j] = fr.root;
-                            rot[o + j] = fr.rotations[j];
-                        }
-                    }
+    let mut put = |first: usize, k: usize, j: usize, p: Vec3, r: Quat| {
+        let o = (first + k) * n + j;
+        pos[o] = p;
+        rot[o] = r;
+    };
+    match frames.len() {
+        // One frame: no lanes to fill, glam's products one joint after another.
+        0 => {}
+        1 => {
+            let fr = &frames[0];
+            let offsets = fr.translations.unwrap_or(&skel.offsets);
+            let mut g = SINGLE_SCRATCH.take();
+            g.clear();
+            g.resize(n, (glam::Vec3A::ZERO, Quat::IDENTITY));
+            for j in joints {
+                g[j] = match skel.parents[j] {
+                    None => (fr.root.into(), fr.rotations[j]),
                     Some(p) => {
+                        let (pp, pr) = g[p];
+                        (
+                            pp + pr * glam::Vec3A::from(offsets[j]),
+                            pr * fr.rotations[j],
+                        )
+                    }
+                };
+                put(0, 0, j, g[j].0.into(), g[j].1);
+            }
+            SINGLE_SCRATCH.set(g);
+        }
+        2..=4 => {
+            let mut g = FK_SCRATCH4.take();
+            fk_chunks::<4>(skel, frames, joints, &mut g, |first, used, j, p, r| {
+                for k in 0..used {
+                    put(first, k, j, p.get(k), r.get(k));
+                }
+            });
+            FK_SCRATCH4.set(g);
+        }
+        _ => poses_visit(skel, frames, joints, |first, used, j, p, r| {
+            for k in 0..used {
+                put(first, k, j, p.get(k), r.get(k));
+            }
+        }),
+    }
+}
+
+/// Forward kinematics of `frames`, [`LANES`] frames at a time, one per lane: for every chunk
+/// of frames and every listed joint (ascending, closed under parents), `visit(first, used, j,
+/// positions, orientations)` gets joint `j`'s global pose in frames `first .. first + used` of
+/// `frames` (lanes past `used` hold nothing of use). Each lane is [`pose_into`]'s arithmetic
+/// with glam ([`lanes`](super::lanes)); a caller that only sums the poses (the centre of mass)
+/// reads them without a copy out.
+pub fn poses_visit(
+    skel: &Skeleton,
+    frames: &[FrameRef],
+    joints: impl Iterator<Item = usize> + Clone,
+    visit: impl FnMut(usize, usize, usize, &Vec3Lanes, &QuatLanes),
+) {
+    // Taken out of its cell (not borrowed), so a visitor may pose frames of its own.
+    let mut g = FK_SCRATCH.take();
+    fk_chunks::<LANES>(skel, frames, joints, &mut g, visit);
+    FK_SCRATCH.set(g);
+}
+
+/// Every joint's global pose of one chunk of frames, one frame per lane.
+type LaneScratch<const N: usize> = (Vec<Vec3Lanes<N>>, Vec<QuatLanes<N>>);
+
+fn fk_chunks<const N: usize>(
+    skel: &Skeleton,
+    frames: &[FrameRef],
+    joints: impl Iterator<Item = usize> + Clone,
+    (gp, gr): &mut LaneScratch<N>,
+    mut visit: impl FnMut(usize, usize, usize, &Vec3Lanes<N>, &QuatLanes<N>),
+) {
+    let n = skel.len();
+    gp.clear();
+    gp.resize(n, Vec3Lanes::ZERO);
+    gr.clear();
+    gr.resize(n, QuatLanes::IDENTITY);
+    let mut local = QuatLanes::IDENTITY;
+    let mut offset = Vec3Lanes::ZERO;
+    for (c, chunk) in frames.chunks(N).enumerate() {
+        let at_rest = chunk.iter().all(|f| f.translations.is_none());
+        for j in joints.clone() {
+            for (k, fr) in chunk.iter().enumerate() {
+                local.set(k, fr.rotations[j]);
+            }
+            let (p_done, p_rest) = gp.split_at_mut(j);
+            let (r_done, r_rest) = gr.split_at_mut(j);
+            let (p, r) = (&mut p_rest[0], &mut r_rest[0]);
+            match skel.parents[j] {
+                None => {
+                    for (k, fr) in chunk.iter().enumerate() {
+                        p.set(k, fr.root);
+                    }
+                    *r = local;
+                }
+                Some(parent) => {
+                    if at_rest {
+                        offset = Vec3Lanes::splat(skel.offsets[j]);
+                    } else {
                         for (k, fr) in chunk.iter().enumerate() {
-                            let o = base + k * n;
-                            let offsets = fr.translations.unwrap_or(&skel.offsets);
-                            let parent = rot[o + p];
-                            let x = g[k * n + p] + parent * Vec3A::from(offsets[j]);
-                            g[k * n + j] = x;
-                            pos[o + j] = Vec3::from(x);
-                            rot[o + j] = parent * fr.rotations[j];
+                            offset.set(k, fr.translations.unwrap_or(&skel.offsets)[j]);
                         }
                     }
+                    let (pr, pp) = (&r_done[parent], &p_done[parent]);
+                    pr.rotate_into(&offset, p);
+                    p.add_assign(pp);
+                    pr.mul_into(&local, r);
                 }
             }
+            visit(c * N, chunk.len(), j, p, r);
         }
-    });
+    }
 }
 
 thread_local! {
-    /// [`poses_into`]'s positions, one batch of frames.
-    static FK_SCRATCH: std::cell::RefCell<Vec<Vec3A>> = const { std::cell::RefCell::new(Vec::new()) };
+    /// [`poses_visit`]'s poses of every joint, one chunk of frames.
+    static FK_SCRATCH: std::cell::Cell<LaneScratch<LANES>> =
+        const { std::cell::Cell::new((Vec::new(), Vec::new())) };
+    /// The same for short batches (two to four frames) in four lanes.
+    static FK_SCRATCH4: std::cell::Cell<LaneScratch<4>> =
+        const { std::cell::Cell::new((Vec::new(), Vec::new())) };
+    /// One frame's poses, joint by joint.
+    static SINGLE_SCRATCH: std::cell::Cell<Vec<(glam::Vec3A, Quat)>> =
+        const { std::cell::Cell::new(Vec::new()) };
 }
 
 /// Global orientations of one pose, without positions: `g[j] = g[parent] · local[j]`.
@@ -245,22 +329,13 @@ pub fn forward_kinematics(clip: &Clip) -> GlobalPoses {
         positions: vec![Vec3::ZERO; n * frames],
         orientations: vec![Quat::IDENTITY; n * frames],
     };
-    for (f, (pos, rot)) in out
-        .positions
-        .chunks_exact_mut(n)
-        .zip(out.orientations.chunks_exact_mut(n))
-        .enumerate()
-    {
-        let trans = clip.translations.as_ref().map(|t| &t[f * n..(f + 1) * n]);
-        pose_into(
-            &clip.skeleton,
-            clip.root_translation[f],
-            clip.frame_rotations(f),
-            trans,
-            pos,
-            rot,
-        );
-    }
+    let frames: Vec<FrameRef> = (0..frames).map(|f| FrameRef::of(clip, f)).collect();
+    poses_into(
+        &clip.skeleton,
+        &frames,
+        &mut out.positions,
+        &mut out.orientations,
+    );
     out
 }
 
@@ -414,6 +489,52 @@ impl Heading {
     }
 }
 
+/// The heading of frame `f` of `clip`: [`Heading::of`] its global pose, with only the joints
+/// the rule reads posed (their chains from the root, glam's products in [`pose_into`]'s order,
+/// so the same values).
+pub fn frame_heading(rule: &HeadingRule, clip: &Clip, f: usize) -> Heading {
+    let fr = FrameRef::of(clip, f);
+    let skel = &clip.skeleton;
+    // Global position and orientation of joint `j`, down its chain from the root.
+    let chain = |j: usize| {
+        let mut path = [0usize; 64];
+        let (mut len, mut a) = (0, Some(j));
+        while let Some(k) = a {
+            if len == path.len() {
+                return None;
+            }
+            path[len] = k;
+            len += 1;
+            a = skel.parents[k];
+        }
+        let offsets = fr.translations.unwrap_or(&skel.offsets);
+        let root = path[len - 1];
+        let (mut p, mut r) = (glam::Vec3A::from(fr.root), fr.rotations[root]);
+        for &k in path[..len - 1].iter().rev() {
+            p += r * glam::Vec3A::from(offsets[k]);
+            r *= fr.rotations[k];
+        }
+        Some((Vec3::from(p), r))
+    };
+    let origin = Vec3::new(fr.root.x, 0.0, fr.root.z);
+    let yaw = match *rule {
+        HeadingRule::LeftRight { left, right } => match (chain(left), chain(right)) {
+            (Some(l), Some(r)) => {
+                let mut pos = [Vec3::ZERO; 2];
+                (pos[0], pos[1]) = (l.0, r.0);
+                HeadingRule::LeftRight { left: 0, right: 1 }.yaw(&pos, &[])
+            }
+            // A chain deeper than any capture's: the whole pose.
+            _ => {
+                let (pos, rot) = frame_pose(clip, f);
+                rule.yaw(&pos, &rot)
+            }
+        },
+        HeadingRule::RootZ => HeadingRule::RootZ.yaw(&[], &[fr.rotations[0]]),
+    };
+    Heading { yaw, origin }
+}
+
 /// Heading of every frame.
 pub fn headings(skel: &Skeleton, poses: &GlobalPoses) -> Vec<Heading> {
     let rule = HeadingRule::for_skeleton(skel);
@@ -426,6 +547,106 @@ pub fn headings(skel: &Skeleton, poses: &GlobalPoses) -> Vec<Heading> {
 mod tests {
     use super::*;
     use std::f32::consts::FRAC_PI_2;
+
+    /// One frame posed the plain way, joint after joint with glam's own products.
+    fn glam_pose(skel: &Skeleton, fr: &FrameRef) -> (Vec<Vec3>, Vec<Quat>) {
+        let n = skel.len();
+        let (mut p, mut r) = (vec![glam::Vec3A::ZERO; n], vec![Quat::IDENTITY; n]);
+        for j in 0..n {
+            match skel.parents[j] {
+                None => (p[j], r[j]) = (fr.root.into(), fr.rotations[j]),
+                Some(a) => {
+                    let off = fr.translations.unwrap_or(&skel.offsets)[j];
+                    p[j] = p[a] + r[a] * glam::Vec3A::from(off);
+                    r[j] = r[a] * fr.rotations[j];
+                }
+            }
+        }
+        (p.into_iter().map(Vec3::from).collect(), r)
+    }
+
+    #[test]
+    fn frames_posed_in_lanes_are_each_frame_posed_alone() {
+        // A branched chain of 9 joints, 19 frames (two full chunks of lanes and a part one),
+        // every third frame with translations of its own.
+        let parents = [
+            None,
+            Some(0),
+            Some(1),
+            Some(2),
+            Some(0),
+            Some(4),
+            Some(1),
+            Some(6),
+            Some(7),
+        ];
+        let n = parents.len();
+        let skel = Skeleton {
+            names: (0..n).map(|j| format!("j{j}")).collect(),
+            parents: parents.to_vec(),
+            offsets: (0..n)
+                .map(|j| Vec3::new(0.1 * j as f32, -0.2, 0.05 * (j % 3) as f32))
+                .collect(),
+            end_sites: vec![],
+            channels: vec![vec![]; n],
+            reference: None,
+        };
+        // One frame (glam alone), three (four lanes), nineteen (two chunks of eight and a part).
+        for frames in [1, 3, 19] {
+            check_lanes(&skel, frames);
+        }
+    }
+
+    fn check_lanes(skel: &Skeleton, frames: usize) {
+        let n = skel.len();
+        let rots: Vec<Quat> = (0..frames * n)
+            .map(|i| {
+                let a = i as f32 * 0.37;
+                Quat::from_euler(glam::EulerRot::YXZ, a.sin(), (1.3 * a).cos(), 0.5 * a)
+            })
+            .collect();
+        let trans: Vec<Vec3> = (0..frames * n)
+            .map(|i| Vec3::new((i as f32 * 0.11).sin(), 0.3, (i as f32 * 0.07).cos()))
+            .collect();
+        let refs: Vec<FrameRef> = (0..frames)
+            .map(|f| FrameRef {
+                root: Vec3::new(f as f32 * 0.03, 0.9, -0.1 * f as f32),
+                rotations: &rots[f * n..(f + 1) * n],
+                translations: (f % 3 == 0).then(|| &trans[f * n..(f + 1) * n]),
+            })
+            .collect();
+        let (mut pos, mut rot) = (
+            vec![Vec3::ZERO; frames * n],
+            vec![Quat::IDENTITY; frames * n],
+        );
+        poses_into(skel, &refs, &mut pos, &mut rot);
+        // A subset of the joints leaves the others' slots alone.
+        let (mut sp, mut sr) = (
+            vec![Vec3::NAN; frames * n],
+            vec![Quat::IDENTITY; frames * n],
+        );
+        let some = with_ancestors(skel, [3, 5]);
+        assert_eq!(some, vec![0, 1, 2, 3, 4, 5]);
+        joint_poses_into(skel, &refs, &some, &mut sp, &mut sr);
+        let exact = cfg!(all(target_arch = "x86_64", not(target_feature = "fma")));
+        for (f, fr) in refs.iter().enumerate() {
+            let (p, r) = glam_pose(skel, fr);
+            for j in 0..n {
+                let (gp, gr) = (pos[f * n + j], rot[f * n + j]);
+                if exact {
+                    assert_eq!(gp, p[j], "frame {f} of {frames}, joint {j}");
+                    assert_eq!(gr, r[j], "frame {f} of {frames}, joint {j}");
+                } else {
+                    assert!(gp.abs_diff_eq(p[j], 1e-5) && gr.abs_diff_eq(r[j], 1e-5));
+                }
+                if some.contains(&j) {
+                    assert_eq!((sp[f * n + j], sr[f * n + j]), (gp, gr));
+                } else {
+                    assert!(sp[f * n + j].is_nan(), "joint {j} was not asked for");
+                }
+            }
+        }
+    }
 
     #[test]
     fn angular_velocity_recovers_constant_spin() {

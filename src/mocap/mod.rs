@@ -7,6 +7,7 @@ pub mod bvh;
 pub mod clip;
 pub mod footlock;
 pub mod kinematics;
+pub mod lanes;
 pub mod manifest;
 pub mod names;
 pub mod retarget;
