@@ -113,7 +113,6 @@ pub fn com_path_window(
     if n == 0 {
         return Vec::new();
     }
-    let j = skel.len();
     let step = step.max(1);
     let root_at = |f: usize| clip.root_translation[first + f];
     // The sampled frames: every `step`-th, and the last.
@@ -130,15 +129,13 @@ pub fn com_path_window(
             translations: None,
         })
         .collect();
-    let (mut pos, mut rot) = (
-        vec![Vec3::ZERO; j * refs.len()],
-        vec![glam::Quat::IDENTITY; j * refs.len()],
-    );
-    // Only the joints the COM reads are posed.
+    // Only the joints the COM reads are posed, and summed where they are posed.
     let posed = body.kinematic_joints(skel, &[]);
-    kinematics::joint_poses_into(skel, &refs, &posed, &mut pos, &mut rot);
-    let offsets: Vec<Vec3> = (0..refs.len())
-        .map(|k| body.com(&pos[k * j..(k + 1) * j], &rot[k * j..(k + 1) * j]) - refs[k].root)
+    let offsets: Vec<Vec3> = body
+        .coms(skel, &refs, &posed)
+        .into_iter()
+        .zip(&refs)
+        .map(|(c, r)| c - r.root)
         .collect();
     let mut out = Vec::with_capacity(n);
     for (w, pair) in sampled.windows(2).enumerate() {

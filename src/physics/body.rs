@@ -15,6 +15,7 @@ use glam::{Mat3, Quat, Vec3};
 
 use crate::mocap::Skeleton;
 use crate::mocap::kinematics;
+use crate::mocap::lanes::{LANES, Vec3Lanes};
 use crate::mocap::names::{self, Role, Side};
 
 /// Default subject mass (kg), the paper's subject.
@@ -224,6 +225,50 @@ impl BodyModel {
         if m > 0.0 { acc / m } else { pos[0] }
     }
 
+    /// [`Self::com`] of several frames, posed in lanes ([`kinematics::poses_visit`]) and summed
+    /// there, with no pose copied out: one COM per frame of `frames`, the same values.
+    /// `posed` is [`Self::kinematic_joints`] (or a list that holds it).
+    pub fn coms(
+        &self,
+        skel: &Skeleton,
+        frames: &[kinematics::FrameRef],
+        posed: &[usize],
+    ) -> Vec<Vec3> {
+        debug_assert!(
+            self.massive_joints()
+                .all(|j| posed.binary_search(&j).is_ok())
+        );
+        let mut out = Vec::with_capacity(frames.len());
+        let Some(&last) = posed.last() else {
+            return out;
+        };
+        // The mass summed in [`Self::com`]'s order.
+        let mut m = 0.0;
+        for s in self.segments.iter().filter(|s| s.mass > 0.0) {
+            m += s.mass;
+        }
+        let (mut acc, mut root) = (Vec3Lanes::<LANES>::ZERO, Vec3Lanes::<LANES>::ZERO);
+        kinematics::poses_visit(skel, frames, posed.iter().copied(), |_, used, j, p, r| {
+            if j == 0 {
+                root = *p;
+            }
+            let s = &self.segments[j];
+            if s.mass > 0.0 {
+                let c = r.rotate(&Vec3Lanes::splat(s.bone * s.com));
+                for i in 0..LANES {
+                    acc.x[i] += (p.x[i] + c.x[i]) * s.mass;
+                    acc.y[i] += (p.y[i] + c.y[i]) * s.mass;
+                    acc.z[i] += (p.z[i] + c.z[i]) * s.mass;
+                }
+            }
+            if j == last {
+                out.extend((0..used).map(|k| if m > 0.0 { acc.get(k) / m } else { root.get(k) }));
+                acc = Vec3Lanes::<LANES>::ZERO;
+            }
+        });
+        out
+    }
+
     /// The joints whose global pose [`Self::com`] and the momenta read, with their ancestors
     /// (the root included): the list [`kinematics::joint_poses_into`] poses. A hand's fingers
     /// and the eyes carry no mass, so on a skeleton that has them this is about half of it.
@@ -337,6 +382,37 @@ mod tests {
         .unwrap();
         c.scale(0.01);
         (*c.skeleton).clone()
+    }
+
+    #[test]
+    fn coms_in_lanes_are_each_frames_com() {
+        let mut c = bvh::read_file(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../shared/mocap/cmu/walk/07_01.bvh"
+        ))
+        .unwrap();
+        c.scale(0.01);
+        let b = BodyModel::default_for(&c.skeleton);
+        let posed = b.kinematic_joints(&c.skeleton, &[]);
+        let n = c.joints();
+        // One frame, a part chunk and several full ones.
+        for count in [1, 5, 21] {
+            let refs: Vec<_> = (0..count)
+                .map(|k| kinematics::FrameRef::of(&c, 3 * k))
+                .collect();
+            let got = b.coms(&c.skeleton, &refs, &posed);
+            assert_eq!(got.len(), count);
+            for (k, g) in got.iter().enumerate() {
+                let (p, r) = kinematics::frame_pose(&c, 3 * k);
+                let want = b.com(&p, &r);
+                if cfg!(all(target_arch = "x86_64", not(target_feature = "fma"))) {
+                    assert_eq!(*g, want, "frame {k} of {count}");
+                } else {
+                    assert!(g.abs_diff_eq(want, 1e-5), "{g} vs {want}");
+                }
+            }
+        }
+        assert!(posed.len() < n, "the fingers are not posed");
     }
 
     #[test]
