@@ -236,29 +236,39 @@ pub fn sampled_momenta_with(
 ) -> Samples {
     let (frames, joints, dt) = (clip.frames(), clip.joints(), clip.frame_time);
     let local: Vec<Mat3> = body.segments.iter().map(|s| s.inertia_local(0.0)).collect();
-    // Global poses of the (at most four) frames around one sample: f0 − 1 ..= f1 + 1.
-    let mut pos = vec![Vec3::ZERO; 4 * joints];
-    let mut rot = vec![Quat::IDENTITY; 4 * joints];
     let mut l0 = vec![Vec3::ZERO; joints];
     let mut l1 = vec![Vec3::ZERO; joints];
     let mut values = Vec::with_capacity(max * joints);
     // Only the joints the momenta and the heading read are posed (the others stay unread).
     let posed = body.kinematic_joints(&clip.skeleton, &rule.joints());
-    for (f0, f1, a) in sample_frames(frames, dt, start, interval, max) {
-        // A sample on a frame (a = 0: most of them when the interval is a whole number of
-        // frames) needs that frame's momenta alone.
+    // The frames around every sample, f0 − 1 ..= f1 + 1 (f0 − 1 ..= f0 + 1 for a sample on a
+    // frame: a = 0, most of them when the interval is a whole number of frames, needs that
+    // frame's momenta alone), posed in one batch. `spans[s]`: sample s's first frame and where
+    // it sits in the batch.
+    let samples: Vec<(usize, usize, f32)> =
+        sample_frames(frames, dt, start, interval, max).collect();
+    let mut refs = Vec::with_capacity(4 * samples.len());
+    let spans: Vec<(usize, usize)> = samples
+        .iter()
+        .map(|&(f0, f1, a)| {
+            let lo = f0.saturating_sub(1);
+            let hi = (if a == 0.0 { f0 } else { f1 } + 2).min(frames);
+            let first = refs.len();
+            refs.extend((lo..hi).map(|f| kinematics::FrameRef::of(clip, f)));
+            (lo, first)
+        })
+        .collect();
+    let mut pos = vec![Vec3::ZERO; refs.len() * joints];
+    let mut rot = vec![Quat::IDENTITY; refs.len() * joints];
+    kinematics::joint_poses_into(&clip.skeleton, &refs, &posed, &mut pos, &mut rot);
+    for (&(f0, f1, a), &(lo, first)) in samples.iter().zip(&spans) {
         let on_frame = a == 0.0;
-        let lo = f0.saturating_sub(1);
-        let hi = (if on_frame { f0 } else { f1 } + 2).min(frames);
-        let refs: [_; 4] =
-            std::array::from_fn(|k| kinematics::FrameRef::of(clip, (lo + k).min(hi - 1)));
-        kinematics::joint_poses_into(&clip.skeleton, &refs[..hi - lo], &posed, &mut pos, &mut rot);
         // Heading-frame momenta at frame f: central differences (one-sided at the clip's
         // ends), as [`kinematics::angular_velocities`] and [`joint_momenta`] compute them.
         let at = |f: usize, out: &mut [Vec3]| {
             let (fa, fb) = (f.saturating_sub(1), (f + 1).min(frames - 1));
             let h = (fb - fa) as f32 * dt;
-            let row = |g: usize| (g - lo) * joints;
+            let row = |g: usize| (first + g - lo) * joints;
             let (ra, rb, rf) = (row(fa), row(f), row(fb));
             let heading = Heading::of(rule, &pos[rb..rb + joints], &rot[rb..rb + joints]);
             let to_local = heading.rotation().conjugate();
