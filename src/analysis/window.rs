@@ -14,10 +14,11 @@ use std::cell::RefCell;
 use std::ops::Range;
 use std::sync::{Arc, Weak};
 
-use glam::{Quat, Vec2, Vec3};
+use glam::{Vec2, Vec3};
 
 use super::motion::MotionFeatures;
 use super::signal::quantile;
+use crate::mocap::lanes::{LANES, Vec3Lanes};
 use crate::mocap::names::{Role, Side};
 use crate::mocap::{Clip, Skeleton, kinematics, roles};
 
@@ -85,31 +86,50 @@ fn body(skel: &Arc<Skeleton>) -> Arc<WindowBody> {
     })
 }
 
-/// Pelvis positions and each foot's lowest point (m) per frame, from the needed joints only.
+/// Pelvis positions and each foot's lowest point (m) per frame, from the needed joints only,
+/// read in the lanes they are posed in ([`kinematics::poses_visit`]).
 fn track(clip: &Clip, frames: Range<usize>, body: &WindowBody) -> (Vec<Vec3>, [Vec<f32>; 2]) {
-    let n = clip.joints();
-    // A few frames posed side by side per call ([`kinematics::joint_poses_into`]).
-    const BATCH: usize = 8;
-    let (mut pos, mut rot) = (vec![Vec3::ZERO; BATCH * n], vec![Quat::IDENTITY; BATCH * n]);
-    let mut pelvis = Vec::with_capacity(frames.len());
+    let refs: Vec<kinematics::FrameRef> =
+        frames.map(|f| kinematics::FrameRef::of(clip, f)).collect();
+    let mut pelvis = Vec::with_capacity(refs.len());
     let mut feet = [Vec::new(), Vec::new()];
-    let mut batch = Vec::with_capacity(BATCH);
-    let frames: Vec<usize> = frames.collect();
-    for chunk in frames.chunks(BATCH) {
-        batch.clear();
-        batch.extend(chunk.iter().map(|&f| kinematics::FrameRef::of(clip, f)));
-        kinematics::joint_poses_into(&clip.skeleton, &batch, &body.joints, &mut pos, &mut rot);
-        for k in 0..chunk.len() {
-            let (pos, rot) = (&pos[k * n..(k + 1) * n], &rot[k * n..(k + 1) * n]);
-            pelvis.push(pos[body.pelvis]);
-            for (out, pts) in feet.iter_mut().zip(&body.feet) {
-                if !pts.is_empty() {
-                    let low = pts.iter().map(|&(j, o)| (pos[j] + rot[j] * o).y);
-                    out.push(low.fold(f32::MAX, f32::min));
+    // Every foot point's height in the chunk's lanes, in the order of `body.feet`.
+    let mut heights: [Vec<[f32; LANES]>; 2] = [
+        vec![[0.0; LANES]; body.feet[0].len()],
+        vec![[0.0; LANES]; body.feet[1].len()],
+    ];
+    let Some(&last) = body.joints.last() else {
+        return (pelvis, feet);
+    };
+    kinematics::poses_visit(
+        &clip.skeleton,
+        &refs,
+        body.joints.iter().copied(),
+        |_, used, j, p, r| {
+            if j == body.pelvis {
+                pelvis.extend((0..used).map(|k| p.get(k)));
+            }
+            for (pts, h) in body.feet.iter().zip(heights.iter_mut()) {
+                for (&(fj, o), h) in pts.iter().zip(h.iter_mut()) {
+                    if fj == j {
+                        let d = r.rotate(&Vec3Lanes::splat(o));
+                        for k in 0..LANES {
+                            h[k] = p.y[k] + d.y[k];
+                        }
+                    }
                 }
             }
-        }
-    }
+            if j == last {
+                for (out, h) in feet.iter_mut().zip(&heights) {
+                    if !h.is_empty() {
+                        out.extend(
+                            (0..used).map(|k| h.iter().map(|h| h[k]).fold(f32::MAX, f32::min)),
+                        );
+                    }
+                }
+            }
+        },
+    );
     (pelvis, feet)
 }
 
