@@ -40,6 +40,8 @@ pub const PAST_S: [f32; 2] = [0.2, 0.4];
 const BLOCK: usize = 16;
 /// Consecutive blocks under one bounding box of the second level.
 const SUPER: usize = 8;
+/// Principal axes a row's lower bound reads ([`Kind::principal_axes`]): one lane chunk.
+const PROJECTED: usize = 8;
 
 /// The rows of one skeleton kind.
 #[derive(Clone, Debug, Default)]
@@ -58,6 +60,13 @@ struct Kind {
     supers: Vec<(u32, u32)>,
     super_lo: Vec<f32>,
     super_hi: Vec<f32>,
+    /// The rows' mean (`width` floats) and their first [`PROJECTED`] principal axes (most
+    /// variance first, `width` floats each), every row's coordinates on those axes
+    /// ([`PROJECTED`] floats a row), and the largest distance of a row from the mean.
+    mean: Vec<f32>,
+    axes: Vec<f32>,
+    projected: Vec<f32>,
+    radius: f32,
 }
 
 /// Lanes of the distance sums: eight partial sums, so the compiler can keep them in one SIMD
@@ -110,8 +119,91 @@ fn box_distance2(q: &[f32], lo: &[f32], hi: &[f32]) -> f32 {
 }
 
 impl Kind {
+    /// `x`'s coordinates on the principal axes, from the mean, into `out` (zeros past the
+    /// axes there are).
+    fn project(&self, x: &[f32], out: &mut [f32; PROJECTED]) {
+        let w = self.width;
+        *out = [0.0; PROJECTED];
+        for (o, axis) in out.iter_mut().zip(self.axes.chunks_exact(w)) {
+            *o = axis
+                .iter()
+                .zip(x.iter().zip(&self.mean))
+                .map(|(a, (v, m))| a * (v - m))
+                .sum();
+        }
+    }
+
+    /// The mean, the principal axes and the rows' coordinates on them (after every row is in):
+    /// an orthonormal projection only shortens distances, so a row's distance on the first axes
+    /// bounds its whole distance from below, and the first axes carry most of it.
+    fn principal_axes(&mut self) {
+        let (w, n) = (self.width, self.rows.len());
+        if n == 0 || w == 0 {
+            return;
+        }
+        let mut mean = vec![0.0f64; w];
+        for x in self.features.chunks_exact(w) {
+            for (m, v) in mean.iter_mut().zip(x) {
+                *m += *v as f64;
+            }
+        }
+        mean.iter_mut().for_each(|m| *m /= n as f64);
+        let mut cov = nalgebra::DMatrix::<f64>::zeros(w, w);
+        let mut d = vec![0.0f64; w];
+        for x in self.features.chunks_exact(w) {
+            for i in 0..w {
+                d[i] = x[i] as f64 - mean[i];
+            }
+            for i in 0..w {
+                for j in i..w {
+                    cov[(i, j)] += d[i] * d[j];
+                }
+            }
+        }
+        for i in 0..w {
+            for j in 0..i {
+                cov[(i, j)] = cov[(j, i)];
+            }
+        }
+        let eig = nalgebra::SymmetricEigen::new(cov);
+        let mut order: Vec<usize> = (0..w).collect();
+        order.sort_by(|&a, &b| {
+            eig.eigenvalues[b]
+                .total_cmp(&eig.eigenvalues[a])
+                .then(a.cmp(&b))
+        });
+        self.mean = mean.iter().map(|m| *m as f32).collect();
+        self.axes = order
+            .iter()
+            .take(PROJECTED.min(w))
+            .flat_map(|&k| {
+                eig.eigenvectors
+                    .column(k)
+                    .iter()
+                    .map(|v| *v as f32)
+                    .collect::<Vec<_>>()
+            })
+            .collect();
+        let mut p = [0.0f32; PROJECTED];
+        let mut projected = Vec::with_capacity(n * PROJECTED);
+        let mut radius = 0.0f32;
+        for x in self.features.chunks_exact(w) {
+            self.project(x, &mut p);
+            projected.extend_from_slice(&p);
+            let r2: f32 = x
+                .iter()
+                .zip(&self.mean)
+                .map(|(v, m)| (v - m) * (v - m))
+                .sum();
+            radius = radius.max(r2.sqrt());
+        }
+        self.projected = projected;
+        self.radius = radius;
+    }
+
     /// Closes the blocks over the rows (after every row is in).
     fn bound(&mut self) {
+        self.principal_axes();
         let w = self.width;
         let mut start = 0;
         while start < self.rows.len() {
@@ -236,7 +328,10 @@ impl Library {
     pub fn heap_bytes(&self) -> usize {
         self.kinds
             .values()
-            .map(|k| (k.features.len() + k.lo.len() + k.hi.len()) * 4 + k.rows.len() * 8)
+            .map(|k| {
+                (k.features.len() + k.lo.len() + k.hi.len() + k.projected.len() + k.axes.len()) * 4
+                    + k.rows.len() * 8
+            })
             .sum()
     }
 
@@ -255,11 +350,39 @@ impl Library {
         let block_bound =
             |b: usize| box_distance2(q, &k.lo[b * w..(b + 1) * w], &k.hi[b * w..(b + 1) * w]);
         let allowed = |b: usize| !exclude(k.rows[k.blocks[b].0 as usize].0 as usize);
+        // The query on the principal axes, and how far rounding can move a distance there: a
+        // coordinate is a dot product of `width` terms in f32, off by well under 1e-5 of the
+        // vector's length (the row's and the query's from the mean), so 1e-4 of their sum is a
+        // wide margin.
+        let mut qp = [0.0f32; PROJECTED];
+        k.project(q, &mut qp);
+        let q_radius = q
+            .iter()
+            .zip(&k.mean)
+            .map(|(v, m)| (v - m) * (v - m))
+            .sum::<f32>()
+            .sqrt();
+        let margin = 1e-4 * (k.radius + q_radius);
+        // True when row `r` is surely farther than `bound`: its distance on the first axes,
+        // less the margin, already is.
+        let beyond = |r: usize, bound: f32| {
+            let p = &k.projected[r * PROJECTED..(r + 1) * PROJECTED];
+            let mut acc = [0.0f32; PROJECTED];
+            for i in 0..PROJECTED {
+                let d = p[i] - qp[i];
+                acc[i] = d * d;
+            }
+            let low = acc.iter().sum::<f32>().sqrt() - margin;
+            low > 0.0 && low * low > bound
+        };
         // Rows of block `b` nearer than the best so far (ties: the first row).
         let scan = |b: usize, best: &mut Option<(f32, usize)>| {
             let (start, end) = k.blocks[b];
             for r in start as usize..end as usize {
                 let bound = best.map_or(f32::INFINITY, |(bd, _)| bd);
+                if beyond(r, bound) {
+                    continue;
+                }
                 let Some(d) = distance2_within(&k.features[r * w..(r + 1) * w], q, bound) else {
                     continue;
                 };
@@ -412,5 +535,80 @@ mod tests {
             gave_up > 100 && kept > 1000,
             "{gave_up} given up, {kept} kept"
         );
+    }
+
+    #[test]
+    fn the_bounded_search_finds_the_nearest_row_a_full_scan_finds() {
+        // Five "captures" of 44 features moving along smooth cycles (as poses do); clips 0 and
+        // 4 are the same capture (exactly equal rows: ties go to the first row).
+        let w = 44;
+        let mut x = 777u32;
+        let mut next = || {
+            x = x.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (x >> 8) as f32 / (1 << 24) as f32 - 0.5
+        };
+        let mut kind = Kind {
+            width: w,
+            ..Kind::default()
+        };
+        let phase: Vec<f32> = (0..w).map(|_| 6.0 * next()).collect();
+        for clip in 0..5u32 {
+            let speed = 0.05 + 0.02 * (clip % 4) as f32;
+            for f in 0..400u32 {
+                let t = f as f32 * speed;
+                kind.features.extend((0..w).map(|i| {
+                    (t + phase[i]).sin() * (1.0 + (i % 5) as f32 * 0.3) + (clip % 4) as f32 * 0.2
+                }));
+                kind.rows.push((clip, f));
+            }
+        }
+        kind.bound();
+        // The axes are orthonormal, the first carries the most.
+        let axis = |k: usize| &kind.axes[k * w..(k + 1) * w];
+        for a in 0..PROJECTED {
+            for b in 0..PROJECTED {
+                let dot: f32 = axis(a).iter().zip(axis(b)).map(|(x, y)| x * y).sum();
+                let want = if a == b { 1.0 } else { 0.0 };
+                assert!((dot - want).abs() < 1e-4, "axes {a}, {b}: {dot}");
+            }
+        }
+        let lib = Library {
+            kinds: HashMap::from([("k".to_string(), kind.clone())]),
+        };
+        let full = |q: &[f32], exclude: &dyn Fn(usize) -> bool| {
+            (0..kind.rows.len())
+                .filter(|&r| !exclude(kind.rows[r].0 as usize))
+                .map(|r| {
+                    let row = &kind.features[r * w..(r + 1) * w];
+                    (distance2_within(row, q, f32::INFINITY).unwrap(), r)
+                })
+                .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)))
+                .map(|(_, r)| kind.rows[r])
+        };
+        let (mut ties, mut far) = (0, 0);
+        for k in 0..300 {
+            // A row itself (one in seven), a row with a little noise, or (one in three) a point
+            // far from every row.
+            let r = (k * 37) % kind.rows.len();
+            let noise = if k % 3 == 0 { 2.0 } else { 0.02 };
+            let row = &kind.features[r * w..(r + 1) * w];
+            let q: Vec<f32> = if k % 7 == 0 {
+                row.to_vec()
+            } else {
+                row.iter().map(|v| v + noise * next()).collect()
+            };
+            let none = |_: usize| false;
+            let two = |c: usize| c == 0 || c == 4;
+            for exclude in [&none as &(dyn Fn(usize) -> bool + Sync), &two] {
+                let got = lib
+                    .nearest("k", &q, exclude)
+                    .map(|m| (m.clip as u32, m.frame as u32));
+                assert_eq!(got, full(&q, exclude), "query {k}");
+                ties += usize::from(k % 7 == 0 && got.is_some_and(|(c, _)| c == 0));
+                far += usize::from(k % 3 == 0);
+            }
+        }
+        assert!(ties > 0 && far > 0);
+        assert_eq!(lib.nearest("other", &vec![0.0; w], &|_| false), None);
     }
 }
