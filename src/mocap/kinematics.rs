@@ -597,6 +597,47 @@ mod tests {
         }
     }
 
+    #[test]
+    fn a_frames_heading_from_the_rules_chains_is_its_whole_poses() {
+        // Thighs three and two joints down a branched chain, and the root's own axis.
+        let parents = vec![None, Some(0), Some(1), Some(2), Some(0), Some(4)];
+        let n = parents.len();
+        let skel = Skeleton {
+            names: (0..n).map(|j| format!("j{j}")).collect(),
+            parents,
+            offsets: (0..n)
+                .map(|j| Vec3::new(0.13 * j as f32 - 0.3, -0.2, 0.04 * j as f32))
+                .collect(),
+            end_sites: vec![],
+            channels: vec![vec![]; n],
+            reference: None,
+        };
+        let frames = 12;
+        let clip = Clip {
+            skeleton: std::sync::Arc::new(skel),
+            frame_time: 1.0 / 30.0,
+            root_translation: (0..frames)
+                .map(|f| Vec3::new(0.1 * f as f32, 0.9, 0.3))
+                .collect(),
+            rotations: (0..frames * n)
+                .map(|i| Quat::from_euler(glam::EulerRot::YXZ, 0.3 * i as f32, 0.2, -0.1))
+                .collect(),
+            translations: None,
+        };
+        for rule in [
+            HeadingRule::LeftRight { left: 3, right: 5 },
+            HeadingRule::RootZ,
+        ] {
+            for f in 0..frames {
+                let (pos, rot) = frame_pose(&clip, f);
+                assert_eq!(
+                    frame_heading(&rule, &clip, f),
+                    Heading::of(&rule, &pos, &rot)
+                );
+            }
+        }
+    }
+
     fn check_lanes(skel: &Skeleton, frames: usize) {
         let n = skel.len();
         let rots: Vec<Quat> = (0..frames * n)
