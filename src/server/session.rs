@@ -107,6 +107,9 @@ struct Driver {
     queued: VecDeque<(u64, Instant, Perturbation, PushPermit)>,
     poses: Bucket,
     events: Bucket,
+    /// `recoil_poses_total`, looked up once: a pose is the most frequent message, and the
+    /// macro's lookup in the recorder's registry on every one showed in the server's profile.
+    poses_total: metrics::Counter,
     _slot: Slot,
     /// The session's place in its bearer token's quota.
     _token_slot: Option<Slot>,
@@ -257,6 +260,7 @@ async fn open(
         queued: VecDeque::new(),
         poses: Bucket::new(limits.max_poses_per_second),
         events: Bucket::new(limits.max_events_per_second),
+        poses_total: metrics::counter!("recoil_poses_total"),
         _slot: slot,
         _token_slot: token_slot,
     }))
@@ -423,7 +427,7 @@ impl Driver {
                 if let Some(c) = &mut self.client {
                     pose = c.pose_in(pose);
                 }
-                metrics::counter!("recoil_poses_total").increment(1);
+                self.poses_total.increment(1);
                 self.apply(Motion::Pose(pose), busy)
             }
             Some(In::Playhead(_)) if self.client.is_some() => Err(Status::invalid_argument(
