@@ -443,15 +443,24 @@ impl HeadingRule {
 
     /// Heading angle (rad, about +Y; 0 faces +Z) of one frame's global pose.
     pub fn yaw(&self, positions: &[Vec3], orientations: &[Quat]) -> f32 {
-        let fwd = match *self {
-            Self::LeftRight { left, right } => (positions[left] - positions[right]).cross(Vec3::Y),
-            Self::RootZ => orientations[0] * Vec3::Z,
-        };
-        if fwd.x.abs() + fwd.z.abs() < 1e-9 {
-            return 0.0;
+        match *self {
+            Self::LeftRight { left, right } => left_right_yaw(positions[left], positions[right]),
+            Self::RootZ => forward_yaw(orientations[0] * Vec3::Z),
         }
-        fwd.x.atan2(fwd.z)
     }
+}
+
+/// [`HeadingRule::LeftRight`]'s heading angle from the left and right joints' positions.
+fn left_right_yaw(left: Vec3, right: Vec3) -> f32 {
+    forward_yaw((left - right).cross(Vec3::Y))
+}
+
+/// The heading angle (rad, about +Y; 0 faces +Z) of a forward direction; 0 when it is vertical.
+fn forward_yaw(fwd: Vec3) -> f32 {
+    if fwd.x.abs() + fwd.z.abs() < 1e-9 {
+        return 0.0;
+    }
+    fwd.x.atan2(fwd.z)
 }
 
 /// The heading frame of a pose: rotation about +Y by the facing angle, origin under the root.
@@ -495,7 +504,7 @@ impl Heading {
 pub fn frame_heading(rule: &HeadingRule, clip: &Clip, f: usize) -> Heading {
     let fr = FrameRef::of(clip, f);
     let skel = &clip.skeleton;
-    // Global position and orientation of joint `j`, down its chain from the root.
+    // Global position of joint `j`, down its chain from the root.
     let chain = |j: usize| {
         let mut path = [0usize; 64];
         let (mut len, mut a) = (0, Some(j));
@@ -514,23 +523,19 @@ pub fn frame_heading(rule: &HeadingRule, clip: &Clip, f: usize) -> Heading {
             p += r * glam::Vec3A::from(offsets[k]);
             r *= fr.rotations[k];
         }
-        Some((Vec3::from(p), r))
+        Some(Vec3::from(p))
     };
     let origin = Vec3::new(fr.root.x, 0.0, fr.root.z);
     let yaw = match *rule {
         HeadingRule::LeftRight { left, right } => match (chain(left), chain(right)) {
-            (Some(l), Some(r)) => {
-                let mut pos = [Vec3::ZERO; 2];
-                (pos[0], pos[1]) = (l.0, r.0);
-                HeadingRule::LeftRight { left: 0, right: 1 }.yaw(&pos, &[])
-            }
+            (Some(l), Some(r)) => left_right_yaw(l, r),
             // A chain deeper than any capture's: the whole pose.
             _ => {
                 let (pos, rot) = frame_pose(clip, f);
                 rule.yaw(&pos, &rot)
             }
         },
-        HeadingRule::RootZ => HeadingRule::RootZ.yaw(&[], &[fr.rotations[0]]),
+        HeadingRule::RootZ => forward_yaw(fr.rotations[0] * Vec3::Z),
     };
     Heading { yaw, origin }
 }
@@ -565,6 +570,19 @@ mod tests {
         (p.into_iter().map(Vec3::from).collect(), r)
     }
 
+    /// A skeleton of these parents, joint `j` at `offset(j)` from its parent, no End Sites.
+    fn chain_skeleton(parents: &[Option<usize>], offset: impl Fn(f32) -> Vec3) -> Skeleton {
+        let n = parents.len();
+        Skeleton {
+            names: (0..n).map(|j| format!("j{j}")).collect(),
+            parents: parents.to_vec(),
+            offsets: (0..n).map(|j| offset(j as f32)).collect(),
+            end_sites: vec![],
+            channels: vec![vec![]; n],
+            reference: None,
+        }
+    }
+
     #[test]
     fn frames_posed_in_lanes_are_each_frame_posed_alone() {
         // A branched chain of 9 joints, 19 frames (two full chunks of lanes and a part one),
@@ -580,17 +598,7 @@ mod tests {
             Some(6),
             Some(7),
         ];
-        let n = parents.len();
-        let skel = Skeleton {
-            names: (0..n).map(|j| format!("j{j}")).collect(),
-            parents: parents.to_vec(),
-            offsets: (0..n)
-                .map(|j| Vec3::new(0.1 * j as f32, -0.2, 0.05 * (j % 3) as f32))
-                .collect(),
-            end_sites: vec![],
-            channels: vec![vec![]; n],
-            reference: None,
-        };
+        let skel = chain_skeleton(&parents, |j| Vec3::new(0.1 * j, -0.2, 0.05 * (j % 3.0)));
         // One frame (glam alone), three (four lanes), nineteen (two chunks of eight and a part).
         for frames in [1, 3, 19] {
             check_lanes(&skel, frames);
@@ -602,16 +610,7 @@ mod tests {
         // Thighs three and two joints down a branched chain, and the root's own axis.
         let parents = vec![None, Some(0), Some(1), Some(2), Some(0), Some(4)];
         let n = parents.len();
-        let skel = Skeleton {
-            names: (0..n).map(|j| format!("j{j}")).collect(),
-            parents,
-            offsets: (0..n)
-                .map(|j| Vec3::new(0.13 * j as f32 - 0.3, -0.2, 0.04 * j as f32))
-                .collect(),
-            end_sites: vec![],
-            channels: vec![vec![]; n],
-            reference: None,
-        };
+        let skel = chain_skeleton(&parents, |j| Vec3::new(0.13 * j - 0.3, -0.2, 0.04 * j));
         let frames = 12;
         let clip = Clip {
             skeleton: std::sync::Arc::new(skel),

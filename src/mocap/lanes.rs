@@ -11,7 +11,7 @@
 //! frame, and nothing downstream moves. The lanes are plain arrays; the compiler turns the
 //! per-lane loops into vector instructions (no `unsafe`, any target).
 
-use glam::{Quat, Vec3, Vec3A};
+use glam::{Quat, Vec3};
 
 /// Frames side by side in one value by default: two SSE registers, or one AVX register.
 pub const LANES: usize = 8;
@@ -70,18 +70,6 @@ impl<const N: usize> Vec3Lanes<N> {
             self.y[i] += o.y[i];
             self.z[i] += o.z[i];
         }
-    }
-
-    /// Lane by lane `self · s` (glam's `Vec3 * f32`).
-    #[inline(always)]
-    pub fn scale(&self, s: f32) -> Self {
-        let mut r = Self::ZERO;
-        for i in 0..N {
-            r.x[i] = self.x[i] * s;
-            r.y[i] = self.y[i] * s;
-            r.z[i] = self.z[i] * s;
-        }
-        r
     }
 }
 
@@ -153,14 +141,15 @@ impl<const N: usize> QuatLanes<N> {
     }
 }
 
-/// Lane `k` of `v` as glam's 16-byte vector (for tests and callers that mix the two).
-pub fn vec3a<const N: usize>(v: &Vec3Lanes<N>, k: usize) -> Vec3A {
-    Vec3A::from(v.get(k))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use glam::Vec3A;
+
+    /// Lane `k` of `v` as glam's 16-byte vector.
+    fn vec3a<const N: usize>(v: &Vec3Lanes<N>, k: usize) -> Vec3A {
+        Vec3A::from(v.get(k))
+    }
 
     /// A deterministic spread of unit quaternions and vectors (no RNG crate needed here).
     fn samples(n: usize) -> (Vec<Quat>, Vec<Vec3>) {
