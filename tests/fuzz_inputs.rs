@@ -104,30 +104,44 @@ fn quat() -> impl Strategy<Value = pb::Quat> {
 
 /// One structured client message with values from sensible to hostile.
 fn message(f: &'static Fixture) -> impl Strategy<Value = pb::ClientMessage> {
-    let open = (any::<bool>(), float(), float()).prop_map(move |(named, mass, height)| {
-        In::Open(pb::Open {
-            topology: if named {
-                f.topology.clone()
-            } else {
-                "nope".into()
-            },
-            mass,
-            height,
-            pacing: pb::Pacing::AsFastAsPossible as i32,
-            skeleton: None,
-        })
-    });
+    // Reply encodings: unset, both kinds, and a value the enum does not have.
+    let encoding = prop_oneof![Just(0), Just(1), Just(2), Just(7)];
+    let open = (any::<bool>(), float(), float(), encoding).prop_map(
+        move |(named, mass, height, pose_encoding)| {
+            In::Open(pb::Open {
+                topology: if named {
+                    f.topology.clone()
+                } else {
+                    "nope".into()
+                },
+                mass,
+                height,
+                pacing: pb::Pacing::AsFastAsPossible as i32,
+                skeleton: None,
+                pose_encoding,
+            })
+        },
+    );
     let rotations = prop_oneof![
         4 => prop::collection::vec(unit_quat(), f.joints),
         1 => prop::collection::vec(quat(), 0..f.joints + 3),
     ];
-    let pose = (rotations, mostly(0.8..1.1), -1.0f64..100.0).prop_map(|(rotations, y, time)| {
-        In::Pose(pb::Pose {
-            time,
-            root: Some(pb::Vec3 { x: 0.0, y, z: 0.0 }),
-            rotations,
-        })
-    });
+    // The rotations as Quat messages, packed, or both (refused).
+    let form = prop_oneof![Just((true, false)), Just((false, true)), Just((true, true))];
+    let pose = (rotations, mostly(0.8..1.1), -1.0f64..100.0, form).prop_map(
+        |(rotations, y, time, (messages, packed))| {
+            let xyzw = rotations
+                .iter()
+                .flat_map(|q| [q.x, q.y, q.z, q.w])
+                .collect();
+            In::Pose(pb::Pose {
+                time,
+                root: Some(pb::Vec3 { x: 0.0, y, z: 0.0 }),
+                rotations: if messages { rotations } else { Vec::new() },
+                rotation_xyzw: if packed { xyzw } else { Vec::new() },
+            })
+        },
+    );
     // Reply rates: the clip's own (0), valid ones, and out of range.
     let rate = prop_oneof![Just(0.0f64), 5.0f64..200.0];
     let playhead =
@@ -221,7 +235,7 @@ proptest! {
                 mass: 70.0,
                 height: 1.75,
                 pacing: pb::Pacing::AsFastAsPossible as i32,
-                skeleton: None,
+                ..Default::default()
             })) });
         }
         msgs.extend(seq);
@@ -237,7 +251,7 @@ proptest! {
             mass: 70.0,
             height: 1.75,
             pacing: pb::Pacing::AsFastAsPossible as i32,
-            skeleton: None,
+            ..Default::default()
         })) }];
         msgs.extend(blobs.iter().filter_map(|b| pb::ClientMessage::decode(b.as_slice()).ok()));
         assert_clean_end(run_session(f, msgs))?;

@@ -70,6 +70,7 @@ async fn tokens_guard_grpc_and_http_and_quotas_hold() {
         height: 1.75,
         pacing: pb::Pacing::AsFastAsPossible as i32,
         skeleton: None,
+        ..Default::default()
     };
     let mut grpc = client::connect(&s.url()).await.unwrap();
 
@@ -202,6 +203,7 @@ async fn the_tokens_file_reloads_without_dropping_sessions() {
         height: 1.75,
         pacing: pb::Pacing::AsFastAsPossible as i32,
         skeleton: None,
+        ..Default::default()
     };
     let mut grpc = client::connect(&s.url()).await.unwrap();
     let list = |token: &'static str| {

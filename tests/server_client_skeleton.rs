@@ -30,6 +30,7 @@ fn own_skeleton(skel: &Skeleton) -> pb::Open {
         height: 0.0,
         pacing: pb::Pacing::AsFastAsPossible as i32,
         skeleton: Some(client_skeleton(skel)),
+        ..Default::default()
     }
 }
 

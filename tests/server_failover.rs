@@ -151,6 +151,7 @@ fn open_and_pose(pacing: pb::Pacing) -> (pb::Open, pb::Pose) {
         height: 1.75,
         pacing: pacing as i32,
         skeleton: None,
+        ..Default::default()
     };
     (open, pose_of(&rec.clip, 5, 0.0))
 }

@@ -36,7 +36,7 @@ fn adult(topology: &str) -> pb::Open {
         mass: 70.0,
         height: 1.78,
         pacing: pb::Pacing::AsFastAsPossible as i32,
-        skeleton: None,
+        ..Default::default()
     }
 }
 

@@ -34,6 +34,7 @@ fn pose(p: &serde_json::Value) -> pb::Pose {
                 w: f(&q["w"]),
             })
             .collect(),
+        ..Default::default()
     }
 }
 

@@ -39,6 +39,7 @@ async fn fixture() -> Fixture {
         height: 1.7,
         pacing: pb::Pacing::RealTime as i32,
         skeleton: None,
+        ..Default::default()
     };
     let clip = index.clips[0].clip.clone();
     Fixture {

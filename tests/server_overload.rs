@@ -31,6 +31,7 @@ fn open(topology: &str, pacing: pb::Pacing) -> pb::Open {
         height: 1.75,
         pacing: pacing as i32,
         skeleton: None,
+        ..Default::default()
     }
 }
 

@@ -1,7 +1,7 @@
 //! A real server on 127.0.0.1:0 and real tonic clients: listings, a clip stream, full sessions
 //! (poses or playhead, push, predicted + retrieval + continuation), health and reflection.
 
-use recoil::server::client::{self, SessionClient, pose_of};
+use recoil::server::client::{self, PoseEncoding, SessionClient, pose_of};
 use recoil::server::config::Config;
 use recoil::server::proto as pb;
 use recoil::server::proto::client_message::Msg as In;
@@ -22,6 +22,7 @@ fn open(topology: &str, mass: f32, height: f32, pacing: pb::Pacing) -> pb::Open 
         height,
         pacing: pacing as i32,
         skeleton: None,
+        ..Default::default()
     }
 }
 
@@ -108,6 +109,7 @@ async fn stream_clip_sends_every_frame() {
             start: 0.0,
             end: 0.0,
             pacing: pb::Pacing::AsFastAsPossible as i32,
+            ..Default::default()
         })
         .await
         .unwrap()
@@ -122,6 +124,103 @@ async fn stream_clip_sends_every_frame() {
         n += m.poses.len();
     }
     assert_eq!(n, rec.clip.frames());
+}
+
+/// Poses sent packed (`Pose.rotation_xyzw`) are the same poses as Quat messages: a session
+/// opened with POSE_ENCODING_PACKED gets the reaction a messages session gets, bit for bit,
+/// with every reply frame packed; and a clip streamed packed is the clip.
+#[tokio::test]
+async fn packed_poses_get_the_same_reaction_packed() {
+    let s = server().await;
+    let mut c = client::connect(&s.url()).await.unwrap();
+    let index = s.index.load();
+    let walk = &index.clips[0];
+    let step = (1.0 / 30.0 / walk.clip.frame_time).round() as usize;
+    let frames: Vec<usize> = (walk.clip.frames() / 4..walk.clip.frames())
+        .step_by(step)
+        .take(45)
+        .collect();
+    let mut replies = Vec::new();
+    for encoding in [PoseEncoding::Messages, PoseEncoding::Packed] {
+        let open = pb::Open {
+            pose_encoding: match encoding {
+                PoseEncoding::Messages => pb::PoseEncoding::Unspecified as i32,
+                PoseEncoding::Packed => pb::PoseEncoding::Packed as i32,
+            },
+            ..open(&walk.topology, 70.0, 1.78, pb::Pacing::AsFastAsPossible)
+        };
+        let (mut session, _) = SessionClient::open(&mut c, open).await.unwrap();
+        for (i, &f) in frames.iter().enumerate() {
+            let p = client::pose_encoded(&walk.clip, f, i as f64 / 30.0, encoding);
+            assert!(session.send(In::Pose(p)).await);
+        }
+        let push = client::perturb(
+            3,
+            pb::Exertion::LeftShoulder,
+            [0.0, 0.0, 150.0],
+            pb::ForceFrame::Heading,
+            0.1,
+        );
+        session.send(push).await;
+        let r = session.reaction(3).await.unwrap();
+        let poses: Vec<pb::Pose> = r
+            .predicted
+            .unwrap()
+            .poses
+            .into_iter()
+            .chain(r.continuation)
+            .collect();
+        // Each reply frame carries its rotations in the session's form only.
+        for p in &poses {
+            let (messages, packed) = (p.rotations.len(), p.rotation_xyzw.len());
+            match encoding {
+                PoseEncoding::Messages => assert_eq!((messages, packed), (walk.clip.joints(), 0)),
+                PoseEncoding::Packed => assert_eq!((messages, packed), (0, 4 * walk.clip.joints())),
+            }
+        }
+        replies.push(poses);
+    }
+    let (a, b) = (&replies[0], &replies[1]);
+    assert!(a.len() > 40, "{} frames", a.len());
+    assert_eq!(a.len(), b.len());
+    for (p, q) in a.iter().zip(b) {
+        assert_eq!((p.time, p.root), (q.time, q.root));
+        assert_eq!(client::rotations(p), client::rotations(q));
+    }
+    // A clip streamed packed.
+    let clip = |pose_encoding| {
+        let mut c = c.clone();
+        async move {
+            let req = pb::StreamClipRequest {
+                clip_id: walk.id,
+                pacing: pb::Pacing::AsFastAsPossible as i32,
+                pose_encoding,
+                ..Default::default()
+            };
+            let mut stream = c.stream_clip(req).await.unwrap().into_inner();
+            let mut poses = Vec::new();
+            while let Some(m) = stream.message().await.unwrap() {
+                poses.extend(m.poses);
+            }
+            poses
+        }
+    };
+    let packed = clip(pb::PoseEncoding::Packed as i32).await;
+    assert_eq!(packed.len(), walk.clip.frames());
+    for (f, p) in packed.iter().enumerate() {
+        assert!(p.rotations.is_empty());
+        assert_eq!(client::rotations(p), walk.clip.frame_rotations(f));
+    }
+    let status = c
+        .stream_clip(pb::StreamClipRequest {
+            clip_id: walk.id,
+            pose_encoding: 5,
+            ..Default::default()
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(status.code(), tonic::Code::InvalidArgument);
+    assert!(status.message().contains("pose_encoding = 5"), "{status:?}");
 }
 
 /// Streams 2 s of the walk at 30 Hz, pushes, and checks the reply joins the motion.

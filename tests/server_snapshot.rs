@@ -58,6 +58,7 @@ fn open(topology: &str, pacing: pb::Pacing) -> pb::Open {
         height: 1.75,
         pacing: pacing as i32,
         skeleton: None,
+        ..Default::default()
     }
 }
 

@@ -67,6 +67,7 @@ async fn sessions_run_over_tls_and_the_certificate_reloads() {
         height: 1.75,
         pacing: pb::Pacing::AsFastAsPossible as i32,
         skeleton: None,
+        ..Default::default()
     };
 
     let mut grpc = tls_client(s.addr, &ca1).await.expect("a TLS connection");
@@ -184,6 +185,7 @@ async fn mutual_tls_refuses_clients_without_a_certificate_from_the_client_ca() {
         height: 1.75,
         pacing: pb::Pacing::AsFastAsPossible as i32,
         skeleton: None,
+        ..Default::default()
     };
     let (mut sess, _) = SessionClient::open(&mut grpc, open).await.unwrap();
     sess.send(In::Pose(pose_of(&rec.clip, 5, 0.0))).await;

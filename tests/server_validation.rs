@@ -34,6 +34,14 @@ async fn fixture() -> Fixture {
     }
 }
 
+/// A pose's rotations as `Pose.rotation_xyzw`.
+fn packed(p: &pb::Pose) -> Vec<f32> {
+    p.rotations
+        .iter()
+        .flat_map(|q| [q.x, q.y, q.z, q.w])
+        .collect()
+}
+
 fn open(topology: &str) -> pb::Open {
     pb::Open {
         topology: topology.into(),
@@ -41,6 +49,7 @@ fn open(topology: &str) -> pb::Open {
         height: 1.75,
         pacing: pb::Pacing::AsFastAsPossible as i32,
         skeleton: None,
+        ..Default::default()
     }
 }
 
@@ -142,6 +151,18 @@ async fn bad_open_messages_are_rejected() {
         "open.topology",
     )
     .await;
+    let o = pb::Open {
+        pose_encoding: 9,
+        ..open(&t)
+    };
+    expect(
+        &mut f,
+        Some(o),
+        vec![],
+        Code::InvalidArgument,
+        "open.pose_encoding = 9 is not a PoseEncoding",
+    )
+    .await;
     let again = In::Open(open(&t));
     expect(
         &mut f,
@@ -208,6 +229,35 @@ async fn bad_poses_are_rejected() {
         (
             with(&|p| p.rotations[0] = pb::Quat::default()),
             "pose.rotations[0] has norm 0",
+        ),
+        // The packed form: its length, its values, and never both forms at once.
+        (
+            with(&|p| p.rotation_xyzw = vec![0.0, 0.0, 0.0, 1.0]),
+            "pose sets both rotations and rotation_xyzw",
+        ),
+        (
+            with(&|p| {
+                p.rotation_xyzw = packed(p);
+                p.rotation_xyzw.pop();
+                p.rotations.clear();
+            }),
+            "floats, the skeleton's",
+        ),
+        (
+            with(&|p| {
+                p.rotation_xyzw = packed(p);
+                p.rotation_xyzw[4 * 5 + 1] = f32::NAN;
+                p.rotations.clear();
+            }),
+            "pose.rotation_xyzw[20..24] (joint 5) is not finite",
+        ),
+        (
+            with(&|p| {
+                p.rotation_xyzw = packed(p);
+                p.rotation_xyzw[4 * 2 + 3] *= 3.0;
+                p.rotations.clear();
+            }),
+            "pose.rotation_xyzw[8..12] (joint 2) has norm",
         ),
     ];
     for (m, reason) in cases {
@@ -446,6 +496,7 @@ async fn bad_unary_requests_are_rejected() {
             start,
             end,
             pacing: 0,
+            ..Default::default()
         };
         let e = f.client.stream_clip(req).await.unwrap_err();
         assert_eq!(e.code(), Code::InvalidArgument, "{start}..{end}: {e:?}");
@@ -497,6 +548,7 @@ async fn random_garbage_does_not_crash_the_server() {
                             w: wild(&mut rng),
                         })
                         .collect(),
+                    ..Default::default()
                 }),
                 1 => In::Playhead(pb::Playhead {
                     clip_id: rng.random_range(-2..5),
@@ -515,6 +567,7 @@ async fn random_garbage_does_not_crash_the_server() {
                     height: wild(&mut rng),
                     pacing: rng.random_range(-1..4),
                     skeleton: None,
+                    ..Default::default()
                 }),
             };
             msgs.push(m);

@@ -89,6 +89,7 @@ fn open(topology: &str) -> pb::Open {
         height: 1.75,
         pacing: pb::Pacing::AsFastAsPossible as i32,
         skeleton: None,
+        ..Default::default()
     }
 }
 

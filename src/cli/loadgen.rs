@@ -95,6 +95,33 @@ pub struct Args {
     /// as errors.
     #[arg(long)]
     pub reconnect: bool,
+    /// How poses carry their rotations, both ways (`Open.pose_encoding`): `packed` (one
+    /// packed float field a pose, the cheaper form) or `messages` (one Quat message a joint).
+    #[arg(long, value_enum, default_value_t = Encoding::Packed)]
+    pub pose_encoding: Encoding,
+}
+
+/// `--pose-encoding`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Encoding {
+    Messages,
+    Packed,
+}
+
+impl Encoding {
+    fn wire(self) -> client::PoseEncoding {
+        match self {
+            Encoding::Messages => client::PoseEncoding::Messages,
+            Encoding::Packed => client::PoseEncoding::Packed,
+        }
+    }
+
+    fn proto(self) -> i32 {
+        match self {
+            Encoding::Messages => pb::PoseEncoding::Messages as i32,
+            Encoding::Packed => pb::PoseEncoding::Packed as i32,
+        }
+    }
 }
 
 impl Args {
@@ -186,7 +213,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if !args.versus_baseline {
         return Ok(exit(ours.errors));
     }
-    let joints = source.frames.first().map_or(22, |p| p.rotations.len());
+    let joints = source
+        .frames
+        .first()
+        .map_or(22, |p| client::rotations(p).len());
     let (mut child, addr) = start_baseline(joints)?;
     println!("\n--- the same load against the plain baseline server ({addr}) ---");
     // The baseline is sent the very poses recoil was (its own canned clip has identity
@@ -296,10 +326,16 @@ async fn load(args: Args, source: Option<Arc<Source>>) -> anyhow::Result<(Figure
     let source = match source {
         Some(s) => s,
         None => Arc::new(match &args.skeleton {
-            Some(path) => own_skeleton(path)?,
+            Some(path) => own_skeleton(path, args.pose_encoding)?,
             None => {
                 let mut c = client::client_on(clients[0].clone());
-                pick_clip(&mut c, args.clip.as_deref(), args.token.as_deref()).await?
+                pick_clip(
+                    &mut c,
+                    args.clip.as_deref(),
+                    args.token.as_deref(),
+                    args.pose_encoding,
+                )
+                .await?
             }
         }),
     };
@@ -383,7 +419,7 @@ fn cpu_seconds(pid: u32) -> Option<f64> {
 }
 
 /// A BVH file's frames on its own skeleton, as a client with a skeleton of its own streams them.
-fn own_skeleton(path: &std::path::Path) -> anyhow::Result<Source> {
+fn own_skeleton(path: &std::path::Path, encoding: Encoding) -> anyhow::Result<Source> {
     let mut clip = crate::mocap::bvh::read_file(path).map_err(|e| anyhow::anyhow!("{e}"))?;
     clip.apply(&crate::mocap::LoadOptions::default());
     if clip.frames() == 0 {
@@ -393,11 +429,12 @@ fn own_skeleton(path: &std::path::Path) -> anyhow::Result<Source> {
         open: pb::Open {
             pacing: pb::Pacing::AsFastAsPossible as i32,
             skeleton: Some(client::client_skeleton(&clip.skeleton)),
+            pose_encoding: encoding.proto(),
             ..Default::default()
         },
         frame_time: clip.frame_time,
         frames: (0..clip.frames())
-            .map(|f| client::pose_of(&clip, f, 0.0))
+            .map(|f| client::pose_encoded(&clip, f, 0.0, encoding.wire()))
             .collect(),
         name: format!("{} (its own skeleton)", path.display()),
     })
@@ -448,6 +485,7 @@ async fn pick_clip(
     c: &mut RecoilClient,
     name: Option<&str>,
     token: Option<&str>,
+    encoding: Encoding,
 ) -> anyhow::Result<Source> {
     let clips = c
         .list_clips(client::authorized(pb::ListClipsRequest::default(), token)?)
@@ -467,6 +505,7 @@ async fn pick_clip(
     let req = pb::StreamClipRequest {
         clip_id: info.id,
         pacing: pb::Pacing::AsFastAsPossible as i32,
+        pose_encoding: encoding.proto(),
         ..Default::default()
     };
     let mut s = c
@@ -481,6 +520,7 @@ async fn pick_clip(
         open: pb::Open {
             topology: info.topology.clone(),
             pacing: pb::Pacing::AsFastAsPossible as i32,
+            pose_encoding: encoding.proto(),
             ..Default::default()
         },
         frame_time: info.frame_time,
@@ -648,8 +688,15 @@ async fn report(
         s.replies.load(Ordering::Relaxed),
     );
     println!(
-        "loadgen: {} sessions x {} poses/s, a push every {} s, {:.1} s (ramp {} s) against {}, clip {}",
-        args.sessions, args.rate, args.perturb_every, elapsed, args.ramp, args.addr, source
+        "loadgen: {} sessions x {} poses/s, a push every {} s, {:.1} s (ramp {} s) against {}, clip {}, poses {:?}",
+        args.sessions,
+        args.rate,
+        args.perturb_every,
+        elapsed,
+        args.ramp,
+        args.addr,
+        source,
+        args.pose_encoding
     );
     println!(
         "sent: {poses} poses ({:.0}/s), {events} perturbations ({:.1}/s); answered: {replies}; continuation frames received: {}",

@@ -54,10 +54,8 @@ const MAX_POSE_GAP: f64 = 0.5;
 impl Session {
     /// Adds a pose. Poses must come in time order with finite values and unit quaternions
     /// (within 1e-2), one rotation per joint.
-    pub fn push_pose(&mut self, pose: Pose) -> Result<(), EngineError> {
-        validate_pose(&pose, self.skeleton.len())?;
-        let mut pose = pose;
-        pose.rotations.iter_mut().for_each(|q| *q = q.normalize());
+    pub fn push_pose(&mut self, mut pose: Pose) -> Result<(), EngineError> {
+        normalize_pose(&mut pose, self.skeleton.len())?;
         if let Some(last) = self.history.back() {
             if pose.time <= last.time {
                 return Err(EngineError::InvalidInput(format!(
@@ -175,8 +173,36 @@ const _: () = assert!(1.0 / *REPLY_RATES.start() == MAX_STREAM_FRAME_TIME);
 /// `1.0 / MIN_STREAM_FRAME_TIME`, which rounds to 124.99999 in `f32` and would refuse 125.
 pub const REPLY_RATES: std::ops::RangeInclusive<f32> = 10.0..=125.0;
 
-/// Checks a pose's shape and values.
-pub fn validate_pose(pose: &Pose, joints: usize) -> Result<(), EngineError> {
+/// Checks a pose's shape and values, and normalizes its rotations (each norm computed once for
+/// both).
+fn normalize_pose(pose: &mut Pose, joints: usize) -> Result<(), EngineError> {
+    check_frame(pose, joints)?;
+    for (j, q) in pose.rotations.iter_mut().enumerate() {
+        let n = q.length();
+        check_rotation(*q, n, j)?;
+        // `Quat::normalize`'s own arithmetic (the product by the norm's reciprocal).
+        *q = *q * n.recip();
+    }
+    Ok(())
+}
+
+/// A rotation of norm `n` is finite and within 1 % of unit.
+fn check_rotation(q: glam::Quat, n: f32, j: usize) -> Result<(), EngineError> {
+    if !q.is_finite() {
+        return Err(EngineError::InvalidInput(format!(
+            "rotation of joint {j} is not finite"
+        )));
+    }
+    if (n - 1.0).abs() > 1e-2 {
+        return Err(EngineError::InvalidInput(format!(
+            "rotation of joint {j} has norm {n:.4}, expected a unit quaternion"
+        )));
+    }
+    Ok(())
+}
+
+/// The pose's joint count, time and root.
+fn check_frame(pose: &Pose, joints: usize) -> Result<(), EngineError> {
     let bad = |m: String| Err(EngineError::InvalidInput(m));
     if pose.rotations.len() != joints {
         return bad(format!(
@@ -192,17 +218,6 @@ pub fn validate_pose(pose: &Pose, joints: usize) -> Result<(), EngineError> {
             "root translation {:?} is not finite or beyond 100 km",
             pose.root
         ));
-    }
-    for (j, q) in pose.rotations.iter().enumerate() {
-        if !q.is_finite() {
-            return bad(format!("rotation of joint {j} is not finite"));
-        }
-        if (q.length() - 1.0).abs() > 1e-2 {
-            return bad(format!(
-                "rotation of joint {j} has norm {:.4}, expected a unit quaternion",
-                q.length()
-            ));
-        }
     }
     Ok(())
 }

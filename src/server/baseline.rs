@@ -13,6 +13,7 @@ use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status, Streaming};
 
+use super::convert::{self, PoseEncoding};
 use super::proto as pb;
 use super::proto::client_message::Msg as In;
 use super::proto::server_message::Msg as Out;
@@ -28,7 +29,9 @@ const FRAME_TIME: f32 = 1.0 / 30.0;
 /// Canned answers, built once.
 struct Canned {
     joints: usize,
+    /// The pose with one Quat message a joint, and packed.
     pose: pb::Pose,
+    packed: pb::Pose,
 }
 
 /// The baseline service.
@@ -44,23 +47,14 @@ impl Baseline {
         // a captured one (protobuf leaves zero fields out: identity rotations would be a quarter
         // of the size).
         let q = glam::Quat::from_xyzw(0.1, -0.2, 0.3, 0.9).normalize();
-        let q = pb::Quat {
-            x: q.x,
-            y: q.y,
-            z: q.z,
-            w: q.w,
-        };
-        let pose = pb::Pose {
-            time: 0.0,
-            root: Some(pb::Vec3 {
-                x: 0.4,
-                y: 0.9,
-                z: -1.3,
-            }),
-            rotations: vec![q; joints],
-        };
+        let root = glam::Vec3::new(0.4, 0.9, -1.3);
+        let pose = |e| convert::pb_pose_of(0.0, root, &vec![q; joints], e);
         Self {
-            canned: Arc::new(Canned { joints, pose }),
+            canned: Arc::new(Canned {
+                joints,
+                pose: pose(PoseEncoding::Messages),
+                packed: pose(PoseEncoding::Packed),
+            }),
         }
     }
 
@@ -69,11 +63,15 @@ impl Baseline {
         pb::recoil_server::RecoilServer::new(self)
     }
 
-    fn poses(&self, n: usize) -> Vec<pb::Pose> {
+    fn poses(&self, n: usize, encoding: PoseEncoding) -> Vec<pb::Pose> {
+        let pose = match encoding {
+            PoseEncoding::Messages => &self.canned.pose,
+            PoseEncoding::Packed => &self.canned.packed,
+        };
         (0..n)
             .map(|k| pb::Pose {
                 time: k as f64 * FRAME_TIME as f64,
-                ..self.canned.pose.clone()
+                ..pose.clone()
             })
             .collect()
     }
@@ -127,12 +125,13 @@ impl pb::recoil_server::Recoil for Baseline {
 
     async fn stream_clip(
         &self,
-        _: Request<pb::StreamClipRequest>,
+        req: Request<pb::StreamClipRequest>,
     ) -> Result<Response<Self::StreamClipStream>, Status> {
+        let encoding = convert::pose_encoding_of(req.get_ref().pose_encoding, "pose_encoding")?;
         let msg = pb::ClipFrames {
             clip_id: 1,
             frame_time: FRAME_TIME,
-            poses: self.poses(CLIP_FRAMES),
+            poses: self.poses(CLIP_FRAMES, encoding),
         };
         Ok(Response::new(Box::pin(futures::stream::iter([Ok(msg)]))))
     }
@@ -155,9 +154,12 @@ impl pb::recoil_server::Recoil for Baseline {
                         .is_ok()
                 }
             };
+            // The replies' encoding, as the session's Open asks (an unknown value: messages).
+            let mut encoding = PoseEncoding::Messages;
             while let Ok(Some(m)) = inbound.message().await {
                 let ok = match m.msg {
-                    Some(In::Open(_)) => {
+                    Some(In::Open(o)) => {
+                        encoding = convert::pose_encoding(&o).unwrap_or_default();
                         send(Out::Opened(pb::Opened {
                             session_id: "baseline".into(),
                             joints: me.canned.joints as u32,
@@ -169,7 +171,7 @@ impl pb::recoil_server::Recoil for Baseline {
                         send(Out::Predicted(pb::Predicted {
                             event_id: p.event_id,
                             frame_time: FRAME_TIME,
-                            poses: me.poses(PREDICTED),
+                            poses: me.poses(PREDICTED, encoding),
                         }))
                         .await
                             && send(Out::Continuation(pb::Continuation {
@@ -177,7 +179,7 @@ impl pb::recoil_server::Recoil for Baseline {
                                 frame_time: FRAME_TIME,
                                 offset: 0,
                                 total: CONTINUATION as u32,
-                                poses: me.poses(CONTINUATION),
+                                poses: me.poses(CONTINUATION, encoding),
                                 last: true,
                             }))
                             .await

@@ -6,6 +6,7 @@ use tokio_stream::wrappers::ReceiverStream;
 use tonic::transport::Channel;
 use tonic::{Status, Streaming};
 
+pub use super::convert::PoseEncoding;
 use super::proto as pb;
 use super::proto::client_message::Msg as In;
 use super::proto::server_message::Msg as Out;
@@ -227,9 +228,19 @@ impl SessionClient {
     }
 }
 
-/// Frame `f` of a clip as a pose at `time` seconds.
+/// Frame `f` of a clip as a pose at `time` seconds (one Quat message a joint).
 pub fn pose_of(clip: &Clip, f: usize, time: f64) -> pb::Pose {
-    super::convert::pb_clip_pose(clip, f, time)
+    pose_encoded(clip, f, time, PoseEncoding::Messages)
+}
+
+/// [`pose_of`] with the rotations in `encoding`.
+pub fn pose_encoded(clip: &Clip, f: usize, time: f64, encoding: PoseEncoding) -> pb::Pose {
+    super::convert::pb_clip_pose(clip, f, time, encoding)
+}
+
+/// A pose's rotations, whichever form the server sent them in.
+pub fn rotations(p: &pb::Pose) -> Vec<glam::Quat> {
+    super::convert::pb_rotations(p)
 }
 
 /// A perturbation message.
@@ -270,11 +281,7 @@ pub fn to_clip(
     for p in poses {
         let r = p.root.unwrap_or_default();
         clip.root_translation.push(glam::Vec3::new(r.x, r.y, r.z));
-        clip.rotations.extend(
-            p.rotations
-                .iter()
-                .map(|q| glam::Quat::from_xyzw(q.x, q.y, q.z, q.w)),
-        );
+        clip.rotations.extend(rotations(p));
     }
     clip
 }

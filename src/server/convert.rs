@@ -79,18 +79,40 @@ pub fn pose(p: &pb::Pose, joints: usize, prev_time: Option<f64>) -> Result<Pose,
     if root.abs().max_element() > MAX_COORD {
         return Err(invalid(format!("pose.root {root} is beyond {MAX_COORD} m")));
     }
-    if p.rotations.len() != joints {
-        return Err(invalid(format!(
-            "pose has {} rotations, the skeleton has {joints} joints",
-            p.rotations.len()
-        )));
+    let mut rotations = Vec::with_capacity(joints);
+    match (p.rotations.is_empty(), p.rotation_xyzw.is_empty()) {
+        (false, false) => {
+            return Err(invalid(
+                "pose sets both rotations and rotation_xyzw: set one of them",
+            ));
+        }
+        (_, true) => {
+            if p.rotations.len() != joints {
+                return Err(invalid(format!(
+                    "pose has {} rotations, the skeleton has {joints} joints",
+                    p.rotations.len()
+                )));
+            }
+            for (j, q) in p.rotations.iter().enumerate() {
+                rotations.push(quat(q, j)?);
+            }
+        }
+        (true, false) => {
+            if p.rotation_xyzw.len() != 4 * joints {
+                return Err(invalid(format!(
+                    "pose.rotation_xyzw has {} floats, the skeleton's {joints} joints need {}",
+                    p.rotation_xyzw.len(),
+                    4 * joints
+                )));
+            }
+            for (j, c) in p.rotation_xyzw.chunks_exact(4).enumerate() {
+                let q = Quat::from_xyzw(c[0], c[1], c[2], c[3]);
+                rotations.push(unit(q, || {
+                    format!("pose.rotation_xyzw[{}..{}] (joint {j})", 4 * j, 4 * j + 4)
+                })?);
+            }
+        }
     }
-    let rotations = p
-        .rotations
-        .iter()
-        .enumerate()
-        .map(|(j, q)| quat(q, j))
-        .collect::<Result<_, _>>()?;
     Ok(Pose {
         time: p.time,
         root,
@@ -99,30 +121,88 @@ pub fn pose(p: &pb::Pose, joints: usize, prev_time: Option<f64>) -> Result<Pose,
 }
 
 pub(crate) fn quat(q: &pb::Quat, j: usize) -> Result<Quat, Status> {
-    let q = Quat::from_xyzw(q.x, q.y, q.z, q.w);
+    unit(Quat::from_xyzw(q.x, q.y, q.z, q.w), || {
+        format!("pose.rotations[{j}]")
+    })
+}
+
+/// `q` renormalised, or why it is not a rotation (`field` names it).
+#[inline]
+pub(crate) fn unit(q: Quat, field: impl Fn() -> String) -> Result<Quat, Status> {
     if !q.is_finite() {
-        return Err(invalid(format!("pose.rotations[{j}] is not finite")));
+        return Err(invalid(format!("{} is not finite", field())));
     }
     let n = q.length();
     if !(QUAT_NORM.0..=QUAT_NORM.1).contains(&n) {
         return Err(invalid(format!(
-            "pose.rotations[{j}] has norm {n}, not a unit quaternion (accepted {:?})",
+            "{} has norm {n}, not a unit quaternion (accepted {:?})",
+            field(),
             QUAT_NORM
         )));
     }
     Ok(q / n)
 }
 
-pub fn pb_pose(p: &Pose) -> pb::Pose {
-    pb_pose_of(p.time, p.root, &p.rotations)
+/// How a session writes its poses' rotations (`Open.pose_encoding`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum PoseEncoding {
+    /// One `Quat` message a joint (`Pose.rotations`).
+    #[default]
+    Messages,
+    /// The floats packed (`Pose.rotation_xyzw`).
+    Packed,
+}
+
+/// The reply encoding an `Open` asks for.
+pub fn pose_encoding(open: &pb::Open) -> Result<PoseEncoding, Status> {
+    pose_encoding_of(open.pose_encoding, "open.pose_encoding")
+}
+
+/// A `PoseEncoding` field's value (`field` names it).
+pub fn pose_encoding_of(value: i32, field: &str) -> Result<PoseEncoding, Status> {
+    match pb::PoseEncoding::try_from(value) {
+        Ok(pb::PoseEncoding::Unspecified | pb::PoseEncoding::Messages) => {
+            Ok(PoseEncoding::Messages)
+        }
+        Ok(pb::PoseEncoding::Packed) => Ok(PoseEncoding::Packed),
+        Err(_) => Err(invalid(format!("{field} = {value} is not a PoseEncoding"))),
+    }
+}
+
+/// A pose's rotations, whichever form it carries them in (not checked: a client reading the
+/// server's replies).
+pub fn pb_rotations(p: &pb::Pose) -> Vec<Quat> {
+    if p.rotation_xyzw.is_empty() {
+        p.rotations
+            .iter()
+            .map(|q| Quat::from_xyzw(q.x, q.y, q.z, q.w))
+            .collect()
+    } else {
+        p.rotation_xyzw
+            .chunks_exact(4)
+            .map(|c| Quat::from_xyzw(c[0], c[1], c[2], c[3]))
+            .collect()
+    }
+}
+
+pub fn pb_pose(p: &Pose, encoding: PoseEncoding) -> pb::Pose {
+    pb_pose_of(p.time, p.root, &p.rotations, encoding)
 }
 
 /// A pose message from its parts (time s, root translation m, local rotations).
-pub fn pb_pose_of(time: f64, root: Vec3, rotations: &[Quat]) -> pb::Pose {
+pub fn pb_pose_of(time: f64, root: Vec3, rotations: &[Quat], encoding: PoseEncoding) -> pb::Pose {
+    let (rotations, rotation_xyzw) = match encoding {
+        PoseEncoding::Messages => (rotations.iter().map(|&q| pb_quat(q)).collect(), Vec::new()),
+        PoseEncoding::Packed => (
+            Vec::new(),
+            rotations.iter().flat_map(|q| q.to_array()).collect(),
+        ),
+    };
     pb::Pose {
         time,
         root: Some(pb_vec3(root)),
-        rotations: rotations.iter().map(|&q| pb_quat(q)).collect(),
+        rotations,
+        rotation_xyzw,
     }
 }
 
@@ -136,8 +216,18 @@ pub fn pb_quat(q: Quat) -> pb::Quat {
 }
 
 /// Frame `f` of a clip as a pose message at `time` seconds.
-pub fn pb_clip_pose(clip: &crate::mocap::Clip, f: usize, time: f64) -> pb::Pose {
-    pb_pose_of(time, clip.root_translation[f], clip.frame_rotations(f))
+pub fn pb_clip_pose(
+    clip: &crate::mocap::Clip,
+    f: usize,
+    time: f64,
+    encoding: PoseEncoding,
+) -> pb::Pose {
+    pb_pose_of(
+        time,
+        clip.root_translation[f],
+        clip.frame_rotations(f),
+        encoding,
+    )
 }
 
 pub fn exertion(e: i32) -> Option<Exertion> {

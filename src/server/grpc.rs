@@ -97,6 +97,7 @@ impl pb::recoil_server::Recoil for Service {
             ((end / ft).round() as usize).min(clip.frames() - 1),
         );
         let realtime = r.pacing != pb::Pacing::AsFastAsPossible as i32;
+        let encoding = convert::pose_encoding_of(r.pose_encoding, "pose_encoding")?;
         let (tx, rx) = mpsc::channel(8);
         let shutdown = self.shared.shutdown.clone();
         let clip_id = r.clip_id;
@@ -114,7 +115,7 @@ impl pb::recoil_server::Recoil for Service {
                     }
                 }
                 let poses = (start..(start + chunk).min(last + 1))
-                    .map(|f| convert::pb_clip_pose(&clip, f, f as f64 * ft))
+                    .map(|f| convert::pb_clip_pose(&clip, f, f as f64 * ft, encoding))
                     .collect();
                 let msg = pb::ClipFrames {
                     clip_id,

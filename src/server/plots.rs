@@ -53,7 +53,7 @@ pub async fn frames(
         frame_time: clip.frame_time * step as f32,
         poses: (0..clip.frames())
             .step_by(step)
-            .map(|f| convert::pb_clip_pose(clip, f, f as f64 * ft))
+            .map(|f| convert::pb_clip_pose(clip, f, f as f64 * ft, convert::PoseEncoding::Messages))
             .collect(),
     };
     protobuf(msg.encode_to_vec())

@@ -79,6 +79,9 @@ impl Outgoing {
     }
 }
 
+/// Poses a session counts before adding them to `recoil_poses_total` (about a second's).
+const POSES_COUNTED_EVERY: u64 = 32;
+
 /// A pose or playhead waiting for the session while a reaction holds it.
 enum Motion {
     Pose(crate::engine::Pose),
@@ -100,6 +103,8 @@ struct Driver {
     topology: String,
     session: Arc<Mutex<Session>>,
     fast: bool,
+    /// How reply frames carry their rotations.
+    encoding: convert::PoseEncoding,
     last_time: Option<f64>,
     /// A pose or playhead has been received.
     has_motion: bool,
@@ -110,6 +115,9 @@ struct Driver {
     /// `recoil_poses_total`, looked up once: a pose is the most frequent message, and the
     /// macro's lookup in the recorder's registry on every one showed in the server's profile.
     poses_total: metrics::Counter,
+    /// Poses not yet added to `poses_total`: the counter is one atomic all the workers write,
+    /// so a session adds its poses every [`POSES_COUNTED_EVERY`], at each push and at its end.
+    poses_uncounted: u64,
     _slot: Slot,
     /// The session's place in its bearer token's quota.
     _token_slot: Option<Slot>,
@@ -195,6 +203,7 @@ async fn open(
         Ok(Ok(Some(_))) => return Err(Status::invalid_argument("the first message must be open")),
     };
     let (mass, height) = convert::body(&open)?;
+    let encoding = convert::pose_encoding(&open)?;
     let (topology, skel, client, height) = if open.skeleton.is_some() {
         // Mapping a new client skeleton solves its roles against every kind: off the reactor.
         let (sn, o) = (snap.clone(), open.clone());
@@ -254,6 +263,7 @@ async fn open(
         topology,
         session: Arc::new(Mutex::new(session)),
         fast: open.pacing == pb::Pacing::AsFastAsPossible as i32,
+        encoding,
         last_time: None,
         has_motion: false,
         backlog: Vec::new(),
@@ -261,6 +271,7 @@ async fn open(
         poses: Bucket::new(limits.max_poses_per_second),
         events: Bucket::new(limits.max_events_per_second),
         poses_total: metrics::counter!("recoil_poses_total"),
+        poses_uncounted: 0,
         _slot: slot,
         _token_slot: token_slot,
     }))
@@ -321,6 +332,12 @@ async fn join(job: &mut Option<Job>) -> Result<Result<Reaction, EngineError>, St
             .await
             .unwrap_or_else(|_| Err("the engine dropped the push".into())),
         None => std::future::pending().await,
+    }
+}
+
+impl Drop for Driver {
+    fn drop(&mut self) {
+        self.count_poses();
     }
 }
 
@@ -386,7 +403,10 @@ impl Driver {
                     last_activity = Instant::now();
                 }
                 m = message(inbound), if reading => match m {
-                    Ok(Some(m)) => { last_activity = Instant::now(); self.handle(m, job.is_some())?; }
+                    Ok(Some(m)) => {
+                        last_activity = Instant::now();
+                        self.handle(m, job.is_some(), last_activity.into_std())?;
+                    }
                     Ok(None) => client_done = true,
                     Err(_) if self.tx.is_closed() => return Ok(()),
                     Err(st) if st.code() == tonic::Code::OutOfRange => {
@@ -407,8 +427,13 @@ impl Driver {
     }
 
     /// Applies one client message.
-    fn handle(&mut self, m: pb::ClientMessage, busy: bool) -> Result<(), Status> {
-        let now = std::time::Instant::now();
+    /// Applies one client message, received at `now`.
+    fn handle(
+        &mut self,
+        m: pb::ClientMessage,
+        busy: bool,
+        now: std::time::Instant,
+    ) -> Result<(), Status> {
         match m.msg {
             None => Err(Status::invalid_argument(
                 "empty client message (no msg set)",
@@ -427,7 +452,10 @@ impl Driver {
                 if let Some(c) = &mut self.client {
                     pose = c.pose_in(pose);
                 }
-                self.poses_total.increment(1);
+                self.poses_uncounted += 1;
+                if self.poses_uncounted >= POSES_COUNTED_EVERY {
+                    self.count_poses();
+                }
                 self.apply(Motion::Pose(pose), busy)
             }
             Some(In::Playhead(_)) if self.client.is_some() => Err(Status::invalid_argument(
@@ -445,6 +473,7 @@ impl Driver {
                 self.apply(Motion::Playhead(pos, p.time, rate), busy)
             }
             Some(In::Perturb(p)) => {
+                self.count_poses();
                 if !self.events.take(now) {
                     return Err(
                         self.rate_error("perturbations", self.shared.limits.max_events_per_second)
@@ -468,6 +497,14 @@ impl Driver {
                     .push_back((p.event_id, Instant::now(), pert, permit));
                 Ok(())
             }
+        }
+    }
+
+    /// Adds the poses counted since the last time to `recoil_poses_total`.
+    fn count_poses(&mut self) {
+        if self.poses_uncounted > 0 {
+            self.poses_total.increment(self.poses_uncounted);
+            self.poses_uncounted = 0;
         }
     }
 
@@ -621,12 +658,15 @@ impl Driver {
     /// Reply frames in the client's skeleton (retargeted when it brought its own).
     fn frames_out(&self, poses: &[crate::engine::Pose]) -> Vec<pb::Pose> {
         match &self.client {
-            None => poses.iter().map(convert::pb_pose).collect(),
+            None => poses
+                .iter()
+                .map(|p| convert::pb_pose(p, self.encoding))
+                .collect(),
             Some(c) => c
                 .resolved
                 .frames_out(poses, c.last.as_deref(), c.floor)
                 .iter()
-                .map(convert::pb_pose)
+                .map(|p| convert::pb_pose(p, self.encoding))
                 .collect(),
         }
     }

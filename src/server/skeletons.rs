@@ -185,7 +185,11 @@ fn client_skeleton(s: &pb::ClientSkeleton) -> Result<Skeleton, Status> {
             .reference
             .iter()
             .enumerate()
-            .map(|(j, q)| convert::quat(q, j))
+            .map(|(j, q)| {
+                convert::unit(Quat::from_xyzw(q.x, q.y, q.z, q.w), || {
+                    format!("open.skeleton.reference[{j}]")
+                })
+            })
             .collect::<Result<_, _>>()?;
         skel.reference = Some(q);
     }

@@ -197,6 +197,16 @@ mod tests {
                 };
                 joints
             ],
+            ..Default::default()
+        }
+    }
+
+    /// [`pose`] with its rotations packed.
+    fn packed(joints: usize) -> pb::Pose {
+        pb::Pose {
+            rotations: Vec::new(),
+            rotation_xyzw: [0.1, 0.2, 0.3, 0.9].repeat(joints),
+            ..pose(joints)
         }
     }
 
@@ -235,6 +245,14 @@ mod tests {
             (p.kind, p.event_id, p.poses),
             (Kind::Predicted, 1 << 40, 49)
         );
+        // Packed rotations are skipped over the same way.
+        let p = read(Msg::Predicted(pb::Predicted {
+            event_id: 9,
+            frame_time: 1.0 / 30.0,
+            poses: vec![packed(22); 48],
+        }))
+        .unwrap();
+        assert_eq!((p.kind, p.event_id, p.poses), (Kind::Predicted, 9, 48));
         let o = read(Msg::Opened(pb::Opened {
             session_id: "s".into(),
             joints: 22,
