@@ -180,8 +180,8 @@ fn normalize_pose(pose: &mut Pose, joints: usize) -> Result<(), EngineError> {
     for (j, q) in pose.rotations.iter_mut().enumerate() {
         let n = q.length();
         check_rotation(*q, n, j)?;
-        // `Quat::normalize`'s own arithmetic (the product by the norm's reciprocal).
-        *q = *q * n.recip();
+        // `Quat::normalize`'s own arithmetic on SSE2 (each component over the norm).
+        *q /= n;
     }
     Ok(())
 }
