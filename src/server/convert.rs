@@ -193,10 +193,14 @@ pub fn pb_pose(p: &Pose, encoding: PoseEncoding) -> pb::Pose {
 pub fn pb_pose_of(time: f64, root: Vec3, rotations: &[Quat], encoding: PoseEncoding) -> pb::Pose {
     let (rotations, rotation_xyzw) = match encoding {
         PoseEncoding::Messages => (rotations.iter().map(|&q| pb_quat(q)).collect(), Vec::new()),
-        PoseEncoding::Packed => (
-            Vec::new(),
-            rotations.iter().flat_map(|q| q.to_array()).collect(),
-        ),
+        PoseEncoding::Packed => {
+            // Sized at once (a flat map's collect grows its vector step by step).
+            let mut xyzw = Vec::with_capacity(4 * rotations.len());
+            for q in rotations {
+                xyzw.extend_from_slice(&q.to_array());
+            }
+            (Vec::new(), xyzw)
+        }
     };
     pb::Pose {
         time,

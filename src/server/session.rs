@@ -683,7 +683,11 @@ impl Driver {
             frame_time: o.frame_time,
             offset: o.next as u32,
             total: o.poses.len() as u32,
-            poses: o.poses[o.next..end].to_vec(),
+            // Each frame is sent once: moved out, not copied.
+            poses: o.poses[o.next..end]
+                .iter_mut()
+                .map(std::mem::take)
+                .collect(),
             last: end == o.poses.len(),
         };
         o.next = end;
