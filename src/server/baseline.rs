@@ -29,8 +29,9 @@ const FRAME_TIME: f32 = 1.0 / 30.0;
 /// Canned answers, built once.
 struct Canned {
     joints: usize,
-    /// The pose with one Quat message a joint, and packed.
+    /// The canned pose with one Quat message a joint.
     pose: pb::Pose,
+    /// The same pose packed (`Pose.rotation_xyzw`).
     packed: pb::Pose,
 }
 

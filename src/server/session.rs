@@ -426,7 +426,6 @@ impl Driver {
         }
     }
 
-    /// Applies one client message.
     /// Applies one client message, received at `now`.
     fn handle(
         &mut self,
