@@ -115,13 +115,6 @@ impl Encoding {
             Encoding::Packed => client::PoseEncoding::Packed,
         }
     }
-
-    fn proto(self) -> i32 {
-        match self {
-            Encoding::Messages => pb::PoseEncoding::Messages as i32,
-            Encoding::Packed => pb::PoseEncoding::Packed as i32,
-        }
-    }
 }
 
 impl Args {
@@ -429,7 +422,7 @@ fn own_skeleton(path: &std::path::Path, encoding: Encoding) -> anyhow::Result<So
         open: pb::Open {
             pacing: pb::Pacing::AsFastAsPossible as i32,
             skeleton: Some(client::client_skeleton(&clip.skeleton)),
-            pose_encoding: encoding.proto(),
+            pose_encoding: encoding.wire().proto(),
             ..Default::default()
         },
         frame_time: clip.frame_time,
@@ -505,7 +498,7 @@ async fn pick_clip(
     let req = pb::StreamClipRequest {
         clip_id: info.id,
         pacing: pb::Pacing::AsFastAsPossible as i32,
-        pose_encoding: encoding.proto(),
+        pose_encoding: encoding.wire().proto(),
         ..Default::default()
     };
     let mut s = c
@@ -520,7 +513,7 @@ async fn pick_clip(
         open: pb::Open {
             topology: info.topology.clone(),
             pacing: pb::Pacing::AsFastAsPossible as i32,
-            pose_encoding: encoding.proto(),
+            pose_encoding: encoding.wire().proto(),
             ..Default::default()
         },
         frame_time: info.frame_time,

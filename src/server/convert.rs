@@ -153,6 +153,16 @@ pub enum PoseEncoding {
     Packed,
 }
 
+impl PoseEncoding {
+    /// The `PoseEncoding` field value that asks for this encoding.
+    pub fn proto(self) -> i32 {
+        match self {
+            PoseEncoding::Messages => pb::PoseEncoding::Messages as i32,
+            PoseEncoding::Packed => pb::PoseEncoding::Packed as i32,
+        }
+    }
+}
+
 /// The reply encoding an `Open` asks for.
 pub fn pose_encoding(open: &pb::Open) -> Result<PoseEncoding, Status> {
     pose_encoding_of(open.pose_encoding, "open.pose_encoding")
