@@ -41,6 +41,9 @@ pub struct Args {
     /// Override the pose-term weight of "ours" (engine.retrieval.pose_weight, per m²).
     #[arg(long)]
     pub pose_weight: Option<f32>,
+    /// Override the balance-term weight of "ours" (engine.retrieval.balance_weight).
+    #[arg(long)]
+    pub balance_weight: Option<f32>,
     /// Override the neighbour-strength cost of "ours" (engine.retrieval.neighbour_cost; a
     /// negative value searches the located subset only).
     #[arg(long, allow_negative_numbers = true)]
@@ -77,6 +80,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let mut config = EngineConfig::default();
     if let Some(w) = args.pose_weight {
         config.retrieval.pose_weight = w;
+    }
+    if let Some(w) = args.balance_weight {
+        config.retrieval.balance_weight = w;
     }
     if let Some(c) = args.neighbour_cost {
         config.retrieval.neighbour_cost = (c >= 0.0).then_some(c);

@@ -55,6 +55,41 @@ pub fn pose_features_heading(rig: &Rig, clip: &Clip, f: usize) -> Option<(Vec<f3
     Some((out, h))
 }
 
+/// Floats of [`balance_features`].
+pub const BALANCE_FEATURES: usize = 6;
+
+/// Weight of the capture point against the feet beside the push's own share in
+/// [`balance_features`] (chosen with the balance weight on the second sample database, seed 2:
+/// 0, 0.3 and 1 gave 9.96, 9.97 and 10.07 cm, 0.3 the best layered on the base capture).
+const FOOT_SHARE: f32 = 0.3;
+
+/// Standard gravity (m/s²).
+const G: f32 = 9.81;
+
+/// Where a push leaves the body's balance, from its pose features ([`pose_features_with`]) and
+/// the push's velocity change `dv` (m/s, heading frame): the capture point of the inverted
+/// pendulum of leg length ℓ once the push has acted, `(v + Δv)·√(ℓ/g)` from the root, relative
+/// to each foot (left, right; x and z; weighed by [`FOOT_SHARE`]), and the push's own share
+/// `Δv·√(ℓ/g)`; all over ℓ, so bodies of any size that move alike compare alike. Whether a push
+/// is swayed off, stepped out or ends in a fall depends on how far it moves that point and
+/// where the point falls against the feet, which the momenta's directions of eq. 8 do not see.
+/// `None` when the rig has no two feet or the features are of another layout.
+pub fn balance_features(rig: &Rig, pose: &[f32], dv: Vec3) -> Option<[f32; BALANCE_FEATURES]> {
+    let [l, r] = rig.feature_feet?;
+    if pose.len() < 3 + 6 * rig.feature_joints.len() || rig.leg_length <= 0.0 {
+        return None;
+    }
+    let leg = rig.leg_length;
+    let t = (leg / G).sqrt();
+    let v = Vec3::from_slice(&pose[0..3]) / VELOCITY_HORIZON;
+    let cp = (v + dv) * t;
+    let foot = |k: usize| Vec3::from_slice(&pose[3 + 6 * k..6 + 6 * k]);
+    let (from_l, from_r) = (cp - foot(l), cp - foot(r));
+    let push = dv * t;
+    let c = FOOT_SHARE;
+    Some([c * from_l.x, c * from_l.z, c * from_r.x, c * from_r.z, push.x, push.z].map(|x| x / leg))
+}
+
 /// Squared distance of two feature vectors (m²); infinite when their lengths differ (different
 /// skeleton kinds) or either is empty.
 pub fn distance2(a: &[f32], b: &[f32]) -> f32 {

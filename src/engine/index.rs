@@ -167,6 +167,10 @@ pub struct Index {
     /// Pose features ([`super::features::pose_features`]) of every event at its push frame,
     /// parallel to `events`.
     pub pose_features: Vec<Vec<f32>>,
+    /// Where each event's push left its body's balance
+    /// ([`super::features::balance_features`] of its pose features and its push's velocity
+    /// change), parallel to `events`.
+    pub balance: Vec<Option<[f32; super::features::BALANCE_FEATURES]>>,
     /// The unperturbed twin of every event, parallel to `events`: for a simulated push (group
     /// `"<base clip>@…"`), the base capture and its frame at the push, when the base is in the
     /// index ([`find_twin`]). The difference
@@ -308,6 +312,15 @@ impl Index {
                 })
                 .collect()
         };
+        let balance = events
+            .iter()
+            .zip(&pose_features)
+            .map(|(e, pose): (&EventRecord, &Vec<f32>)| {
+                let c = &clips[e.clip];
+                let dv = e.force_heading.normalize_or_zero() * e.impulse / c.mass.max(1.0);
+                super::features::balance_features(&rigs[e.clip], pose, dv)
+            })
+            .collect();
         let twins = {
             let labelled: std::collections::HashSet<usize> = events
                 .iter()
@@ -354,6 +367,7 @@ impl Index {
             subsets,
             skeletons,
             pose_features,
+            balance,
             twins,
             truths: (0..clips_len).map(|_| OnceLock::new()).collect(),
             rigs,

@@ -78,6 +78,13 @@ pub struct RetrievalConfig {
     /// [`Retrieval::cost`], apart from the eq. 8 score). 0 ranks by eq. 8 alone, as the paper
     /// does.
     pub pose_weight: f32,
+    /// Weight of the balance term: candidates rank by eq. 8 − `balance_weight` · b², b the
+    /// distance of where the push leaves the body's balance ([`features::balance_features`]:
+    /// the capture point after the push against each foot, and the push's own share, over the
+    /// leg length), the query's push against each candidate's own. It sends a nudge to a
+    /// swayed-off reaction and a shove to a recovery step or a fall. Reported in
+    /// [`Retrieval::cost`]; 0 leaves it out.
+    pub balance_weight: f32,
     /// When set, the subsets one strength level away (same motion, joint, direction) are
     /// searched too, their events costing this much (added to [`Retrieval::cost`]). `None` searches the subset alone.
     pub neighbour_cost: Option<f32>,
@@ -91,6 +98,7 @@ impl RetrievalConfig {
     /// The paper's retrieval: eq. 8 over the located subset.
     pub const PAPER: RetrievalConfig = RetrievalConfig {
         pose_weight: 0.0,
+        balance_weight: 0.0,
         neighbour_cost: None,
         pool_kinds: false,
     };
@@ -100,6 +108,7 @@ impl Default for RetrievalConfig {
     fn default() -> Self {
         Self {
             pose_weight: 2.0,
+            balance_weight: 40.0,
             neighbour_cost: Some(0.1),
             pool_kinds: false,
         }

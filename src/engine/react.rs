@@ -334,7 +334,7 @@ pub fn react(
     let rc = &engine.config.retrieval;
     let vote =
         opts.motion.is_none() && cur.known_type.is_none() && engine.config.motion_neighbours > 0;
-    let q_pose = if rc.pose_weight > 0.0 || vote {
+    let q_pose = if rc.pose_weight > 0.0 || rc.balance_weight > 0.0 || vote {
         super::features::pose_features_with(&cur.rig, &cur.motion, cur.p)
     } else {
         Vec::new()
@@ -407,22 +407,34 @@ pub fn react(
 
     let t = Instant::now();
     let query = Query::new(&prediction.momenta, weights(engine, session));
+    // Where the push leaves the character's balance (the balance term), from the pose
+    // features at the push and the push's velocity change.
+    let q_balance = (rc.balance_weight > 0.0)
+        .then(|| {
+            let dv = force_heading * push.duration / body.total_mass.max(1.0);
+            super::features::balance_features(&cur.rig, &q_pose, dv)
+        })
+        .flatten();
     let top = engine.config.runner_ups + 1;
     // Layering needs an event with an unperturbed twin: prefer those, when there are any.
     let needs_twin = |e: usize| exclude(e) || index.twins[e].is_none();
     let rank = |exclude: &(dyn Fn(usize) -> bool + Sync)| match opts.pick {
-        Pick::Best if rc.pose_weight == 0.0 && neighbours.is_empty() => {
+        Pick::Best if rc.pose_weight == 0.0 && q_balance.is_none() && neighbours.is_empty() => {
             retrieve::scan(&query, subset, top, exclude)
         }
         Pick::Best => {
             let pose_cost = |e: usize| {
+                let balance = match (&q_balance, &index.balance[e]) {
+                    (Some(q), Some(b)) => rc.balance_weight * super::features::distance2(q, b),
+                    _ => 0.0,
+                };
                 if rc.pose_weight == 0.0 {
-                    return 0.0;
+                    return balance;
                 }
                 let d2 = super::features::distance2(&q_pose, &index.pose_features[e]);
                 // Features of another layout (should not happen within a topology) cost a lot
                 // but stay comparable.
-                rc.pose_weight * if d2.is_finite() { d2 } else { 100.0 }
+                rc.pose_weight * if d2.is_finite() { d2 } else { 100.0 } + balance
             };
             let mut all = retrieve::scan_with(&query, subset, top, exclude, &pose_cost);
             let cost = rc.neighbour_cost.unwrap_or(0.0);

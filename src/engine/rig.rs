@@ -26,6 +26,9 @@ pub struct Rig {
     /// The joints the pose features and the heading read, with their ancestors (the list
     /// [`crate::mocap::kinematics::joint_poses_into`] poses for them).
     pub feature_posed: Vec<usize>,
+    /// The left and right foot's positions in `feature_joints`, when the roles solve both
+    /// (what [`super::features::balance_features`] reads).
+    pub feature_feet: Option<[usize; 2]>,
     /// [`Exertion::joint`] of every exertion point, in [`Exertion::ALL`] order.
     exertion_joints: Vec<Option<usize>>,
     /// What the online motion type reads ([`crate::analysis::window::WindowBody`]).
@@ -38,6 +41,12 @@ impl Rig {
         let roles = names::roles(skel);
         let heading = HeadingRule::for_skeleton(skel);
         let feature_joints = feature_joints(&roles);
+        let foot = |side| {
+            feature_joints
+                .iter()
+                .position(|&j| roles[j] == (Role::Foot, side))
+        };
+        let feature_feet = foot(Side::Left).zip(foot(Side::Right)).map(|(l, r)| [l, r]);
         let feature_posed = crate::mocap::kinematics::with_ancestors(
             skel,
             feature_joints
@@ -51,6 +60,7 @@ impl Rig {
             leg_length: super::blend::leg_length(skel),
             feature_joints,
             feature_posed,
+            feature_feet,
             exertion_joints: Exertion::ALL.iter().map(|e| e.joint(skel)).collect(),
             window: WindowBody::of(skel),
         }
@@ -118,6 +128,7 @@ mod tests {
                 (Role::Foot, Side::Right),
             ]
         );
+        assert_eq!(rig.feature_feet, Some([3, 4]));
         // The online motion type's features with the rig's skeleton facts are the ones its
         // own per-skeleton solve gives.
         use crate::analysis::window::{window_features_in, window_features_with};
