@@ -481,3 +481,49 @@ fn streamed_poses_layer_onto_captured_futures_only() {
         "layered onto constant velocities"
     );
 }
+
+#[test]
+fn the_balance_term_retrieves_the_reaction_to_a_push_of_the_same_size() {
+    // Two events of one subset (walk / back / b / front) that differ only in their push's
+    // size within the level: the same clip, frame and momenta, so eq. 8 and the pose term tie.
+    let clip = load("cmu/walk/07_01.bvh");
+    let body = BodyModel::default_for(&clip.skeleton);
+    let event = |id: i64, impulse: f32| EventRecord {
+        id,
+        clip: 0,
+        frame: 90,
+        key: key(Exertion::Back, Strength::B, Direction::Front),
+        force_heading: Vec3::new(0.0, 0.0, -10.0 * impulse),
+        impulse,
+        labelled: true,
+        group: format!("07_01@{id}"),
+        outcome: None,
+        momenta: event_momenta(&body, &clip, 90),
+    };
+    let events = vec![event(1, 27.0), event(2, 15.0)];
+    let clips = vec![
+        walk_record(1, "cmu/walk/07_01.bvh", clip),
+        walk_record(2, "cmu/walk/07_02.bvh", load("cmu/walk/07_02.bvh")),
+    ];
+    let topo = clips[0].topology.clone();
+    let index = Arc::new(IndexHandle::new(Index::build(clips, events)));
+    let retrieved = |balance_weight: f32, impulse: f32| {
+        let mut config = EngineConfig::default();
+        config.retrieval.balance_weight = balance_weight;
+        let engine = Engine::new(index.clone(), config);
+        let mut s = engine.session(&topo, 70.0, 1.78).unwrap();
+        s.set_playhead(1, 1.0, 3).unwrap();
+        let r = engine
+            .react(&s, &back_push(Vec3::new(0.0, 0.0, -10.0 * impulse)))
+            .unwrap();
+        assert_eq!(
+            r.retrieval.subset,
+            key(Exertion::Back, Strength::B, Direction::Front)
+        );
+        r.retrieval.event_id
+    };
+    // With the term, each push gets the event of its own size.
+    assert_eq!((retrieved(40.0, 15.0), retrieved(40.0, 27.0)), (2, 1));
+    // Without it the two tie, and the first event wins both.
+    assert_eq!((retrieved(0.0, 15.0), retrieved(0.0, 27.0)), (1, 1));
+}

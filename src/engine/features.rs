@@ -87,7 +87,17 @@ pub fn balance_features(rig: &Rig, pose: &[f32], dv: Vec3) -> Option<[f32; BALAN
     let (from_l, from_r) = (cp - foot(l), cp - foot(r));
     let push = dv * t;
     let c = FOOT_SHARE;
-    Some([c * from_l.x, c * from_l.z, c * from_r.x, c * from_r.z, push.x, push.z].map(|x| x / leg))
+    Some(
+        [
+            c * from_l.x,
+            c * from_l.z,
+            c * from_r.x,
+            c * from_r.z,
+            push.x,
+            push.z,
+        ]
+        .map(|x| x / leg),
+    )
 }
 
 /// Squared distance of two feature vectors (m²); infinite when their lengths differ (different
@@ -102,6 +112,52 @@ pub fn distance2(a: &[f32], b: &[f32]) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A LAFAN1 walk, in metres.
+    fn walk() -> Clip {
+        let dir = crate::mocap::data_dir().expect("shared mocap (set RECOIL_MOCAP_DIR)");
+        let mut clip =
+            crate::mocap::bvh::read_file(dir.join("lafan1/segments/walk1_subject1_walk2.bvh"))
+                .unwrap();
+        clip.apply(&crate::mocap::LoadOptions::default());
+        clip
+    }
+
+    #[test]
+    fn the_balance_features_follow_the_push_and_not_the_body_size() {
+        let clip = walk();
+        let rig = Rig::of(&clip.skeleton);
+        let f = 100;
+        let pose = pose_features_with(&rig, &clip, f);
+        let still = balance_features(&rig, &pose, Vec3::ZERO).unwrap();
+        let dv = Vec3::new(0.6, 0.0, -0.3);
+        let pushed = balance_features(&rig, &pose, dv).unwrap();
+        let leg = rig.leg_length;
+        let share = dv * (leg / G).sqrt() / leg;
+        // The push's own share, and the capture point moved by it against both feet.
+        assert_eq!(still[4..], [0.0, 0.0]);
+        assert!((pushed[4] - share.x).abs() < 1e-6 && (pushed[5] - share.z).abs() < 1e-6);
+        for k in [0, 2] {
+            assert!((pushed[k] - still[k] - FOOT_SHARE * share.x).abs() < 1e-5);
+            assert!((pushed[k + 1] - still[k + 1] - FOOT_SHARE * share.z).abs() < 1e-5);
+        }
+        // The same walk on a body twice the size, at the pace of equal Froude number
+        // (positions ×2, times ×√2, so velocities ×√2), pushed by a Δv ×√2: the same features.
+        let mut big = clip.clone();
+        big.scale(2.0);
+        big.frame_time *= 2f32.sqrt();
+        let big_rig = Rig::of(&big.skeleton);
+        let big_pose = pose_features_with(&big_rig, &big, f);
+        let big_pushed = balance_features(&big_rig, &big_pose, dv * 2f32.sqrt()).unwrap();
+        for (a, b) in pushed.iter().zip(&big_pushed) {
+            assert!((a - b).abs() < 1e-4, "{pushed:?} against {big_pushed:?}");
+        }
+        // Features of another layout, or a rig without two feet, give none.
+        assert!(balance_features(&rig, &pose[..10], dv).is_none());
+        let mut legless = rig.clone();
+        legless.feature_feet = None;
+        assert!(balance_features(&legless, &pose, dv).is_none());
+    }
 
     #[test]
     fn distance_needs_matching_lengths() {
