@@ -181,7 +181,7 @@ pub struct Retrieval {
     pub fallback_from: Option<SubsetKey>,
     /// The similarity S of eq. 8 between the predicted and the retrieved momenta, in [−1, 1].
     pub score: f32,
-    /// The extra costs [`RetrievalConfig`] adds (pose term, neighbour-subset cost), ≥ 0;
+    /// The extra costs [`RetrievalConfig`] adds (pose term, balance term, neighbour-subset cost), ≥ 0;
     /// candidates rank by `score − cost`.
     pub cost: f32,
     /// Candidates searched.
