@@ -59,8 +59,9 @@ pub fn pose_features_heading(rig: &Rig, clip: &Clip, f: usize) -> Option<(Vec<f3
 pub const BALANCE_FEATURES: usize = 6;
 
 /// Weight of the capture point against the feet beside the push's own share in
-/// [`balance_features`] (chosen with the balance weight on the second sample database, seed 2:
-/// 0, 0.3 and 1 gave 9.96, 9.97 and 10.07 cm, 0.3 the best layered on the base capture).
+/// [`balance_features`] (chosen with the balance weight on the second sample database, seed 2;
+/// at weight 20, 0, 0.3 and 1 gave ours 9.96, 9.97 and 10.07 cm and layered on the base capture
+/// 4.91, 4.71 and 4.76 cm).
 const FOOT_SHARE: f32 = 0.3;
 
 /// Standard gravity (m/s²).

@@ -181,8 +181,8 @@ pub struct Retrieval {
     pub fallback_from: Option<SubsetKey>,
     /// The similarity S of eq. 8 between the predicted and the retrieved momenta, in [−1, 1].
     pub score: f32,
-    /// The extra costs [`RetrievalConfig`] adds (pose term, balance term, neighbour-subset cost), ≥ 0;
-    /// candidates rank by `score − cost`.
+    /// The extra costs [`RetrievalConfig`] adds (pose term, balance term, neighbour-subset
+    /// cost), ≥ 0; candidates rank by `score − cost`.
     pub cost: f32,
     /// Candidates searched.
     pub candidates: usize,

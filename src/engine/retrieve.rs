@@ -140,8 +140,8 @@ pub struct Candidate {
     pub event: usize,
     /// The similarity S of eq. 8, in [−1, 1] (higher is closer).
     pub score: f32,
-    /// Extra costs beyond eq. 8 (the pose and balance terms, the neighbour-subset cost), ≥ 0; 0 for the
-    /// paper's retrieval. Candidates rank by [`Candidate::rank`].
+    /// Extra costs beyond eq. 8 (the pose and balance terms, the neighbour-subset cost), ≥ 0; 0
+    /// for the paper's retrieval. Candidates rank by [`Candidate::rank`].
     pub cost: f32,
 }
 
