@@ -10,8 +10,15 @@
 //! - then v = Δv·exp(−(t − t_r)/τ), τ = [`ResponseConfig::recovery`],
 //!
 //! so the COM ends Δv·(t_r − Δt/2 + τ) further along the push than it would have been
-//! (≈ 0.25 m for a 40 N·s shove on 70 kg with the defaults), and 0.2 s after the push its
+//! (≈ 0.63 m for a 40 N·s shove on 70 kg with the defaults), and 0.2 s after the push its
 //! relative velocity is still ≈ Δv.
+//!
+//! τ = 1 s: recovery steps arrest a pushed body over about a second, not at once. It was chosen
+//! on the second sample database (`recoil db build-sample --seed 2`) by the root error of the
+//! rows whose nominal future is known (layered on the base capture; streamed with the intended
+//! path): τ = 0.35, 0.6, 1.0, 1.5 and 2.5 s gave 15.11, 13.30, **12.58**, 12.64 and 13.06 cm
+//! layered. On the first (seed 1, held out) 0.35 → 1.0 s took that row from 14.24 to 11.58 cm
+//! and "with force" streamed from 87 to 89 % (docs/evaluation.md).
 //!
 //! The continuation's COM follows the nominal future plus that displacement, plus the retrieved
 //! reaction's own sideways deviation from its unperturbed twin when the twin is known
@@ -47,7 +54,7 @@ impl Default for ResponseConfig {
         Self {
             enabled: true,
             latency: 0.15,
-            recovery: 0.35,
+            recovery: 1.0,
             twin_deviation: true,
         }
     }
@@ -228,10 +235,12 @@ mod tests {
         assert!((v(0.05) - dv / 2.0).abs() < 1e-2, "{}", v(0.05));
         assert!((v(0.12) - dv).abs() < 1e-2, "{}", v(0.12));
         assert!(v(0.2) > 0.8 * dv && v(0.2) < dv, "{}", v(0.2));
-        assert!(v(2.0) < 0.02 * dv, "{}", v(2.0));
+        // Five time constants after the response starts, the extra velocity is all but gone.
+        let settled = cfg.latency + 5.0 * cfg.recovery;
+        assert!(v(settled) < 0.01 * dv, "{}", v(settled));
         // Continuous, monotone, settling at Δv·(t_r − Δt/2 + τ).
-        let end = dv * (0.15 - 0.05 + 0.35);
-        assert!((cfg.displacement(10.0, dv, d) - end).abs() < 1e-4);
+        let end = dv * (cfg.latency - d / 2.0 + cfg.recovery);
+        assert!((cfg.displacement(30.0, dv, d) - end).abs() < 1e-4);
         let mut prev = 0.0;
         for k in 0..300 {
             let x = cfg.displacement(k as f32 * 0.01, dv, d);
