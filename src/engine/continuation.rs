@@ -5,8 +5,9 @@
 //! event has an unperturbed twin and layering applies ([`blend::layer`]), else its clip aligned
 //! and blended from the current pose ([`blend::align`], [`blend::inertialize`] or
 //! [`blend::crossfade`]). Where the body goes comes from the push: the continuation's COM is
-//! the nominal future's plus the impulse's displacement plus, when the twin is known, the
-//! retrieved reaction's own deviation across its push ([`response::across_deviation`]).
+//! the nominal future's plus the impulse's displacement, plus, when the twin is known and
+//! [`response::ResponseConfig::twin_deviation`] asks for it (not by default), the retrieved
+//! reaction's own deviation across its push ([`response::across_deviation`]).
 //!
 //! Layering applies by default ([`blend::Layering::Known`]) when the nominal future is motion
 //! that was captured: a playhead's frames, or for streamed poses the character's own last cycle

@@ -21,9 +21,9 @@
 //! and "with force" streamed from 87 to 89 % (docs/evaluation.md).
 //!
 //! The continuation's COM follows the nominal future plus that displacement, plus the retrieved
-//! reaction's own sideways deviation from its unperturbed twin when the twin is known
-//! ([`across_deviation`]): the retrieved clip shapes the pose, the force decides where the body
-//! goes ([`steer`]).
+//! reaction's own sideways deviation from its unperturbed twin when the twin is known and
+//! [`ResponseConfig::twin_deviation`] is set ([`across_deviation`]): the retrieved clip shapes
+//! the pose, the force decides where the body goes ([`steer`]).
 
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
@@ -45,7 +45,9 @@ pub struct ResponseConfig {
     /// Time constant (s) of the decay of the push's extra COM velocity once balance responds.
     pub recovery: f32,
     /// Add the retrieved reaction's deviation from its unperturbed twin across its push (the
-    /// part along its push is replaced by this push's physics).
+    /// part along its push is replaced by this push's physics). Off by default: another take's
+    /// sideways drift is not this push's, and the root error said so on every database
+    /// evaluated (docs/evaluation.md, "The push's velocity decays over a second").
     pub twin_deviation: bool,
 }
 
@@ -55,7 +57,7 @@ impl Default for ResponseConfig {
             enabled: true,
             latency: 0.15,
             recovery: 1.0,
-            twin_deviation: true,
+            twin_deviation: false,
         }
     }
 }
