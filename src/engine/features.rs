@@ -7,6 +7,7 @@
 use super::Rig;
 use crate::mocap::Clip;
 use crate::mocap::kinematics::{FrameRef, Heading, joint_poses_into};
+use crate::physics::sim::{capture_point, pendulum_omega};
 use glam::{Quat, Vec3};
 
 /// Seconds a velocity is scaled by, so velocities and positions weigh alike.
@@ -64,9 +65,6 @@ pub const BALANCE_FEATURES: usize = 6;
 /// 4.91, 4.71 and 4.76 cm).
 const FOOT_SHARE: f32 = 0.3;
 
-/// Standard gravity (m/s²).
-const G: f32 = 9.81;
-
 /// Where a push leaves the body's balance, from its pose features ([`pose_features_with`]) and
 /// the push's velocity change `dv` (m/s, heading frame): the capture point of the inverted
 /// pendulum of leg length ℓ once the push has acted, `(v + Δv)·√(ℓ/g)` from the root, relative
@@ -81,12 +79,13 @@ pub fn balance_features(rig: &Rig, pose: &[f32], dv: Vec3) -> Option<[f32; BALAN
         return None;
     }
     let leg = rig.leg_length;
-    let t = (leg / G).sqrt();
+    let omega = pendulum_omega(leg);
     let v = Vec3::from_slice(&pose[0..3]) / VELOCITY_HORIZON;
-    let cp = (v + dv) * t;
+    // Relative to the root (features are root-relative).
+    let cp = capture_point(Vec3::ZERO, v + dv, omega);
     let foot = |k: usize| Vec3::from_slice(&pose[3 + 6 * k..6 + 6 * k]);
     let (from_l, from_r) = (cp - foot(l), cp - foot(r));
-    let push = dv * t;
+    let push = capture_point(Vec3::ZERO, dv, omega);
     let c = FOOT_SHARE;
     Some(
         [
@@ -134,7 +133,7 @@ mod tests {
         let dv = Vec3::new(0.6, 0.0, -0.3);
         let pushed = balance_features(&rig, &pose, dv).unwrap();
         let leg = rig.leg_length;
-        let share = dv * (leg / G).sqrt() / leg;
+        let share = dv * (leg / crate::physics::sim::GRAVITY).sqrt() / leg;
         // The push's own share, and the capture point moved by it against both feet.
         assert_eq!(still[4..], [0.0, 0.0]);
         assert!((pushed[4] - share.x).abs() < 1e-6 && (pushed[5] - share.z).abs() < 1e-6);

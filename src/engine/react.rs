@@ -423,20 +423,23 @@ pub fn react(
             retrieve::scan(&query, subset, top, exclude)
         }
         Pick::Best => {
-            let pose_cost = |e: usize| {
+            // The pose and balance terms of event `e`.
+            let extra_cost = |e: usize| {
                 let balance = match (&q_balance, &index.balance[e]) {
                     (Some(q), Some(b)) => rc.balance_weight * super::features::distance2(q, b),
                     _ => 0.0,
                 };
-                if rc.pose_weight == 0.0 {
-                    return balance;
-                }
-                let d2 = super::features::distance2(&q_pose, &index.pose_features[e]);
-                // Features of another layout (should not happen within a topology) cost a lot
-                // but stay comparable.
-                rc.pose_weight * if d2.is_finite() { d2 } else { 100.0 } + balance
+                let pose = if rc.pose_weight == 0.0 {
+                    0.0
+                } else {
+                    let d2 = super::features::distance2(&q_pose, &index.pose_features[e]);
+                    // Features of another layout (should not happen within a topology) cost a
+                    // lot but stay comparable.
+                    rc.pose_weight * if d2.is_finite() { d2 } else { 100.0 }
+                };
+                pose + balance
             };
-            let mut all = retrieve::scan_with(&query, subset, top, exclude, &pose_cost);
+            let mut all = retrieve::scan_with(&query, subset, top, exclude, &extra_cost);
             let cost = rc.neighbour_cost.unwrap_or(0.0);
             for (_, s) in &neighbours {
                 // What the neighbours must beat to matter: the `top`-th best so far (`all` is
@@ -450,7 +453,7 @@ pub fn react(
                     s,
                     top,
                     exclude,
-                    &|e| pose_cost(e) + cost,
+                    &|e| extra_cost(e) + cost,
                     floor,
                 ));
                 all = retrieve::best_of(all, top);
