@@ -1,7 +1,8 @@
-//! The project's perturbation detector on a small bounded set of simulated pushes (assisted
-//! mode, as `simulate-pushes` and `db build-sample` make them): strength B and C pushes from
-//! the four directions on a LAFAN1 walk and run. The sensitive detector must find most of them
-//! at the push frame, more than the old acceleration threshold did, and read their direction.
+//! The project's perturbation detector on a small bounded set of simulated pushes (physical
+//! mode, as `db build-sample` makes them): strength B and C pushes from the four directions on
+//! a LAFAN1 walk and run. The sensitive detector must find half of them at the push frame, more
+//! than the acceleration threshold does, on the walk at least as many as the earlier
+//! jump-and-cycle statistic, and read their direction.
 
 use recoil::analysis::perturbation::{self, DetectorConfig, Statistic};
 use recoil::labels::{Direction, Exertion, Strength};
@@ -32,6 +33,15 @@ fn threshold_only() -> DetectorConfig {
     }
 }
 
+/// The sensitive setting before 2026-12-24 (jump and cycle, 8 copies), for comparison.
+fn jump_and_cycle() -> DetectorConfig {
+    DetectorConfig {
+        statistic: Statistic::JumpAndCycle,
+        cycle_copies: 8,
+        ..DetectorConfig::sensitive()
+    }
+}
+
 /// 16 pushes: 2 clips × 2 strengths × 4 directions, exertion points in turn; outcomes of each
 /// configuration against the base clip's noise level, as `simulate-pushes` reads them.
 fn outcomes(configs: &[DetectorConfig]) -> Vec<Vec<Outcome>> {
@@ -45,7 +55,7 @@ fn outcomes(configs: &[DetectorConfig]) -> Vec<Vec<Outcome>> {
             [22, 34, 46, 58],
         ),
     ];
-    let cfg = SimConfig::default();
+    let cfg = SimConfig::physical();
     let mut out = vec![Vec::new(); configs.len()];
     for (path, frames) in clips {
         let clip = load(path);
@@ -85,11 +95,24 @@ fn outcomes(configs: &[DetectorConfig]) -> Vec<Vec<Outcome>> {
 
 #[test]
 fn sensitive_detector_finds_simulated_pushes_at_their_frame() {
-    let configs = [DetectorConfig::sensitive(), threshold_only()];
+    let configs = [
+        DetectorConfig::sensitive(),
+        threshold_only(),
+        jump_and_cycle(),
+    ];
     let all = outcomes(&configs);
-    let (new, old) = (evaluate::summarise(&all[0]), evaluate::summarise(&all[1]));
+    let (new, old, jac) = (
+        evaluate::summarise(&all[0]),
+        evaluate::summarise(&all[1]),
+        evaluate::summarise(&all[2]),
+    );
     eprintln!("sensitive: {}\n{}", new.rates_line(), new.to_markdown());
     eprintln!("threshold only: {}", old.rates_line());
+    eprintln!("jump and cycle: {}", jac.rates_line());
+    // The first 8 outcomes are the walk's, the last 8 the run's.
+    let hits = |o: &[Outcome]| o.iter().filter(|o| o.hit()).count();
+    let per_clip: Vec<[usize; 2]> = all.iter().map(|o| [hits(&o[..8]), hits(&o[8..])]).collect();
+    eprintln!("hits on the walk and the run: {per_clip:?}");
     for s in [Strength::B, Strength::C] {
         let sel: Vec<Outcome> = all[0]
             .iter()
@@ -100,14 +123,20 @@ fn sensitive_detector_finds_simulated_pushes_at_their_frame() {
     }
     assert_eq!(new.total, 16);
     assert!(new.hits <= new.hits_during && new.hits_during <= new.detected);
-    // Measured: 10 of 16 at the push frame ±2 (B 4 of 8, C 6 of 8); the threshold on |a_xz|
-    // alone: 6 of 16. The floors leave a push's worth of margin.
-    assert!(new.hits >= 9, "{new:?}");
+    // Measured (physical set): 8 of 16 at the push frame ±2, 7 of 8 on the walk and 1 of 8 on
+    // the run; the threshold on |a_xz| alone 5 (3 + 2), jump-and-cycle 9 (6 + 3). The impulse
+    // statistic wins on walks and loses on runs, as on the whole physical set (module docs of
+    // `analysis::perturbation`). The floors leave a push's worth of margin.
+    assert!(new.hits >= 7, "{new:?}");
     assert!(
-        new.hits >= old.hits + 3,
+        new.hits >= old.hits + 2,
         "sensitive {} vs threshold only {}",
         new.hits,
         old.hits
+    );
+    assert!(
+        per_clip[0][0] >= 6 && per_clip[0][0] >= per_clip[2][0],
+        "walk hits: sensitive, threshold, jump and cycle {per_clip:?}"
     );
     // A push found within it is read from the side it came from (measured: 10 of 11).
     let diagonal: usize = (0..4).map(|k| new.direction[k][k]).sum();

@@ -49,6 +49,8 @@ pub struct Args {
     pub cycle_copies: Option<usize>,
     #[arg(long)]
     pub earliest_share: Option<f32>,
+    #[arg(long)]
+    pub push_window: Option<f32>,
     #[arg(long, value_enum)]
     pub statistic: Option<StatArg>,
     /// Also list every false alarm and every missed B/C push.
@@ -74,6 +76,7 @@ pub enum StatArg {
     Cyclic,
     Jump,
     JumpAndCycle,
+    Impulse,
 }
 
 /// A loaded clip with its body.
@@ -147,6 +150,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             StatArg::Cyclic => Statistic::Cyclic,
             StatArg::Jump => Statistic::Jump,
             StatArg::JumpAndCycle => Statistic::JumpAndCycle,
+            StatArg::Impulse => Statistic::Impulse,
         };
     }
     cfg.min_score = args.min_score.unwrap_or(cfg.min_score);
@@ -155,6 +159,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     cfg.jump_window = args.jump_window.unwrap_or(cfg.jump_window);
     cfg.cycle_copies = args.cycle_copies.unwrap_or(cfg.cycle_copies);
     cfg.earliest_share = args.earliest_share.unwrap_or(cfg.earliest_share);
+    cfg.push_window = args.push_window.unwrap_or(cfg.push_window);
     let thresholds = if args.min_accel.is_empty() {
         vec![cfg.min_accel]
     } else {

@@ -12,11 +12,16 @@
 //!    - `Jump`: the same comparison applied to the jump of a_xz at each frame
 //!      ([`super::jump`]: straight-line extrapolations from [`DetectorConfig::jump_window`] s
 //!      either side; a push switches a force on within a frame, gait ramps its forces);
-//!    - `JumpAndCycle` ([`DetectorConfig::sensitive`]): the smaller of the jump and the largest
+//!    - `JumpAndCycle`: the smaller of the jump and the largest
 //!      cyclic residual over the following jump window: a push starts abruptly *and* leaves the
 //!      cycle, a touchdown starts abruptly but comes back every stride;
 //!    - `Unexplained`: the part no ground force inside the support polygon explains
-//!      ([`super::support`]).
+//!      ([`super::support`]);
+//!    - `Impulse` ([`DetectorConfig::sensitive`]): the cyclic comparison applied to the mean
+//!      of a_xz over the [`DetectorConfig::push_window`] starting at each frame. A constant
+//!      force of that length adds its whole velocity change to the window's mean, while the
+//!      frame-to-frame jitter of a twice-differentiated capture averages out (a matched filter;
+//!      it peaks where the push starts).
 //! 2. The clip's own noise: median and 1.4826·MAD of the statistic over the clip, edges excluded
 //!    (one-sided differences and the truncated kernel make the first and last
 //!    [`DetectorConfig::edge`] seconds unreliable). The score of a frame is its robust z-score.
@@ -47,22 +52,31 @@
 //! |---|---|---|---|---|---|
 //! | default | tune | 0 / 0 % | 4 / 4 % | 38 / 38 % | 1.0 /min |
 //! | default | held out | 0 / 2 % | 2 / 2 % | 41 / 43 % | 2.5 /min |
-//! | sensitive | tune | 10 / 14 % | 37 / 50 % | 60 / 65 % | 6.0 /min |
-//! | sensitive | held out | 2 / 11 % | 23 / 25 % | 39 / 57 % | 8.1 /min |
+//! | sensitive (`Impulse`, 4 copies) | tune | 8 / 14 % | 52 / 54 % | 60 / 62 % | 4.5 /min |
+//! | sensitive | held out | 7 / 13 % | 32 / 32 % | 55 / 57 % | 5.0 /min |
+//! | `Impulse`, 8 copies | tune | 12 / 18 % | 52 / 54 % | 62 / 63 % | 7.0 /min |
+//! | `Impulse`, 8 copies | held out | 9 / 16 % | 36 / 39 % | 50 / 52 % | 8.1 /min |
+//! | `JumpAndCycle` (sensitive before) | tune | 10 / 14 % | 37 / 50 % | 60 / 65 % | 6.0 /min |
+//! | `JumpAndCycle` | held out | 2 / 11 % | 23 / 25 % | 39 / 57 % | 8.1 /min |
 //!
-//! (Re-measured on 2026-12-21 after quick steps were turned off in the push simulation,
-//! `docs/physical-reactions.md`; before, on windows whose reactions carried the quick steps'
-//! kicks, the sensitive setting found held-out B 30 % and C 57 % at ±2 frames, the default C
-//! 34 %.) The targets (≥ 90 % of B and C and ≥ 60 % of A at ±2 frames, ≤ 0.5 false alarms a
-//! minute) are not met. Per motion (sensitive, held out): walks B 29 %, C 50 % (79 % within the
-//! push); runs B 21 %, C 50 %; jumps B 19 %, C 19 %. What stands in the way: strength A is
-//! 1.3 m/s² for 0.1 s, below the stride-to-stride variation of gait's own acceleration; CMU's
-//! 120 Hz captures jitter by ~1 m/s² from frame to frame at light smoothing; an irregular LAFAN1
-//! run (run2_subject4_run2) changes its stride often enough that its touchdowns are not cancelled
+//! (Measured on 2026-12-24 on the physical set, `docs/physical-reactions.md`. The sensitive
+//! setting's window, smoothing and thresholds were compared on the tuning part only: windows of
+//! 0.067 / 0.1 / 0.15 s, smoothing 0 / 0.025 / 0.04 s, z ≥ 5 / 6 / 8, 2 / 4 / 6 / 8 cycle
+//! copies; 0.1 s, 0.025 s and 6 were best or as good, and 4 copies found as many pushes with
+//! fewer false alarms.) The targets (≥ 90 % of B and C and ≥ 60 % of A at ±2 frames, ≤ 0.5 false
+//! alarms a minute) are not met. Per motion (sensitive, held out): walks A 19 %, B 50 %, C 79 %;
+//! runs A 0 %, B 7 %, C 21 %; jumps A 0 %, B 38 %, C 62 % (`JumpAndCycle`: walks B 29 %, C 50 %;
+//! runs B 21 %, C 50 %; jumps B 19 %, C 19 %), so runs lose what walks and jumps gain. What stands
+//! in the way: strength A is 1.3 m/s² for 0.1 s, below the stride-to-stride variation of gait's
+//! own acceleration; in the simulated LAFAN1 runs (30 Hz) the COM gains half to two thirds of J/m
+//! over the push (the stance leg resists), the window holds one clean stride before the push,
+//! and the base clip's own spread puts the z ≥ 6 floor above a B push; an irregular LAFAN1 run
+//! (run2_subject4_run2) changes its stride often enough that its touchdowns are not cancelled
 //! by the neighbouring cycles (most of the false alarms); single jumps have no cycle at all. At
-//! the default's false-alarm rate the new statistics find no more than |a_xz| does, so the
-//! default stays |a_xz| with its 3.6 m/s² floor (clean CMU walks and runs ≤ 3.0 m/s², LAFAN1
-//! walks ≤ 3.49 m/s²; tests/foundation_analysis.rs).
+//! the default's false-alarm rate the new statistics find no more than |a_xz| does (`Impulse` at
+//! z ≥ 8 over 2 m/s²: tuning part B 25 %, C 60 % at 2.5 false alarms a minute), so the default
+//! stays |a_xz| with its 3.6 m/s² floor (clean CMU walks and runs ≤ 3.0 m/s², LAFAN1 walks ≤
+//! 3.49 m/s²; tests/foundation_analysis.rs).
 
 mod features;
 mod signals;
@@ -95,12 +109,20 @@ pub enum Statistic {
     /// The smaller of [`Statistic::Jump`] and the largest [`Statistic::Cyclic`] residual over
     /// the following `jump_window`: a push both starts abruptly and leaves the gait's cycle.
     JumpAndCycle,
+    /// The mean acceleration (heading frame) over the `push_window` starting at a frame, its
+    /// distance from the same window at the same phase of the neighbouring gait cycles: the
+    /// velocity change a push of that length adds, which the cycle does not (a matched filter
+    /// for a constant force; it peaks where the push starts).
+    Impulse,
 }
 
 impl Statistic {
     /// Whether the statistic peaks where the push lands (a jump) rather than in its middle.
     pub fn peaks_at_onset(self) -> bool {
-        matches!(self, Statistic::Jump | Statistic::JumpAndCycle)
+        matches!(
+            self,
+            Statistic::Jump | Statistic::JumpAndCycle | Statistic::Impulse
+        )
     }
 }
 
@@ -137,6 +159,8 @@ pub struct DetectorConfig {
     /// that reaches this share of its statistic is the push (a push's end jumps as far as its
     /// start, the other way).
     pub earliest_share: f32,
+    /// Length (s) of the window [`Statistic::Impulse`] averages the acceleration over.
+    pub push_window: f32,
 }
 
 impl Default for DetectorConfig {
@@ -155,18 +179,21 @@ impl Default for DetectorConfig {
             jump_window: 0.1,
             period_span: 4.0,
             earliest_share: 0.6,
+            push_window: 0.1,
         }
     }
 }
 
 impl DetectorConfig {
-    /// The sensitive setting: [`Statistic::JumpAndCycle`] on a lightly smoothed COM (σ 0.025 s),
-    /// robust z ≥ 6 and a 0.8 m/s² floor. It finds most B and C pushes of the simulated set but
-    /// raises 6–8 false alarms per minute on clean gait (see the module documentation), so it
-    /// reads labelled windows and is not the default.
+    /// The sensitive setting: [`Statistic::Impulse`] over 0.1 s against the 4 nearest cycle
+    /// copies, on a lightly smoothed COM (σ 0.025 s), robust z ≥ 6 and a 0.8 m/s² floor. It
+    /// finds about half the B and C pushes of the simulated set but raises 4–5 false alarms per
+    /// minute on clean gait (see the module documentation), so it reads labelled windows and is
+    /// not the default.
     pub fn sensitive() -> Self {
         Self {
-            statistic: Statistic::JumpAndCycle,
+            statistic: Statistic::Impulse,
+            cycle_copies: 4,
             smoothing: 0.025,
             min_score: 6.0,
             min_accel: 0.8,
