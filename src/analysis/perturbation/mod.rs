@@ -12,9 +12,9 @@
 //!    - `Jump`: the same comparison applied to the jump of a_xz at each frame
 //!      ([`super::jump`]: straight-line extrapolations from [`DetectorConfig::jump_window`] s
 //!      either side; a push switches a force on within a frame, gait ramps its forces);
-//!    - `JumpAndCycle`: the smaller of the jump and the largest
-//!      cyclic residual over the following jump window: a push starts abruptly *and* leaves the
-//!      cycle, a touchdown starts abruptly but comes back every stride;
+//!    - `JumpAndCycle` (the sensitive setting until 2026-12-24): the smaller of the jump and the
+//!      largest cyclic residual over the following jump window: a push starts abruptly *and*
+//!      leaves the cycle, a touchdown starts abruptly but comes back every stride;
 //!    - `Unexplained`: the part no ground force inside the support polygon explains
 //!      ([`super::support`]);
 //!    - `Impulse` ([`DetectorConfig::sensitive`]): the cyclic comparison applied to the mean
@@ -72,11 +72,11 @@
 //! over the push (the stance leg resists), the window holds one clean stride before the push,
 //! and the base clip's own spread puts the z ≥ 6 floor above a B push; an irregular LAFAN1 run
 //! (run2_subject4_run2) changes its stride often enough that its touchdowns are not cancelled
-//! by the neighbouring cycles (most of the false alarms); single jumps have no cycle at all. At
-//! the default's false-alarm rate the new statistics find no more than |a_xz| does (`Impulse` at
-//! z ≥ 8 over 2 m/s²: tuning part B 25 %, C 60 % at 2.5 false alarms a minute), so the default
-//! stays |a_xz| with its 3.6 m/s² floor (clean CMU walks and runs ≤ 3.0 m/s², LAFAN1 walks ≤
-//! 3.49 m/s²; tests/foundation_analysis.rs).
+//! by the neighbouring cycles (most of the false alarms); single jumps have no cycle at all. No
+//! setting of the newer statistics finds more pushes at the default's false-alarm rate (`Impulse`
+//! at z ≥ 8 over 2 m/s² finds B 25 %, C 60 % of the tuning part, but at 2.5 false alarms a minute
+//! against the default's 1.0), so the default stays |a_xz| with its 3.6 m/s² floor (clean CMU
+//! walks and runs ≤ 3.0 m/s², LAFAN1 walks ≤ 3.49 m/s²; tests/foundation_analysis.rs).
 
 mod features;
 mod signals;
