@@ -38,16 +38,16 @@ pub fn derivative(values: &[Vec3], dt: f32) -> Vec<Vec3> {
     crate::mocap::kinematics::differentiate(values, 1, dt)
 }
 
-/// The `q`-quantile (0..=1) of a set of numbers, by sorting a copy (nearest rank). NaNs sort
-/// last; an empty slice gives NaN.
+/// The `q`-quantile (0..=1) of a set of numbers (nearest rank): the value a sorted copy holds
+/// at that rank, found by selection on a copy (linear time; the same value a full sort gives,
+/// the order being total). NaNs sort last; an empty slice gives NaN.
 pub fn quantile(values: &[f32], q: f32) -> f32 {
     if values.is_empty() {
         return f32::NAN;
     }
     let mut v = values.to_vec();
-    v.sort_by(f32::total_cmp);
     let i = ((v.len() - 1) as f32 * q.clamp(0.0, 1.0)).round() as usize;
-    v[i]
+    *v.select_nth_unstable_by(i, f32::total_cmp).1
 }
 
 /// Median of a set of numbers.
@@ -94,5 +94,24 @@ mod tests {
         assert!((s - 1.4826).abs() < 1e-4, "{s}");
         assert_eq!(quantile(&v, 1.0), 100.0);
         assert!(quantile(&[], 0.5).is_nan());
+        // Selection gives what a sorted copy holds at every rank, ties and NaN included.
+        let mut x = 987u32;
+        let w: Vec<f32> = (0..101)
+            .map(|k| {
+                x = x.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                if k == 7 {
+                    f32::NAN
+                } else {
+                    ((x >> 20) % 17) as f32 - 8.0
+                }
+            })
+            .collect();
+        let mut sorted = w.clone();
+        sorted.sort_by(f32::total_cmp);
+        for k in 0..=20 {
+            let q = k as f32 / 20.0;
+            let i = ((w.len() - 1) as f32 * q).round() as usize;
+            assert_eq!(quantile(&w, q).to_bits(), sorted[i].to_bits(), "q {q}");
+        }
     }
 }
