@@ -63,6 +63,21 @@ pub fn median_mad(values: &[f32]) -> (f32, f32) {
     (m, 1.4826 * median(&dev))
 }
 
+/// The mean of `x` over the `m` frames starting at each frame (fewer at the end).
+pub fn forward_mean(x: &[Vec3], m: usize) -> Vec<Vec3> {
+    let mut prefix = Vec::with_capacity(x.len() + 1);
+    prefix.push(Vec3::ZERO);
+    for v in x {
+        prefix.push(*prefix.last().unwrap() + *v);
+    }
+    (0..x.len())
+        .map(|t| {
+            let end = (t + m).min(x.len());
+            (prefix[end] - prefix[t]) / (end - t) as f32
+        })
+        .collect()
+}
+
 /// Horizontal (XZ) part of a vector.
 pub fn horizontal(v: Vec3) -> Vec3 {
     Vec3::new(v.x, 0.0, v.z)
@@ -113,5 +128,22 @@ mod tests {
             let i = ((w.len() - 1) as f32 * q).round() as usize;
             assert_eq!(quantile(&w, q).to_bits(), sorted[i].to_bits(), "q {q}");
         }
+    }
+
+    #[test]
+    fn the_forward_mean_of_a_box_peaks_where_the_box_starts() {
+        // A 0.1 s constant push at 120 Hz (12 frames from frame 40) on a quiet series: the
+        // 12-frame mean reaches the push's own level only over exactly its span.
+        let x: Vec<Vec3> = (0..100)
+            .map(|i| Vec3::X * if (40..52).contains(&i) { 3.0 } else { 0.0 })
+            .collect();
+        let m = forward_mean(&x, 12);
+        let best = (0..m.len())
+            .max_by(|&a, &b| m[a].x.total_cmp(&m[b].x))
+            .unwrap();
+        assert_eq!(best, 40);
+        assert!((m[40].x - 3.0).abs() < 1e-5 && (m[34].x - 1.5).abs() < 1e-5);
+        // The tail averages what is left.
+        assert!((m[99].x).abs() < 1e-6 && m.len() == 100);
     }
 }

@@ -4,7 +4,7 @@ use glam::Vec3;
 
 use super::{DetectorConfig, Statistic, interior};
 use crate::analysis::cyclic;
-use crate::analysis::signal::{derivative, horizontal, smooth};
+use crate::analysis::signal::{derivative, forward_mean, horizontal, smooth};
 use crate::analysis::support::unexplained_acceleration;
 use crate::mocap::Clip;
 use crate::mocap::kinematics::{self, GlobalPoses, Heading};
@@ -108,18 +108,17 @@ pub(super) fn signals(
                 .collect();
             let w = (cfg.jump_window / dt).round() as usize;
             let valid = interior(local.len(), dt, cfg);
-            let cyc =
-                || cyclic::residual(&local, dt, &per, (cfg.cycle_shift, cfg.cycle_copies), valid);
-            let jump = || {
-                let j = crate::analysis::jump::jumps(&local, w);
-                cyclic::residual(&j, dt, &per, (cfg.cycle_shift, cfg.cycle_copies), valid)
+            // A series (heading frame) against the same phase of its neighbouring cycles.
+            let residual = |x: &[Vec3]| {
+                cyclic::residual(x, dt, &per, (cfg.cycle_shift, cfg.cycle_copies), valid)
             };
+            let cyc = || residual(&local);
+            let jump = || residual(&crate::analysis::jump::jumps(&local, w));
             match stat {
                 Statistic::Cyclic => cyc(),
                 Statistic::Impulse => {
                     let m = ((cfg.push_window / dt).round() as usize).max(1);
-                    let mean = forward_mean(&local, m);
-                    cyclic::residual(&mean, dt, &per, (cfg.cycle_shift, cfg.cycle_copies), valid)
+                    residual(&forward_mean(&local, m))
                 }
                 Statistic::Jump => jump(),
                 _ => {
@@ -147,42 +146,5 @@ pub(super) fn signals(
         com_accel,
         accel,
         period: used_period,
-    }
-}
-
-/// The mean of `x` over the `m` frames starting at each frame (fewer at the end).
-fn forward_mean(x: &[Vec3], m: usize) -> Vec<Vec3> {
-    let mut prefix = Vec::with_capacity(x.len() + 1);
-    prefix.push(Vec3::ZERO);
-    for v in x {
-        prefix.push(*prefix.last().unwrap() + *v);
-    }
-    (0..x.len())
-        .map(|t| {
-            let end = (t + m).min(x.len());
-            (prefix[end] - prefix[t]) / (end - t) as f32
-        })
-        .collect()
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_forward_mean_of_a_box_peaks_where_the_box_starts() {
-        // A 0.1 s constant push at 120 Hz (12 frames from frame 40) on a quiet series: the
-        // 12-frame mean reaches the push's own level only over exactly its span.
-        let x: Vec<Vec3> = (0..100)
-            .map(|i| Vec3::X * if (40..52).contains(&i) { 3.0 } else { 0.0 })
-            .collect();
-        let m = forward_mean(&x, 12);
-        let best = (0..m.len())
-            .max_by(|&a, &b| m[a].x.total_cmp(&m[b].x))
-            .unwrap();
-        assert_eq!(best, 40);
-        assert!((m[40].x - 3.0).abs() < 1e-5 && (m[34].x - 1.5).abs() < 1e-5);
-        // The tail averages what is left.
-        assert!((m[99].x).abs() < 1e-6 && m.len() == 100);
     }
 }
