@@ -164,6 +164,28 @@ async fn idle_sessions_time_out() {
     assert_eq!(settle(&f.server, 0).await, 0);
 }
 
+/// The idle timer is moved on, not re-made, while messages come: a session streaming for three
+/// timeouts' worth stays open, then times out once it goes quiet.
+#[tokio::test]
+async fn a_streaming_session_outlives_the_idle_timeout_and_times_out_once_quiet() {
+    let mut f = fixture().await;
+    let (mut s, _) = SessionClient::open(&mut f.client, f.open.clone())
+        .await
+        .unwrap();
+    for k in 0..8 {
+        s.send(In::Pose(pose_of(&f.clip, k, k as f64 * 0.2))).await;
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+    s.send(push(1)).await;
+    assert!(!s.reaction(1).await.unwrap().continuation.is_empty());
+    let st = tokio::time::timeout(Duration::from_secs(10), final_status(&mut s))
+        .await
+        .expect("the session timed out within 10 s of going quiet");
+    assert_eq!(st.code(), Code::DeadlineExceeded, "{st:?}");
+    assert!(st.message().contains("idle timeout"), "{st:?}");
+    assert_eq!(settle(&f.server, 0).await, 0);
+}
+
 #[tokio::test]
 async fn oversized_messages_are_refused() {
     let mut f = fixture().await;

@@ -324,6 +324,48 @@ fn kind_of(
     }
 }
 
+/// Polls `fut` once, out of the task's budget (a poll with the budget spent returns at once and
+/// registers nothing); true if it is already done.
+async fn register<F: Future>(fut: std::pin::Pin<&mut F>) -> bool {
+    futures::poll!(tokio::task::unconstrained(fut)).is_ready()
+}
+
+/// A wait that is polled only once `open` says its event may have come. The wait must have been
+/// polled once before ([`register`]), so that its event wakes the task; until then the gate
+/// answers `Pending` without touching it.
+struct Gated<F, C> {
+    fut: F,
+    open: C,
+}
+
+impl<F, C> Gated<F, C> {
+    fn new(fut: F, open: C) -> Self {
+        Self { fut, open }
+    }
+}
+
+impl<F: Future + Unpin, C: Fn(&F) -> bool + Unpin> Future for Gated<F, C> {
+    type Output = F::Output;
+
+    fn poll(
+        mut self: std::pin::Pin<&mut Self>,
+        cx: &mut std::task::Context<'_>,
+    ) -> std::task::Poll<F::Output> {
+        let me = &mut *self;
+        if (me.open)(&me.fut) {
+            std::pin::Pin::new(&mut me.fut).poll(cx)
+        } else {
+            std::task::Poll::Pending
+        }
+    }
+}
+
+/// A timer's gate: open from a little before its deadline (the timer wheel's millisecond ticks
+/// may wake the task at the deadline's own tick), so its wake-up is never missed.
+fn timer_due(t: &std::pin::Pin<&mut tokio::time::Sleep>) -> bool {
+    Instant::now() + Duration::from_millis(2) >= t.deadline()
+}
+
 /// Resolves when the job finishes (`Err` with the reason if it panicked); never when there is
 /// none.
 async fn join(job: &mut Option<Job>) -> Result<Result<Reaction, EngineError>, String> {
@@ -354,13 +396,29 @@ impl Driver {
         // The futures that outlive one message are made once, not on every turn of the loop:
         // a session reads ~30 poses a second, and each new timer or waiter is a registration
         // (and a lock) in the runtime.
-        let mut stop = std::pin::pin!(super::stopped(self.shared.shutdown.clone()));
+        //
+        // Those three waits are each polled once to register the task's waker, then only
+        // through a gate that lets a poll through once a cheap check says their event may have
+        // come ([`Gated`]). Polling a waiting `Notified` takes its notifier's lock (and the
+        // shutdown's notifier is one every session shares, so on every pose that lock went back
+        // and forth between the cores), and polling a timer re-registers its waker.
+        let shutdown = self.shared.shutdown.clone();
+        let mut stop = std::pin::pin!(super::stopped(shutdown.clone()));
         let closing = self.tx.clone();
         let mut gone = std::pin::pin!(closing.closed());
         // The idle timer is armed for the latest possible deadline and, when it fires, moved
         // on to the last message's deadline if one came since (not re-armed per message).
         let mut last_activity = Instant::now();
         let mut idle_timer = std::pin::pin!(sleep_until(last_activity + idle));
+        if register(stop.as_mut()).await {
+            stopping = true;
+        }
+        if register(gone.as_mut()).await {
+            return Ok(());
+        }
+        register(idle_timer.as_mut()).await;
+        let mut stop = Gated::new(stop, |_: &_| shutdown.has_changed().unwrap_or(true));
+        let mut gone = Gated::new(gone, |_: &_| closing.is_closed());
         let mut frame_timer = std::pin::pin!(sleep_until(last_activity));
         loop {
             let quiet = job.is_none() && out.is_none() && self.queued.is_empty();
@@ -414,10 +472,11 @@ impl Driver {
                     }
                     Err(st) => return Err(st),
                 },
-                _ = &mut idle_timer, if reading => {
+                _ = Gated::new(idle_timer.as_mut(), timer_due), if reading => {
                     let deadline = last_activity + idle;
                     if deadline > Instant::now() {
                         idle_timer.as_mut().reset(deadline);
+                        register(idle_timer.as_mut()).await;
                     } else {
                         return Err(Status::deadline_exceeded(format!("no message for {} s (idle timeout)", idle.as_secs_f64())));
                     }
