@@ -199,6 +199,36 @@ fn streamed_poses_work_like_a_playhead() {
     assert_eq!(r.retrieval.subset.motion, MotionType::Walk);
 }
 
+/// Once the history is full, each pose it lets go hands its storage to the next: a stream decoded
+/// into `take_rotation_buffer` reuses the same allocations and keeps a bounded history.
+#[test]
+fn a_full_history_lends_the_storage_of_the_pose_it_lets_go() {
+    let (engine, topo) = engine();
+    let mut s = engine.session(&topo, 70.0, 1.78).unwrap();
+    let n = s.skeleton.len();
+    let mut lent = std::collections::HashSet::new();
+    for k in 0..300 {
+        let mut rotations = s.take_rotation_buffer();
+        assert!(rotations.is_empty());
+        if rotations.capacity() > 0 {
+            lent.insert(rotations.as_ptr() as usize);
+        }
+        rotations.extend(std::iter::repeat_n(glam::Quat::IDENTITY, n));
+        let time = k as f64 / 30.0;
+        s.push_pose(Pose {
+            time,
+            root: Vec3::new(time as f32, 0.9, 0.0),
+            rotations,
+        })
+        .unwrap();
+    }
+    // 2 s of history at 30 Hz holds 61 poses; every later pose came in storage let go before.
+    assert!(s.history.len() <= 62, "{}", s.history.len());
+    assert!(lent.len() <= 63, "{} distinct buffers lent", lent.len());
+    assert!(lent.len() >= 50, "{} distinct buffers lent", lent.len());
+    assert_eq!(s.current().unwrap().rotations.len(), n);
+}
+
 #[test]
 fn bad_requests_are_invalid_input_with_a_reason() {
     let (engine, topo) = engine();

@@ -271,6 +271,7 @@ impl Engine {
             playhead: None,
             history_seconds: self.config.history_seconds as f64,
             frame_time: rec.clip.frame_time,
+            spare: Vec::new(),
         })
     }
 

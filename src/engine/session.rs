@@ -45,6 +45,9 @@ pub struct Session {
     pub(crate) history_seconds: f64,
     /// Frame time (s) that predictions and continuations are produced at.
     pub frame_time: f32,
+    /// The rotations of the last pose the history let go, for the next pose to be decoded into
+    /// ([`Session::take_rotation_buffer`]): a steady stream then allocates nothing.
+    pub(crate) spare: Vec<Quat>,
 }
 
 /// Longest accepted jump between two consecutive poses' times (s); a larger gap restarts the
@@ -75,9 +78,19 @@ impl Session {
             .front()
             .is_some_and(|p| newest - p.time > self.history_seconds)
         {
-            self.history.pop_front();
+            if let Some(old) = self.history.pop_front() {
+                self.spare = old.rotations;
+            }
         }
         Ok(())
+    }
+
+    /// An empty buffer for the next pose's rotations: the storage of the last pose the history
+    /// let go, so a caller decoding a stream of poses into it allocates nothing.
+    pub fn take_rotation_buffer(&mut self) -> Vec<Quat> {
+        let mut v = std::mem::take(&mut self.spare);
+        v.clear();
+        v
     }
 
     /// Plays a database clip: the history becomes the clip up to `time`, the future is the clip.

@@ -66,6 +66,18 @@ pub fn body(open: &pb::Open) -> Result<(f32, f32), Status> {
 
 /// A client pose, checked against the skeleton's joint count and the previous pose's time.
 pub fn pose(p: &pb::Pose, joints: usize, prev_time: Option<f64>) -> Result<Pose, Status> {
+    pose_into(p, joints, prev_time, Vec::with_capacity(joints))
+}
+
+/// [`pose`], its rotations written into `rotations` (cleared first): a session's stream reuses
+/// the storage its history let go ([`crate::engine::Session::take_rotation_buffer`]).
+pub fn pose_into(
+    p: &pb::Pose,
+    joints: usize,
+    prev_time: Option<f64>,
+    mut rotations: Vec<Quat>,
+) -> Result<Pose, Status> {
+    rotations.clear();
     if !p.time.is_finite() {
         return Err(invalid(format!("pose.time is not finite: {}", p.time)));
     }
@@ -79,7 +91,6 @@ pub fn pose(p: &pb::Pose, joints: usize, prev_time: Option<f64>) -> Result<Pose,
     if root.abs().max_element() > MAX_COORD {
         return Err(invalid(format!("pose.root {root} is beyond {MAX_COORD} m")));
     }
-    let mut rotations = Vec::with_capacity(joints);
     match (p.rotations.is_empty(), p.rotation_xyzw.is_empty()) {
         (false, false) => {
             return Err(invalid(

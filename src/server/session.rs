@@ -505,16 +505,27 @@ impl Driver {
                     .client
                     .as_ref()
                     .map_or(self.skel.len(), |c| c.resolved.client.len());
-                let mut pose = convert::pose(&p, joints, self.last_time)?;
-                self.last_time = Some(pose.time);
-                if let Some(c) = &mut self.client {
-                    pose = c.pose_in(pose);
+                if busy || self.client.is_some() {
+                    let mut pose = convert::pose(&p, joints, self.last_time)?;
+                    self.pose_received(pose.time);
+                    if let Some(c) = &mut self.client {
+                        pose = c.pose_in(pose);
+                    }
+                    return self.apply(Motion::Pose(pose), busy);
                 }
-                self.poses_uncounted += 1;
-                if self.poses_uncounted >= POSES_COUNTED_EVERY {
-                    self.count_poses();
-                }
-                self.apply(Motion::Pose(pose), busy)
+                // The common case, under one lock: decoded into the storage of the pose the
+                // history lets go.
+                let time = {
+                    let mut s = self.session.lock().expect("session lock");
+                    let buffer = s.take_rotation_buffer();
+                    let pose = convert::pose_into(&p, joints, self.last_time, buffer)?;
+                    let time = pose.time;
+                    s.push_pose(pose).map_err(convert::engine_status)?;
+                    time
+                };
+                self.has_motion = true;
+                self.pose_received(time);
+                Ok(())
             }
             Some(In::Playhead(_)) if self.client.is_some() => Err(Status::invalid_argument(
                 "playhead: a session with a client skeleton streams poses (the database clips \
@@ -555,6 +566,15 @@ impl Driver {
                     .push_back((p.event_id, Instant::now(), pert, permit));
                 Ok(())
             }
+        }
+    }
+
+    /// Notes a pose decoded: its time (the next must be later) and the count.
+    fn pose_received(&mut self, time: f64) {
+        self.last_time = Some(time);
+        self.poses_uncounted += 1;
+        if self.poses_uncounted >= POSES_COUNTED_EVERY {
+            self.count_poses();
         }
     }
 

@@ -296,6 +296,7 @@ fn evaluate_query(
         playhead: None,
         history_seconds: opts.history as f64 + 0.1,
         frame_time: dt,
+        spare: Vec::new(),
     };
     // Frame k of the history, k in −lead..=f (negative: the base capture's, before the window).
     let frame = |k: isize| -> (Vec3, &[Quat]) {
