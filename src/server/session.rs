@@ -344,7 +344,7 @@ impl<F, C> Gated<F, C> {
     }
 }
 
-impl<F: Future + Unpin, C: Fn(&F) -> bool + Unpin> Future for Gated<F, C> {
+impl<F: Future + Unpin, C: Fn() -> bool + Unpin> Future for Gated<F, C> {
     type Output = F::Output;
 
     fn poll(
@@ -352,7 +352,7 @@ impl<F: Future + Unpin, C: Fn(&F) -> bool + Unpin> Future for Gated<F, C> {
         cx: &mut std::task::Context<'_>,
     ) -> std::task::Poll<F::Output> {
         let me = &mut *self;
-        if (me.open)(&me.fut) {
+        if (me.open)() {
             std::pin::Pin::new(&mut me.fut).poll(cx)
         } else {
             std::task::Poll::Pending
@@ -360,10 +360,10 @@ impl<F: Future + Unpin, C: Fn(&F) -> bool + Unpin> Future for Gated<F, C> {
     }
 }
 
-/// A timer's gate: open from a little before its deadline (the timer wheel's millisecond ticks
+/// A timer's gate: open from a little before `deadline` (the timer wheel's millisecond ticks
 /// may wake the task at the deadline's own tick), so its wake-up is never missed.
-fn timer_due(t: &std::pin::Pin<&mut tokio::time::Sleep>) -> bool {
-    Instant::now() + Duration::from_millis(2) >= t.deadline()
+fn near(deadline: Instant) -> impl Fn() -> bool + Unpin {
+    move || Instant::now() + Duration::from_millis(2) >= deadline
 }
 
 /// Resolves when the job finishes (`Err` with the reason if it panicked); never when there is
@@ -417,8 +417,8 @@ impl Driver {
             return Ok(());
         }
         register(idle_timer.as_mut()).await;
-        let mut stop = Gated::new(stop, |_: &_| shutdown.has_changed().unwrap_or(true));
-        let mut gone = Gated::new(gone, |_: &_| closing.is_closed());
+        let mut stop = Gated::new(stop, || shutdown.has_changed().unwrap_or(true));
+        let mut gone = Gated::new(gone, || closing.is_closed());
         let mut frame_timer = std::pin::pin!(sleep_until(last_activity));
         loop {
             let quiet = job.is_none() && out.is_none() && self.queued.is_empty();
@@ -438,6 +438,7 @@ impl Driver {
                 frame_timer.as_mut().reset(d);
             }
             let reading = !client_done && !stopping;
+            let idle_near = near(idle_timer.deadline());
             tokio::select! {
                 biased;
                 _ = &mut stop, if !stopping => stopping = true,
@@ -472,7 +473,7 @@ impl Driver {
                     }
                     Err(st) => return Err(st),
                 },
-                _ = Gated::new(idle_timer.as_mut(), timer_due), if reading => {
+                _ = Gated::new(idle_timer.as_mut(), idle_near), if reading => {
                     let deadline = last_activity + idle;
                     if deadline > Instant::now() {
                         idle_timer.as_mut().reset(deadline);
