@@ -40,6 +40,10 @@ pub struct BlendConfig {
     /// instead of replacing the motion by the retrieved clip (only events with an unperturbed
     /// twin, [`crate::engine::Index::twins`], can be layered).
     pub layer: Layering,
+    /// Least and most gain of a layered reaction: its rotation and root offsets are scaled by
+    /// how much more velocity this push gives its body than the retrieved one gave its own
+    /// (J/m against J/m), clamped to this range (`[1, 1]`: the reaction as captured).
+    pub reaction_gain: [f32; 2],
 }
 
 /// When [`layer`] is used.
@@ -66,6 +70,7 @@ impl Default for BlendConfig {
             crossfade: 0.3,
             duration: 2.0,
             layer: Layering::Known,
+            reaction_gain: [0.33, 1.5],
         }
     }
 }
@@ -312,10 +317,27 @@ pub fn crossfade(source: &Clip, target: &Clip, seconds: f32) -> Clip {
 /// and its unperturbed twin `twin` (both resampled from their push frames to the character's
 /// frame time, same skeleton kind). Local rotations get `pushed · twin⁻¹` pre-multiplied; the
 /// root's rotation and translation difference is turned from the event's heading into the
-/// character's (`turn`) and the translation scaled by `scale`. At the push the difference is
-/// zero, so the layered motion starts exactly on the character's pose: no transition needed.
-pub fn layer(nominal: &Clip, pushed: &Clip, twin: &Clip, turn: Quat, scale: f32) -> Clip {
-    layer_onto(nominal.clone(), pushed, twin, turn, scale)
+/// character's (`turn`) and the translation scaled by `scale`. Both differences are then
+/// scaled by `gain` (rotations about their own axes: [`amplified`]). At the push the difference
+/// is zero, so the layered motion starts exactly on the character's pose: no transition needed.
+pub fn layer(
+    nominal: &Clip,
+    (pushed, twin): (&Clip, &Clip),
+    turn: Quat,
+    scale: f32,
+    gain: f32,
+) -> Clip {
+    layer_onto(nominal.clone(), (pushed, twin), turn, scale, gain)
+}
+
+/// A rotation offset scaled by `gain`: the same axis, `gain` times the angle (the shorter way
+/// round); `gain` 1 returns it as it is.
+pub fn amplified(delta: Quat, gain: f32) -> Quat {
+    if gain == 1.0 {
+        return delta;
+    }
+    let delta = if delta.w < 0.0 { -delta } else { delta };
+    Quat::from_scaled_axis(delta.to_scaled_axis() * gain)
 }
 
 /// [`layer`] of `pushed` and `twin` resampled ([`resample_clip`] at the character's frame time,
@@ -329,6 +351,7 @@ pub fn layer_sampled(
     n: usize,
     turn: Quat,
     scale: f32,
+    gain: f32,
 ) -> Clip {
     let (j, dt) = (nominal.joints(), nominal.frame_time);
     let n = n.min(nominal.frames().saturating_sub(p));
@@ -351,14 +374,14 @@ pub fn layer_sampled(
         );
         let d = a.root(pushed) - b.root(twin);
         out.root_translation
-            .push(nominal.root_translation[p + k] + turn * (d * scale));
+            .push(nominal.root_translation[p + k] + turn * (d * (scale * gain)));
         let (ra, rb) = (
             a.rotations(pushed, &mut s_pushed),
             b.rotations(twin, &mut s_twin),
         );
         let now = nominal.frame_rotations(p + k);
         out.rotations.extend((0..j).map(|i| {
-            let delta = ra[i] * rb[i].inverse();
+            let delta = amplified(ra[i] * rb[i].inverse(), gain);
             let delta = if i == 0 {
                 turn * delta * turn.inverse()
             } else {
@@ -371,7 +394,13 @@ pub fn layer_sampled(
 }
 
 /// [`layer`] in place on an owned `nominal`.
-pub fn layer_onto(nominal: Clip, pushed: &Clip, twin: &Clip, turn: Quat, scale: f32) -> Clip {
+pub fn layer_onto(
+    nominal: Clip,
+    (pushed, twin): (&Clip, &Clip),
+    turn: Quat,
+    scale: f32,
+    gain: f32,
+) -> Clip {
     let mut out = nominal;
     let j = out.joints();
     let n = out.frames().min(pushed.frames()).min(twin.frames());
@@ -379,10 +408,10 @@ pub fn layer_onto(nominal: Clip, pushed: &Clip, twin: &Clip, turn: Quat, scale: 
     out.rotations.truncate(n * j);
     for f in 0..n {
         let d = pushed.root_translation[f] - twin.root_translation[f];
-        out.root_translation[f] += turn * (d * scale);
+        out.root_translation[f] += turn * (d * (scale * gain));
         for k in 0..j {
             let i = f * j + k;
-            let delta = pushed.rotations[i] * twin.rotations[i].inverse();
+            let delta = amplified(pushed.rotations[i] * twin.rotations[i].inverse(), gain);
             let delta = if k == 0 {
                 turn * delta * turn.inverse()
             } else {
@@ -428,26 +457,58 @@ mod tests {
         let nominal = swinging(90, 30.0, 0.05);
         let (pushed, twin) = (swinging(200, 120.0, 0.013), swinging(240, 120.0, 0.011));
         let turn = Quat::from_rotation_y(0.7);
-        for (tp, tt) in [(0.5, 0.75), (0.504, 0.7513), (1.2, 1.9)] {
+        for ((tp, tt), gain) in [(0.5, 0.75), (0.504, 0.7513), (1.2, 1.9)]
+            .into_iter()
+            .zip([1.0, 0.5, 1.4])
+        {
             let (p, n) = (20, 61);
             let dt = nominal.frame_time;
             let expected = layer(
                 &nominal.slice(p, p + n),
-                &resample_clip(&pushed, tp, dt, n),
-                &resample_clip(&twin, tt, dt, n),
+                (
+                    &resample_clip(&pushed, tp, dt, n),
+                    &resample_clip(&twin, tt, dt, n),
+                ),
                 turn,
                 1.3,
+                gain,
             );
-            let got = layer_sampled(&nominal, p, (&pushed, tp), (&twin, tt), n, turn, 1.3);
+            let got = layer_sampled(&nominal, p, (&pushed, tp), (&twin, tt), n, turn, 1.3, gain);
             assert_eq!(
                 got.root_translation, expected.root_translation,
                 "from {tp} s"
             );
             assert_eq!(got.rotations, expected.rotations, "from {tp} s");
             // Near the end of the character's own frames, fewer come back.
-            let short = layer_sampled(&nominal, 60, (&pushed, tp), (&twin, tt), n, turn, 1.3);
+            let short = layer_sampled(&nominal, 60, (&pushed, tp), (&twin, tt), n, turn, 1.3, gain);
             assert_eq!(short.frames(), 30);
         }
+    }
+
+    #[test]
+    fn an_amplified_offset_turns_about_its_axis_by_gain_times_its_angle() {
+        let axis = Vec3::new(0.3, -0.8, 0.5).normalize();
+        let delta = Quat::from_axis_angle(axis, 0.6);
+        // Either sign of the quaternion is the same offset.
+        for d in [delta, -delta] {
+            assert_eq!(amplified(d, 1.0), d, "gain 1 is the offset itself");
+            for gain in [0.0f32, 0.33, 1.5, 2.0] {
+                let a = amplified(d, gain);
+                assert!((a.angle_between(Quat::IDENTITY) - 0.6 * gain).abs() < 1e-5);
+                if gain > 0.0 {
+                    let (got, _) = a.to_axis_angle();
+                    assert!(got.dot(axis) > 0.9999, "gain {gain}: axis {got}");
+                }
+            }
+        }
+        // Layered at gain 0, the character's motion is left as it is.
+        let nominal = swinging(40, 30.0, 0.05);
+        let (pushed, twin) = (swinging(40, 30.0, 0.02), swinging(40, 30.0, 0.01));
+        let out = layer(&nominal, (&pushed, &twin), Quat::IDENTITY, 1.0, 0.0);
+        for (a, b) in out.rotations.iter().zip(&nominal.rotations) {
+            assert!(a.angle_between(*b) < 1e-5);
+        }
+        assert_eq!(out.root_translation, nominal.root_translation);
     }
 
     #[test]

@@ -98,6 +98,15 @@ pub(crate) fn continue_from(
         Some(m) => m.clip_to_target(&c),
         None => c,
     };
+    let gain = push.map_or(1.0, |push| {
+        reaction_gain(
+            engine,
+            session.body.total_mass,
+            index.rigs[ev.clip].mass,
+            ev,
+            push,
+        )
+    });
     let mut out = match r.twin {
         Some((tc, tf)) if layering(engine, cur) && retarget.is_none() => {
             let twin = &index.clips[tc].clip;
@@ -109,6 +118,7 @@ pub(crate) fn continue_from(
                 n,
                 r.turn,
                 r.scale,
+                gain,
             )
         }
         // Another skeleton kind's event: its clips carried onto the session's first.
@@ -122,7 +132,7 @@ pub(crate) fn continue_from(
                 n,
             ));
             let nominal = cur.motion.slice(cur.p, cur.p + n);
-            blend::layer_onto(nominal, &pushed, &twin, r.turn, r.scale)
+            blend::layer_onto(nominal, (&pushed, &twin), r.turn, r.scale, gain)
         }
         _ => {
             let target = onto_session(blend::resample_clip(&rec.clip, r.t_event, dt, n));
@@ -136,6 +146,27 @@ pub(crate) fn continue_from(
         response::steer(&mut out, &session.body, &target);
     }
     out
+}
+
+/// How much of the retrieved reaction this push calls for: the velocity change it gives the
+/// character's body (J/m, `mass` kg) over the one the retrieved event's push gave its own
+/// (`event_mass` kg), within [`blend::BlendConfig::reaction_gain`]. A sway grows with the push;
+/// the neighbouring strengths retrieval also searches are pushes up to a level weaker or
+/// stronger, whose reactions would otherwise play at their own size.
+fn reaction_gain(
+    engine: &Engine,
+    mass: f32,
+    event_mass: f32,
+    ev: &EventRecord,
+    push: &Push,
+) -> f32 {
+    let [lo, hi] = engine.config.blend.reaction_gain;
+    let ratio = ((push.force * push.duration).length() / mass) / (ev.impulse / event_mass);
+    if ratio.is_finite() {
+        ratio.max(lo).min(hi)
+    } else {
+        1.0
+    }
 }
 
 /// Where the push sends the COM (world, m), frame by frame from the push: the nominal future's

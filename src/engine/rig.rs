@@ -11,6 +11,7 @@ use crate::labels::Exertion;
 use crate::mocap::Skeleton;
 use crate::mocap::kinematics::HeadingRule;
 use crate::mocap::names::{self, Role, Side};
+use crate::physics::body::BodyModel;
 
 /// The role-derived facts of one skeleton (see the module documentation).
 #[derive(Clone, Debug, PartialEq)]
@@ -19,6 +20,9 @@ pub struct Rig {
     pub heading: HeadingRule,
     /// [`super::blend::leg_length`] (m).
     pub leg_length: f32,
+    /// Total mass (kg) of its default body ([`BodyModel::default_for`]): the body its clips'
+    /// pushes were measured on.
+    pub mass: f32,
     /// Head, hands and feet, left before right (joint order within one role and side): the
     /// joints of [`super::features::pose_features`]. The order is by role, not by joint index,
     /// so the features of two skeleton kinds line up (pooled retrieval compares them).
@@ -58,6 +62,7 @@ impl Rig {
         Self {
             heading,
             leg_length: super::blend::leg_length(skel),
+            mass: BodyModel::default_for(skel).total_mass,
             feature_joints,
             feature_posed,
             feature_feet,
