@@ -343,6 +343,7 @@ pub fn amplified(delta: Quat, gain: f32) -> Quat {
 /// [`layer`] of `pushed` and `twin` resampled ([`resample_clip`] at the character's frame time,
 /// `n` frames from `t_pushed` and `t_twin` seconds) onto `nominal`'s frames from `p` on, read
 /// in place: the same values, without making the three clips.
+#[allow(clippy::too_many_arguments)]
 pub fn layer_sampled(
     nominal: &Clip,
     p: usize,
