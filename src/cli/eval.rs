@@ -51,6 +51,10 @@ pub struct Args {
     /// Override the number of pose neighbours voting the motion type (0: the classifier).
     #[arg(long)]
     pub motion_neighbours: Option<usize>,
+    /// Override the least and most gain of a layered reaction (engine.blend.reaction_gain;
+    /// `1,1` layers every reaction at its captured size).
+    #[arg(long, value_delimiter = ',', value_name = "LO,HI")]
+    pub reaction_gain: Option<Vec<f32>>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -89,6 +93,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     if let Some(k) = args.motion_neighbours {
         config.motion_neighbours = k;
+    }
+    if let Some(g) = args.reaction_gain.as_deref() {
+        anyhow::ensure!(
+            g.len() == 2 && g.iter().all(|x| x.is_finite() && *x >= 0.0) && g[0] <= g[1],
+            "--reaction-gain takes LO,HI with 0 ≤ LO ≤ HI, not {g:?}"
+        );
+        config.blend.reaction_gain = [g[0], g[1]];
     }
     let engine = Engine::new(Arc::new(IndexHandle::new(index)), config);
     let report = eval::evaluate(
