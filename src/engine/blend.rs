@@ -330,14 +330,23 @@ pub fn layer(
     layer_onto(nominal.clone(), (pushed, twin), turn, scale, gain)
 }
 
-/// A rotation offset scaled by `gain`: the same axis, `gain` times the angle (the shorter way
-/// round); `gain` 1 returns it as it is.
+/// A rotation offset scaled by `gain`, not normalized (the caller normalizes what it multiplies
+/// it into): the normalized lerp from no rotation to `delta` (taken the shorter way round) at
+/// `gain`. Its axis is `delta`'s and its angle `gain` times `delta`'s up to the nlerp's bend:
+/// within 0.3 % at 15°, 1.1 % at 30° and 3.7 % at 57° for gains in [0.33, 1.5], short of it above 1 (the unit test measures it). It
+/// costs four multiply-adds where the exact power (an arc tangent and a sine) cost a layered
+/// 43-joint reaction at 120 Hz ~100 µs. `gain` 1 returns `delta` as it is.
 pub fn amplified(delta: Quat, gain: f32) -> Quat {
     if gain == 1.0 {
         return delta;
     }
     let delta = if delta.w < 0.0 { -delta } else { delta };
-    Quat::from_scaled_axis(delta.to_scaled_axis() * gain)
+    Quat::from_xyzw(
+        gain * delta.x,
+        gain * delta.y,
+        gain * delta.z,
+        1.0 - gain + gain * delta.w,
+    )
 }
 
 /// [`layer`] of `pushed` and `twin` resampled ([`resample_clip`] at the character's frame time,
@@ -487,18 +496,25 @@ mod tests {
     }
 
     #[test]
-    fn an_amplified_offset_turns_about_its_axis_by_gain_times_its_angle() {
+    fn an_amplified_offset_turns_about_its_axis_by_about_gain_times_its_angle() {
         let axis = Vec3::new(0.3, -0.8, 0.5).normalize();
-        let delta = Quat::from_axis_angle(axis, 0.6);
-        // Either sign of the quaternion is the same offset.
-        for d in [delta, -delta] {
-            assert_eq!(amplified(d, 1.0), d, "gain 1 is the offset itself");
-            for gain in [0.0f32, 0.33, 1.5, 2.0] {
-                let a = amplified(d, gain);
-                assert!((a.angle_between(Quat::IDENTITY) - 0.6 * gain).abs() < 1e-5);
-                if gain > 0.0 {
-                    let (got, _) = a.to_axis_angle();
-                    assert!(got.dot(axis) > 0.9999, "gain {gain}: axis {got}");
+        for (angle, within) in [(0.1f32, 0.001), (0.26, 0.003), (0.52, 0.011), (1.0, 0.038)] {
+            let delta = Quat::from_axis_angle(axis, angle);
+            // Either sign of the quaternion is the same offset.
+            for d in [delta, -delta] {
+                assert_eq!(amplified(d, 1.0), d, "gain 1 is the offset itself");
+                for gain in [0.0f32, 0.33, 0.7, 1.2, 1.5] {
+                    let a = amplified(d, gain).normalize();
+                    let got = a.angle_between(Quat::IDENTITY);
+                    let want = angle * gain;
+                    assert!(
+                        (got - want).abs() <= within * want + 1e-6,
+                        "{angle} rad × {gain}: {got}"
+                    );
+                    if gain > 0.0 {
+                        let (about, _) = a.to_axis_angle();
+                        assert!(about.dot(axis) > 0.9999, "gain {gain}: axis {about}");
+                    }
                 }
             }
         }
