@@ -55,6 +55,10 @@ pub struct Args {
     /// `1,1` layers every reaction at its captured size).
     #[arg(long, value_delimiter = ',', value_name = "LO,HI")]
     pub reaction_gain: Option<Vec<f32>>,
+    /// Leave a layered continuation's feet where the reaction and the steering put them
+    /// (engine.blend.plant_feet = false).
+    #[arg(long)]
+    pub no_plant_feet: bool,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -100,6 +104,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             "--reaction-gain takes LO,HI with 0 ≤ LO ≤ HI, not {g:?}"
         );
         config.blend.reaction_gain = [g[0], g[1]];
+    }
+    if args.no_plant_feet {
+        config.blend.plant_feet = false;
     }
     let engine = Engine::new(Arc::new(IndexHandle::new(index)), config);
     let report = eval::evaluate(

@@ -44,6 +44,14 @@ pub struct BlendConfig {
     /// how much more velocity this push gives its body than the retrieved one gave its own
     /// (J/m against J/m), clamped to this range (`[1, 1]`: the reaction as captured).
     pub reaction_gain: [f32; 2],
+    /// Hold the feet a layered continuation's nominal future plants
+    /// ([`crate::mocap::footlock::plant`]),
+    /// after the push has steered its body: the reaction's offsets and the steering would
+    /// otherwise slide them.
+    pub plant_feet: bool,
+    /// Fastest turn (rad/s) of a leg joint's correction when planting the feet: a foot the leg
+    /// cannot hold smoothly slides instead of the leg snapping.
+    pub plant_turn_rate: f32,
 }
 
 /// When [`layer`] is used.
@@ -71,6 +79,8 @@ impl Default for BlendConfig {
             duration: 2.0,
             layer: Layering::Known,
             reaction_gain: [0.33, 1.5],
+            plant_feet: true,
+            plant_turn_rate: 4.0,
         }
     }
 }

@@ -30,8 +30,8 @@ use super::react::{Current, Future};
 use super::response;
 use super::session::Session;
 use super::{Engine, heading_with};
-use crate::mocap::Clip;
 use crate::mocap::kinematics::Heading;
+use crate::mocap::{Clip, footlock};
 
 /// Whether the reaction is layered onto the character's motion (events with a twin only).
 pub(crate) fn layering(engine: &Engine, cur: &Current) -> bool {
@@ -145,8 +145,38 @@ pub(crate) fn continue_from(
         let target = com_target(engine, index, session, cur, &r, push, n);
         response::steer(&mut out, &session.body, &target);
     }
+    let layered = r.twin.is_some() && layering(engine, cur);
+    if layered && engine.config.blend.plant_feet {
+        plant_feet(engine, cur, &mut out);
+    }
     out
 }
+
+/// Holds the feet of a layered continuation `out` (the character's frames from the push on)
+/// where its nominal future plants them ([`footlock::plant`]): contacts from the nominal
+/// future's ankles (low and nearly still, [`footlock::contacts`], without flicker).
+fn plant_feet(engine: &Engine, cur: &Current, out: &mut Clip) {
+    let Some((legs, posed)) = &cur.rig.legs else {
+        return;
+    };
+    let dt = out.frame_time;
+    let n = out.frames().min(cur.motion.frames() - cur.p);
+    let ankles = footlock::ankle_path(&cur.motion, *legs, posed, cur.p..cur.p + n);
+    let planted = footlock::debounced(
+        &footlock::contacts(&ankles, dt, cur.rig.leg_length),
+        dt,
+        PLANT_DEBOUNCE,
+        PLANT_DEBOUNCE,
+    );
+    let tail = (PLANT_TAIL / dt).round() as usize;
+    let max_turn = engine.config.blend.plant_turn_rate * dt;
+    footlock::plant(out, *legs, posed, &planted, tail, max_turn);
+}
+
+/// Shortest swing and stance (s) of the nominal future's contacts when planting feet.
+const PLANT_DEBOUNCE: f32 = 0.1;
+/// Seconds over which a hold with no contact after it is let go.
+const PLANT_TAIL: f32 = 0.2;
 
 /// How much of the retrieved reaction this push calls for: the velocity change it gives the
 /// character's body (J/m, `mass` kg) over the one the retrieved event's push gave its own

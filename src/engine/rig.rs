@@ -8,9 +8,9 @@
 
 use crate::analysis::window::WindowBody;
 use crate::labels::Exertion;
-use crate::mocap::Skeleton;
 use crate::mocap::kinematics::HeadingRule;
 use crate::mocap::names::{self, Role, Side};
+use crate::mocap::{Skeleton, footlock};
 use crate::physics::body::BodyModel;
 
 /// The role-derived facts of one skeleton (see the module documentation).
@@ -37,6 +37,9 @@ pub struct Rig {
     exertion_joints: Vec<Option<usize>>,
     /// What the online motion type reads ([`crate::analysis::window::WindowBody`]).
     pub window: WindowBody,
+    /// Thigh, shin and foot of each leg ([`footlock::legs`]), and the feet with their ancestors
+    /// (what [`footlock::plant`] poses), when the roles solve both legs.
+    pub legs: Option<([[usize; 3]; 2], Vec<usize>)>,
 }
 
 impl Rig {
@@ -68,6 +71,11 @@ impl Rig {
             feature_feet,
             exertion_joints: Exertion::ALL.iter().map(|e| e.joint(skel)).collect(),
             window: WindowBody::of(skel),
+            legs: footlock::legs(&crate::mocap::roles::solve(skel)).map(|legs| {
+                let posed =
+                    crate::mocap::kinematics::with_ancestors(skel, [legs[0][2], legs[1][2]]);
+                (legs, posed)
+            }),
         }
     }
 

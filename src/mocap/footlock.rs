@@ -11,6 +11,7 @@
 
 use glam::{Quat, Vec3};
 
+use super::Clip;
 use super::kinematics;
 use super::names::{Role, Side};
 use super::roles::RoleMap;
@@ -198,6 +199,122 @@ pub fn lock(
     }
 }
 
+/// Global orientations of the listed joints of one pose (ascending, closed under parents:
+/// [`kinematics::with_ancestors`]); the other joints' slots of `g` are left as they were.
+fn globals_of(skel: &Skeleton, local: &[Quat], joints: &[usize], g: &mut [Quat]) {
+    for &j in joints {
+        g[j] = match skel.parents[j] {
+            None => local[j],
+            Some(p) => g[p] * local[j],
+        };
+    }
+}
+
+/// Ankle positions (`[left, right]`) of `legs` on frames `frames` of `clip`; `posed` lists the
+/// ankles with their ancestors ([`kinematics::with_ancestors`]).
+pub fn ankle_path(
+    clip: &Clip,
+    legs: [[usize; 3]; 2],
+    posed: &[usize],
+    frames: std::ops::Range<usize>,
+) -> Vec<[Vec3; 2]> {
+    let mut g = vec![Quat::IDENTITY; clip.joints()];
+    frames
+        .map(|f| {
+            globals_of(&clip.skeleton, clip.frame_rotations(f), posed, &mut g);
+            let at = |chain: [usize; 3]| {
+                kinematics::joint_position(&clip.skeleton, clip.root_translation[f], &g, chain[2])
+            };
+            [at(legs[0]), at(legs[1])]
+        })
+        .collect()
+}
+
+/// Holds each foot of `clip` where it stood on the first frame of each contact in `planted`
+/// (frame `f` of the clip is `planted[f]`), like [`lock`], for motion whose feet slide where
+/// they should stand (a reaction layered onto another motion, a body steered over its feet):
+/// - in a contact the foot keeps its horizontal place and the clip's own height (a reaction may
+///   lift it);
+/// - a hold is let go over the whole swing that follows it (to the next contact, or `tail`
+///   frames when none follows), easing out with a smoothstep, so the foot lands where the clip
+///   puts it without a jerk;
+/// - the correction of each leg joint turns by at most `max_turn` (rad) a frame, so a foot the
+///   leg cannot hold smoothly (a knee near straight, a hold the clip pulls away from quickly)
+///   slides rather than the leg snapping.
+///
+/// `posed` lists the ankles with their ancestors ([`kinematics::with_ancestors`]).
+pub fn plant(
+    clip: &mut Clip,
+    legs: [[usize; 3]; 2],
+    posed: &[usize],
+    planted: &[[bool; 2]],
+    tail: usize,
+    max_turn: f32,
+) {
+    let (n, j) = (clip.frames(), clip.joints());
+    let skel = clip.skeleton.clone();
+    let mut g = vec![Quat::IDENTITY; j];
+    for (side, chain) in legs.iter().enumerate() {
+        let down = |f: usize| planted.get(f).is_some_and(|p| p[side]);
+        let mut hold: Option<Vec3> = None;
+        // The offset from the free foot when the hold ended, and the frames of its release.
+        let mut release: Option<(Vec3, usize, usize)> = None;
+        // Each chain joint's correction on the frame before.
+        let mut last = [Quat::IDENTITY; 3];
+        let cos_half = (0.5 * max_turn).cos();
+        for f in 0..n {
+            // No correction left (under ~1e-3 rad), nothing held or let go: a free swing.
+            let idle = last.iter().all(|q| q.w.abs() >= 1.0 - 1e-7);
+            if idle && hold.is_none() && release.is_none() && !down(f) {
+                continue;
+            }
+            let root = clip.root_translation[f];
+            let local = &mut clip.rotations[f * j..(f + 1) * j];
+            globals_of(&skel, local, posed, &mut g);
+            let free = kinematics::joint_position(&skel, root, &g, chain[2]);
+            let goal = if down(f) {
+                release = None;
+                let h = *hold.get_or_insert(free);
+                Some(Vec3::new(h.x, free.y, h.z))
+            } else {
+                if let Some(h) = hold.take() {
+                    let next = (f..n).find(|&k| down(k)).map_or(tail, |k| k - f + 1);
+                    release = Some(((h - free).with_y(0.0), 0, next.max(1)));
+                }
+                match &mut release {
+                    Some((offset, k, len)) if *k < *len => {
+                        *k += 1;
+                        let x = *k as f32 / *len as f32;
+                        Some(free + *offset * (1.0 - x * x * (3.0 - 2.0 * x)))
+                    }
+                    _ => {
+                        release = None;
+                        None
+                    }
+                }
+            };
+            let before = chain.map(|i| local[i]);
+            if let Some(goal) = goal
+                && (goal - free).length() > 1e-4
+            {
+                two_bone_with(&skel, root, local, &mut g, *chain, goal);
+            }
+            for (k, &i) in chain.iter().enumerate() {
+                let want = local[i] * before[k].conjugate();
+                // Within the frame's turn (|q·q'| = cos of half the angle between), as it is.
+                if last[k].dot(want).abs() >= cos_half {
+                    last[k] = want;
+                    continue;
+                }
+                let turn = last[k].angle_between(want);
+                let c = last[k].slerp(want, max_turn / turn);
+                local[i] = (c * before[k]).normalize();
+                last[k] = c;
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -295,5 +412,74 @@ mod tests {
             (ankle(&frames[15]).z - first.z - 0.15).abs() < 1e-3,
             "released"
         );
+    }
+
+    #[test]
+    fn planted_feet_stay_where_a_steered_body_would_slide_them() {
+        let dir = crate::mocap::data_dir().expect("shared mocap (set RECOIL_MOCAP_DIR)");
+        let mut clip =
+            crate::mocap::bvh::read_file(dir.join("lafan1/segments/walk1_subject1_walk2.bvh"))
+                .unwrap();
+        clip.apply(&crate::mocap::LoadOptions::default());
+        let clip = clip.slice(30, 90); // 2 s at 30 Hz
+        let skel = clip.skeleton.clone();
+        let map = super::super::roles::solve(&skel);
+        let legs = legs(&map).expect("two legs");
+        let leg = map.leg_length(&skel).unwrap();
+        let posed = kinematics::with_ancestors(&skel, [legs[0][2], legs[1][2]]);
+        let dt = clip.frame_time;
+        let planted = debounced(
+            &contacts(&ankle_path(&clip, legs, &posed, 0..clip.frames()), dt, leg),
+            dt,
+            0.1,
+            0.1,
+        );
+        // The body steered sideways, up to 15 cm after a second: every planted foot slides.
+        let mut steered = clip.clone();
+        for (f, r) in steered.root_translation.iter_mut().enumerate() {
+            r.x += 0.15 * (f as f32 * dt).min(1.0);
+        }
+        let slide = |c: &Clip| {
+            let a = ankle_path(c, legs, &posed, 0..c.frames());
+            let mut s = 0.0;
+            for f in 1..a.len() {
+                for side in 0..2 {
+                    if planted[f][side] && planted[f - 1][side] {
+                        s += (a[f][side] - a[f - 1][side]).with_y(0.0).length();
+                    }
+                }
+            }
+            s
+        };
+        let (captured, before) = (slide(&clip), slide(&steered));
+        let max_turn = 4.0 * dt;
+        let mut held = steered.clone();
+        plant(&mut held, legs, &posed, &planted, 6, max_turn);
+        let after = slide(&held);
+        assert!(
+            before > captured + 0.05 && after <= captured,
+            "planted feet slid {before:.3} m steered, {after:.3} m planted ({captured:.3} m captured)"
+        );
+        // The root and everything but the legs are the steered clip's; no leg joint's
+        // correction turns faster than allowed.
+        assert_eq!(held.root_translation, steered.root_translation);
+        let j = skel.len();
+        let leg_joints: Vec<usize> = legs.iter().flatten().copied().collect();
+        for f in 0..held.frames() {
+            for i in 0..j {
+                let (a, b) = (held.rotations[f * j + i], steered.rotations[f * j + i]);
+                if !leg_joints.contains(&i) {
+                    assert_eq!(a, b, "joint {i} frame {f}");
+                } else if f > 0 {
+                    let c = a * b.conjugate();
+                    let c0 = held.rotations[(f - 1) * j + i]
+                        * steered.rotations[(f - 1) * j + i].conjugate();
+                    assert!(
+                        c.angle_between(c0) <= max_turn + 1e-4,
+                        "joint {i} frame {f}"
+                    );
+                }
+            }
+        }
     }
 }
