@@ -15,6 +15,11 @@
 //! poses whose future is constant velocities (no cycle and no match: a skeleton kind with no
 //! unperturbed capture) get the replaced motion.
 //!
+//! A layered reaction is scaled to its push ([`reaction_gain`]: this push's J/m over the
+//! retrieved one's, clamped), and after the steering the feet its nominal future plants are
+//! held there ([`plant_feet`]): the reaction's leg offsets (another take's rhythm) and the
+//! steering (the whole body moved) would otherwise slide them.
+//!
 //! The cost: when the pose is blended onto a retrieved clip (no twin, or no layering), its legs
 //! step at the retrieved clip's pace while the root goes
 //! where the character and the push go, so the feet can slide until a contact fix pins them
@@ -159,6 +164,9 @@ fn plant_feet(engine: &Engine, cur: &Current, out: &mut Clip) {
     let Some((legs, posed)) = &cur.rig.legs else {
         return;
     };
+    if out.joints() != cur.motion.joints() {
+        return; // not the nominal future's skeleton: nothing to read its contacts onto
+    }
     let dt = out.frame_time;
     let n = out.frames().min(cur.motion.frames() - cur.p);
     let ankles = footlock::ankle_path(&cur.motion, *legs, posed, cur.p..cur.p + n);
