@@ -44,10 +44,9 @@ pub struct BlendConfig {
     /// how much more velocity this push gives its body than the retrieved one gave its own
     /// (J/m against J/m), clamped to this range (`[1, 1]`: the reaction as captured).
     pub reaction_gain: [f32; 2],
-    /// Hold the feet a layered continuation's nominal future plants
-    /// ([`crate::mocap::footlock::plant`]),
-    /// after the push has steered its body: the reaction's offsets and the steering would
-    /// otherwise slide them.
+    /// Hold the feet a layered continuation's nominal future plants, after the push has
+    /// steered its body ([`crate::mocap::footlock::plant`]): the reaction's offsets and the
+    /// steering would otherwise slide them.
     pub plant_feet: bool,
     /// Fastest turn (rad/s) of a leg joint's correction when planting the feet: a foot the leg
     /// cannot hold smoothly slides instead of the leg snapping.
@@ -343,9 +342,10 @@ pub fn layer(
 /// A rotation offset scaled by `gain`, not normalized (the caller normalizes what it multiplies
 /// it into): the normalized lerp from no rotation to `delta` (taken the shorter way round) at
 /// `gain`. Its axis is `delta`'s and its angle `gain` times `delta`'s up to the nlerp's bend:
-/// within 0.3 % at 15°, 1.1 % at 30° and 3.7 % at 57° for gains in [0.33, 1.5], short of it above 1 (the unit test measures it). It
-/// costs four multiply-adds where the exact power (an arc tangent and a sine) cost a layered
-/// 43-joint reaction at 120 Hz ~100 µs. `gain` 1 returns `delta` as it is.
+/// within 0.3 % at 15°, 1.1 % at 30° and 3.7 % at 57° for gains in [0.33, 1.5], short of it
+/// above 1 (the unit test measures it). It costs four multiply-adds where the exact power (an
+/// arc tangent and a sine) cost a layered 43-joint reaction at 120 Hz ~100 µs. `gain` 1
+/// returns `delta` as it is.
 pub fn amplified(delta: Quat, gain: f32) -> Quat {
     if gain == 1.0 {
         return delta;

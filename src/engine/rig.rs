@@ -9,8 +9,8 @@
 use crate::analysis::window::WindowBody;
 use crate::labels::Exertion;
 use crate::mocap::kinematics::HeadingRule;
-use crate::mocap::names::{self, Role, Side};
-use crate::mocap::{Skeleton, footlock};
+use crate::mocap::names::{Role, Side};
+use crate::mocap::{Skeleton, footlock, roles};
 use crate::physics::body::BodyModel;
 
 /// The role-derived facts of one skeleton (see the module documentation).
@@ -45,9 +45,10 @@ pub struct Rig {
 impl Rig {
     /// Solves the rig of a skeleton.
     pub fn of(skel: &Skeleton) -> Self {
-        let roles = names::roles(skel);
+        let map = roles::solve(skel);
+        let roles = &map.roles;
         let heading = HeadingRule::for_skeleton(skel);
-        let feature_joints = feature_joints(&roles);
+        let feature_joints = feature_joints(roles);
         let foot = |side| {
             feature_joints
                 .iter()
@@ -71,7 +72,7 @@ impl Rig {
             feature_feet,
             exertion_joints: Exertion::ALL.iter().map(|e| e.joint(skel)).collect(),
             window: WindowBody::of(skel),
-            legs: footlock::legs(&crate::mocap::roles::solve(skel)).map(|legs| {
+            legs: footlock::legs(&map).map(|legs| {
                 let posed =
                     crate::mocap::kinematics::with_ancestors(skel, [legs[0][2], legs[1][2]]);
                 (legs, posed)
@@ -129,7 +130,7 @@ mod tests {
             assert!(rig.joint(e).is_some(), "{e}");
         }
         // A head, then the hands and the feet, left before right.
-        let roles = names::roles(skel);
+        let roles = crate::mocap::names::roles(skel);
         let order: Vec<(Role, Side)> = rig.feature_joints.iter().map(|&j| roles[j]).collect();
         assert_eq!(
             order,

@@ -199,17 +199,6 @@ pub fn lock(
     }
 }
 
-/// Global orientations of the listed joints of one pose (ascending, closed under parents:
-/// [`kinematics::with_ancestors`]); the other joints' slots of `g` are left as they were.
-fn globals_of(skel: &Skeleton, local: &[Quat], joints: &[usize], g: &mut [Quat]) {
-    for &j in joints {
-        g[j] = match skel.parents[j] {
-            None => local[j],
-            Some(p) => g[p] * local[j],
-        };
-    }
-}
-
 /// Ankle positions (`[left, right]`) of `legs` on frames `frames` of `clip`; `posed` lists the
 /// ankles with their ancestors ([`kinematics::with_ancestors`]).
 pub fn ankle_path(
@@ -221,7 +210,12 @@ pub fn ankle_path(
     let mut g = vec![Quat::IDENTITY; clip.joints()];
     frames
         .map(|f| {
-            globals_of(&clip.skeleton, clip.frame_rotations(f), posed, &mut g);
+            kinematics::listed_rotations_into(
+                &clip.skeleton,
+                clip.frame_rotations(f),
+                posed,
+                &mut g,
+            );
             let at = |chain: [usize; 3]| {
                 kinematics::joint_position(&clip.skeleton, clip.root_translation[f], &g, chain[2])
             };
@@ -270,7 +264,7 @@ pub fn plant(
             }
             let root = clip.root_translation[f];
             let local = &mut clip.rotations[f * j..(f + 1) * j];
-            globals_of(&skel, local, posed, &mut g);
+            kinematics::listed_rotations_into(&skel, local, posed, &mut g);
             let free = kinematics::joint_position(&skel, root, &g, chain[2]);
             let goal = if down(f) {
                 release = None;

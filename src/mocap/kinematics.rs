@@ -271,6 +271,17 @@ pub fn global_rotations_into(skel: &Skeleton, local: &[Quat], g: &mut [Quat]) {
     }
 }
 
+/// [`global_rotations_into`] of the listed joints only (ascending, closed under parents:
+/// [`with_ancestors`]); the other joints' slots of `g` are left as they were.
+pub fn listed_rotations_into(skel: &Skeleton, local: &[Quat], joints: &[usize], g: &mut [Quat]) {
+    for &j in joints {
+        g[j] = match skel.parents[j] {
+            None => local[j],
+            Some(p) => g[p] * local[j],
+        };
+    }
+}
+
 /// Position of one joint from the global orientations of its ancestors (joints at their rest
 /// offsets; the root at `root`): the offsets along its chain, each turned by its parent.
 pub fn joint_position(skel: &Skeleton, root: Vec3, g: &[Quat], joint: usize) -> Vec3 {
