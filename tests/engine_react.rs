@@ -373,7 +373,7 @@ fn evaluation_covers_every_method_and_writes_a_table() {
 #[test]
 fn layering_adds_only_the_reaction_to_the_characters_motion() {
     use glam::Quat;
-    use recoil::engine::blend::layer;
+    use recoil::engine::blend::{Gain, layer};
     let twin = load("cmu/walk/07_01.bvh").slice(0, 120);
     let nominal = load("cmu/walk/07_02.bvh").slice(0, 120);
     let j = twin.joints();
@@ -387,7 +387,7 @@ fn layering_adds_only_the_reaction_to_the_characters_motion() {
     }
     let turn = Quat::from_rotation_y(std::f32::consts::FRAC_PI_2);
     // No reaction: the character's motion comes back unchanged.
-    let same = layer(&nominal, (&twin, &twin), turn, 1.0, 1.0);
+    let same = layer(&nominal, (&twin, &twin), turn, 1.0, Gain::uniform(1.0));
     for f in 0..nominal.frames() {
         assert!((same.root_translation[f] - nominal.root_translation[f]).length() < 1e-5);
         for k in 0..j {
@@ -396,7 +396,7 @@ fn layering_adds_only_the_reaction_to_the_characters_motion() {
     }
     // The reaction: starts on the character's pose, the lean lands on joint 3 only, the drift is
     // turned into the character's heading (+X → −Z for a quarter turn) and scaled.
-    let out = layer(&nominal, (&pushed, &twin), turn, 0.5, 1.0);
+    let out = layer(&nominal, (&pushed, &twin), turn, 0.5, Gain::uniform(1.0));
     assert!((out.root_translation[0] - nominal.root_translation[0]).length() < 1e-5);
     let drift = out.root_translation[119] - nominal.root_translation[119];
     assert!(

@@ -55,6 +55,10 @@ pub struct Args {
     /// `1,1` layers every reaction at its captured size).
     #[arg(long, value_delimiter = ',', value_name = "LO,HI")]
     pub reaction_gain: Option<Vec<f32>>,
+    /// Override the share of a layered reaction's leg offsets that is layered
+    /// (engine.blend.leg_share; 1 layers the legs like the rest of the body).
+    #[arg(long, value_name = "SHARE")]
+    pub leg_share: Option<f32>,
     /// Leave a layered continuation's feet where the reaction and the steering put them
     /// (engine.blend.plant_feet = false).
     #[arg(long)]
@@ -104,6 +108,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             "--reaction-gain takes LO,HI with 0 ≤ LO ≤ HI, not {g:?}"
         );
         config.blend.reaction_gain = [g[0], g[1]];
+    }
+    if let Some(share) = args.leg_share {
+        anyhow::ensure!(
+            share.is_finite() && share >= 0.0,
+            "--leg-share takes a share ≥ 0, not {share}"
+        );
+        config.blend.leg_share = share;
     }
     if args.no_plant_feet {
         config.blend.plant_feet = false;

@@ -44,6 +44,12 @@ pub struct BlendConfig {
     /// how much more velocity this push gives its body than the retrieved one gave its own
     /// (J/m against J/m), clamped to this range (`[1, 1]`: the reaction as captured).
     pub reaction_gain: [f32; 2],
+    /// Share of a layered reaction's leg offsets (thighs and everything below them) that is
+    /// layered. The retrieved take steps on its own rhythm, which is not the character's: at 0
+    /// the legs keep the nominal future's stride, their landings moved with the body by the
+    /// steering and held there ([`Self::plant_feet`]); the trunk, arms, head and the root's
+    /// rotation and path still take the whole reaction.
+    pub leg_share: f32,
     /// Hold the feet a layered continuation's nominal future plants, after the push has
     /// steered its body ([`crate::mocap::footlock::plant`]): the reaction's offsets and the
     /// steering would otherwise slide them.
@@ -78,6 +84,7 @@ impl Default for BlendConfig {
             duration: 2.0,
             layer: Layering::Known,
             reaction_gain: [0.33, 1.5],
+            leg_share: 0.0,
             plant_feet: true,
             plant_turn_rate: 4.0,
         }
@@ -321,6 +328,38 @@ pub fn crossfade(source: &Clip, target: &Clip, seconds: f32) -> Clip {
     out
 }
 
+/// How much of a reaction [`layer`] puts on: `overall` scales the root's translation offset and
+/// every rotation offset; the joints `legs` marks (by joint index; empty: none) get `leg_share`
+/// of that ([`BlendConfig::leg_share`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Gain<'a> {
+    pub overall: f32,
+    pub leg_share: f32,
+    pub legs: &'a [bool],
+}
+
+impl Gain<'static> {
+    /// The same gain on every joint.
+    pub const fn uniform(overall: f32) -> Self {
+        Self {
+            overall,
+            leg_share: 1.0,
+            legs: &[],
+        }
+    }
+}
+
+impl Gain<'_> {
+    /// The gain of joint `i`'s rotation offset.
+    fn of(&self, i: usize) -> f32 {
+        if self.legs.get(i).copied().unwrap_or(false) {
+            self.overall * self.leg_share
+        } else {
+            self.overall
+        }
+    }
+}
+
 /// The reaction of a database event layered onto the character's own motion: `nominal` (the
 /// character's frames from the push on) plus the difference between the event's clip `pushed`
 /// and its unperturbed twin `twin` (both resampled from their push frames to the character's
@@ -334,7 +373,7 @@ pub fn layer(
     (pushed, twin): (&Clip, &Clip),
     turn: Quat,
     scale: f32,
-    gain: f32,
+    gain: Gain,
 ) -> Clip {
     layer_onto(nominal.clone(), (pushed, twin), turn, scale, gain)
 }
@@ -371,7 +410,7 @@ pub fn layer_sampled(
     n: usize,
     turn: Quat,
     scale: f32,
-    gain: f32,
+    gain: Gain,
 ) -> Clip {
     let (j, dt) = (nominal.joints(), nominal.frame_time);
     let n = n.min(nominal.frames().saturating_sub(p));
@@ -394,14 +433,14 @@ pub fn layer_sampled(
         );
         let d = a.root(pushed) - b.root(twin);
         out.root_translation
-            .push(nominal.root_translation[p + k] + turn * (d * (scale * gain)));
+            .push(nominal.root_translation[p + k] + turn * (d * (scale * gain.overall)));
         let (ra, rb) = (
             a.rotations(pushed, &mut s_pushed),
             b.rotations(twin, &mut s_twin),
         );
         let now = nominal.frame_rotations(p + k);
         out.rotations.extend((0..j).map(|i| {
-            let delta = amplified(ra[i] * rb[i].inverse(), gain);
+            let delta = amplified(ra[i] * rb[i].inverse(), gain.of(i));
             let delta = if i == 0 {
                 turn * delta * turn.inverse()
             } else {
@@ -419,7 +458,7 @@ pub fn layer_onto(
     (pushed, twin): (&Clip, &Clip),
     turn: Quat,
     scale: f32,
-    gain: f32,
+    gain: Gain,
 ) -> Clip {
     let mut out = nominal;
     let j = out.joints();
@@ -428,10 +467,13 @@ pub fn layer_onto(
     out.rotations.truncate(n * j);
     for f in 0..n {
         let d = pushed.root_translation[f] - twin.root_translation[f];
-        out.root_translation[f] += turn * (d * (scale * gain));
+        out.root_translation[f] += turn * (d * (scale * gain.overall));
         for k in 0..j {
             let i = f * j + k;
-            let delta = amplified(pushed.rotations[i] * twin.rotations[i].inverse(), gain);
+            let delta = amplified(
+                pushed.rotations[i] * twin.rotations[i].inverse(),
+                gain.of(k),
+            );
             let delta = if k == 0 {
                 turn * delta * turn.inverse()
             } else {
@@ -477,10 +519,16 @@ mod tests {
         let nominal = swinging(90, 30.0, 0.05);
         let (pushed, twin) = (swinging(200, 120.0, 0.013), swinging(240, 120.0, 0.011));
         let turn = Quat::from_rotation_y(0.7);
-        for ((tp, tt), gain) in [(0.5, 0.75), (0.504, 0.7513), (1.2, 1.9)]
-            .into_iter()
-            .zip([1.0, 0.5, 1.4])
-        {
+        let leg_less = Gain {
+            overall: 0.5,
+            leg_share: 0.25,
+            legs: &[false, true],
+        };
+        for ((tp, tt), gain) in [(0.5, 0.75), (0.504, 0.7513), (1.2, 1.9)].into_iter().zip([
+            Gain::uniform(1.0),
+            leg_less,
+            Gain::uniform(1.4),
+        ]) {
             let (p, n) = (20, 61);
             let dt = nominal.frame_time;
             let expected = layer(
@@ -531,11 +579,42 @@ mod tests {
         // Layered at gain 0, the character's motion is left as it is.
         let nominal = swinging(40, 30.0, 0.05);
         let (pushed, twin) = (swinging(40, 30.0, 0.02), swinging(40, 30.0, 0.01));
-        let out = layer(&nominal, (&pushed, &twin), Quat::IDENTITY, 1.0, 0.0);
+        let out = layer(
+            &nominal,
+            (&pushed, &twin),
+            Quat::IDENTITY,
+            1.0,
+            Gain::uniform(0.0),
+        );
         for (a, b) in out.rotations.iter().zip(&nominal.rotations) {
             assert!(a.angle_between(*b) < 1e-5);
         }
         assert_eq!(out.root_translation, nominal.root_translation);
+        // With no share for the legs, the leg keeps the character's motion and the hip (and
+        // the root's path) takes the whole reaction.
+        let (j, whole) = (
+            nominal.joints(),
+            layer(
+                &nominal,
+                (&pushed, &twin),
+                Quat::IDENTITY,
+                1.0,
+                Gain::uniform(1.0),
+            ),
+        );
+        let legless = Gain {
+            overall: 1.0,
+            leg_share: 0.0,
+            legs: &[false, true],
+        };
+        let out = layer(&nominal, (&pushed, &twin), Quat::IDENTITY, 1.0, legless);
+        assert_eq!(out.root_translation, whole.root_translation);
+        for f in 1..nominal.frames() {
+            let i = f * j;
+            assert_eq!(out.rotations[i], whole.rotations[i], "frame {f}: the hip");
+            assert!(out.rotations[i + 1].angle_between(nominal.rotations[i + 1]) < 1e-5);
+            assert!(whole.rotations[i + 1].angle_between(nominal.rotations[i + 1]) > 1e-3 || f < 3);
+        }
     }
 
     #[test]

@@ -103,15 +103,19 @@ pub(crate) fn continue_from(
         Some(m) => m.clip_to_target(&c),
         None => c,
     };
-    let gain = push.map_or(1.0, |push| {
-        reaction_gain(
-            engine,
-            session.body.total_mass,
-            index.rigs[ev.clip].mass,
-            ev,
-            push,
-        )
-    });
+    let gain = blend::Gain {
+        overall: push.map_or(1.0, |push| {
+            reaction_gain(
+                engine,
+                session.body.total_mass,
+                index.rigs[ev.clip].mass,
+                ev,
+                push,
+            )
+        }),
+        leg_share: engine.config.blend.leg_share,
+        legs: &cur.rig.leg_joints,
+    };
     let mut out = match r.twin {
         Some((tc, tf)) if layering(engine, cur) && retarget.is_none() => {
             let twin = &index.clips[tc].clip;

@@ -40,6 +40,9 @@ pub struct Rig {
     /// Thigh, shin and foot of each leg ([`footlock::legs`]), and the feet with their ancestors
     /// (what [`footlock::plant`] poses), when the roles solve both legs.
     pub legs: Option<([[usize; 3]; 2], Vec<usize>)>,
+    /// Per joint: whether it is a thigh or below one (what [`super::blend::Gain::legs`]
+    /// marks); all false when the roles solve no leg.
+    pub leg_joints: Vec<bool>,
 }
 
 impl Rig {
@@ -63,6 +66,17 @@ impl Rig {
                 .chain(heading.joints())
                 .chain([0]),
         );
+        let legs = footlock::legs(&map);
+        let mut leg_joints = vec![false; skel.len()];
+        for thigh in legs.iter().flatten().map(|chain| chain[0]) {
+            leg_joints[thigh] = true;
+        }
+        // Parents come before their children in a BVH hierarchy.
+        for j in 0..skel.len() {
+            if let Some(p) = skel.parents[j] {
+                leg_joints[j] |= leg_joints[p];
+            }
+        }
         Self {
             heading,
             leg_length: super::blend::leg_length(skel),
@@ -72,11 +86,12 @@ impl Rig {
             feature_feet,
             exertion_joints: Exertion::ALL.iter().map(|e| e.joint(skel)).collect(),
             window: WindowBody::of(skel),
-            legs: footlock::legs(&map).map(|legs| {
+            legs: legs.map(|legs| {
                 let posed =
                     crate::mocap::kinematics::with_ancestors(skel, [legs[0][2], legs[1][2]]);
                 (legs, posed)
             }),
+            leg_joints,
         }
     }
 
@@ -143,6 +158,17 @@ mod tests {
             ]
         );
         assert_eq!(rig.feature_feet, Some([3, 4]));
+        // The legs' joints: thighs and what hangs below them, nothing of the trunk or arms.
+        let marked: Vec<(Role, Side)> = (0..skel.len())
+            .filter(|&j| rig.leg_joints[j])
+            .map(|j| roles[j])
+            .collect();
+        assert_eq!(marked.len(), 8, "{marked:?}");
+        for role in [Role::Thigh, Role::Shin, Role::Foot, Role::Toe] {
+            for side in [Side::Left, Side::Right] {
+                assert!(marked.contains(&(role, side)), "{role:?} {side:?}");
+            }
+        }
         // The online motion type's features with the rig's skeleton facts are the ones its
         // own per-skeleton solve gives.
         use crate::analysis::window::{window_features_in, window_features_with};
