@@ -55,10 +55,11 @@ pub struct Args {
     /// `1,1` layers every reaction at its captured size).
     #[arg(long, value_delimiter = ',', value_name = "LO,HI")]
     pub reaction_gain: Option<Vec<f32>>,
-    /// Override the share of a layered reaction's leg offsets that is layered
-    /// (engine.blend.leg_share; 1 layers the legs like the rest of the body).
-    #[arg(long, value_name = "SHARE")]
-    pub leg_share: Option<f32>,
+    /// Override the foot-contact agreement at which a layered reaction's legs get none and all
+    /// of its offsets (engine.blend.leg_agreement; `0,0` layers the legs like the rest of the
+    /// body, `1.01,1.01` never).
+    #[arg(long, value_delimiter = ',', value_name = "LO,HI")]
+    pub leg_agreement: Option<Vec<f32>>,
     /// Leave a layered continuation's feet where the reaction and the steering put them
     /// (engine.blend.plant_feet = false).
     #[arg(long)]
@@ -109,12 +110,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         );
         config.blend.reaction_gain = [g[0], g[1]];
     }
-    if let Some(share) = args.leg_share {
+    if let Some(a) = args.leg_agreement.as_deref() {
         anyhow::ensure!(
-            share.is_finite() && share >= 0.0,
-            "--leg-share takes a share ≥ 0, not {share}"
+            a.len() == 2 && a.iter().all(|x| x.is_finite()) && a[0] <= a[1],
+            "--leg-agreement takes LO,HI with LO ≤ HI, not {a:?}"
         );
-        config.blend.leg_share = share;
+        config.blend.leg_agreement = [a[0], a[1]];
     }
     if args.no_plant_feet {
         config.blend.plant_feet = false;

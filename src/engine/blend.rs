@@ -44,12 +44,15 @@ pub struct BlendConfig {
     /// how much more velocity this push gives its body than the retrieved one gave its own
     /// (J/m against J/m), clamped to this range (`[1, 1]`: the reaction as captured).
     pub reaction_gain: [f32; 2],
-    /// Share of a layered reaction's leg offsets (thighs and everything below them) that is
-    /// layered. The retrieved take steps on its own rhythm, which is not the character's: at 0
-    /// the legs keep the nominal future's stride, their landings moved with the body by the
-    /// steering and held there ([`Self::plant_feet`]); the trunk, arms, head and the root's
-    /// rotation and path still take the whole reaction.
-    pub leg_share: f32,
+    /// How much of a layered reaction's leg offsets (thighs and everything below them) is
+    /// layered, by how well the retrieved take steps with the character: the share of frames
+    /// and feet where its unperturbed twin has a foot down or up as the nominal future does,
+    /// over the continuation, at which the legs get none of the reaction and all of it (linear
+    /// between; `[0, 0]`: always all). Legs that get none keep the nominal future's stride,
+    /// their landings moved with the body by the steering and held there
+    /// ([`Self::plant_feet`]); the trunk, arms, head and the root's rotation and path take the
+    /// whole reaction whatever its rhythm.
+    pub leg_agreement: [f32; 2],
     /// Hold the feet a layered continuation's nominal future plants, after the push has
     /// steered its body ([`crate::mocap::footlock::plant`]): the reaction's offsets and the
     /// steering would otherwise slide them.
@@ -84,7 +87,7 @@ impl Default for BlendConfig {
             duration: 2.0,
             layer: Layering::Known,
             reaction_gain: [0.33, 1.5],
-            leg_share: 0.0,
+            leg_agreement: [0.5, 1.0],
             plant_feet: true,
             plant_turn_rate: 4.0,
         }
@@ -330,7 +333,7 @@ pub fn crossfade(source: &Clip, target: &Clip, seconds: f32) -> Clip {
 
 /// How much of a reaction [`layer`] puts on: `overall` scales the root's translation offset and
 /// every rotation offset; the joints `legs` marks (by joint index; empty: none) get `leg_share`
-/// of that ([`BlendConfig::leg_share`]).
+/// of that ([`BlendConfig::leg_agreement`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Gain<'a> {
     pub overall: f32,

@@ -33,6 +33,7 @@ use super::index::{ClipRecord, EventRecord, Index};
 use super::predict::{Prediction, Push};
 use super::react::{Current, Future};
 use super::response;
+use super::rig::Rig;
 use super::session::Session;
 use super::{Engine, heading_with};
 use crate::mocap::kinematics::Heading;
@@ -103,6 +104,10 @@ pub(crate) fn continue_from(
         Some(m) => m.clip_to_target(&c),
         None => c,
     };
+    let layered = r.twin.is_some() && layering(engine, cur);
+    // The nominal future's foot contacts from the push on: what the feet are planted by and
+    // what the retrieved take's stepping is compared with.
+    let planted = layered.then(|| nominal_contacts(cur, n)).flatten();
     let gain = blend::Gain {
         overall: push.map_or(1.0, |push| {
             reaction_gain(
@@ -113,7 +118,17 @@ pub(crate) fn continue_from(
                 push,
             )
         }),
-        leg_share: engine.config.blend.leg_share,
+        leg_share: match (&planted, r.twin) {
+            (Some(planted), Some((tc, tf))) => leg_share(
+                engine.config.blend.leg_agreement,
+                planted,
+                dt,
+                &index.twin_contacts[tc],
+                tf,
+                index.clips[tc].clip.frame_time,
+            ),
+            _ => 1.0,
+        },
         legs: &cur.rig.leg_joints,
     };
     let mut out = match r.twin {
@@ -154,17 +169,78 @@ pub(crate) fn continue_from(
         let target = com_target(engine, index, session, cur, &r, push, n);
         response::steer(&mut out, &session.body, &target);
     }
-    let layered = r.twin.is_some() && layering(engine, cur);
-    if layered && engine.config.blend.plant_feet {
-        plant_feet(engine, cur, &mut out);
+    if let Some(planted) = planted.filter(|_| engine.config.blend.plant_feet) {
+        plant_feet(engine, cur, &planted, &mut out);
     }
     out
 }
 
+/// The feet's contacts of `clip` over `frames` (low and nearly still, [`footlock::contacts`],
+/// without flicker), or `None` when the rig has no legs.
+fn contacts_over(clip: &Clip, rig: &Rig, frames: std::ops::Range<usize>) -> Option<Vec<[bool; 2]>> {
+    let (legs, posed) = rig.legs.as_ref()?;
+    let dt = clip.frame_time;
+    let ankles = footlock::ankle_path(clip, *legs, posed, frames);
+    Some(footlock::debounced(
+        &footlock::contacts(&ankles, dt, rig.leg_length),
+        dt,
+        PLANT_DEBOUNCE,
+        PLANT_DEBOUNCE,
+    ))
+}
+
+/// The feet's contacts of a whole clip, frame by frame ([`Index::twin_contacts`]); empty when
+/// the rig has no legs.
+pub(crate) fn contacts_of(clip: &Clip, rig: &Rig) -> Vec<[bool; 2]> {
+    contacts_over(clip, rig, 0..clip.frames()).unwrap_or_default()
+}
+
+/// The nominal future's contacts over the `n` frames from the push.
+fn nominal_contacts(cur: &Current, n: usize) -> Option<Vec<[bool; 2]>> {
+    let n = n.min(cur.motion.frames() - cur.p);
+    contacts_over(&cur.motion, &cur.rig, cur.p..cur.p + n)
+}
+
+/// The share of the retrieved reaction's leg offsets to layer ([`blend::Gain::leg_share`]):
+/// how often the retrieved take's unperturbed twin has each foot down or up when the nominal
+/// future does (`planted`, frames of `dt` s from the push), over the continuation, mapped
+/// linearly from `[lo, hi]` ([`blend::BlendConfig::leg_agreement`]) onto [0, 1]. `twin` holds
+/// the twin clip's contacts (frames of `twin_dt` s), its push at frame `from`. A take stepping
+/// on the character's rhythm lends its legs' reaction; one stepping on another rhythm would
+/// move the legs against the character's stride, so they keep the nominal future's.
+fn leg_share(
+    [lo, hi]: [f32; 2],
+    planted: &[[bool; 2]],
+    dt: f32,
+    twin: &[[bool; 2]],
+    from: usize,
+    twin_dt: f32,
+) -> f32 {
+    let mut same = 0usize;
+    let mut total = 0usize;
+    for (k, feet) in planted.iter().enumerate() {
+        let Some(theirs) = twin.get(from + (k as f32 * dt / twin_dt).round() as usize) else {
+            break;
+        };
+        total += 2;
+        same += (feet[0] == theirs[0]) as usize + (feet[1] == theirs[1]) as usize;
+    }
+    if total == 0 {
+        return 1.0; // nothing to compare: the reaction as retrieved
+    }
+    let agreement = same as f32 / total as f32;
+    if hi > lo {
+        ((agreement - lo) / (hi - lo)).clamp(0.0, 1.0)
+    } else if agreement >= hi {
+        1.0
+    } else {
+        0.0
+    }
+}
+
 /// Holds the feet of a layered continuation `out` (the character's frames from the push on)
-/// where its nominal future plants them ([`footlock::plant`]): contacts from the nominal
-/// future's ankles (low and nearly still, [`footlock::contacts`], without flicker).
-fn plant_feet(engine: &Engine, cur: &Current, out: &mut Clip) {
+/// where its nominal future plants them (`planted`, [`footlock::plant`]).
+fn plant_feet(engine: &Engine, cur: &Current, planted: &[[bool; 2]], out: &mut Clip) {
     let Some((legs, posed)) = &cur.rig.legs else {
         return;
     };
@@ -172,17 +248,9 @@ fn plant_feet(engine: &Engine, cur: &Current, out: &mut Clip) {
         return; // not the nominal future's skeleton: nothing to read its contacts onto
     }
     let dt = out.frame_time;
-    let n = out.frames().min(cur.motion.frames() - cur.p);
-    let ankles = footlock::ankle_path(&cur.motion, *legs, posed, cur.p..cur.p + n);
-    let planted = footlock::debounced(
-        &footlock::contacts(&ankles, dt, cur.rig.leg_length),
-        dt,
-        PLANT_DEBOUNCE,
-        PLANT_DEBOUNCE,
-    );
     let tail = (PLANT_TAIL / dt).round() as usize;
     let max_turn = engine.config.blend.plant_turn_rate * dt;
-    footlock::plant(out, *legs, posed, &planted, tail, max_turn);
+    footlock::plant(out, *legs, posed, planted, tail, max_turn);
 }
 
 /// Shortest swing and stance (s) of the nominal future's contacts when planting feet.
@@ -292,5 +360,59 @@ fn blended(
         BlendMethod::Crossfade => {
             blend::crossfade(&prediction.frames, &target, engine.config.blend.crossfade)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Contacts of a walk with a stride of `period` frames, the feet half a stride apart and
+    /// each down for 60 % of it, starting `phase` frames into the stride.
+    fn stepping(frames: usize, period: usize, phase: usize) -> Vec<[bool; 2]> {
+        (0..frames)
+            .map(|f| {
+                let at = |shift: usize| ((f + phase + shift) % period) * 10 < period * 6;
+                [at(0), at(period / 2)]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_take_stepping_with_the_character_lends_its_legs_and_one_out_of_step_does_not() {
+        let dt = 1.0 / 30.0;
+        // The character: 45 frames at 30 Hz from the push, a 1.1 s stride.
+        let planted = stepping(45, 33, 0);
+        let range = [0.5, 1.0];
+        // A twin at 120 Hz on the same stride and phase, its push at frame 40.
+        let in_step: Vec<[bool; 2]> = vec![[true; 2]; 40]
+            .into_iter()
+            .chain(stepping(200, 132, 0))
+            .collect();
+        let share = leg_share(range, &planted, dt, &in_step, 40, 1.0 / 120.0);
+        assert!(share > 0.9, "in step: {share}");
+        // Half a stride out (left and right swapped): nearly every frame disagrees.
+        let out_of_step: Vec<[bool; 2]> = vec![[true; 2]; 40]
+            .into_iter()
+            .chain(stepping(200, 132, 66))
+            .collect();
+        let share = leg_share(range, &planted, dt, &out_of_step, 40, 1.0 / 120.0);
+        assert_eq!(share, 0.0);
+        // A quarter stride out sits between.
+        let quarter: Vec<[bool; 2]> = vec![[true; 2]; 40]
+            .into_iter()
+            .chain(stepping(200, 132, 33))
+            .collect();
+        let share = leg_share(range, &planted, dt, &quarter, 40, 1.0 / 120.0);
+        assert!(share > 0.0 && share < 0.9, "a quarter out: {share}");
+        // [0, 0] always layers the legs; nothing to compare leaves them layered too.
+        assert_eq!(
+            leg_share([0.0, 0.0], &planted, dt, &out_of_step, 40, 1.0 / 120.0),
+            1.0
+        );
+        assert_eq!(leg_share(range, &planted, dt, &[], 0, 1.0 / 120.0), 1.0);
+        // A twin ending early is compared over the frames it has.
+        let share = leg_share(range, &planted, dt, &in_step[..100], 40, 1.0 / 120.0);
+        assert!(share > 0.9, "short twin: {share}");
     }
 }

@@ -179,6 +179,11 @@ pub struct Index {
     /// The rig ([`super::Rig`]) of every clip's skeleton, parallel to `clips` (clips sharing a
     /// skeleton share it).
     pub rigs: Vec<Arc<super::Rig>>,
+    /// The feet's contacts, frame by frame, of every clip that is some event's twin
+    /// ([`super::continuation::contacts_of`]), parallel to `clips`; empty for the other clips
+    /// and where the roles solve no legs. What a layered reaction's legs are judged by: how
+    /// well the retrieved take steps with the character.
+    pub twin_contacts: Vec<Vec<[bool; 2]>>,
     /// Every unperturbed capture's sampled frames: where the nominal future of streamed poses
     /// comes from ([`super::library`]).
     pub library: super::library::Library,
@@ -321,7 +326,7 @@ impl Index {
                 super::features::balance_features(&rigs[e.clip], pose, dv)
             })
             .collect();
-        let twins = {
+        let twins: Vec<Option<(usize, usize)>> = {
             let labelled: std::collections::HashSet<usize> = events
                 .iter()
                 .filter(|e| e.labelled)
@@ -358,6 +363,21 @@ impl Index {
                 .map(|e| twin_key(e).and_then(|k| found.get(&k).copied().flatten()))
                 .collect()
         };
+        let twin_contacts = {
+            use rayon::prelude::*;
+            let is_twin: std::collections::HashSet<usize> =
+                twins.iter().flatten().map(|&(c, _)| c).collect();
+            (0..clips.len())
+                .into_par_iter()
+                .map(|c| {
+                    if is_twin.contains(&c) {
+                        super::continuation::contacts_of(&clips[c].clip, &rigs[c])
+                    } else {
+                        Vec::new()
+                    }
+                })
+                .collect()
+        };
         let clips_len = clips.len();
         let library = super::library::Library::build(&clips, &events, &rigs);
         Index {
@@ -371,6 +391,7 @@ impl Index {
             twins,
             truths: (0..clips_len).map(|_| OnceLock::new()).collect(),
             rigs,
+            twin_contacts,
             pooled: OnceLock::new(),
         }
     }
