@@ -184,8 +184,8 @@ fn contacts_over(clip: &Clip, rig: &Rig, frames: std::ops::Range<usize>) -> Opti
     Some(footlock::debounced(
         &footlock::contacts(&ankles, dt, rig.leg_length),
         dt,
-        PLANT_DEBOUNCE,
-        PLANT_DEBOUNCE,
+        PLANT_SWING,
+        PLANT_STANCE,
     ))
 }
 
@@ -253,8 +253,11 @@ fn plant_feet(engine: &Engine, cur: &Current, planted: &[[bool; 2]], out: &mut C
     footlock::plant(out, *legs, posed, planted, tail, max_turn);
 }
 
-/// Shortest swing and stance (s) of the nominal future's contacts when planting feet.
-const PLANT_DEBOUNCE: f32 = 0.1;
+/// Shortest swing and stance (s) of the contacts when planting feet, the push simulation's
+/// own (`physics::sim::pendulum`): a run's ankle is still for only two or three frames of
+/// each stance at 30 Hz, which a 0.1 s shortest stance dropped.
+const PLANT_SWING: f32 = 0.1;
+const PLANT_STANCE: f32 = 0.05;
 /// Seconds over which a hold with no contact after it is let go.
 const PLANT_TAIL: f32 = 0.2;
 
