@@ -121,7 +121,7 @@ pub fn slerp_near_frames(a: Quat, b: Quat, w: f32) -> Quat {
 const ON_FRAME: f32 = 1e-5;
 
 /// Samples a clip at `n` times `t0 + k·dt` (s), slerping between frames; past the end the last
-/// frame is held. Samples on a frame ([`ON_FRAME`]) copy it.
+/// frame is held. Samples on a frame (within `ON_FRAME`) copy it.
 pub fn resample_clip(clip: &Clip, t0: f32, dt: f32, n: usize) -> Clip {
     let j = clip.joints();
     let mut out = Clip {

@@ -16,8 +16,10 @@
 //! unperturbed capture) get the replaced motion.
 //!
 //! A layered reaction is scaled to its push ([`reaction_gain`]: this push's J/m over the
-//! retrieved one's, clamped), and after the steering the feet its nominal future plants are
-//! held there ([`plant_feet`]): the reaction's leg offsets (another take's rhythm) and the
+//! retrieved one's, clamped); its legs take it as far as the retrieved take steps with the
+//! character ([`leg_share`]: how often its twin's feet are down or up when the nominal future's
+//! are), else they keep the nominal future's stride; and after the steering the feet the
+//! nominal future plants are held there ([`plant_feet`]): the reaction's leg offsets and the
 //! steering (the whole body moved) would otherwise slide them.
 //!
 //! The cost: when the pose is blended onto a retrieved clip (no twin, or no layering), its legs
@@ -253,10 +255,11 @@ fn plant_feet(engine: &Engine, cur: &Current, planted: &[[bool; 2]], out: &mut C
     footlock::plant(out, *legs, posed, planted, tail, max_turn);
 }
 
-/// Shortest swing and stance (s) of the contacts when planting feet, the push simulation's
-/// own (`physics::sim::pendulum`): a run's ankle is still for only two or three frames of
-/// each stance at 30 Hz, which a 0.1 s shortest stance dropped.
+/// Shortest swing (s) of the contacts when planting feet and comparing steps: the push
+/// simulation's own (`physics::sim::pendulum`).
 const PLANT_SWING: f32 = 0.1;
+/// Shortest stance (s) of those contacts, the simulation's own too: a run's ankle is still for
+/// only two or three frames of each stance at 30 Hz, which a 0.1 s shortest stance dropped.
 const PLANT_STANCE: f32 = 0.05;
 /// Seconds over which a hold with no contact after it is let go.
 const PLANT_TAIL: f32 = 0.2;

@@ -68,7 +68,7 @@ const FOOT_SHARE: f32 = 0.3;
 /// Where a push leaves the body's balance, from its pose features ([`pose_features_with`]) and
 /// the push's velocity change `dv` (m/s, heading frame): the capture point of the inverted
 /// pendulum of leg length ℓ once the push has acted, `(v + Δv)·√(ℓ/g)` from the root, relative
-/// to each foot (left, right; x and z; weighed by [`FOOT_SHARE`]), and the push's own share
+/// to each foot (left, right; x and z; weighed by `FOOT_SHARE`), and the push's own share
 /// `Δv·√(ℓ/g)`; all over ℓ, so bodies of any size that move alike compare alike. Whether a push
 /// is swayed off, stepped out or ends in a fall depends on how far it moves that point and
 /// where the point falls against the feet, which the momenta's directions of eq. 8 do not see.

@@ -173,14 +173,14 @@ pub struct Index {
     pub balance: Vec<Option<[f32; super::features::BALANCE_FEATURES]>>,
     /// The unperturbed twin of every event, parallel to `events`: for a simulated push (group
     /// `"<base clip>@…"`), the base capture and its frame at the push, when the base is in the
-    /// index ([`find_twin`]). The difference
+    /// index (`find_twin`). The difference
     /// between an event's clip and its twin is the reaction alone ([`super::blend::layer`]).
     pub twins: Vec<Option<(usize, usize)>>,
     /// The rig ([`super::Rig`]) of every clip's skeleton, parallel to `clips` (clips sharing a
     /// skeleton share it).
     pub rigs: Vec<Arc<super::Rig>>,
     /// The feet's contacts, frame by frame, of every clip that is some event's twin
-    /// ([`super::continuation::contacts_of`]), parallel to `clips`; empty for the other clips
+    /// (`continuation::contacts_of`), parallel to `clips`; empty for the other clips
     /// and where the roles solve no legs. What a layered reaction's legs are judged by: how
     /// well the retrieved take steps with the character.
     pub twin_contacts: Vec<Vec<[bool; 2]>>,

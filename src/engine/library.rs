@@ -13,8 +13,8 @@
 //! pushes are reactions, not nominal motion), sampled at [`SAMPLE_RATE`] wherever at least
 //! [`FUTURE_S`] seconds follow; a future longer than its capture goes on from the match of the
 //! capture's last frame. A query compares one skeleton kind's rows ([`features`]: 40-odd floats
-//! each; about 8,000 rows for the sample database's LAFAN1 kind) box by box: runs of [`BLOCK`]
-//! consecutive rows of a clip under a bounding box, runs of [`SUPER`] boxes under another; the
+//! each; about 8,000 rows for the sample database's LAFAN1 kind) box by box: runs of `BLOCK`
+//! consecutive rows of a clip under a bounding box, runs of `SUPER` boxes under another; the
 //! nearest block of the nearest box first, then every box and block that could hold a nearer
 //! row (the bounding-box search of game motion matching).
 

@@ -188,7 +188,7 @@ const SCAN_CHUNK: usize = 32;
 const PARALLEL_SCAN_CHUNK: usize = 512;
 
 /// [`scan_with`], pruned: events are scored in order of their cost, and scoring stops once no
-/// event left can rank ([`SCORE_BOUND`] − cost) at or above both `floor` and the `top`-th best
+/// event left can rank (`SCORE_BOUND` − cost) at or above both `floor` and the `top`-th best
 /// rank found so far. The result is what [`scan_with`] returns, except that candidates ranked
 /// below `floor` may be missing (pass the `top`-th rank of other subsets searched with this one:
 /// the best `top` of the union are unchanged). Costs are cheap next to eq. 8 (the pose term is

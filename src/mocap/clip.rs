@@ -212,8 +212,8 @@ const PLAUSIBLE_SPAN_M: (f32, f32) = (0.75, 1.9);
 /// per frame, at the 90th percentile over the clip so crouches and jumps do not pull it down.
 /// Height alone cannot pick a unit — a child of 1.1 m in inches spans about as many units as
 /// an adult in CMU's ASF units would at 2.1 m — so of the [`KNOWN_UNITS`] the ones that give a
-/// plausible span ([`PLAUSIBLE_SPAN_M`], children included) are kept, and of those the one
-/// nearest (in ratio) to [`TYPICAL_SPAN_M`]; inches and ASF units differ by 2.2×, so only a
+/// plausible span (`PLAUSIBLE_SPAN_M`, children included) are kept, and of those the one
+/// nearest (in ratio) to `TYPICAL_SPAN_M`; inches and ASF units differ by 2.2×, so only a
 /// toddler of 0.75–0.86 m span in inches is ambiguous (it would read as a tall adult in ASF
 /// units, and does).
 /// When no unit is plausible the factor is fitted to give exactly the typical span.

@@ -2,7 +2,7 @@
 //!
 //! Every binary frame carries one protobuf message, the same as the gRPC stream's: the client
 //! sends encoded `recoil.v1.ClientMessage`s, the server answers with encoded
-//! `recoil.v1.ServerMessage`s. The session itself is [`session::run`], the same task the gRPC
+//! `recoil.v1.ServerMessage`s. The session itself is `session::run`, the same task the gRPC
 //! handler starts, so validation, limits and reasons cannot drift apart. Where gRPC would end
 //! the stream with a status, the server sends a last `ServerMessage { error }` frame carrying
 //! the status code and reason, then closes with code `4000 + code` (the reason, cut to fit, is

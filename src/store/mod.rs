@@ -2,10 +2,10 @@
 //!
 //! - [`open`] creates or opens a database file (WAL, foreign keys) and applies the embedded
 //!   migrations (`migrations/`), so an older database is upgraded on open.
-//! - [`ingest`] turns BVH files (+ a manifest) into clips, frames, momentum samples and
+//! - [`ingest()`] turns BVH files (+ a manifest) into clips, frames, momentum samples and
 //!   perturbation events, one transaction per batch; idempotent by content hash.
 //! - [`load_index`] reads everything back into the engine's [`crate::engine::index::Index`].
-//! - [`stats`] summarises a database (`recoil db stats`); [`sample`] builds the sample database;
+//! - [`stats()`] summarises a database (`recoil db stats`); [`sample`] builds the sample database;
 //!   [`snapshot`] copies one consistently (`recoil db snapshot`) with its content hash.
 //!
 //! The API is async (tokio); CPU work (parsing, kinematics, momenta, blob decoding) runs on

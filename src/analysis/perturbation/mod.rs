@@ -2,7 +2,7 @@
 //! of the whole-body centre of mass (the paper's section IV), with estimated force features.
 //!
 //! Method, per clip (metres, any frame rate, any skeleton the role solver maps):
-//! 1. The COM per frame from the body model ([`momentum::whole_body`]), smoothed with a Gaussian
+//! 1. The COM per frame from the body model ([`crate::physics::momentum::whole_body`]), smoothed with a Gaussian
 //!    of [`DetectorConfig::smoothing`] seconds, differentiated twice. The horizontal part of its
 //!    acceleration feeds one of four statistics ([`Statistic`]):
 //!    - `ComAcceleration` (the default): |a_xz| itself;
