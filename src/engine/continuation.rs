@@ -134,7 +134,7 @@ pub(crate) fn continue_from(
         legs: &cur.rig.leg_joints,
     };
     let mut out = match r.twin {
-        Some((tc, tf)) if layering(engine, cur) && retarget.is_none() => {
+        Some((tc, tf)) if layered && retarget.is_none() => {
             let twin = &index.clips[tc].clip;
             blend::layer_sampled(
                 &cur.motion,
@@ -148,7 +148,7 @@ pub(crate) fn continue_from(
             )
         }
         // Another skeleton kind's event: its clips carried onto the session's first.
-        Some((tc, tf)) if layering(engine, cur) => {
+        Some((tc, tf)) if layered => {
             let twin = &index.clips[tc].clip;
             let pushed = onto_session(blend::resample_clip(&rec.clip, r.t_event, dt, n));
             let twin = onto_session(blend::resample_clip(
@@ -186,8 +186,8 @@ fn contacts_over(clip: &Clip, rig: &Rig, frames: std::ops::Range<usize>) -> Opti
     Some(footlock::debounced(
         &footlock::contacts(&ankles, dt, rig.leg_length),
         dt,
-        PLANT_SWING,
-        PLANT_STANCE,
+        footlock::MIN_SWING,
+        footlock::MIN_STANCE,
     ))
 }
 
@@ -255,12 +255,6 @@ fn plant_feet(engine: &Engine, cur: &Current, planted: &[[bool; 2]], out: &mut C
     footlock::plant(out, *legs, posed, planted, tail, max_turn);
 }
 
-/// Shortest swing (s) of the contacts when planting feet and comparing steps: the push
-/// simulation's own (`physics::sim::pendulum`).
-const PLANT_SWING: f32 = 0.1;
-/// Shortest stance (s) of those contacts, the simulation's own too: a run's ankle is still for
-/// only two or three frames of each stance at 30 Hz, which a 0.1 s shortest stance dropped.
-const PLANT_STANCE: f32 = 0.05;
 /// Seconds over which a hold with no contact after it is let go.
 const PLANT_TAIL: f32 = 0.2;
 

@@ -25,6 +25,12 @@ pub const CONTACT_SHARE: f32 = 0.06;
 pub const STILL_SPEED: f32 = 0.25;
 /// Frames over which the hold is released after a contact ends.
 pub const RELEASE_FRAMES: usize = 4;
+/// Shortest swing (s) that [`debounced`] keeps where a motion's contacts are read for holding
+/// feet (the push simulation, planting a layered reaction).
+pub const MIN_SWING: f32 = 0.1;
+/// Shortest stance (s) that [`debounced`] keeps there: a run's ankle is still for only two or
+/// three frames of each stance at 30 Hz, which a 0.1 s shortest stance would drop.
+pub const MIN_STANCE: f32 = 0.05;
 
 /// Thigh, shin and foot joints of each leg (`[left, right]`) of solved roles.
 pub fn legs(map: &RoleMap) -> Option<[[usize; 3]; 2]> {

@@ -117,8 +117,8 @@ impl Default for PendulumConfig {
             max_rate: 1.0,
             min_free: 0.3,
             substeps: 8,
-            min_swing: 0.1,
-            min_stance: 0.05,
+            min_swing: footlock::MIN_SWING,
+            min_stance: footlock::MIN_STANCE,
             derivative_smoothing: 0.04,
         }
     }
