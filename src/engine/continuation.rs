@@ -38,6 +38,7 @@ use super::response;
 use super::rig::Rig;
 use super::session::Session;
 use super::{Engine, heading_with};
+use crate::mocap::footlock::Pivot;
 use crate::mocap::kinematics::Heading;
 use crate::mocap::{Clip, footlock};
 
@@ -109,7 +110,8 @@ pub(crate) fn continue_from(
     let layered = r.twin.is_some() && layering(engine, cur);
     // The nominal future's foot contacts from the push on: what the feet are planted by and
     // what the retrieved take's stepping is compared with.
-    let planted = layered.then(|| nominal_contacts(cur, n)).flatten();
+    let nominal = layered.then(|| nominal_contacts(cur, n)).flatten();
+    let (planted, stance) = nominal.unzip();
     let gain = blend::Gain {
         overall: push.map_or(1.0, |push| {
             reaction_gain(
@@ -171,8 +173,8 @@ pub(crate) fn continue_from(
         let target = com_target(engine, index, session, cur, &r, push, n);
         response::steer(&mut out, &session.body, &target);
     }
-    if let Some(planted) = planted.filter(|_| engine.config.blend.plant_feet) {
-        plant_feet(engine, cur, &planted, &mut out);
+    if let Some(stance) = stance.filter(|_| engine.config.blend.plant_feet) {
+        plant_feet(engine, cur, &stance, &mut out);
     }
     out
 }
@@ -197,10 +199,43 @@ pub(crate) fn contacts_of(clip: &Clip, rig: &Rig) -> Vec<[bool; 2]> {
     contacts_over(clip, rig, 0..clip.frames()).unwrap_or_default()
 }
 
-/// The nominal future's contacts over the `n` frames from the push.
-fn nominal_contacts(cur: &Current, n: usize) -> Option<Vec<[bool; 2]>> {
+/// The nominal future's contacts over the `n` frames from the push: the ankles' (as
+/// [`contacts_of`] reads a twin's) and what each foot stands on ([`footlock::stances`], what
+/// planting holds).
+#[allow(clippy::type_complexity)]
+fn nominal_contacts(cur: &Current, n: usize) -> Option<(Vec<[bool; 2]>, Vec<[Option<Pivot>; 2]>)> {
     let n = n.min(cur.motion.frames() - cur.p);
-    contacts_over(&cur.motion, &cur.rig, cur.p..cur.p + n)
+    let (clip, rig) = (&cur.motion, &cur.rig);
+    let (legs, posed) = rig.legs.as_ref()?;
+    let dt = clip.frame_time;
+    let frames = cur.p..cur.p + n;
+    let (ankles, toes): (Vec<[Vec3; 2]>, Option<Vec<[Vec3; 2]>>) = match rig.toes {
+        Some(t) => {
+            let paths =
+                footlock::joint_paths(clip, [legs[0][2], legs[1][2], t[0], t[1]], posed, frames);
+            (
+                paths.iter().map(|p| [p[0], p[1]]).collect(),
+                Some(paths.iter().map(|p| [p[2], p[3]]).collect()),
+            )
+        }
+        None => (footlock::ankle_path(clip, *legs, posed, frames), None),
+    };
+    // Where the guessed future put the feet, before the intended path moved them.
+    let unshift = |mut path: Vec<[Vec3; 2]>| {
+        for (at, shift) in path.iter_mut().zip(&cur.path_shift) {
+            *at = at.map(|a| a - *shift);
+        }
+        path
+    };
+    let (ankles, toes) = (unshift(ankles), toes.map(unshift));
+    let planted = footlock::debounced(
+        &footlock::contacts(&ankles, dt, rig.leg_length),
+        dt,
+        footlock::MIN_SWING,
+        footlock::MIN_STANCE,
+    );
+    let stance = footlock::stances(&ankles, toes.as_deref(), dt, rig.leg_length);
+    Some((planted, stance))
 }
 
 /// The share of the retrieved reaction's leg offsets to layer ([`blend::Gain::leg_share`]):
@@ -241,8 +276,8 @@ fn leg_share(
 }
 
 /// Holds the feet of a layered continuation `out` (the character's frames from the push on)
-/// where its nominal future plants them (`planted`, [`footlock::plant`]).
-fn plant_feet(engine: &Engine, cur: &Current, planted: &[[bool; 2]], out: &mut Clip) {
+/// where its nominal future plants them (`stance`, [`footlock::plant`]).
+fn plant_feet(engine: &Engine, cur: &Current, stance: &[[Option<Pivot>; 2]], out: &mut Clip) {
     let Some((legs, posed)) = &cur.rig.legs else {
         return;
     };
@@ -252,7 +287,7 @@ fn plant_feet(engine: &Engine, cur: &Current, planted: &[[bool; 2]], out: &mut C
     let dt = out.frame_time;
     let tail = (PLANT_TAIL / dt).round() as usize;
     let max_turn = engine.config.blend.plant_turn_rate * dt;
-    footlock::plant(out, *legs, posed, planted, tail, max_turn);
+    footlock::plant(out, *legs, cur.rig.toes, posed, stance, tail, max_turn);
 }
 
 /// Seconds over which a hold with no contact after it is let go.
@@ -414,5 +449,55 @@ mod tests {
         // A twin ending early is compared over the frames it has.
         let share = leg_share(range, &planted, dt, &in_step[..100], 40, 1.0 / 120.0);
         assert!(share > 0.9, "short twin: {share}");
+    }
+
+    #[test]
+    fn feet_moved_by_an_intended_path_are_read_where_the_guess_stood_them() {
+        let dir = crate::mocap::data_dir().expect("shared mocap (set RECOIL_MOCAP_DIR)");
+        let mut clip =
+            crate::mocap::bvh::read_file(dir.join("lafan1/segments/walk1_subject1_walk2.bvh"))
+                .unwrap();
+        clip.apply(&crate::mocap::LoadOptions::default());
+        let clip = clip.slice(30, 120);
+        let rig = std::sync::Arc::new(Rig::of(&clip.skeleton));
+        let p = 10;
+        let current = |motion: Clip, path_shift: Vec<Vec3>| Current {
+            end: motion.frames(),
+            motion: std::borrow::Cow::Owned(motion),
+            start: 0,
+            p,
+            known_type: None,
+            rig: rig.clone(),
+            future: Future::Library,
+            path_shift,
+        };
+        let n = 60;
+        let (_, guessed) = nominal_contacts(&current(clip.clone(), Vec::new()), n).unwrap();
+        let down = |s: &[[Option<Pivot>; 2]]| s.iter().flatten().filter(|x| x.is_some()).count();
+        assert!(
+            down(&guessed) > 30,
+            "{} foot-frames down in 2 s of walk",
+            down(&guessed)
+        );
+        // The client's plan: the other way at 1.5 m/s. The feet slide with the root.
+        let mut steered = clip.clone();
+        let path: Vec<_> = (1..=20)
+            .map(|k| super::super::nominal::PathPoint {
+                time: k as f32 * 0.1,
+                position: clip.root_translation[p] + Vec3::new(-1.5, 0.0, 0.0) * k as f32 * 0.1,
+            })
+            .collect();
+        super::super::nominal::follow_path(&mut steered, p, &path);
+        let shift: Vec<Vec3> = (p..steered.frames())
+            .map(|f| (steered.root_translation[f] - clip.root_translation[f]).with_y(0.0))
+            .collect();
+        let (_, slid) = nominal_contacts(&current(steered.clone(), Vec::new()), n).unwrap();
+        let (_, read) = nominal_contacts(&current(steered, shift), n).unwrap();
+        assert!(
+            down(&slid) < down(&guessed) / 2,
+            "sliding feet read as down: {}",
+            down(&slid)
+        );
+        assert_eq!(read, guessed);
     }
 }

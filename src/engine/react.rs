@@ -1,5 +1,6 @@
 //! One push, end to end: current motion → classify → predict → locate → retrieve → blend.
 
+use glam::Vec3;
 use std::borrow::Cow;
 use std::sync::Arc;
 use std::time::Instant;
@@ -69,6 +70,11 @@ pub(crate) struct Current<'a> {
     pub rig: Arc<Rig>,
     /// Where the frames after `p` come from.
     pub future: Future,
+    /// How far the client's intended path moved the root from the guessed future's, frame by
+    /// frame from `p` (horizontal; empty when it did not, [`nominal::follow_path`]). The
+    /// guessed future's feet stand still where it put them; shifted, they slide with the path,
+    /// so the feet's contacts are read with the shift taken back.
+    pub path_shift: Vec<Vec3>,
 }
 
 /// Where the character's nominal future (the frames after the push) comes from.
@@ -130,6 +136,7 @@ pub(crate) fn current_motion<'a>(
                     known_type: Some(played_type),
                     rig,
                     future: Future::Played,
+                    path_shift: Vec::new(),
                 });
             }
             None => (clip.slice(start, end), p - start),
@@ -144,6 +151,7 @@ pub(crate) fn current_motion<'a>(
             known_type: Some(played_type),
             rig,
             future: Future::Played,
+            path_shift: Vec::new(),
         });
     }
     let dt = session.stream_frame_time();
@@ -170,6 +178,7 @@ pub(crate) fn current_motion<'a>(
         known_type: None,
         rig: session.rig.clone(),
         future,
+        path_shift: Vec::new(),
     })
 }
 
@@ -324,7 +333,13 @@ pub fn react(
     // clip's future is the capture's, known already).
     if !push.intended_path.is_empty() && cur.known_type.is_none() {
         let p = cur.p;
+        let guessed = cur.motion.root_translation[p..].to_vec();
         nominal::follow_path(cur.motion.to_mut(), p, &push.intended_path);
+        cur.path_shift = cur.motion.root_translation[p..]
+            .iter()
+            .zip(&guessed)
+            .map(|(now, was)| (*now - *was).with_y(0.0))
+            .collect();
     }
     timings.motion_us = micros(t);
     let no_exclusion = |_: usize| false;

@@ -37,9 +37,12 @@ pub struct Rig {
     exertion_joints: Vec<Option<usize>>,
     /// What the online motion type reads ([`crate::analysis::window::WindowBody`]).
     pub window: WindowBody,
-    /// Thigh, shin and foot of each leg ([`footlock::legs`]), and the feet with their ancestors
-    /// (what [`footlock::plant`] poses), when the roles solve both legs.
+    /// Thigh, shin and foot of each leg ([`footlock::legs`]), and the feet and toes with their
+    /// ancestors (what [`footlock::plant`] poses), when the roles solve both legs.
     pub legs: Option<([[usize; 3]; 2], Vec<usize>)>,
+    /// The toe joint below each foot ([`footlock::toes`]), when the legs have them: what a
+    /// planted foot pivots on once its heel lifts.
+    pub toes: Option<[usize; 2]>,
     /// Per joint: whether it is a thigh or below one (what [`super::blend::Gain::legs`]
     /// marks); all false when the roles solve no leg.
     pub leg_joints: Vec<bool>,
@@ -67,6 +70,7 @@ impl Rig {
                 .chain([0]),
         );
         let legs = footlock::legs(&map);
+        let toes = legs.and_then(|legs| footlock::toes(skel, &map, legs));
         let mut leg_joints = vec![false; skel.len()];
         for thigh in legs.iter().flatten().map(|chain| chain[0]) {
             leg_joints[thigh] = true;
@@ -87,10 +91,15 @@ impl Rig {
             exertion_joints: Exertion::ALL.iter().map(|e| e.joint(skel)).collect(),
             window: WindowBody::of(skel),
             legs: legs.map(|legs| {
-                let posed =
-                    crate::mocap::kinematics::with_ancestors(skel, [legs[0][2], legs[1][2]]);
+                let posed = crate::mocap::kinematics::with_ancestors(
+                    skel,
+                    [legs[0][2], legs[1][2]]
+                        .into_iter()
+                        .chain(toes.into_iter().flatten()),
+                );
                 (legs, posed)
             }),
+            toes,
             leg_joints,
         }
     }

@@ -44,6 +44,31 @@ pub fn legs(map: &RoleMap) -> Option<[[usize; 3]; 2]> {
     Some([leg(Side::Left)?, leg(Side::Right)?])
 }
 
+/// What a planted foot stands on: its ankle (the sole flat or the heel down), or its toe joint
+/// (the heel lifted, the foot rolling over its ball, as in the push-off of every step and the
+/// whole stance of a run).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Pivot {
+    Ankle,
+    Toe,
+}
+
+/// The toe joint below each foot of `legs` (`[left, right]`), when the roles name one on both
+/// sides.
+pub fn toes(skel: &Skeleton, map: &RoleMap, legs: [[usize; 3]; 2]) -> Option<[usize; 2]> {
+    let below = |mut j: usize, of: usize| {
+        while let Some(p) = skel.parents[j] {
+            if p == of {
+                return true;
+            }
+            j = p;
+        }
+        false
+    };
+    let toe = |s: Side, foot: usize| map.find(Role::Toe, s).filter(|&t| below(t, foot));
+    Some([toe(Side::Left, legs[0][2])?, toe(Side::Right, legs[1][2])?])
+}
+
 /// Which feet are planted per frame, from the ankle positions (`[left, right]` per frame), the
 /// frame spacing (s) and the leg length (m).
 pub fn contacts(ankles: &[[Vec3; 2]], dt: f32, leg: f32) -> Vec<[bool; 2]> {
@@ -59,6 +84,44 @@ pub fn contacts(ankles: &[[Vec3; 2]], dt: f32, leg: f32) -> Vec<[bool; 2]> {
             let speed = Vec3::new(b.x - a.x, 0.0, b.z - a.z).length() / span;
             out[f][side] =
                 ankles[f][side].y < low + CONTACT_SHARE * leg && speed < STILL_SPEED * leg;
+        }
+    }
+    out
+}
+
+/// What each foot stands on per frame (`None`: in the air), from its ankle's path and, when the
+/// skeleton has toes, its toe joint's (`[left, right]` per frame, frames `dt` s apart; leg
+/// length `leg` m): a foot is down while its ankle or its toe is low and nearly still
+/// ([`contacts`], each against its own lowest height), without flicker ([`debounced`] with
+/// [`MIN_SWING`] and [`MIN_STANCE`]); it pivots on the ankle while the ankle is down, else on
+/// the toe (frames the debounce fills keep the pivot before them).
+pub fn stances(
+    ankles: &[[Vec3; 2]],
+    toes: Option<&[[Vec3; 2]]>,
+    dt: f32,
+    leg: f32,
+) -> Vec<[Option<Pivot>; 2]> {
+    let heel = contacts(ankles, dt, leg);
+    let ball = toes.map(|t| contacts(t, dt, leg));
+    let ball_down = |f: usize, side: usize| ball.as_ref().is_some_and(|b| b[f][side]);
+    let either: Vec<[bool; 2]> = (0..heel.len())
+        .map(|f| [0, 1].map(|s| heel[f][s] || ball_down(f, s)))
+        .collect();
+    let down = debounced(&either, dt, MIN_SWING, MIN_STANCE);
+    let mut out = vec![[None; 2]; down.len()];
+    for side in 0..2 {
+        let mut pivot = Pivot::Ankle;
+        for f in 0..down.len() {
+            if !down[f][side] {
+                pivot = Pivot::Ankle;
+                continue;
+            }
+            if heel[f][side] {
+                pivot = Pivot::Ankle;
+            } else if ball_down(f, side) {
+                pivot = Pivot::Toe;
+            }
+            out[f][side] = Some(pivot);
         }
     }
     out
@@ -213,6 +276,17 @@ pub fn ankle_path(
     posed: &[usize],
     frames: std::ops::Range<usize>,
 ) -> Vec<[Vec3; 2]> {
+    joint_paths(clip, [legs[0][2], legs[1][2]], posed, frames)
+}
+
+/// Positions of `joints` on frames `frames` of `clip`; `posed` lists them with their ancestors
+/// ([`kinematics::with_ancestors`]).
+pub fn joint_paths<const K: usize>(
+    clip: &Clip,
+    joints: [usize; K],
+    posed: &[usize],
+    frames: std::ops::Range<usize>,
+) -> Vec<[Vec3; K]> {
     let mut g = vec![Quat::IDENTITY; clip.joints()];
     frames
         .map(|f| {
@@ -222,19 +296,22 @@ pub fn ankle_path(
                 posed,
                 &mut g,
             );
-            let at = |chain: [usize; 3]| {
-                kinematics::joint_position(&clip.skeleton, clip.root_translation[f], &g, chain[2])
-            };
-            [at(legs[0]), at(legs[1])]
+            joints.map(|j| {
+                kinematics::joint_position(&clip.skeleton, clip.root_translation[f], &g, j)
+            })
         })
         .collect()
 }
 
-/// Holds each foot of `clip` where it stood on the first frame of each contact in `planted`
-/// (frame `f` of the clip is `planted[f]`), like [`lock`], for motion whose feet slide where
-/// they should stand (a reaction layered onto another motion, a body steered over its feet):
-/// - in a contact the foot keeps its horizontal place and the clip's own height (a reaction may
-///   lift it);
+/// Holds each foot of `clip` where it stood on the first frame of each contact in `stance`
+/// (frame `f` of the clip is `stance[f]`, [`stances`]), like [`lock`], for motion whose feet
+/// slide where they should stand (a reaction layered onto another motion, a body steered over
+/// its feet):
+/// - in a contact the point the foot pivots on keeps its horizontal place: the ankle, or, with
+///   `toes` (the toe joint of each leg) and the heel lifted, the toe, the ankle following the
+///   foot's own orientation about it; when the pivot passes from the ankle to the toe, the toe
+///   is held where the held ankle puts it, so the hold carries on without a jump. The ankle
+///   keeps the clip's own height (a reaction may lift it);
 /// - a hold is let go over the whole swing that follows it (to the next contact, or `tail`
 ///   frames when none follows), easing out with a smoothstep, so the foot lands where the clip
 ///   puts it without a jerk;
@@ -246,8 +323,9 @@ pub fn ankle_path(
 pub fn plant(
     clip: &mut Clip,
     legs: [[usize; 3]; 2],
+    toes: Option<[usize; 2]>,
     posed: &[usize],
-    planted: &[[bool; 2]],
+    stance: &[[Option<Pivot>; 2]],
     tail: usize,
     max_turn: f32,
 ) {
@@ -255,8 +333,11 @@ pub fn plant(
     let skel = clip.skeleton.clone();
     let mut g = vec![Quat::IDENTITY; j];
     for (side, chain) in legs.iter().enumerate() {
-        let down = |f: usize| planted.get(f).is_some_and(|p| p[side]);
-        let mut hold: Option<Vec3> = None;
+        let toe = toes.map(|t| t[side]);
+        let on = |f: usize| stance.get(f).and_then(|p| p[side]);
+        let down = |f: usize| on(f).is_some();
+        // The held pivot and its horizontal place.
+        let mut hold: Option<(Pivot, Vec3)> = None;
         // The offset from the free foot when the hold ended, and the frames of its release.
         let mut release: Option<(Vec3, usize, usize)> = None;
         // Each chain joint's correction on the frame before.
@@ -272,14 +353,49 @@ pub fn plant(
             let local = &mut clip.rotations[f * j..(f + 1) * j];
             kinematics::listed_rotations_into(&skel, local, posed, &mut g);
             let free = kinematics::joint_position(&skel, root, &g, chain[2]);
-            let goal = if down(f) {
+            // The toe's horizontal offset from the ankle: the foot keeps its world orientation
+            // under the correction, so this is the corrected foot's too.
+            let reach = toe.map_or(Vec3::ZERO, |t| {
+                (kinematics::joint_position(&skel, root, &g, t) - free).with_y(0.0)
+            });
+            // Where the ankle goes for a pivot held at `h`.
+            let ankle_at = |(pivot, h): (Pivot, Vec3)| match pivot {
+                Pivot::Ankle => h,
+                Pivot::Toe => h - reach,
+            };
+            let goal = if let Some(pivot) = on(f) {
                 release = None;
-                let h = *hold.get_or_insert(free);
-                Some(Vec3::new(h.x, free.y, h.z))
+                let pivot = if toe.is_some() { pivot } else { Pivot::Ankle };
+                let held = match hold {
+                    Some((p, h)) if p == pivot => (p, h),
+                    // The pivot changes: the new one where the held one puts it.
+                    Some(old) => {
+                        let ankle = ankle_at(old);
+                        (
+                            pivot,
+                            if pivot == Pivot::Toe {
+                                ankle + reach
+                            } else {
+                                ankle
+                            },
+                        )
+                    }
+                    None => (
+                        pivot,
+                        if pivot == Pivot::Toe {
+                            free + reach
+                        } else {
+                            free
+                        },
+                    ),
+                };
+                hold = Some(held);
+                let a = ankle_at(held);
+                Some(Vec3::new(a.x, free.y, a.z))
             } else {
-                if let Some(h) = hold.take() {
+                if let Some(held) = hold.take() {
                     let next = (f..n).find(|&k| down(k)).map_or(tail, |k| k - f + 1);
-                    release = Some(((h - free).with_y(0.0), 0, next.max(1)));
+                    release = Some(((ankle_at(held) - free).with_y(0.0), 0, next.max(1)));
                 }
                 match &mut release {
                     Some((offset, k, len)) if *k < *len => {
@@ -454,7 +570,11 @@ mod tests {
         let (captured, before) = (slide(&clip), slide(&steered));
         let max_turn = 4.0 * dt;
         let mut held = steered.clone();
-        plant(&mut held, legs, &posed, &planted, 6, max_turn);
+        let stance: Vec<_> = planted
+            .iter()
+            .map(|p| p.map(|down| down.then_some(Pivot::Ankle)))
+            .collect();
+        plant(&mut held, legs, None, &posed, &stance, 6, max_turn);
         let after = slide(&held);
         assert!(
             before > captured + 0.05 && after <= captured,
@@ -481,5 +601,75 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_running_foot_is_held_at_its_toe() {
+        // A run's heel barely touches down: each stance is on the ball of the foot, which
+        // planting must hold where the ankle alone would let it roll away.
+        let dir = crate::mocap::data_dir().expect("shared mocap (set RECOIL_MOCAP_DIR)");
+        let mut clip =
+            crate::mocap::bvh::read_file(dir.join("lafan1/segments/run2_subject4_run2.bvh"))
+                .unwrap();
+        clip.apply(&crate::mocap::LoadOptions::default());
+        let clip = clip.slice(0, 60.min(clip.frames()));
+        let skel = clip.skeleton.clone();
+        let map = super::super::roles::solve(&skel);
+        let legs = legs(&map).expect("two legs");
+        let toes = toes(&skel, &map, legs).expect("toes below both feet");
+        let leg = map.leg_length(&skel).unwrap();
+        let joints = [legs[0][2], legs[1][2], toes[0], toes[1]];
+        let posed = kinematics::with_ancestors(&skel, joints);
+        let dt = clip.frame_time;
+        let paths = |c: &Clip| joint_paths(c, joints, &posed, 0..c.frames());
+        let split = |p: &[[Vec3; 4]]| -> (Vec<[Vec3; 2]>, Vec<[Vec3; 2]>) {
+            p.iter().map(|q| ([q[0], q[1]], [q[2], q[3]])).unzip()
+        };
+        let (ankles, toe_path) = split(&paths(&clip));
+        let stance = stances(&ankles, Some(&toe_path), dt, leg);
+        let on_toe = stance
+            .iter()
+            .flatten()
+            .filter(|s| **s == Some(Pivot::Toe))
+            .count();
+        assert!(on_toe >= 4, "{on_toe} frames on a toe in a 2 s run");
+        // The horizontal travel of what each foot stands on, frame to frame within a stance.
+        let slide = |c: &Clip| {
+            let (a, t) = split(&paths(c));
+            let mut s = 0.0;
+            for f in 1..a.len() {
+                for side in 0..2 {
+                    let at = |k: usize| match stance[f][side] {
+                        Some(Pivot::Toe) => t[k][side],
+                        _ => a[k][side],
+                    };
+                    if stance[f][side].is_some() && stance[f - 1][side] == stance[f][side] {
+                        s += (at(f) - at(f - 1)).with_y(0.0).length();
+                    }
+                }
+            }
+            s
+        };
+        let mut steered = clip.clone();
+        for (f, r) in steered.root_translation.iter_mut().enumerate() {
+            r.x += 0.3 * (f as f32 * dt).min(1.0);
+        }
+        let (captured, before) = (slide(&clip), slide(&steered));
+        let mut held = steered.clone();
+        plant(&mut held, legs, Some(toes), &posed, &stance, 6, 4.0 * dt);
+        let after = slide(&held);
+        // Held at the ankle only, the rolling foot's toe keeps sliding with the body.
+        let mut ankle_only = steered.clone();
+        let by_ankle: Vec<_> = stance
+            .iter()
+            .map(|s| s.map(|p| p.map(|_| Pivot::Ankle)))
+            .collect();
+        plant(&mut ankle_only, legs, None, &posed, &by_ankle, 6, 4.0 * dt);
+        assert!(
+            before > captured + 0.05 && after <= captured && after < slide(&ankle_only),
+            "pivots slid {before:.3} m steered, {after:.3} m planted at the toe, {:.3} m at the \
+             ankle ({captured:.3} m captured)",
+            slide(&ankle_only)
+        );
     }
 }
