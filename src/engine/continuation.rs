@@ -111,7 +111,7 @@ pub(crate) fn continue_from(
     // The nominal future's foot contacts from the push on: what the feet are planted by and
     // what the retrieved take's stepping is compared with.
     let nominal = layered.then(|| nominal_contacts(cur, n)).flatten();
-    let (planted, stance) = nominal.unzip();
+    let planted = nominal.as_ref().map(|f| &f.planted);
     let gain = blend::Gain {
         overall: push.map_or(1.0, |push| {
             reaction_gain(
@@ -122,7 +122,7 @@ pub(crate) fn continue_from(
                 push,
             )
         }),
-        leg_share: match (&planted, r.twin) {
+        leg_share: match (planted, r.twin) {
             (Some(planted), Some((tc, tf))) => leg_share(
                 engine.config.blend.leg_agreement,
                 planted,
@@ -173,8 +173,8 @@ pub(crate) fn continue_from(
         let target = com_target(engine, index, session, cur, &r, push, n);
         response::steer(&mut out, &session.body, &target);
     }
-    if let Some(stance) = stance.filter(|_| engine.config.blend.plant_feet) {
-        plant_feet(engine, cur, &stance, &mut out);
+    if let Some(feet) = nominal.filter(|_| engine.config.blend.plant_feet) {
+        plant_feet(engine, cur, &feet, &mut out);
     }
     out
 }
@@ -199,11 +199,18 @@ pub(crate) fn contacts_of(clip: &Clip, rig: &Rig) -> Vec<[bool; 2]> {
     contacts_over(clip, rig, 0..clip.frames()).unwrap_or_default()
 }
 
-/// The nominal future's contacts over the `n` frames from the push: the ankles' (as
-/// [`contacts_of`] reads a twin's) and what each foot stands on ([`footlock::stances`], what
-/// planting holds).
-#[allow(clippy::type_complexity)]
-fn nominal_contacts(cur: &Current, n: usize) -> Option<(Vec<[bool; 2]>, Vec<[Option<Pivot>; 2]>)> {
+/// The nominal future's feet over the frames from the push ([`nominal_contacts`]).
+struct NominalFeet {
+    /// The ankles' contacts, as [`contacts_of`] reads a twin's.
+    planted: Vec<[bool; 2]>,
+    /// What each foot stands on ([`footlock::stances`]): what planting holds.
+    stance: Vec<[Option<Pivot>; 2]>,
+    /// Each foot's lowest point (ankle or toe, m): how low planting lets it go.
+    floor: Vec<[f32; 2]>,
+}
+
+/// The nominal future's feet over the `n` frames from the push.
+fn nominal_contacts(cur: &Current, n: usize) -> Option<NominalFeet> {
     let n = n.min(cur.motion.frames() - cur.p);
     let (clip, rig) = (&cur.motion, &cur.rig);
     let (legs, posed) = rig.legs.as_ref()?;
@@ -235,7 +242,19 @@ fn nominal_contacts(cur: &Current, n: usize) -> Option<(Vec<[bool; 2]>, Vec<[Opt
         footlock::MIN_STANCE,
     );
     let stance = footlock::stances(&ankles, toes.as_deref(), dt, rig.leg_length);
-    Some((planted, stance))
+    let floor: Vec<[f32; 2]> = match &toes {
+        Some(t) => ankles
+            .iter()
+            .zip(t)
+            .map(|(a, t)| [0, 1].map(|s| a[s].y.min(t[s].y)))
+            .collect(),
+        None => ankles.iter().map(|a| a.map(|a| a.y)).collect(),
+    };
+    Some(NominalFeet {
+        planted,
+        stance,
+        floor,
+    })
 }
 
 /// The share of the retrieved reaction's leg offsets to layer ([`blend::Gain::leg_share`]):
@@ -276,8 +295,8 @@ fn leg_share(
 }
 
 /// Holds the feet of a layered continuation `out` (the character's frames from the push on)
-/// where its nominal future plants them (`stance`, [`footlock::plant`]).
-fn plant_feet(engine: &Engine, cur: &Current, stance: &[[Option<Pivot>; 2]], out: &mut Clip) {
+/// where its nominal future plants them, and no lower than its feet go ([`footlock::plant`]).
+fn plant_feet(engine: &Engine, cur: &Current, feet: &NominalFeet, out: &mut Clip) {
     let Some((legs, posed)) = &cur.rig.legs else {
         return;
     };
@@ -287,7 +306,16 @@ fn plant_feet(engine: &Engine, cur: &Current, stance: &[[Option<Pivot>; 2]], out
     let dt = out.frame_time;
     let tail = (PLANT_TAIL / dt).round() as usize;
     let max_turn = engine.config.blend.plant_turn_rate * dt;
-    footlock::plant(out, *legs, cur.rig.toes, posed, stance, tail, max_turn);
+    footlock::plant(
+        out,
+        *legs,
+        cur.rig.toes,
+        posed,
+        &feet.stance,
+        Some(&feet.floor),
+        tail,
+        max_turn,
+    );
 }
 
 /// Seconds over which a hold with no contact after it is let go.
@@ -472,7 +500,9 @@ mod tests {
             path_shift,
         };
         let n = 60;
-        let (_, guessed) = nominal_contacts(&current(clip.clone(), Vec::new()), n).unwrap();
+        let guessed = nominal_contacts(&current(clip.clone(), Vec::new()), n)
+            .unwrap()
+            .stance;
         let down = |s: &[[Option<Pivot>; 2]]| s.iter().flatten().filter(|x| x.is_some()).count();
         assert!(
             down(&guessed) > 30,
@@ -491,8 +521,12 @@ mod tests {
         let shift: Vec<Vec3> = (p..steered.frames())
             .map(|f| (steered.root_translation[f] - clip.root_translation[f]).with_y(0.0))
             .collect();
-        let (_, slid) = nominal_contacts(&current(steered.clone(), Vec::new()), n).unwrap();
-        let (_, read) = nominal_contacts(&current(steered, shift), n).unwrap();
+        let slid = nominal_contacts(&current(steered.clone(), Vec::new()), n)
+            .unwrap()
+            .stance;
+        let read = nominal_contacts(&current(steered, shift), n)
+            .unwrap()
+            .stance;
         assert!(
             down(&slid) < down(&guessed) / 2,
             "sliding feet read as down: {}",

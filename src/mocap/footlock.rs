@@ -319,13 +319,20 @@ pub fn joint_paths<const K: usize>(
 ///   leg cannot hold smoothly (a knee near straight, a hold the clip pulls away from quickly)
 ///   slides rather than the leg snapping.
 ///
+/// - with `floor` (per frame, `[left, right]`: the lowest height, m, of the foot's ankle and
+///   toe in the motion the feet are planted by), no foot goes lower than it: a reaction that
+///   lowers the body bends the knees rather than sinking the stance foot into the ground or
+///   dragging the swing foot along it;
+///
 /// `posed` lists the ankles with their ancestors ([`kinematics::with_ancestors`]).
+#[allow(clippy::too_many_arguments)]
 pub fn plant(
     clip: &mut Clip,
     legs: [[usize; 3]; 2],
     toes: Option<[usize; 2]>,
     posed: &[usize],
     stance: &[[Option<Pivot>; 2]],
+    floor: Option<&[[f32; 2]]>,
     tail: usize,
     max_turn: f32,
 ) {
@@ -346,18 +353,22 @@ pub fn plant(
         for f in 0..n {
             // No correction left (under ~1e-3 rad), nothing held or let go: a free swing.
             let idle = last.iter().all(|q| q.w.abs() >= 1.0 - 1e-7);
-            if idle && hold.is_none() && release.is_none() && !down(f) {
+            let lowest = floor.and_then(|fl| fl.get(f)).map(|fl| fl[side]);
+            if idle && hold.is_none() && release.is_none() && !down(f) && lowest.is_none() {
                 continue;
             }
             let root = clip.root_translation[f];
             let local = &mut clip.rotations[f * j..(f + 1) * j];
             kinematics::listed_rotations_into(&skel, local, posed, &mut g);
             let free = kinematics::joint_position(&skel, root, &g, chain[2]);
-            // The toe's horizontal offset from the ankle: the foot keeps its world orientation
-            // under the correction, so this is the corrected foot's too.
-            let reach = toe.map_or(Vec3::ZERO, |t| {
-                (kinematics::joint_position(&skel, root, &g, t) - free).with_y(0.0)
+            // The toe's offset from the ankle: the foot keeps its world orientation under the
+            // correction, so this is the corrected foot's too.
+            let to_toe = toe.map_or(Vec3::ZERO, |t| {
+                kinematics::joint_position(&skel, root, &g, t) - free
             });
+            let reach = to_toe.with_y(0.0);
+            // How far the foot is below its floor.
+            let lift = lowest.map_or(0.0, |fl| (fl - (free.y + to_toe.y.min(0.0))).max(0.0));
             // Where the ankle goes for a pivot held at `h`.
             let ankle_at = |(pivot, h): (Pivot, Vec3)| match pivot {
                 Pivot::Ankle => h,
@@ -408,6 +419,11 @@ pub fn plant(
                         None
                     }
                 }
+            };
+            let goal = match goal {
+                Some(at) => Some(at + Vec3::Y * lift),
+                None if lift > 0.0 => Some(free + Vec3::Y * lift),
+                None => None,
             };
             let before = chain.map(|i| local[i]);
             if let Some(goal) = goal
@@ -574,7 +590,7 @@ mod tests {
             .iter()
             .map(|p| p.map(|down| down.then_some(Pivot::Ankle)))
             .collect();
-        plant(&mut held, legs, None, &posed, &stance, 6, max_turn);
+        plant(&mut held, legs, None, &posed, &stance, None, 6, max_turn);
         let after = slide(&held);
         assert!(
             before > captured + 0.05 && after <= captured,
@@ -601,6 +617,63 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_lowered_body_bends_the_knee_instead_of_lowering_the_foot() {
+        let s = leg();
+        let bent = vec![
+            Quat::from_rotation_x(-0.3),
+            Quat::from_rotation_x(0.6),
+            Quat::IDENTITY,
+        ];
+        // The hip sinks 6 cm over 20 frames while the foot swings forward, off the ground.
+        let mut clip = Clip {
+            skeleton: std::sync::Arc::new(s.clone()),
+            frame_time: 1.0 / 30.0,
+            root_translation: (0..20)
+                .map(|f| Vec3::new(0.0, 0.88 - 0.003 * f as f32, 0.02 * f as f32))
+                .collect(),
+            rotations: (0..20).flat_map(|_| bent.clone()).collect(),
+            translations: None,
+        };
+        let posed = [0, 1, 2];
+        let ankle = |c: &Clip, f: usize| {
+            kinematics::global_pose(&s, c.root_translation[f], c.frame_rotations(f)).0[2]
+        };
+        // The motion it was planted by kept the foot at the first frame's height.
+        let floor: Vec<[f32; 2]> = vec![[ankle(&clip, 0).y; 2]; 20];
+        let stance = vec![[None; 2]; 20];
+        let free = clip.clone();
+        plant(
+            &mut clip,
+            [[0, 1, 2]; 2],
+            None,
+            &posed,
+            &stance,
+            Some(&floor),
+            6,
+            0.2,
+        );
+        for f in 0..20 {
+            let (a, b) = (ankle(&clip, f), ankle(&free, f));
+            assert!(
+                (a.y - floor[f][0]).abs() < 2e-3,
+                "frame {f}: ankle at {} m",
+                a.y
+            );
+            assert!(
+                (a - b).with_y(0.0).length() < 2e-3,
+                "frame {f}: moved sideways"
+            );
+        }
+        assert!(
+            ankle(&free, 19).y < floor[19][0] - 0.05,
+            "the free foot sank"
+        );
+        // The knee took it: more bent than in the free pose.
+        let knee = |c: &Clip| c.frame_rotations(19)[1].angle_between(Quat::IDENTITY);
+        assert!(knee(&clip) > knee(&free) + 0.05);
     }
 
     #[test]
@@ -656,7 +729,16 @@ mod tests {
         }
         let (captured, before) = (slide(&clip), slide(&steered));
         let mut held = steered.clone();
-        plant(&mut held, legs, Some(toes), &posed, &stance, 6, 4.0 * dt);
+        plant(
+            &mut held,
+            legs,
+            Some(toes),
+            &posed,
+            &stance,
+            None,
+            6,
+            4.0 * dt,
+        );
         let after = slide(&held);
         // Held at the ankle only, the rolling foot's toe keeps sliding with the body.
         let mut ankle_only = steered.clone();
@@ -664,7 +746,16 @@ mod tests {
             .iter()
             .map(|s| s.map(|p| p.map(|_| Pivot::Ankle)))
             .collect();
-        plant(&mut ankle_only, legs, None, &posed, &by_ankle, 6, 4.0 * dt);
+        plant(
+            &mut ankle_only,
+            legs,
+            None,
+            &posed,
+            &by_ankle,
+            None,
+            6,
+            4.0 * dt,
+        );
         assert!(
             before > captured + 0.05 && after <= captured && after < slide(&ankle_only),
             "pivots slid {before:.3} m steered, {after:.3} m planted at the toe, {:.3} m at the \
