@@ -339,27 +339,40 @@ pub fn plant(
     let (n, j) = (clip.frames(), clip.joints());
     let skel = clip.skeleton.clone();
     let mut g = vec![Quat::IDENTITY; j];
-    for (side, chain) in legs.iter().enumerate() {
-        let toe = toes.map(|t| t[side]);
-        let on = |f: usize| stance.get(f).and_then(|p| p[side]);
-        let down = |f: usize| on(f).is_some();
-        // The held pivot and its horizontal place.
-        let mut hold: Option<(Pivot, Vec3)> = None;
-        // The offset from the free foot when the hold ended, and the frames of its release.
-        let mut release: Option<(Vec3, usize, usize)> = None;
-        // Each chain joint's correction on the frame before.
-        let mut last = [Quat::IDENTITY; 3];
-        let cos_half = (0.5 * max_turn).cos();
-        for f in 0..n {
-            // No correction left (under ~1e-3 rad), nothing held or let go: a free swing.
-            let idle = last.iter().all(|q| q.w.abs() >= 1.0 - 1e-7);
+    let on = |f: usize, side: usize| stance.get(f).and_then(|p| p[side]);
+    let down = |f: usize, side: usize| on(f, side).is_some();
+    // Per leg: the held pivot and its horizontal place; the offset from the free foot when the
+    // hold ended and the frames of its release; each chain joint's correction on the frame
+    // before.
+    let mut hold: [Option<(Pivot, Vec3)>; 2] = [None; 2];
+    let mut release: [Option<(Vec3, usize, usize)>; 2] = [None; 2];
+    let mut last = [[Quat::IDENTITY; 3]; 2];
+    let cos_half = (0.5 * max_turn).cos();
+    // The legs' global rotations are each their own (one pass serves both) unless they share
+    // a joint.
+    let shared = legs[0].iter().any(|i| legs[1].contains(i));
+    for f in 0..n {
+        let root = clip.root_translation[f];
+        let local = &mut clip.rotations[f * j..(f + 1) * j];
+        let mut posed_now = false;
+        for (side, chain) in legs.iter().enumerate() {
+            // No correction left (under ~1e-3 rad), nothing held or let go, no floor: a free
+            // swing.
+            let idle = last[side].iter().all(|q| q.w.abs() >= 1.0 - 1e-7);
             let lowest = floor.and_then(|fl| fl.get(f)).map(|fl| fl[side]);
-            if idle && hold.is_none() && release.is_none() && !down(f) && lowest.is_none() {
+            if idle
+                && hold[side].is_none()
+                && release[side].is_none()
+                && !down(f, side)
+                && lowest.is_none()
+            {
                 continue;
             }
-            let root = clip.root_translation[f];
-            let local = &mut clip.rotations[f * j..(f + 1) * j];
-            kinematics::listed_rotations_into(&skel, local, posed, &mut g);
+            if !posed_now {
+                kinematics::listed_rotations_into(&skel, local, posed, &mut g);
+                posed_now = !shared;
+            }
+            let toe = toes.map(|t| t[side]);
             let free = kinematics::joint_position(&skel, root, &g, chain[2]);
             // The toe's offset from the ankle: the foot keeps its world orientation under the
             // correction, so this is the corrected foot's too.
@@ -374,10 +387,10 @@ pub fn plant(
                 Pivot::Ankle => h,
                 Pivot::Toe => h - reach,
             };
-            let goal = if let Some(pivot) = on(f) {
-                release = None;
+            let goal = if let Some(pivot) = on(f, side) {
+                release[side] = None;
                 let pivot = if toe.is_some() { pivot } else { Pivot::Ankle };
-                let held = match hold {
+                let held = match hold[side] {
                     Some((p, h)) if p == pivot => (p, h),
                     // The pivot changes: the new one where the held one puts it.
                     Some(old) => {
@@ -400,22 +413,22 @@ pub fn plant(
                         },
                     ),
                 };
-                hold = Some(held);
+                hold[side] = Some(held);
                 let a = ankle_at(held);
                 Some(Vec3::new(a.x, free.y, a.z))
             } else {
-                if let Some(held) = hold.take() {
-                    let next = (f..n).find(|&k| down(k)).map_or(tail, |k| k - f + 1);
-                    release = Some(((ankle_at(held) - free).with_y(0.0), 0, next.max(1)));
+                if let Some(held) = hold[side].take() {
+                    let next = (f..n).find(|&k| down(k, side)).map_or(tail, |k| k - f + 1);
+                    release[side] = Some(((ankle_at(held) - free).with_y(0.0), 0, next.max(1)));
                 }
-                match &mut release {
+                match &mut release[side] {
                     Some((offset, k, len)) if *k < *len => {
                         *k += 1;
                         let x = *k as f32 / *len as f32;
                         Some(free + *offset * (1.0 - x * x * (3.0 - 2.0 * x)))
                     }
-                    _ => {
-                        release = None;
+                    r => {
+                        *r = None;
                         None
                     }
                 }
@@ -431,6 +444,7 @@ pub fn plant(
             {
                 two_bone_with(&skel, root, local, &mut g, *chain, goal);
             }
+            let last = &mut last[side];
             for (k, &i) in chain.iter().enumerate() {
                 let want = local[i] * before[k].conjugate();
                 // Within the frame's turn (|q·q'| = cos of half the angle between), as it is.
