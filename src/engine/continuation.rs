@@ -20,7 +20,10 @@
 //! character ([`leg_share`]: how often its twin's feet are down or up when the nominal future's
 //! are), else they keep the nominal future's stride; and after the steering the feet the
 //! nominal future plants are held there ([`plant_feet`]): the reaction's leg offsets and the
-//! steering (the whole body moved) would otherwise slide them.
+//! steering (the whole body moved) would otherwise slide them. A foot is held at its ankle, or at
+//! its toe while the heel is lifted, and goes no lower than the nominal future's at that frame
+//! (a reaction that lowers the body bends the knees). With a client's intended path the
+//! contacts are read where the guessed future stood its feet ([`Current::path_shift`]).
 //!
 //! The cost: when the pose is blended onto a retrieved clip (no twin, or no layering), its legs
 //! step at the retrieved clip's pace while the root goes
