@@ -188,12 +188,17 @@ fn contacts_over(clip: &Clip, rig: &Rig, frames: std::ops::Range<usize>) -> Opti
     let (legs, posed) = rig.legs.as_ref()?;
     let dt = clip.frame_time;
     let ankles = footlock::ankle_path(clip, *legs, posed, frames);
-    Some(footlock::debounced(
-        &footlock::contacts(&ankles, dt, rig.leg_length),
+    Some(planted_by(&ankles, dt, rig))
+}
+
+/// The contacts of ankles at `ankles` (frames `dt` s apart), without flicker.
+fn planted_by(ankles: &[[Vec3; 2]], dt: f32, rig: &Rig) -> Vec<[bool; 2]> {
+    footlock::debounced(
+        &footlock::contacts(ankles, dt, rig.leg_length),
         dt,
         footlock::MIN_SWING,
         footlock::MIN_STANCE,
-    ))
+    )
 }
 
 /// The feet's contacts of a whole clip, frame by frame ([`Index::twin_contacts`]); empty when
@@ -238,12 +243,7 @@ fn nominal_contacts(cur: &Current, n: usize) -> Option<NominalFeet> {
         path
     };
     let (ankles, toes) = (unshift(ankles), toes.map(unshift));
-    let planted = footlock::debounced(
-        &footlock::contacts(&ankles, dt, rig.leg_length),
-        dt,
-        footlock::MIN_SWING,
-        footlock::MIN_STANCE,
-    );
+    let planted = planted_by(&ankles, dt, rig);
     let stance = footlock::stances(&ankles, toes.as_deref(), dt, rig.leg_length);
     let floor: Vec<[f32; 2]> = match &toes {
         Some(t) => ankles

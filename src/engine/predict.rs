@@ -288,10 +288,9 @@ fn plan_push(
     }
     if model == PredictionModel::Paper {
         // Only the struck segment turns.
-        subtree
-            .iter_mut()
-            .enumerate()
-            .for_each(|(j, s)| *s = j == push.joint || is_descendant(parents, j, push.joint));
+        subtree.iter_mut().enumerate().for_each(|(j, s)| {
+            *s = j == push.joint || crate::mocap::skeleton::is_below(parents, j, push.joint)
+        });
     }
     let members: Vec<usize> = (0..n).filter(|&j| subtree[j]).collect();
     let joint_dw = angular_change(body, pos, rot, &members, pivot, delta_l);
@@ -310,16 +309,6 @@ fn plan_push(
         },
         delta_l,
     )
-}
-
-fn is_descendant(parents: &[Option<usize>], mut j: usize, of: usize) -> bool {
-    while let Some(p) = parents[j] {
-        if p == of {
-            return true;
-        }
-        j = p;
-    }
-    false
 }
 
 /// Δω = ΔL / I for a set of segments turning rigidly about `pivot`, with I their inertia about

@@ -56,16 +56,7 @@ pub enum Pivot {
 /// The toe joint below each foot of `legs` (`[left, right]`), when the roles name one on both
 /// sides.
 pub fn toes(skel: &Skeleton, map: &RoleMap, legs: [[usize; 3]; 2]) -> Option<[usize; 2]> {
-    let below = |mut j: usize, of: usize| {
-        while let Some(p) = skel.parents[j] {
-            if p == of {
-                return true;
-            }
-            j = p;
-        }
-        false
-    };
-    let toe = |s: Side, foot: usize| map.find(Role::Toe, s).filter(|&t| below(t, foot));
+    let toe = |s: Side, foot: usize| map.find(Role::Toe, s).filter(|&t| skel.is_below(t, foot));
     Some([toe(Side::Left, legs[0][2])?, toe(Side::Right, legs[1][2])?])
 }
 
@@ -390,28 +381,16 @@ pub fn plant(
             let goal = if let Some(pivot) = on(f, side) {
                 release[side] = None;
                 let pivot = if toe.is_some() { pivot } else { Pivot::Ankle };
+                // The pivot held with the ankle at `ankle`.
+                let placed = |ankle: Vec3| match pivot {
+                    Pivot::Ankle => (pivot, ankle),
+                    Pivot::Toe => (pivot, ankle + reach),
+                };
                 let held = match hold[side] {
                     Some((p, h)) if p == pivot => (p, h),
                     // The pivot changes: the new one where the held one puts it.
-                    Some(old) => {
-                        let ankle = ankle_at(old);
-                        (
-                            pivot,
-                            if pivot == Pivot::Toe {
-                                ankle + reach
-                            } else {
-                                ankle
-                            },
-                        )
-                    }
-                    None => (
-                        pivot,
-                        if pivot == Pivot::Toe {
-                            free + reach
-                        } else {
-                            free
-                        },
-                    ),
+                    Some(old) => placed(ankle_at(old)),
+                    None => placed(free),
                 };
                 hold[side] = Some(held);
                 let a = ankle_at(held);

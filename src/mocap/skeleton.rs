@@ -110,6 +110,12 @@ impl Skeleton {
         self.names.iter().position(|n| n == name)
     }
 
+    /// Whether joint `j` hangs below joint `of` (a child of it, or of its children; not `of`
+    /// itself).
+    pub fn is_below(&self, j: usize, of: usize) -> bool {
+        is_below(&self.parents, j, of)
+    }
+
     /// Depth of every joint in the hierarchy (root = 0).
     pub fn depths(&self) -> Vec<u32> {
         let mut d = vec![0u32; self.len()];
@@ -180,6 +186,17 @@ impl Skeleton {
             })
             .collect()
     }
+}
+
+/// Whether joint `j` hangs below joint `of` in the hierarchy `parents` ([`Skeleton::is_below`]).
+pub fn is_below(parents: &[Option<usize>], mut j: usize, of: usize) -> bool {
+    while let Some(p) = parents[j] {
+        if p == of {
+            return true;
+        }
+        j = p;
+    }
+    false
 }
 
 #[cfg(test)]
