@@ -2,13 +2,14 @@
 //! on real CMU and LAFAN1 walks and LAFAN1 runs, leave one clip out: with 0.6 s of history (less than a gait
 //! cycle, so there is no cycle to repeat), what the nearest other capture did next is nearer the
 //! held-out clip's own next 1.5 s than constant velocities are, for walks and for runs, and the
-//! held-out clip is never the match.
+//! held-out clip is never the match. Given the path the held-out clip's root takes (a client's
+//! intended path), the match goes that way, and predicts its pose better too.
 
 use std::sync::Arc;
 
 use recoil::engine::eval::metrics;
 use recoil::engine::index::ClipRecord;
-use recoil::engine::{Index, Rig, library, predict};
+use recoil::engine::{Index, Rig, library, nominal, predict};
 use recoil::labels::MotionType;
 use recoil::physics::body::BodyModel;
 
@@ -50,8 +51,8 @@ const CLIPS: [(&str, MotionType); 18] = [
     ("lafan1/segments/run2_subject4_run2.bvh", MotionType::Run),
 ];
 
-#[test]
-fn the_nearest_other_capture_predicts_a_held_out_walk_or_run() {
+/// The index of [`CLIPS`] (no events: every clip is in the motion library).
+fn library_index() -> Index {
     let manifest = common::manifest();
     let clips: Vec<ClipRecord> = CLIPS
         .iter()
@@ -69,10 +70,15 @@ fn the_nearest_other_capture_predicts_a_held_out_walk_or_run() {
             }
         })
         .collect();
+    Index::build(clips, Vec::new())
+}
+
+#[test]
+fn the_nearest_other_capture_predicts_a_held_out_walk_or_run() {
+    let index = library_index();
     let kinds: std::collections::BTreeSet<String> =
-        clips.iter().map(|c| c.topology.clone()).collect();
+        index.clips.iter().map(|c| c.topology.clone()).collect();
     assert_eq!(kinds.len(), 2, "CMU and LAFAN1 are two skeleton kinds");
-    let index = Index::build(clips, Vec::new());
     for k in &kinds {
         assert!(
             index.library.rows(k) > 200,
@@ -122,6 +128,7 @@ fn the_nearest_other_capture_predicts_a_held_out_walk_or_run() {
                 &rec.topology,
                 m,
                 &held_out,
+                None,
                 0.12,
             )
             .slice(last, last + n);
@@ -154,5 +161,107 @@ fn the_nearest_other_capture_predicts_a_held_out_walk_or_run() {
             "{name}: library {lib} cm vs {vel} cm (at most {}×)",
             most[family]
         );
+    }
+}
+
+#[test]
+fn a_planned_path_is_matched_with_a_capture_that_goes_that_way() {
+    let index = library_index();
+    let (history, window) = (0.6, 1.5);
+    // (unplanned, planned) sums of root error and MPJPE, and counts: LAFAN1 walks, LAFAN1 runs
+    // (their actors turn, stop and start; CMU's walks go straight).
+    let mut root = [[0.0f32; 2]; 2];
+    let mut pose = [[0.0f32; 2]; 2];
+    let mut counts = [0usize; 2];
+    for (c, rec) in index.clips.iter().enumerate() {
+        if rec.name.starts_with("cmu/") {
+            continue;
+        }
+        let family = usize::from(rec.motion == MotionType::Run);
+        let clip = &rec.clip;
+        let dt = clip.frame_time;
+        let rig = Rig::of(&clip.skeleton);
+        let joints: Vec<usize> = BodyModel::default_for(&clip.skeleton)
+            .massive_joints()
+            .collect();
+        let (h, n) = ((history / dt) as usize, (window / dt).round() as usize + 1);
+        let held_out = |i: usize| i == c;
+        let mut p = h;
+        let mut pushes = 0;
+        while p + n < clip.frames() && pushes < 40 {
+            pushes += 1;
+            let hist = clip.slice(p - h, p + 1);
+            let last = hist.frames() - 1;
+            let truth = clip.slice(p, p + n);
+            // The client's plan: where the clip's own root goes, every 0.1 s.
+            let path: Vec<nominal::PathPoint> = (1..=((window / 0.1).round() as usize))
+                .map(|k| {
+                    let t = k as f32 * 0.1;
+                    nominal::PathPoint {
+                        time: t,
+                        position: clip.root_translation
+                            [(p + (t / dt).round() as usize).min(clip.frames() - 1)],
+                    }
+                })
+                .collect();
+            let plan = library::Plan {
+                path: &path,
+                from: last,
+                now: hist.root_translation[last],
+            };
+            for (k, plan) in [None, Some(plan)].into_iter().enumerate() {
+                let m = match plan {
+                    None => index.library.nearest(
+                        &rec.topology,
+                        &library::features(&rig, &hist, last),
+                        &held_out,
+                    ),
+                    Some(plan) => index.library.nearest_planned(
+                        &rec.topology,
+                        &plan.features(&rig, &hist, last),
+                        &held_out,
+                    ),
+                }
+                .expect("a match in the other clips");
+                assert_ne!(m.clip, c, "the held-out clip was matched");
+                let guess = library::continue_onto(
+                    &index,
+                    hist.clone(),
+                    last,
+                    n,
+                    &rig,
+                    &rec.topology,
+                    m,
+                    &held_out,
+                    plan,
+                    0.12,
+                )
+                .slice(last, last + n);
+                root[family][k] += metrics::root_error_cm(&guess, &truth);
+                pose[family][k] += metrics::mpjpe_cm(&guess, &truth, &joints);
+            }
+            counts[family] += 1;
+            p += (0.4 / dt) as usize;
+        }
+    }
+    for (family, name) in ["LAFAN1 walks", "LAFAN1 runs"].iter().enumerate() {
+        let n = counts[family] as f32;
+        let [r0, r1] = root[family].map(|s| s / n);
+        let [m0, m1] = pose[family].map(|s| s / n);
+        eprintln!(
+            "{name}: {} pushes over {window} s: root {r0:.1} -> {r1:.1} cm, MPJPE {m0:.2} -> \
+             {m1:.2} cm (unplanned -> planned)",
+            counts[family]
+        );
+        assert!(counts[family] >= 10, "{name}: {} pushes", counts[family]);
+        // The guessed root goes the planned way (before the path itself is put on it; measured
+        // on this set: LAFAN1 walks 28.0 -> 21.9 cm, runs 75.8 -> 62.8 cm; MPJPE 8.05 -> 7.77
+        // and 13.15 -> 13.07 cm) ...
+        assert!(
+            r1 < 0.9 * r0,
+            "{name}: root {r1} cm planned against {r0} cm"
+        );
+        // ... and a capture that goes that way moves more like the held-out clip.
+        assert!(m1 < m0, "{name}: MPJPE {m1} cm planned against {m0} cm");
     }
 }

@@ -256,29 +256,39 @@ pub fn check_path(path: &[PathPoint]) -> Result<(), String> {
     Ok(())
 }
 
+/// The intended path's horizontal position `t` s after now (the root at `now`): linear between
+/// its points, from `now` (t = 0) to the first, and on at the last segment's velocity after
+/// the last point.
+pub(crate) fn path_at(now: Vec3, path: &[PathPoint], t: f32) -> Vec3 {
+    let point = |i: usize| {
+        if i == 0 {
+            PathPoint {
+                time: 0.0,
+                position: now,
+            }
+        } else {
+            path[i - 1]
+        }
+    };
+    // The segment [i - 1, i] holding t (`now` counting as point 0), or the last one past the
+    // end.
+    let i = (1 + path.partition_point(|q| q.time < t)).min(path.len());
+    let (a, b) = (point(i - 1), point(i));
+    a.position
+        .lerp(b.position, (t - a.time) / (b.time - a.time))
+}
+
 /// Puts the nominal future of `motion` (frame `p` is now) on an intended path: the root's
-/// horizontal position at frame `p + k` becomes the path's at `k·dt` s, linear between its
-/// points, from where the root is now (t = 0) to the first point, and on at the last segment's
-/// velocity after the last point. Heights and joint rotations stay as guessed.
+/// horizontal position at frame `p + k` becomes the path's at `k·dt` s ([`path_at`]). Heights
+/// and joint rotations stay as guessed.
 pub fn follow_path(motion: &mut Clip, p: usize, path: &[PathPoint]) {
     if path.is_empty() {
         return;
     }
     let dt = motion.frame_time;
-    let now = PathPoint {
-        time: 0.0,
-        position: motion.root_translation[p],
-    };
-    let point = |i: usize| if i == 0 { now } else { path[i - 1] };
-    let last = path.len(); // index of the last point, `now` counting as 0
+    let now = motion.root_translation[p];
     for g in p + 1..motion.frames() {
-        let t = (g - p) as f32 * dt;
-        // The segment [i - 1, i] holding t, or the last one past the end.
-        let i = (1 + path.partition_point(|q| q.time < t)).min(last);
-        let (a, b) = (point(i - 1), point(i));
-        let q = a
-            .position
-            .lerp(b.position, (t - a.time) / (b.time - a.time));
+        let q = path_at(now, path, (g - p) as f32 * dt);
         let r = &mut motion.root_translation[g];
         r.x = q.x;
         r.z = q.z;

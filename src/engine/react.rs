@@ -90,11 +90,14 @@ pub(crate) enum Future {
     Velocities,
 }
 
+/// `plan`: the client's intended path, which a streamed character's guessed future is matched
+/// to ([`super::library::planned_features`]).
 pub(crate) fn current_motion<'a>(
     engine: &Engine,
     session: &Session,
     index: &'a Index,
     exclude_clip: &(dyn Fn(usize) -> bool + Sync),
+    plan: &[nominal::PathPoint],
 ) -> Result<Current<'a>, EngineError> {
     // What the prediction and the continuation read after the push (frames beyond are never
     // read, so none is made).
@@ -168,6 +171,11 @@ pub(crate) fn current_motion<'a>(
         index,
         topology: &session.topology,
         exclude: exclude_clip,
+        plan: (!plan.is_empty()).then(|| super::library::Plan {
+            path: plan,
+            from: p,
+            now: hist.root_translation[p],
+        }),
     };
     let (motion, p, future) = extend(hist, p, horizon, engine, &session.rig, Some(library));
     Ok(Current {
@@ -188,6 +196,7 @@ struct LibrarySearch<'a> {
     index: &'a Index,
     topology: &'a str,
     exclude: &'a (dyn Fn(usize) -> bool + Sync),
+    plan: Option<super::library::Plan<'a>>,
 }
 
 /// `motion` with at least `horizon` seconds after frame `p`: a stored clip's own future, else
@@ -195,7 +204,8 @@ struct LibrarySearch<'a> {
 /// [`super::PredictConfig::periodic_nominal`] and the history has a cycle: the character's own
 /// style), else what the library's nearest capture did next (with `library` given and
 /// [`super::PredictConfig::library_nominal`]: [`super::library`]), else constant velocities
-/// ([`predict::extrapolate`]).
+/// ([`predict::extrapolate`]). When `library` carries the client's planned path, the library
+/// (matched to the path, [`super::library::planned_features`]) comes before the last cycle.
 fn extend(
     motion: Clip,
     p: usize,
@@ -211,10 +221,21 @@ fn extend(
     if have >= need {
         return (motion, p, Future::Played);
     }
-    if cfg.periodic_nominal
-        && let Some(lag) = nominal::find_period(&motion, last)
-    {
-        let turn = nominal::cycle_turn_with(&rig.heading, &motion, last, lag);
+    // The last cycle repeated, when the history has one.
+    let periodic = |motion: &Clip| {
+        if !cfg.periodic_nominal {
+            return None;
+        }
+        let lag = nominal::find_period(motion, last)?;
+        Some((
+            lag,
+            nominal::cycle_turn_with(&rig.heading, motion, last, lag),
+        ))
+    };
+    // A planned path is matched in the library first: the last cycle repeated knows nothing
+    // of where the path turns or stops.
+    let planned = cfg.library_nominal && library.as_ref().is_some_and(|l| l.plan.is_some());
+    if !planned && let Some((lag, turn)) = periodic(&motion) {
         return (
             nominal::periodic_onto(motion, last, need - have, lag, turn),
             p,
@@ -222,8 +243,19 @@ fn extend(
         );
     }
     if let Some(lib) = library.filter(|_| cfg.library_nominal) {
-        let q = super::library::features(rig, &motion, last);
-        if let Some(m) = lib.index.library.nearest(lib.topology, &q, lib.exclude) {
+        let m = match lib.plan {
+            Some(plan) => {
+                let q = plan.features(rig, &motion, last);
+                lib.index
+                    .library
+                    .nearest_planned(lib.topology, &q, lib.exclude)
+            }
+            None => {
+                let q = super::library::features(rig, &motion, last);
+                lib.index.library.nearest(lib.topology, &q, lib.exclude)
+            }
+        };
+        if let Some(m) = m {
             let future = super::library::continue_onto(
                 lib.index,
                 motion,
@@ -233,10 +265,18 @@ fn extend(
                 lib.topology,
                 m,
                 lib.exclude,
+                lib.plan,
                 engine.config.blend.half_life,
             );
             return (future, p, Future::Library);
         }
+    }
+    if planned && let Some((lag, turn)) = periodic(&motion) {
+        return (
+            nominal::periodic_onto(motion, last, need - have, lag, turn),
+            p,
+            Future::Periodic,
+        );
     }
     (
         predict::extrapolate_onto(motion, need - have, cfg.nominal_decay),
@@ -328,6 +368,7 @@ pub fn react(
         session,
         &index,
         opts.exclude_clip.unwrap_or(&no_clip_excluded),
+        &push.intended_path,
     )?;
     // The client's own plan for its character replaces the guessed future's path (a played
     // clip's future is the capture's, known already).
