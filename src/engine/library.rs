@@ -35,6 +35,7 @@ use super::blend;
 use super::index::{ClipRecord, EventRecord, Index};
 use super::nominal::{PathPoint, path_at};
 use crate::mocap::Clip;
+use crate::mocap::kinematics::Heading;
 
 /// Frames per second at which the captures are sampled.
 pub const SAMPLE_RATE: f32 = 15.0;
@@ -292,11 +293,7 @@ pub fn planned_features(rig: &Rig, clip: &Clip, f: usize, ahead: impl Fn(f32) ->
 }
 
 /// Appends `ahead(t)` (world frame) at [`PLAN_S`], horizontal, in the heading frame `h`.
-fn plan_ahead(
-    out: &mut Vec<f32>,
-    h: crate::mocap::kinematics::Heading,
-    ahead: impl Fn(f32) -> Vec3,
-) {
+fn plan_ahead(out: &mut Vec<f32>, h: Heading, ahead: impl Fn(f32) -> Vec3) {
     for t in PLAN_S {
         let d = h.to_local_dir(ahead(t).with_y(0.0));
         out.extend([d.x, d.z]);
@@ -305,7 +302,7 @@ fn plan_ahead(
 
 /// Appends the root's horizontal position [`PAST_S`] seconds before frame `f` (clamped to the
 /// clip's first frame) in the heading frame `h` at `f`.
-fn past_path(out: &mut Vec<f32>, clip: &Clip, f: usize, h: crate::mocap::kinematics::Heading) {
+fn past_path(out: &mut Vec<f32>, clip: &Clip, f: usize, h: Heading) {
     let f = f.clamp(1, clip.frames() - 1);
     for s in PAST_S {
         let back = f.saturating_sub((s / clip.frame_time).round() as usize);
@@ -403,6 +400,23 @@ impl Library {
         exclude: &(dyn Fn(usize) -> bool + Sync),
     ) -> Option<Match> {
         self.kinds.get(topology)?.nearest(q, exclude)
+    }
+
+    /// The match for frame `f` of `clip` (of kind `topology`, rig `rig`): by [`features`], or
+    /// with `plan` by [`planned_features`].
+    pub fn match_frame(
+        &self,
+        topology: &str,
+        rig: &Rig,
+        clip: &Clip,
+        f: usize,
+        plan: Option<Plan>,
+        exclude: &(dyn Fn(usize) -> bool + Sync),
+    ) -> Option<Match> {
+        match plan {
+            Some(plan) => self.nearest_planned(topology, &plan.features(rig, clip, f), exclude),
+            None => self.nearest(topology, &features(rig, clip, f), exclude),
+        }
     }
 
     /// [`Library::nearest`] for [`planned_features`].
@@ -586,15 +600,9 @@ pub fn continue_onto(
         at += take;
         left -= take;
         if left > 0 {
-            next = match plan {
-                Some(plan) => {
-                    let q = plan.features(rig, &out, at);
-                    index.library.nearest_planned(topology, &q, exclude)
-                }
-                None => index
-                    .library
-                    .nearest(topology, &features(rig, &out, at), exclude),
-            };
+            next = index
+                .library
+                .match_frame(topology, rig, &out, at, plan, exclude);
         }
     }
     out

@@ -242,34 +242,25 @@ fn extend(
             Future::Periodic,
         );
     }
-    if let Some(lib) = library.filter(|_| cfg.library_nominal) {
-        let m = match lib.plan {
-            Some(plan) => {
-                let q = plan.features(rig, &motion, last);
-                lib.index
-                    .library
-                    .nearest_planned(lib.topology, &q, lib.exclude)
-            }
-            None => {
-                let q = super::library::features(rig, &motion, last);
-                lib.index.library.nearest(lib.topology, &q, lib.exclude)
-            }
-        };
-        if let Some(m) = m {
-            let future = super::library::continue_onto(
-                lib.index,
-                motion,
-                last,
-                need - have,
-                rig,
-                lib.topology,
-                m,
-                lib.exclude,
-                lib.plan,
-                engine.config.blend.half_life,
-            );
-            return (future, p, Future::Library);
-        }
+    if let Some(lib) = library.filter(|_| cfg.library_nominal)
+        && let Some(m) =
+            lib.index
+                .library
+                .match_frame(lib.topology, rig, &motion, last, lib.plan, lib.exclude)
+    {
+        let future = super::library::continue_onto(
+            lib.index,
+            motion,
+            last,
+            need - have,
+            rig,
+            lib.topology,
+            m,
+            lib.exclude,
+            lib.plan,
+            engine.config.blend.half_life,
+        );
+        return (future, p, Future::Library);
     }
     if planned && let Some((lag, turn)) = periodic(&motion) {
         return (
