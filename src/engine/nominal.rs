@@ -259,7 +259,7 @@ pub fn check_path(path: &[PathPoint]) -> Result<(), String> {
 /// The intended path's horizontal position `t` s after now (the root at `now`): linear between
 /// its points, from `now` (t = 0) to the first, and on at the last segment's velocity after
 /// the last point.
-pub(crate) fn path_at(now: Vec3, path: &[PathPoint], t: f32) -> Vec3 {
+pub fn path_at(now: Vec3, path: &[PathPoint], t: f32) -> Vec3 {
     let point = |i: usize| {
         if i == 0 {
             PathPoint {
