@@ -11,6 +11,7 @@ use recoil::engine::eval::metrics;
 use recoil::engine::index::ClipRecord;
 use recoil::engine::{Index, Rig, library, nominal, predict};
 use recoil::labels::MotionType;
+use recoil::mocap::Clip;
 use recoil::physics::body::BodyModel;
 
 #[path = "foundation_common.rs"]
@@ -73,6 +74,56 @@ fn library_index() -> Index {
     Index::build(clips, Vec::new())
 }
 
+/// One held-out push of [`for_each_push`], at frame `p` of clip `clip`: the clip's `history` s
+/// before it (`hist`, the push on its last frame `last`) and its own `window` s from it
+/// (`truth`).
+struct HeldOut<'a> {
+    clip: usize,
+    p: usize,
+    rec: &'a ClipRecord,
+    rig: &'a Rig,
+    joints: &'a [usize],
+    hist: Clip,
+    last: usize,
+    truth: Clip,
+}
+
+/// Calls `f` for a push every 0.4 s from `history` s into each clip of `index` that `wanted`
+/// lets through, 40 at most a clip, while `window` s of the clip follow.
+fn for_each_push(
+    index: &Index,
+    (history, window): (f32, f32),
+    wanted: impl Fn(&ClipRecord) -> bool,
+    mut f: impl FnMut(HeldOut),
+) {
+    for (c, rec) in index.clips.iter().enumerate().filter(|(_, r)| wanted(r)) {
+        let clip = &rec.clip;
+        let dt = clip.frame_time;
+        let rig = Rig::of(&clip.skeleton);
+        let joints: Vec<usize> = BodyModel::default_for(&clip.skeleton)
+            .massive_joints()
+            .collect();
+        let (h, n) = ((history / dt) as usize, (window / dt).round() as usize + 1);
+        let mut p = h;
+        let mut pushes = 0;
+        while p + n < clip.frames() && pushes < 40 {
+            pushes += 1;
+            let hist = clip.slice(p - h, p + 1);
+            f(HeldOut {
+                clip: c,
+                p,
+                rec,
+                rig: &rig,
+                joints: &joints,
+                last: hist.frames() - 1,
+                hist,
+                truth: clip.slice(p, p + n),
+            });
+            p += (0.4 / dt) as usize;
+        }
+    }
+}
+
 #[test]
 fn the_nearest_other_capture_predicts_a_held_out_walk_or_run() {
     let index = library_index();
@@ -91,28 +142,28 @@ fn the_nearest_other_capture_predicts_a_held_out_walk_or_run() {
     // runs.
     let mut sums = [[0.0f32; 2]; 3];
     let mut counts = [0usize; 3];
-    for (c, rec) in index.clips.iter().enumerate() {
-        let clip = &rec.clip;
-        let dt = clip.frame_time;
-        let rig = Rig::of(&clip.skeleton);
-        let joints: Vec<usize> = BodyModel::default_for(&clip.skeleton)
-            .massive_joints()
-            .collect();
-        let (h, n) = ((history / dt) as usize, (window / dt).round() as usize + 1);
-        let family = match (rec.name.starts_with("cmu/"), rec.motion) {
-            (true, _) => 0,
-            (false, MotionType::Walk) => 1,
-            _ => 2,
-        };
-        // A push every 0.4 s from 0.6 s in, 40 at most a clip.
-        let mut p = h;
-        let mut pushes = 0;
-        while p + n < clip.frames() && pushes < 40 {
-            pushes += 1;
-            let hist = clip.slice(p - h, p + 1);
-            let last = hist.frames() - 1;
-            let truth = clip.slice(p, p + n);
-            let q = library::features(&rig, &hist, last);
+    for_each_push(
+        &index,
+        (history, window),
+        |_| true,
+        |push| {
+            let HeldOut {
+                clip: c,
+                rec,
+                rig,
+                joints,
+                hist,
+                last,
+                truth,
+                ..
+            } = push;
+            let n = truth.frames();
+            let family = match (rec.name.starts_with("cmu/"), rec.motion) {
+                (true, _) => 0,
+                (false, MotionType::Walk) => 1,
+                _ => 2,
+            };
+            let q = library::features(rig, &hist, last);
             let m = index
                 .library
                 .nearest(&rec.topology, &q, &|i| i == c)
@@ -124,7 +175,7 @@ fn the_nearest_other_capture_predicts_a_held_out_walk_or_run() {
                 hist.clone(),
                 last,
                 n,
-                &rig,
+                rig,
                 &rec.topology,
                 m,
                 &held_out,
@@ -133,12 +184,11 @@ fn the_nearest_other_capture_predicts_a_held_out_walk_or_run() {
             )
             .slice(last, last + n);
             let constant = predict::extrapolate(&hist, n, 0.3).slice(last, last + n);
-            sums[family][0] += metrics::mpjpe_cm(&matched, &truth, &joints);
-            sums[family][1] += metrics::mpjpe_cm(&constant, &truth, &joints);
+            sums[family][0] += metrics::mpjpe_cm(&matched, &truth, joints);
+            sums[family][1] += metrics::mpjpe_cm(&constant, &truth, joints);
             counts[family] += 1;
-            p += (0.4 / dt) as usize;
-        }
-    }
+        },
+    );
     // The steady CMU walks are predicted within a few centimetres; LAFAN1's actors turn, slow
     // down and look around, and the nearest other take knows less of what comes next (measured
     // on this set: CMU walks 3.0 against 12.7 cm, LAFAN1 walks 8.1 against 9.5 cm, LAFAN1 runs
@@ -173,77 +223,62 @@ fn a_planned_path_is_matched_with_a_capture_that_goes_that_way() {
     let mut root = [[0.0f32; 2]; 2];
     let mut pose = [[0.0f32; 2]; 2];
     let mut counts = [0usize; 2];
-    for (c, rec) in index.clips.iter().enumerate() {
-        if rec.name.starts_with("cmu/") {
-            continue;
-        }
-        let family = usize::from(rec.motion == MotionType::Run);
-        let clip = &rec.clip;
+    let lafan1 = |rec: &ClipRecord| !rec.name.starts_with("cmu/");
+    for_each_push(&index, (history, window), lafan1, |push| {
+        let HeldOut {
+            clip: c,
+            p,
+            rec,
+            rig,
+            joints,
+            hist,
+            last,
+            truth,
+        } = push;
+        let (clip, n) = (&rec.clip, truth.frames());
         let dt = clip.frame_time;
-        let rig = Rig::of(&clip.skeleton);
-        let joints: Vec<usize> = BodyModel::default_for(&clip.skeleton)
-            .massive_joints()
-            .collect();
-        let (h, n) = ((history / dt) as usize, (window / dt).round() as usize + 1);
+        let family = usize::from(rec.motion == MotionType::Run);
         let held_out = |i: usize| i == c;
-        let mut p = h;
-        let mut pushes = 0;
-        while p + n < clip.frames() && pushes < 40 {
-            pushes += 1;
-            let hist = clip.slice(p - h, p + 1);
-            let last = hist.frames() - 1;
-            let truth = clip.slice(p, p + n);
-            // The client's plan: where the clip's own root goes, every 0.1 s.
-            let path: Vec<nominal::PathPoint> = (1..=((window / 0.1).round() as usize))
-                .map(|k| {
-                    let t = k as f32 * 0.1;
-                    nominal::PathPoint {
-                        time: t,
-                        position: clip.root_translation
-                            [(p + (t / dt).round() as usize).min(clip.frames() - 1)],
-                    }
-                })
-                .collect();
-            let plan = library::Plan {
-                path: &path,
-                from: last,
-                now: hist.root_translation[last],
-            };
-            for (k, plan) in [None, Some(plan)].into_iter().enumerate() {
-                let m = match plan {
-                    None => index.library.nearest(
-                        &rec.topology,
-                        &library::features(&rig, &hist, last),
-                        &held_out,
-                    ),
-                    Some(plan) => index.library.nearest_planned(
-                        &rec.topology,
-                        &plan.features(&rig, &hist, last),
-                        &held_out,
-                    ),
+        // The client's plan: where the clip's own root goes, every 0.1 s.
+        let path: Vec<nominal::PathPoint> = (1..=((window / 0.1).round() as usize))
+            .map(|k| {
+                let t = k as f32 * 0.1;
+                nominal::PathPoint {
+                    time: t,
+                    position: clip.root_translation
+                        [(p + (t / dt).round() as usize).min(clip.frames() - 1)],
                 }
+            })
+            .collect();
+        let plan = library::Plan {
+            path: &path,
+            from: last,
+            now: hist.root_translation[last],
+        };
+        for (k, plan) in [None, Some(plan)].into_iter().enumerate() {
+            let m = index
+                .library
+                .match_frame(&rec.topology, rig, &hist, last, plan, &held_out)
                 .expect("a match in the other clips");
-                assert_ne!(m.clip, c, "the held-out clip was matched");
-                let guess = library::continue_onto(
-                    &index,
-                    hist.clone(),
-                    last,
-                    n,
-                    &rig,
-                    &rec.topology,
-                    m,
-                    &held_out,
-                    plan,
-                    0.12,
-                )
-                .slice(last, last + n);
-                root[family][k] += metrics::root_error_cm(&guess, &truth);
-                pose[family][k] += metrics::mpjpe_cm(&guess, &truth, &joints);
-            }
-            counts[family] += 1;
-            p += (0.4 / dt) as usize;
+            assert_ne!(m.clip, c, "the held-out clip was matched");
+            let guess = library::continue_onto(
+                &index,
+                hist.clone(),
+                last,
+                n,
+                rig,
+                &rec.topology,
+                m,
+                &held_out,
+                plan,
+                0.12,
+            )
+            .slice(last, last + n);
+            root[family][k] += metrics::root_error_cm(&guess, &truth);
+            pose[family][k] += metrics::mpjpe_cm(&guess, &truth, joints);
         }
-    }
+        counts[family] += 1;
+    });
     for (family, name) in ["LAFAN1 walks", "LAFAN1 runs"].iter().enumerate() {
         let n = counts[family] as f32;
         let [r0, r1] = root[family].map(|s| s / n);
