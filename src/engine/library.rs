@@ -419,6 +419,31 @@ impl Library {
         }
     }
 
+    /// [`Library::match_frame`]'s `n` nearest rows of `n` different clips: (squared distance,
+    /// match), nearest first.
+    #[allow(clippy::too_many_arguments)]
+    pub fn match_frame_k(
+        &self,
+        topology: &str,
+        rig: &Rig,
+        clip: &Clip,
+        f: usize,
+        plan: Option<Plan>,
+        n: usize,
+        exclude: &(dyn Fn(usize) -> bool + Sync),
+    ) -> Vec<(f32, Match)> {
+        let (kinds, q) = match plan {
+            Some(plan) => (&self.planned, plan.features(rig, clip, f)),
+            None => (&self.kinds, features(rig, clip, f)),
+        };
+        kinds.get(topology).map_or_else(Vec::new, |k| {
+            k.nearest_k(&q, n, exclude)
+                .into_iter()
+                .map(|(d, r)| (d, k.row(r)))
+                .collect()
+        })
+    }
+
     /// [`Library::nearest`] for [`planned_features`].
     pub fn nearest_planned(
         &self,
@@ -433,9 +458,28 @@ impl Library {
 impl Kind {
     /// The row nearest `q`, over clips `exclude` lets through.
     fn nearest(&self, q: &[f32], exclude: &(dyn Fn(usize) -> bool + Sync)) -> Option<Match> {
+        self.nearest_k(q, 1, exclude).first().map(|&(_, r)| self.row(r))
+    }
+
+    /// Row `r` as a match.
+    fn row(&self, r: usize) -> Match {
+        Match {
+            clip: self.rows[r].0 as usize,
+            frame: self.rows[r].1 as usize,
+        }
+    }
+
+    /// The `n` rows nearest `q` of `n` different clips, over clips `exclude` lets through:
+    /// (squared distance, row), nearest first (ties: the first row).
+    fn nearest_k(
+        &self,
+        q: &[f32],
+        n: usize,
+        exclude: &(dyn Fn(usize) -> bool + Sync),
+    ) -> Vec<(f32, usize)> {
         let k = self;
-        if q.len() != k.width || k.width == 0 {
-            return None;
+        if q.len() != k.width || k.width == 0 || n == 0 {
+            return Vec::new();
         }
         let w = k.width;
         let block_bound =
@@ -466,25 +510,44 @@ impl Kind {
             let low = acc.iter().sum::<f32>().sqrt() - margin;
             low > 0.0 && low * low > bound
         };
-        // Rows of block `b` nearer than the best so far (ties: the first row).
-        let scan = |b: usize, best: &mut Option<(f32, usize)>| {
+        // What a row must beat to enter: the `n`-th best so far (none yet: anything).
+        let worst = |best: &[(f32, usize)]| {
+            if best.len() < n {
+                f32::INFINITY
+            } else {
+                best[n - 1].0
+            }
+        };
+        // Rows of block `b` among the best so far, at most one a clip (a clip's nearer row, or
+        // its first on a tie, replaces its other).
+        let scan = |b: usize, best: &mut Vec<(f32, usize)>| {
             let (start, end) = k.blocks[b];
             for r in start as usize..end as usize {
-                let bound = best.map_or(f32::INFINITY, |(bd, _)| bd);
+                let bound = worst(best);
                 if beyond(r, bound) {
                     continue;
                 }
                 let Some(d) = distance2_within(&k.features[r * w..(r + 1) * w], q, bound) else {
                     continue;
                 };
-                if best.is_none_or(|(bd, br)| d < bd || (d == bd && r < br)) {
-                    *best = Some((d, r));
+                let better = |&(bd, br): &(f32, usize)| d < bd || (d == bd && r < br);
+                let clip = k.rows[r].0;
+                if let Some(i) = best.iter().position(|&(_, br)| k.rows[br].0 == clip) {
+                    if !better(&best[i]) {
+                        continue;
+                    }
+                    best.remove(i);
+                } else if best.len() == n && !better(&best[n - 1]) {
+                    continue;
                 }
+                let at = best.iter().position(|e| better(e)).unwrap_or(best.len());
+                best.insert(at, (d, r));
+                best.truncate(n);
             }
         };
         // Every second-level box's least possible distance. The nearest block of the nearest
-        // box is compared first; then a box (or block) whose bound is above the best row so far
-        // holds no nearer row.
+        // box is compared first; then a box (or block) whose bound is above the `n`-th best row
+        // so far holds no nearer row.
         let supers: Vec<f32> = (0..k.supers.len())
             .map(|s| {
                 box_distance2(
@@ -494,7 +557,7 @@ impl Kind {
                 )
             })
             .collect();
-        let mut best: Option<(f32, usize)> = None;
+        let mut best: Vec<(f32, usize)> = Vec::with_capacity(n + 1);
         let mut seeded = None;
         if let Some(s) = (0..supers.len()).min_by(|&a, &b| supers[a].total_cmp(&supers[b])) {
             let (first, end) = k.supers[s];
@@ -508,21 +571,17 @@ impl Kind {
             }
         }
         for (s, bound) in supers.iter().enumerate() {
-            if best.is_some_and(|(d, _)| *bound > d) {
+            if *bound > worst(&best) {
                 continue;
             }
             let (first, end) = k.supers[s];
             for b in first as usize..end as usize {
-                if Some(b) != seeded && best.is_none_or(|(d, _)| block_bound(b) <= d) && allowed(b)
-                {
+                if Some(b) != seeded && block_bound(b) <= worst(&best) && allowed(b) {
                     scan(b, &mut best);
                 }
             }
         }
-        best.map(|(_, r)| Match {
-            clip: k.rows[r].0 as usize,
-            frame: k.rows[r].1 as usize,
-        })
+        best
     }
 }
 
@@ -724,4 +783,53 @@ mod tests {
         assert!(ties > 0 && far > 0);
         assert_eq!(lib.nearest("other", &vec![0.0; w], &|_| false), None);
     }
+}
+
+/// Seconds after a match at which [`consensus`] compares what the candidates do next.
+pub const CONSENSUS_S: [f32; 2] = [0.5, 1.0];
+
+/// Where candidate `m`'s capture puts the feature joints (relative to its root) [`CONSENSUS_S`]
+/// after its frame (its last frame, when it ends first), in its heading frame at the match:
+/// the character's root-relative pose then, if that capture is what it does next.
+fn ahead_of(index: &Index, m: Match) -> Vec<f32> {
+    let (clip, rig) = (&index.clips[m.clip].clip, &index.rigs[m.clip]);
+    let Some((_, h)) = super::features::pose_features_heading(rig, clip, m.frame) else {
+        return Vec::new();
+    };
+    let mut out = Vec::with_capacity(CONSENSUS_S.len() * 3 * rig.feature_joints.len());
+    for t in CONSENSUS_S {
+        let g = (m.frame + (t / clip.frame_time).round() as usize).min(clip.frames() - 1);
+        let Some((x, hg)) = super::features::pose_features_heading(rig, clip, g) else {
+            return Vec::new();
+        };
+        // Each feature joint's position (after the root's velocity, before its own velocity).
+        for k in 0..rig.feature_joints.len() {
+            let p = Vec3::from_slice(&x[3 + 6 * k..6 + 6 * k]);
+            out.extend(h.to_local_dir(hg.to_world_dir(p)).to_array());
+        }
+    }
+    out
+}
+
+/// Of `candidates` (squared feature distance, match; nearest first, [`Library::match_frame_k`]),
+/// the one whose match and whose future agree best with the others: the least of its distance
+/// plus `weight` times its future's mean squared distance from the others' ([`ahead_of`]).
+/// Which of several captures that match the present the character's next second follows, the
+/// present cannot tell; the one most like the rest is the least wrong on average (a minimum-risk
+/// choice), and it is still one capture, not a mean of several. `None` for no candidate.
+pub fn consensus(index: &Index, candidates: &[(f32, Match)], weight: f32) -> Option<Match> {
+    let futures: Vec<Vec<f32>> = candidates.iter().map(|&(_, m)| ahead_of(index, m)).collect();
+    let n = candidates.len();
+    (0..n)
+        .filter(|&i| !futures[i].is_empty())
+        .map(|i| {
+            let others: Vec<f32> = (0..n)
+                .filter(|&j| j != i && futures[j].len() == futures[i].len())
+                .map(|j| super::features::distance2(&futures[i], &futures[j]))
+                .collect();
+            let spread = others.iter().sum::<f32>() / others.len().max(1) as f32;
+            (candidates[i].0 + weight * spread, i)
+        })
+        .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)))
+        .map(|(_, i)| candidates[i].1)
 }

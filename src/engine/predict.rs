@@ -53,6 +53,14 @@ pub struct PredictConfig {
     /// did next ([`super::library`]), when the skeleton kind has one; before the last cycle
     /// repeated and constant velocities.
     pub library_nominal: bool,
+    /// Captures the library's match is chosen among ([`super::library::consensus`]): the
+    /// nearest rows of this many different captures, the one whose next second agrees best with
+    /// the others' taken. 1 takes the nearest row. Not with a client's intended path, which
+    /// already says where the character goes.
+    pub library_consensus: usize,
+    /// Weight of that agreement (m², summed over the feature joints at
+    /// [`super::library::CONSENSUS_S`]) against the match's own distance.
+    pub library_consensus_weight: f32,
 }
 
 impl Default for PredictConfig {
@@ -65,6 +73,8 @@ impl Default for PredictConfig {
             nominal_decay: 0.3,
             periodic_nominal: true,
             library_nominal: true,
+            library_consensus: 3,
+            library_consensus_weight: 0.3,
         }
     }
 }

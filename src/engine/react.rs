@@ -243,10 +243,24 @@ fn extend(
         );
     }
     if let Some(lib) = library.filter(|_| cfg.library_nominal)
-        && let Some(m) =
-            lib.index
+        && let Some(m) = match (lib.plan, cfg.library_consensus) {
+            (None, n) if n > 1 => {
+                let near = lib.index.library.match_frame_k(
+                    lib.topology,
+                    rig,
+                    &motion,
+                    last,
+                    None,
+                    n,
+                    lib.exclude,
+                );
+                super::library::consensus(lib.index, &near, cfg.library_consensus_weight)
+            }
+            (plan, _) => lib
+                .index
                 .library
-                .match_frame(lib.topology, rig, &motion, last, lib.plan, lib.exclude)
+                .match_frame(lib.topology, rig, &motion, last, plan, lib.exclude),
+        }
     {
         let future = super::library::continue_onto(
             lib.index,
