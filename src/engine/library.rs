@@ -18,6 +18,12 @@
 //! nearest block of the nearest box first, then every box and block that could hold a nearer
 //! row (the bounding-box search of game motion matching).
 //!
+//! Several captures often match the present about as well and part ways within a second. The
+//! match is chosen among the nearest rows of [`super::PredictConfig::library_consensus`]
+//! different captures: the one whose next second agrees best with the others' ([`consensus`]),
+//! a minimum-risk choice that is still one capture (held out: ours 9.18 → 8.94 cm MPJPE, at
+//! 11 % more instructions a push for the wider search).
+//!
 //! A client that plans its character's path (`Perturb.intended_path`, a game's locomotion
 //! controller) is matched as games match a controller's trajectory: each row is kept a second
 //! time with the capture's root displacement [`PLAN_S`] ahead appended ([`planned_features`]),
@@ -518,12 +524,20 @@ impl Kind {
                 best[n - 1].0
             }
         };
+        // What a row of clip `clip` must beat: that clip's row among the best, when it has one
+        // (a clip keeps one row), else the `n`-th best.
+        let bound_for = |best: &[(f32, usize)], clip: u32| {
+            best.iter()
+                .find(|&&(_, br)| k.rows[br].0 == clip)
+                .map_or_else(|| worst(best), |&(bd, _)| bd)
+        };
         // Rows of block `b` among the best so far, at most one a clip (a clip's nearer row, or
         // its first on a tie, replaces its other).
         let scan = |b: usize, best: &mut Vec<(f32, usize)>| {
             let (start, end) = k.blocks[b];
+            let clip = k.rows[start as usize].0;
             for r in start as usize..end as usize {
-                let bound = worst(best);
+                let bound = bound_for(best, clip);
                 if beyond(r, bound) {
                     continue;
                 }
@@ -531,7 +545,6 @@ impl Kind {
                     continue;
                 };
                 let better = |&(bd, br): &(f32, usize)| d < bd || (d == bd && r < br);
-                let clip = k.rows[r].0;
                 if let Some(i) = best.iter().position(|&(_, br)| k.rows[br].0 == clip) {
                     if !better(&best[i]) {
                         continue;
@@ -540,7 +553,7 @@ impl Kind {
                 } else if best.len() == n && !better(&best[n - 1]) {
                     continue;
                 }
-                let at = best.iter().position(|e| better(e)).unwrap_or(best.len());
+                let at = best.iter().position(&better).unwrap_or(best.len());
                 best.insert(at, (d, r));
                 best.truncate(n);
             }
@@ -576,7 +589,8 @@ impl Kind {
             }
             let (first, end) = k.supers[s];
             for b in first as usize..end as usize {
-                if Some(b) != seeded && block_bound(b) <= worst(&best) && allowed(b) {
+                let clip = k.rows[k.blocks[b].0 as usize].0;
+                if Some(b) != seeded && block_bound(b) <= bound_for(&best, clip) && allowed(b) {
                     scan(b, &mut best);
                 }
             }
@@ -665,6 +679,55 @@ pub fn continue_onto(
         }
     }
     out
+}
+
+/// Seconds after a match at which [`consensus`] compares what the candidates do next.
+pub const CONSENSUS_S: [f32; 2] = [0.5, 1.0];
+
+/// Where candidate `m`'s capture puts the feature joints (relative to its root) [`CONSENSUS_S`]
+/// after its frame (its last frame, when it ends first), in its heading frame at the match:
+/// the character's root-relative pose then, if that capture is what it does next.
+fn ahead_of(index: &Index, m: Match) -> Vec<f32> {
+    let (clip, rig) = (&index.clips[m.clip].clip, &index.rigs[m.clip]);
+    let Some((_, h)) = super::features::pose_features_heading(rig, clip, m.frame) else {
+        return Vec::new();
+    };
+    let mut out = Vec::with_capacity(CONSENSUS_S.len() * 3 * rig.feature_joints.len());
+    for t in CONSENSUS_S {
+        let g = (m.frame + (t / clip.frame_time).round() as usize).min(clip.frames() - 1);
+        let Some((x, hg)) = super::features::pose_features_heading(rig, clip, g) else {
+            return Vec::new();
+        };
+        // Each feature joint's position (after the root's velocity, before its own velocity).
+        for k in 0..rig.feature_joints.len() {
+            let p = Vec3::from_slice(&x[3 + 6 * k..6 + 6 * k]);
+            out.extend(h.to_local_dir(hg.to_world_dir(p)).to_array());
+        }
+    }
+    out
+}
+
+/// Of `candidates` (squared feature distance, match; nearest first, [`Library::match_frame_k`]),
+/// the one whose match and whose future agree best with the others: the least of its distance
+/// plus `weight` times its future's mean squared distance from the others' ([`ahead_of`]).
+/// Which of several captures that match the present the character's next second follows, the
+/// present cannot tell; the one most like the rest is the least wrong on average (a minimum-risk
+/// choice), and it is still one capture, not a mean of several. `None` for no candidate.
+pub fn consensus(index: &Index, candidates: &[(f32, Match)], weight: f32) -> Option<Match> {
+    let futures: Vec<Vec<f32>> = candidates.iter().map(|&(_, m)| ahead_of(index, m)).collect();
+    let n = candidates.len();
+    (0..n)
+        .filter(|&i| !futures[i].is_empty())
+        .map(|i| {
+            let others: Vec<f32> = (0..n)
+                .filter(|&j| j != i && futures[j].len() == futures[i].len())
+                .map(|j| super::features::distance2(&futures[i], &futures[j]))
+                .collect();
+            let spread = others.iter().sum::<f32>() / others.len().max(1) as f32;
+            (candidates[i].0 + weight * spread, i)
+        })
+        .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)))
+        .map(|(_, i)| candidates[i].1)
 }
 
 #[cfg(test)]
@@ -776,6 +839,20 @@ mod tests {
                     .nearest("k", &q, exclude)
                     .map(|m| (m.clip as u32, m.frame as u32));
                 assert_eq!(got, full(&q, exclude), "query {k}");
+                // The three nearest of three different clips, as a full scan ranks them.
+                let mut per_clip: Vec<(f32, usize)> = Vec::new();
+                for r in (0..kind.rows.len()).filter(|&r| !exclude(kind.rows[r].0 as usize)) {
+                    let row = &kind.features[r * w..(r + 1) * w];
+                    let d = distance2_within(row, &q, f32::INFINITY).unwrap();
+                    match per_clip.iter_mut().find(|(_, br)| kind.rows[*br].0 == kind.rows[r].0) {
+                        Some(e) if d < e.0 => *e = (d, r),
+                        Some(_) => {}
+                        None => per_clip.push((d, r)),
+                    }
+                }
+                per_clip.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                per_clip.truncate(3);
+                assert_eq!(kind.nearest_k(&q, 3, exclude), per_clip, "query {k}, three");
                 ties += usize::from(k % 7 == 0 && got.is_some_and(|(c, _)| c == 0));
                 far += usize::from(k % 3 == 0);
             }
@@ -785,51 +862,3 @@ mod tests {
     }
 }
 
-/// Seconds after a match at which [`consensus`] compares what the candidates do next.
-pub const CONSENSUS_S: [f32; 2] = [0.5, 1.0];
-
-/// Where candidate `m`'s capture puts the feature joints (relative to its root) [`CONSENSUS_S`]
-/// after its frame (its last frame, when it ends first), in its heading frame at the match:
-/// the character's root-relative pose then, if that capture is what it does next.
-fn ahead_of(index: &Index, m: Match) -> Vec<f32> {
-    let (clip, rig) = (&index.clips[m.clip].clip, &index.rigs[m.clip]);
-    let Some((_, h)) = super::features::pose_features_heading(rig, clip, m.frame) else {
-        return Vec::new();
-    };
-    let mut out = Vec::with_capacity(CONSENSUS_S.len() * 3 * rig.feature_joints.len());
-    for t in CONSENSUS_S {
-        let g = (m.frame + (t / clip.frame_time).round() as usize).min(clip.frames() - 1);
-        let Some((x, hg)) = super::features::pose_features_heading(rig, clip, g) else {
-            return Vec::new();
-        };
-        // Each feature joint's position (after the root's velocity, before its own velocity).
-        for k in 0..rig.feature_joints.len() {
-            let p = Vec3::from_slice(&x[3 + 6 * k..6 + 6 * k]);
-            out.extend(h.to_local_dir(hg.to_world_dir(p)).to_array());
-        }
-    }
-    out
-}
-
-/// Of `candidates` (squared feature distance, match; nearest first, [`Library::match_frame_k`]),
-/// the one whose match and whose future agree best with the others: the least of its distance
-/// plus `weight` times its future's mean squared distance from the others' ([`ahead_of`]).
-/// Which of several captures that match the present the character's next second follows, the
-/// present cannot tell; the one most like the rest is the least wrong on average (a minimum-risk
-/// choice), and it is still one capture, not a mean of several. `None` for no candidate.
-pub fn consensus(index: &Index, candidates: &[(f32, Match)], weight: f32) -> Option<Match> {
-    let futures: Vec<Vec<f32>> = candidates.iter().map(|&(_, m)| ahead_of(index, m)).collect();
-    let n = candidates.len();
-    (0..n)
-        .filter(|&i| !futures[i].is_empty())
-        .map(|i| {
-            let others: Vec<f32> = (0..n)
-                .filter(|&j| j != i && futures[j].len() == futures[i].len())
-                .map(|j| super::features::distance2(&futures[i], &futures[j]))
-                .collect();
-            let spread = others.iter().sum::<f32>() / others.len().max(1) as f32;
-            (candidates[i].0 + weight * spread, i)
-        })
-        .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)))
-        .map(|(_, i)| candidates[i].1)
-}
