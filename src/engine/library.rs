@@ -570,27 +570,30 @@ impl Kind {
                 )
             })
             .collect();
+        // Nearest first, box by box and block by block: the bound tightens soonest, and once a
+        // box's least possible distance is above it, so is every later box's.
+        let mut order: Vec<usize> = (0..supers.len()).collect();
+        order.sort_unstable_by(|&a, &b| supers[a].total_cmp(&supers[b]).then(a.cmp(&b)));
         let mut best: Vec<(f32, usize)> = Vec::with_capacity(n + 1);
-        let mut seeded = None;
-        if let Some(s) = (0..supers.len()).min_by(|&a, &b| supers[a].total_cmp(&supers[b])) {
-            let (first, end) = k.supers[s];
-            if let Some((_, b)) = (first as usize..end as usize)
-                .filter(|&b| allowed(b))
-                .map(|b| (block_bound(b), b))
-                .min_by(|a, b| a.0.total_cmp(&b.0))
-            {
-                scan(b, &mut best);
-                seeded = Some(b);
-            }
-        }
-        for (s, bound) in supers.iter().enumerate() {
-            if *bound > worst(&best) {
-                continue;
+        let mut blocks: Vec<(f32, usize)> = Vec::with_capacity(SUPER);
+        for s in order {
+            if supers[s] > worst(&best) {
+                break;
             }
             let (first, end) = k.supers[s];
-            for b in first as usize..end as usize {
+            blocks.clear();
+            blocks.extend(
+                (first as usize..end as usize)
+                    .filter(|&b| allowed(b))
+                    .map(|b| (block_bound(b), b)),
+            );
+            blocks.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            for &(bound, b) in &blocks {
+                if bound > worst(&best) {
+                    break;
+                }
                 let clip = k.rows[k.blocks[b].0 as usize].0;
-                if Some(b) != seeded && block_bound(b) <= bound_for(&best, clip) && allowed(b) {
+                if bound <= bound_for(&best, clip) {
                     scan(b, &mut best);
                 }
             }
