@@ -14,15 +14,15 @@
 //! [`FUTURE_S`] seconds follow; a future longer than its capture goes on from the match of the
 //! capture's last frame. A query compares one skeleton kind's rows ([`features`]: 40-odd floats
 //! each; about 8,000 rows for the sample database's LAFAN1 kind) box by box: runs of `BLOCK`
-//! consecutive rows of a clip under a bounding box, runs of `SUPER` boxes under another; the
-//! nearest block of the nearest box first, then every box and block that could hold a nearer
-//! row (the bounding-box search of game motion matching).
+//! consecutive rows of a clip under a bounding box, runs of `SUPER` boxes under another; boxes
+//! and blocks nearest first, until the next one's least possible distance is beyond the best row
+//! found (the bounding-box search of game motion matching).
 //!
 //! Several captures often match the present about as well and part ways within a second. The
 //! match is chosen among the nearest rows of [`super::PredictConfig::library_consensus`]
 //! different captures: the one whose next second agrees best with the others' ([`consensus`]),
 //! a minimum-risk choice that is still one capture (held out: ours 9.18 → 8.94 cm MPJPE, at
-//! 11 % more instructions a push for the wider search).
+//! 9 % more instructions a push for the wider search).
 //!
 //! A client that plans its character's path (`Perturb.intended_path`, a game's locomotion
 //! controller) is matched as games match a controller's trajectory: each row is kept a second
@@ -419,10 +419,8 @@ impl Library {
         plan: Option<Plan>,
         exclude: &(dyn Fn(usize) -> bool + Sync),
     ) -> Option<Match> {
-        match plan {
-            Some(plan) => self.nearest_planned(topology, &plan.features(rig, clip, f), exclude),
-            None => self.nearest(topology, &features(rig, clip, f), exclude),
-        }
+        let near = self.match_frame_k(topology, rig, clip, f, plan, 1, exclude);
+        near.first().map(|&(_, m)| m)
     }
 
     /// [`Library::match_frame`]'s `n` nearest rows of `n` different clips: (squared distance,
@@ -558,9 +556,7 @@ impl Kind {
                 best.truncate(n);
             }
         };
-        // Every second-level box's least possible distance. The nearest block of the nearest
-        // box is compared first; then a box (or block) whose bound is above the `n`-th best row
-        // so far holds no nearer row.
+        // Every second-level box's least possible distance.
         let supers: Vec<f32> = (0..k.supers.len())
             .map(|s| {
                 box_distance2(
