@@ -3,7 +3,9 @@
 //! cycle, so there is no cycle to repeat), what the nearest other capture did next is nearer the
 //! held-out clip's own next 1.5 s than constant velocities are, for walks and for runs, and the
 //! held-out clip is never the match. Given the path the held-out clip's root takes (a client's
-//! intended path), the match goes that way, and predicts its pose better too.
+//! intended path), the match goes that way, and predicts its pose better too. Of the nearest
+//! rows of three other captures, the one whose next second agrees best with the others'
+//! predicts the held-out clip better than the nearest row alone.
 
 use std::sync::Arc;
 
@@ -299,4 +301,110 @@ fn a_planned_path_is_matched_with_a_capture_that_goes_that_way() {
         // ... and a capture that goes that way moves more like the held-out clip.
         assert!(m1 < m0, "{name}: MPJPE {m1} cm planned against {m0} cm");
     }
+}
+
+#[test]
+fn the_capture_the_nearest_three_agree_on_predicts_a_held_out_walk_or_run_better() {
+    let index = library_index();
+    let (history, window) = (0.6, 1.5);
+    let cfg = predict::PredictConfig::default();
+    assert_eq!(cfg.library_consensus, 3, "the default this test measures");
+    // (nearest row, consensus) MPJPE sums and counts: CMU walks, LAFAN1 walks, LAFAN1 runs;
+    // and how often the two differ.
+    let mut sums = [[0.0f32; 2]; 3];
+    let mut counts = [0usize; 3];
+    let mut changed = 0;
+    for_each_push(
+        &index,
+        (history, window),
+        |_| true,
+        |push| {
+            let HeldOut {
+                clip: c,
+                rec,
+                rig,
+                joints,
+                hist,
+                last,
+                truth,
+                ..
+            } = push;
+            let n = truth.frames();
+            let family = match (rec.name.starts_with("cmu/"), rec.motion) {
+                (true, _) => 0,
+                (false, MotionType::Walk) => 1,
+                _ => 2,
+            };
+            let held_out = |i: usize| i == c;
+            let near = index.library.match_frame_k(
+                &rec.topology,
+                rig,
+                &hist,
+                last,
+                None,
+                cfg.library_consensus,
+                &held_out,
+            );
+            assert_eq!(near.len(), 3, "three captures other than the held-out one");
+            assert!(
+                near.iter().all(|(_, m)| m.clip != c),
+                "the held-out clip was matched"
+            );
+            let clips: std::collections::BTreeSet<usize> =
+                near.iter().map(|(_, m)| m.clip).collect();
+            assert_eq!(clips.len(), 3, "three different captures");
+            assert!(near.windows(2).all(|w| w[0].0 <= w[1].0), "nearest first");
+            let nearest = index
+                .library
+                .match_frame(&rec.topology, rig, &hist, last, None, &held_out)
+                .expect("a match");
+            assert_eq!(nearest, near[0].1, "the first of three is the nearest");
+            let agreed = library::consensus(&index, &near, cfg.library_consensus_weight)
+                .expect("a consensus");
+            changed += usize::from(agreed != nearest);
+            for (k, m) in [nearest, agreed].into_iter().enumerate() {
+                let guess = library::continue_onto(
+                    &index,
+                    hist.clone(),
+                    last,
+                    n,
+                    rig,
+                    &rec.topology,
+                    m,
+                    &held_out,
+                    None,
+                    0.12,
+                )
+                .slice(last, last + n);
+                sums[family][k] += metrics::mpjpe_cm(&guess, &truth, joints);
+            }
+            counts[family] += 1;
+        },
+    );
+    let total: usize = counts.iter().sum();
+    let [before, after] = [0, 1].map(|k| sums.iter().map(|s| s[k]).sum::<f32>() / total as f32);
+    for (family, name) in ["CMU walks", "LAFAN1 walks", "LAFAN1 runs"]
+        .iter()
+        .enumerate()
+    {
+        let n = counts[family] as f32;
+        eprintln!(
+            "{name}: {} pushes, MPJPE over {window} s: nearest {:.2} cm, agreed {:.2} cm",
+            counts[family],
+            sums[family][0] / n,
+            sums[family][1] / n
+        );
+    }
+    eprintln!("all: {total} pushes, {changed} changed, {before:.2} -> {after:.2} cm");
+    // Measured on this set: 105 of 235 changed; CMU walks 3.12 -> 2.96, LAFAN1 walks 8.05 ->
+    // 7.52 cm, but LAFAN1 runs 13.15 -> 13.47 cm (five run takes: a run's three nearest other
+    // takes are few and far); all 9.54 -> 9.40 cm.
+    assert!(
+        changed * 5 >= total,
+        "the agreement chose another capture {changed} of {total} times"
+    );
+    assert!(
+        after < before,
+        "MPJPE {after} cm agreed against {before} cm nearest"
+    );
 }
