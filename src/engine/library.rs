@@ -462,7 +462,9 @@ impl Library {
 impl Kind {
     /// The row nearest `q`, over clips `exclude` lets through.
     fn nearest(&self, q: &[f32], exclude: &(dyn Fn(usize) -> bool + Sync)) -> Option<Match> {
-        self.nearest_k(q, 1, exclude).first().map(|&(_, r)| self.row(r))
+        self.nearest_k(q, 1, exclude)
+            .first()
+            .map(|&(_, r)| self.row(r))
     }
 
     /// Row `r` as a match.
@@ -713,7 +715,10 @@ fn ahead_of(index: &Index, m: Match) -> Vec<f32> {
 /// present cannot tell; the one most like the rest is the least wrong on average (a minimum-risk
 /// choice), and it is still one capture, not a mean of several. `None` for no candidate.
 pub fn consensus(index: &Index, candidates: &[(f32, Match)], weight: f32) -> Option<Match> {
-    let futures: Vec<Vec<f32>> = candidates.iter().map(|&(_, m)| ahead_of(index, m)).collect();
+    let futures: Vec<Vec<f32>> = candidates
+        .iter()
+        .map(|&(_, m)| ahead_of(index, m))
+        .collect();
     let n = candidates.len();
     (0..n)
         .filter(|&i| !futures[i].is_empty())
@@ -843,7 +848,10 @@ mod tests {
                 for r in (0..kind.rows.len()).filter(|&r| !exclude(kind.rows[r].0 as usize)) {
                     let row = &kind.features[r * w..(r + 1) * w];
                     let d = distance2_within(row, &q, f32::INFINITY).unwrap();
-                    match per_clip.iter_mut().find(|(_, br)| kind.rows[*br].0 == kind.rows[r].0) {
+                    match per_clip
+                        .iter_mut()
+                        .find(|(_, br)| kind.rows[*br].0 == kind.rows[r].0)
+                    {
                         Some(e) if d < e.0 => *e = (d, r),
                         Some(_) => {}
                         None => per_clip.push((d, r)),
@@ -860,4 +868,3 @@ mod tests {
         assert_eq!(lib.nearest("other", &vec![0.0; w], &|_| false), None);
     }
 }
-
