@@ -256,10 +256,11 @@ fn extend(
                 );
                 super::library::consensus(lib.index, &near, cfg.library_consensus_weight)
             }
-            (plan, _) => lib
-                .index
-                .library
-                .match_frame(lib.topology, rig, &motion, last, plan, lib.exclude),
+            (plan, _) => {
+                lib.index
+                    .library
+                    .match_frame(lib.topology, rig, &motion, last, plan, lib.exclude)
+            }
         }
     {
         let future = super::library::continue_onto(
