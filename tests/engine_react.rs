@@ -557,3 +557,66 @@ fn the_balance_term_retrieves_the_reaction_to_a_push_of_the_same_size() {
     // Without it the two tie, and the first event wins both.
     assert_eq!((retrieved(0.0, 15.0), retrieved(0.0, 27.0)), (1, 1));
 }
+
+/// What the server does under load (`limits.brownout_in_flight`): a push asked for the nearest
+/// capture alone (`Options::library_consensus`) is answered exactly as by an engine configured
+/// that way, and the default (the capture three agree on) answers some pushes otherwise.
+#[test]
+fn the_cheaper_match_under_load_is_the_nearest_capture_alone() {
+    let (with_events, topology) = engine();
+    // The three walks with events, and five more without: the motion library's captures.
+    let mut clips: Vec<ClipRecord> = with_events.index.load().clips.to_vec();
+    let events = with_events.index.load().events.to_vec();
+    for (k, n) in [
+        "cmu/walk/07_03.bvh",
+        "cmu/walk/07_06.bvh",
+        "cmu/walk/08_02.bvh",
+        "cmu/walk/08_03.bvh",
+        "cmu/walk/12_01.bvh",
+    ]
+    .iter()
+    .enumerate()
+    {
+        clips.push(walk_record(10 + k as i64, n, load(n)));
+    }
+    let query = load("cmu/walk/02_01.bvh");
+    let handle = Arc::new(IndexHandle::new(Index::build(clips, events)));
+    let default = Engine::new(handle.clone(), EngineConfig::default());
+    assert_eq!(default.config.predict.library_consensus, 3);
+    let mut config = EngineConfig::default();
+    config.predict.library_consensus = 1;
+    let nearest = Engine::new(handle, config);
+    let cheap = recoil::engine::react::Options {
+        library_consensus: Some(1),
+        ..Default::default()
+    };
+    let push = back_push(Vec3::new(0.0, 0.0, -200.0));
+    let dt = query.frame_time;
+    let history = (0.6 / dt) as usize;
+    let mut differ = 0;
+    let ends: Vec<usize> = (history..query.frames() - 1)
+        .step_by((0.3 / dt) as usize)
+        .collect();
+    for &end in &ends {
+        let mut s = default.session(&topology, 70.0, 1.78).unwrap();
+        stream(&mut s, &query, end - history..=end);
+        let asked = recoil::engine::react::react(&default, &s, &push, &cheap).unwrap();
+        let configured = nearest.react(&s, &push).unwrap();
+        assert_eq!(
+            asked.continuation, configured.continuation,
+            "push at frame {end}"
+        );
+        assert_eq!(asked.predicted, configured.predicted, "push at frame {end}");
+        let agreed = default.react(&s, &push).unwrap();
+        differ += usize::from(agreed.continuation != configured.continuation);
+    }
+    eprintln!(
+        "{differ} of {} pushes matched another capture by default",
+        ends.len()
+    );
+    assert!(
+        differ > 0,
+        "the default matched the nearest capture on all {} pushes",
+        ends.len()
+    );
+}

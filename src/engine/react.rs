@@ -53,6 +53,10 @@ pub struct Options<'a> {
     pub motion: Option<MotionType>,
     /// Use this blend method instead of the configured one.
     pub blend: Option<BlendMethod>,
+    /// Choose the library's match among this many captures instead of
+    /// [`super::PredictConfig::library_consensus`] (the server takes 1 under load:
+    /// `limits.brownout_in_flight`).
+    pub library_consensus: Option<usize>,
 }
 
 /// The character's motion around the push: history from frame `start` up to frame `p`,
@@ -98,6 +102,7 @@ pub(crate) fn current_motion<'a>(
     index: &'a Index,
     exclude_clip: &(dyn Fn(usize) -> bool + Sync),
     plan: &[nominal::PathPoint],
+    consensus: usize,
 ) -> Result<Current<'a>, EngineError> {
     // What the prediction and the continuation read after the push (frames beyond are never
     // read, so none is made).
@@ -176,6 +181,7 @@ pub(crate) fn current_motion<'a>(
             from: p,
             now: hist.root_translation[p],
         }),
+        consensus,
     };
     let (motion, p, future) = extend(hist, p, horizon, engine, &session.rig, Some(library));
     Ok(Current {
@@ -197,6 +203,8 @@ struct LibrarySearch<'a> {
     topology: &'a str,
     exclude: &'a (dyn Fn(usize) -> bool + Sync),
     plan: Option<super::library::Plan<'a>>,
+    /// Captures the match is chosen among ([`super::PredictConfig::library_consensus`]).
+    consensus: usize,
 }
 
 /// `motion` with at least `horizon` seconds after frame `p`: a stored clip's own future, else
@@ -243,7 +251,7 @@ fn extend(
         );
     }
     if let Some(lib) = library.filter(|_| cfg.library_nominal)
-        && let Some(m) = match (lib.plan, cfg.library_consensus) {
+        && let Some(m) = match (lib.plan, lib.consensus) {
             (None, n) if n > 1 => {
                 let near = lib.index.library.match_frame_k(
                     lib.topology,
@@ -375,6 +383,8 @@ pub fn react(
         &index,
         opts.exclude_clip.unwrap_or(&no_clip_excluded),
         &push.intended_path,
+        opts.library_consensus
+            .unwrap_or(engine.config.predict.library_consensus),
     )?;
     // The client's own plan for its character replaces the guessed future's path (a played
     // clip's future is the capture's, known already).

@@ -72,6 +72,10 @@ pub struct ServerSection {
     pub max_connection_age_grace: f64,
 }
 
+fn default_brownout_in_flight() -> usize {
+    16
+}
+
 /// Per-server and per-session limits.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -87,6 +91,11 @@ pub struct Limits {
     /// Threads that compute reactions (0 = one per core); pushes beyond them wait in their
     /// sessions' queues, bounded by `max_pushes_in_flight`.
     pub engine_threads: usize,
+    /// Pushes in flight (this one counted) above which a push's guessed future is matched to
+    /// the nearest capture alone (`engine.predict.library_consensus` taken as 1): cheaper under
+    /// load, a little less accurate. 0: never.
+    #[serde(default = "default_brownout_in_flight")]
+    pub brownout_in_flight: usize,
     /// Milliseconds a shed client is told to wait before it retries (`grpc-retry-pushback-ms`).
     pub shed_retry_ms: u64,
     /// Replies a session queues for a client that is not reading before it is cut.

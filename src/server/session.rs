@@ -678,9 +678,19 @@ impl Driver {
         let (event_id, received, pert, permit) = self.queued.pop_front()?;
         let engine = self.snap.engine.clone();
         let session = self.session.clone();
+        // Under load the guessed future is matched to the nearest capture alone.
+        let brownout = self.shared.limits.brownout_in_flight;
+        let cheap = brownout > 0 && self.shared.pushes.in_flight() > brownout;
+        if cheap {
+            metrics::counter!("recoil_pushes_brownout_total").increment(1);
+        }
         let handle = self.shared.engine_pool.run(move || {
             let s = session.lock().expect("session lock");
-            engine.react(&s, &pert)
+            let opts = crate::engine::react::Options {
+                library_consensus: cheap.then_some(1),
+                ..Default::default()
+            };
+            crate::engine::react::react(&engine, &s, &pert, &opts)
         });
         Some(Job {
             event_id,

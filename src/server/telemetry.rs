@@ -65,6 +65,11 @@ fn describe() {
         "Pushes shed because limits.max_pushes_in_flight were in flight"
     );
     metrics::describe_counter!(
+        "recoil_pushes_brownout_total",
+        "Pushes answered with the nearest capture's future alone because more than \
+         limits.brownout_in_flight were in flight"
+    );
+    metrics::describe_counter!(
         "recoil_clients_cut_total",
         "Sessions cut because their client stopped reading (limits.send_queue full)"
     );
