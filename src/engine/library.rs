@@ -710,7 +710,7 @@ fn ahead_of(index: &Index, m: Match) -> Vec<f32> {
 
 /// Of `candidates` (squared feature distance, match; nearest first, [`Library::match_frame_k`]),
 /// the one whose match and whose future agree best with the others: the least of its distance
-/// plus `weight` times its future's mean squared distance from the others' ([`ahead_of`]).
+/// plus `weight` times its future's mean squared distance from the others' (`ahead_of`).
 /// Which of several captures that match the present the character's next second follows, the
 /// present cannot tell; the one most like the rest is the least wrong on average (a minimum-risk
 /// choice), and it is still one capture, not a mean of several. `None` for no candidate.
