@@ -90,6 +90,37 @@ struct HeldOut<'a> {
     truth: Clip,
 }
 
+impl HeldOut<'_> {
+    /// 0 for a CMU walk, 1 for a LAFAN1 walk, 2 for a LAFAN1 run.
+    fn family(&self) -> usize {
+        match (self.rec.name.starts_with("cmu/"), self.rec.motion) {
+            (true, _) => 0,
+            (false, MotionType::Walk) => 1,
+            _ => 2,
+        }
+    }
+
+    /// The guessed future over the push's window: what match `m` did next
+    /// ([`library::continue_onto`], the held-out clip excluded), with `plan` matched to.
+    fn guess(&self, index: &Index, m: library::Match, plan: Option<library::Plan>) -> Clip {
+        let (last, n) = (self.last, self.truth.frames());
+        let held_out = |i: usize| i == self.clip;
+        library::continue_onto(
+            index,
+            self.hist.clone(),
+            last,
+            n,
+            self.rig,
+            &self.rec.topology,
+            m,
+            &held_out,
+            plan,
+            0.12,
+        )
+        .slice(last, last + n)
+    }
+}
+
 /// Calls `f` for a push every 0.4 s from `history` s into each clip of `index` that `wanted`
 /// lets through, 40 at most a clip, while `window` s of the clip follow.
 fn for_each_push(
@@ -154,40 +185,23 @@ fn the_nearest_other_capture_predicts_a_held_out_walk_or_run() {
                 rec,
                 rig,
                 joints,
-                hist,
+                ref hist,
                 last,
-                truth,
+                ref truth,
                 ..
             } = push;
             let n = truth.frames();
-            let family = match (rec.name.starts_with("cmu/"), rec.motion) {
-                (true, _) => 0,
-                (false, MotionType::Walk) => 1,
-                _ => 2,
-            };
-            let q = library::features(rig, &hist, last);
+            let family = push.family();
+            let q = library::features(rig, hist, last);
             let m = index
                 .library
                 .nearest(&rec.topology, &q, &|i| i == c)
                 .expect("a match in the other clips");
             assert_ne!(m.clip, c, "the held-out clip was matched");
-            let held_out = |i: usize| i == c;
-            let matched = library::continue_onto(
-                &index,
-                hist.clone(),
-                last,
-                n,
-                rig,
-                &rec.topology,
-                m,
-                &held_out,
-                None,
-                0.12,
-            )
-            .slice(last, last + n);
-            let constant = predict::extrapolate(&hist, n, 0.3).slice(last, last + n);
-            sums[family][0] += metrics::mpjpe_cm(&matched, &truth, joints);
-            sums[family][1] += metrics::mpjpe_cm(&constant, &truth, joints);
+            let matched = push.guess(&index, m, None);
+            let constant = predict::extrapolate(hist, n, 0.3).slice(last, last + n);
+            sums[family][0] += metrics::mpjpe_cm(&matched, truth, joints);
+            sums[family][1] += metrics::mpjpe_cm(&constant, truth, joints);
             counts[family] += 1;
         },
     );
@@ -233,11 +247,11 @@ fn a_planned_path_is_matched_with_a_capture_that_goes_that_way() {
             rec,
             rig,
             joints,
-            hist,
+            ref hist,
             last,
-            truth,
+            ref truth,
         } = push;
-        let (clip, n) = (&rec.clip, truth.frames());
+        let clip = &rec.clip;
         let dt = clip.frame_time;
         let family = usize::from(rec.motion == MotionType::Run);
         let held_out = |i: usize| i == c;
@@ -260,24 +274,12 @@ fn a_planned_path_is_matched_with_a_capture_that_goes_that_way() {
         for (k, plan) in [None, Some(plan)].into_iter().enumerate() {
             let m = index
                 .library
-                .match_frame(&rec.topology, rig, &hist, last, plan, &held_out)
+                .match_frame(&rec.topology, rig, hist, last, plan, &held_out)
                 .expect("a match in the other clips");
             assert_ne!(m.clip, c, "the held-out clip was matched");
-            let guess = library::continue_onto(
-                &index,
-                hist.clone(),
-                last,
-                n,
-                rig,
-                &rec.topology,
-                m,
-                &held_out,
-                plan,
-                0.12,
-            )
-            .slice(last, last + n);
-            root[family][k] += metrics::root_error_cm(&guess, &truth);
-            pose[family][k] += metrics::mpjpe_cm(&guess, &truth, joints);
+            let guess = push.guess(&index, m, plan);
+            root[family][k] += metrics::root_error_cm(&guess, truth);
+            pose[family][k] += metrics::mpjpe_cm(&guess, truth, joints);
         }
         counts[family] += 1;
     });
@@ -324,22 +326,17 @@ fn the_capture_the_nearest_three_agree_on_predicts_a_held_out_walk_or_run_better
                 rec,
                 rig,
                 joints,
-                hist,
+                ref hist,
                 last,
-                truth,
+                ref truth,
                 ..
             } = push;
-            let n = truth.frames();
-            let family = match (rec.name.starts_with("cmu/"), rec.motion) {
-                (true, _) => 0,
-                (false, MotionType::Walk) => 1,
-                _ => 2,
-            };
+            let family = push.family();
             let held_out = |i: usize| i == c;
             let near = index.library.match_frame_k(
                 &rec.topology,
                 rig,
-                &hist,
+                hist,
                 last,
                 None,
                 cfg.library_consensus,
@@ -356,27 +353,15 @@ fn the_capture_the_nearest_three_agree_on_predicts_a_held_out_walk_or_run_better
             assert!(near.windows(2).all(|w| w[0].0 <= w[1].0), "nearest first");
             let nearest = index
                 .library
-                .match_frame(&rec.topology, rig, &hist, last, None, &held_out)
+                .match_frame(&rec.topology, rig, hist, last, None, &held_out)
                 .expect("a match");
             assert_eq!(nearest, near[0].1, "the first of three is the nearest");
             let agreed = library::consensus(&index, &near, cfg.library_consensus_weight)
                 .expect("a consensus");
             changed += usize::from(agreed != nearest);
             for (k, m) in [nearest, agreed].into_iter().enumerate() {
-                let guess = library::continue_onto(
-                    &index,
-                    hist.clone(),
-                    last,
-                    n,
-                    rig,
-                    &rec.topology,
-                    m,
-                    &held_out,
-                    None,
-                    0.12,
-                )
-                .slice(last, last + n);
-                sums[family][k] += metrics::mpjpe_cm(&guess, &truth, joints);
+                let guess = push.guess(&index, m, None);
+                sums[family][k] += metrics::mpjpe_cm(&guess, truth, joints);
             }
             counts[family] += 1;
         },

@@ -447,16 +447,6 @@ impl Library {
                 .collect()
         })
     }
-
-    /// [`Library::nearest`] for [`planned_features`].
-    pub fn nearest_planned(
-        &self,
-        topology: &str,
-        q: &[f32],
-        exclude: &(dyn Fn(usize) -> bool + Sync),
-    ) -> Option<Match> {
-        self.planned.get(topology)?.nearest(q, exclude)
-    }
 }
 
 impl Kind {

@@ -95,14 +95,15 @@ pub(crate) enum Future {
 }
 
 /// `plan`: the client's intended path, which a streamed character's guessed future is matched
-/// to ([`super::library::planned_features`]).
+/// to ([`super::library::planned_features`]); `consensus`: the captures its library match is
+/// chosen among (`None`: [`super::PredictConfig::library_consensus`]).
 pub(crate) fn current_motion<'a>(
     engine: &Engine,
     session: &Session,
     index: &'a Index,
     exclude_clip: &(dyn Fn(usize) -> bool + Sync),
     plan: &[nominal::PathPoint],
-    consensus: usize,
+    consensus: Option<usize>,
 ) -> Result<Current<'a>, EngineError> {
     // What the prediction and the continuation read after the push (frames beyond are never
     // read, so none is made).
@@ -181,7 +182,7 @@ pub(crate) fn current_motion<'a>(
             from: p,
             now: hist.root_translation[p],
         }),
-        consensus,
+        consensus: consensus.unwrap_or(engine.config.predict.library_consensus),
     };
     let (motion, p, future) = extend(hist, p, horizon, engine, &session.rig, Some(library));
     Ok(Current {
@@ -383,8 +384,7 @@ pub fn react(
         &index,
         opts.exclude_clip.unwrap_or(&no_clip_excluded),
         &push.intended_path,
-        opts.library_consensus
-            .unwrap_or(engine.config.predict.library_consensus),
+        opts.library_consensus,
     )?;
     // The client's own plan for its character replaces the guessed future's path (a played
     // clip's future is the capture's, known already).

@@ -546,15 +546,8 @@ fn run_method(
         }
         Method::PoseNearest => {
             let t = Instant::now();
-            let cur = react::current_motion(
-                engine,
-                session,
-                index,
-                exclude_clip,
-                &[],
-                engine.config.predict.library_consensus,
-            )
-            .ok()?;
+            let cur =
+                react::current_motion(engine, session, index, exclude_clip, &[], None).ok()?;
             let e = pose_nearest(index, session, &cur, exclude)?;
             let pred = dummy_prediction(&cur);
             let replace = with(PredictionModel::Chain, RetrievalConfig::PAPER);
@@ -680,15 +673,7 @@ fn no_reaction(
     query_clip: usize,
     exclude_clip: &(dyn Fn(usize) -> bool + Sync),
 ) -> Option<Clip> {
-    let cur = react::current_motion(
-        engine,
-        session,
-        index,
-        exclude_clip,
-        &[],
-        engine.config.predict.library_consensus,
-    )
-    .ok()?;
+    let cur = react::current_motion(engine, session, index, exclude_clip, &[], None).ok()?;
     let hist = &cur.motion.slice(cur.start, cur.p + 1);
     let mut simulated = vec![false; index.clips.len()];
     for e in index.events.iter().filter(|e| e.labelled) {
