@@ -85,6 +85,11 @@ struct Kind {
     axes: Vec<f32>,
     projected: Vec<f32>,
     radius: f32,
+    /// Every row's [`ahead_of`] (`ahead_width` floats a row; empty for planned rows, which
+    /// [`consensus`] does not compare), so a choice among candidates reads them instead of posing
+    /// each candidate's capture again.
+    ahead: Vec<f32>,
+    ahead_width: usize,
 }
 
 /// Lanes of the distance sums: eight partial sums, so the compiler can keep them in one SIMD
@@ -378,6 +383,19 @@ impl Library {
         for k in kinds.values_mut().chain(planned.values_mut()) {
             k.bound();
         }
+        for k in kinds.values_mut() {
+            let ahead: Vec<Vec<f32>> = k
+                .rows
+                .par_iter()
+                .map(|&(c, f)| ahead_in(&clips[c as usize].clip, &rigs[c as usize], f as usize))
+                .collect();
+            k.ahead_width = ahead.first().map_or(0, Vec::len);
+            if ahead.iter().all(|a| a.len() == k.ahead_width) {
+                k.ahead = ahead.concat();
+            } else {
+                k.ahead_width = 0;
+            }
+        }
         Self { kinds, planned }
     }
 
@@ -392,7 +410,13 @@ impl Library {
             .values()
             .chain(self.planned.values())
             .map(|k| {
-                (k.features.len() + k.lo.len() + k.hi.len() + k.projected.len() + k.axes.len()) * 4
+                (k.features.len()
+                    + k.lo.len()
+                    + k.hi.len()
+                    + k.projected.len()
+                    + k.axes.len()
+                    + k.ahead.len())
+                    * 4
                     + k.rows.len() * 8
             })
             .sum()
@@ -455,6 +479,19 @@ impl Kind {
         self.nearest_k(q, 1, exclude)
             .first()
             .map(|&(_, r)| self.row(r))
+    }
+
+    /// The stored [`ahead_of`] of match `m`, when `m` is one of this kind's rows (rows are in
+    /// order of clip and frame).
+    fn ahead_of(&self, m: Match) -> Option<&[f32]> {
+        if self.ahead_width == 0 {
+            return None;
+        }
+        let r = self
+            .rows
+            .binary_search(&(m.clip as u32, m.frame as u32))
+            .ok()?;
+        Some(&self.ahead[r * self.ahead_width..(r + 1) * self.ahead_width])
     }
 
     /// Row `r` as a match.
@@ -679,13 +716,25 @@ pub const CONSENSUS_S: [f32; 2] = [0.5, 1.0];
 /// after its frame (its last frame, when it ends first), in its heading frame at the match:
 /// the character's root-relative pose then, if that capture is what it does next.
 fn ahead_of(index: &Index, m: Match) -> Vec<f32> {
-    let (clip, rig) = (&index.clips[m.clip].clip, &index.rigs[m.clip]);
-    let Some((_, h)) = super::features::pose_features_heading(rig, clip, m.frame) else {
+    let stored = index
+        .library
+        .kinds
+        .get(&index.clips[m.clip].topology)
+        .and_then(|k| k.ahead_of(m));
+    match stored {
+        Some(a) => a.to_vec(),
+        None => ahead_in(&index.clips[m.clip].clip, &index.rigs[m.clip], m.frame),
+    }
+}
+
+/// [`ahead_of`] frame `f` of `clip` (rig `rig`), computed.
+fn ahead_in(clip: &Clip, rig: &Rig, f: usize) -> Vec<f32> {
+    let Some((_, h)) = super::features::pose_features_heading(rig, clip, f) else {
         return Vec::new();
     };
     let mut out = Vec::with_capacity(CONSENSUS_S.len() * 3 * rig.feature_joints.len());
     for t in CONSENSUS_S {
-        let g = (m.frame + (t / clip.frame_time).round() as usize).min(clip.frames() - 1);
+        let g = (f + (t / clip.frame_time).round() as usize).min(clip.frames() - 1);
         let Some((x, hg)) = super::features::pose_features_heading(rig, clip, g) else {
             return Vec::new();
         };
@@ -763,6 +812,35 @@ mod tests {
             gave_up > 100 && kept > 1000,
             "{gave_up} given up, {kept} kept"
         );
+    }
+
+    #[test]
+    fn a_rows_stored_future_is_found_by_its_clip_and_frame() {
+        // Three clips sampled every third frame, each row's stored future its own row number.
+        let mut kind = Kind {
+            ahead_width: 2,
+            ..Kind::default()
+        };
+        for clip in [0u32, 2, 5] {
+            for f in (4..60u32).step_by(3) {
+                let r = kind.rows.len() as f32;
+                kind.rows.push((clip, f));
+                kind.ahead.extend([r, -r]);
+            }
+        }
+        for (r, &(clip, frame)) in kind.rows.iter().enumerate() {
+            let m = Match {
+                clip: clip as usize,
+                frame: frame as usize,
+            };
+            assert_eq!(kind.ahead_of(m), Some(&[r as f32, -(r as f32)][..]));
+        }
+        // A frame between rows, a clip with no rows: computed instead.
+        for (clip, frame) in [(0, 5), (1, 4), (5, 61)] {
+            assert_eq!(kind.ahead_of(Match { clip, frame }), None);
+        }
+        kind.ahead_width = 0;
+        assert_eq!(kind.ahead_of(Match { clip: 0, frame: 4 }), None);
     }
 
     #[test]
