@@ -151,6 +151,8 @@ fn eval_on_a_small_database_writes_the_table_and_eq8_beats_random() {
     );
     let mut sums: HashMap<String, (f64, usize)> = HashMap::new();
     for o in report["outcomes"].as_array().unwrap() {
+        let heading = o["heading_deg"].as_f64().unwrap();
+        assert!((0.0..=180.0).contains(&heading), "heading {heading}°");
         let e = sums
             .entry(o["method"].as_str().unwrap().to_string())
             .or_default();

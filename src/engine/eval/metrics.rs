@@ -42,6 +42,27 @@ pub fn root_error_cm(a: &Clip, b: &Clip) -> f32 {
     s / frames as f32 * 100.0
 }
 
+/// Mean heading difference (degrees, 0–180) of two clips of one skeleton, frame by frame
+/// ([`kinematics::frame_heading`]). [`mpjpe_cm`] compares root-relative positions in the world's
+/// axes, so a body that faces another way is off in every joint: this says how much of an error
+/// is the way the body faces.
+pub fn heading_error_deg(a: &Clip, b: &Clip) -> f32 {
+    let frames = a.frames().min(b.frames());
+    if frames == 0 {
+        return 0.0;
+    }
+    let rule = kinematics::HeadingRule::for_skeleton(&a.skeleton);
+    let s: f32 = (0..frames)
+        .map(|f| {
+            let d = kinematics::frame_heading(&rule, a, f).yaw
+                - kinematics::frame_heading(&rule, b, f).yaw;
+            let d = d.rem_euclid(std::f32::consts::TAU);
+            d.min(std::f32::consts::TAU - d)
+        })
+        .sum();
+    (s / frames as f32).to_degrees()
+}
+
 /// Angular acceleration magnitudes (rad/s²) of every joint's local rotation, per frame.
 fn angular_accelerations(clip: &Clip, joints: &[usize]) -> Vec<f32> {
     let dt = clip.frame_time;
@@ -176,6 +197,22 @@ mod tests {
             rotations,
             translations: None,
         }
+    }
+
+    #[test]
+    fn the_heading_error_is_the_turn_between_two_clips() {
+        let a = clip(10, 0.0);
+        assert!(heading_error_deg(&a, &a) < 1e-3);
+        let mut b = a.clone();
+        let turn = Quat::from_rotation_y(30f32.to_radians());
+        let j = b.joints();
+        for f in 0..b.frames() {
+            b.rotations[f * j] = turn * b.rotations[f * j];
+        }
+        let e = heading_error_deg(&a, &b);
+        assert!((e - 30.0).abs() < 0.1, "{e}");
+        // Either way round, and the short way.
+        assert!((heading_error_deg(&b, &a) - 30.0).abs() < 0.1);
     }
 
     #[test]

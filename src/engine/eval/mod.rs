@@ -144,6 +144,8 @@ pub struct Outcome {
     pub other_kind: Option<bool>,
     pub mpjpe_cm: f32,
     pub root_cm: f32,
+    /// Mean difference (degrees) of the way the body faces ([`metrics::heading_error_deg`]).
+    pub heading_deg: f32,
     /// Retrieved event has the query's exertion, strength, direction, motion type.
     pub same_labels: [bool; 4],
     pub smooth_ratio: f32,
@@ -393,6 +395,7 @@ fn evaluate_query(
             other_kind: event.map(|e| index.clips[index.events[e].clip].topology != rec.topology),
             mpjpe_cm: metrics::mpjpe_cm(&cont, &truth, &joints),
             root_cm: metrics::root_error_cm(&cont, &truth),
+            heading_deg: metrics::heading_error_deg(&cont, &truth),
             same_labels,
             smooth_ratio: metrics::peak_accel(
                 &before,

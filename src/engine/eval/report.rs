@@ -100,6 +100,70 @@ fn kind_table(s: &mut String, report: &EvalReport) {
     }
 }
 
+/// MPJPE per motion type and ground-truth outcome of the query: how far the truth is from no
+/// reaction at all, what the reaction adds when the future is known (layered on the played
+/// clip), and the streamed figures, with how far the streamed body faces from the truth.
+fn outcome_table(s: &mut String, report: &EvalReport) {
+    use crate::labels::{MotionType, Outcome as O};
+    let of: std::collections::HashMap<i64, (MotionType, O)> = report
+        .references
+        .iter()
+        .filter_map(|r| Some((r.query, (r.label, r.outcome?))))
+        .collect();
+    if of.is_empty() {
+        return;
+    }
+    let methods = [
+        Method::NoReaction,
+        Method::OursLayeredPlayhead,
+        Method::PoseNearest,
+        Method::Ours,
+        Method::OursIntendedPath,
+    ];
+    let _ = writeln!(
+        s,
+        "
+MPJPE (cm) by the query's motion type and its ground truth's outcome: no reaction, ours layered on the played clip (the future known), pose nearest neighbour, ours streamed, ours streamed with the intended path; and how far ours streamed faces from the truth (mean heading difference).
+"
+    );
+    let _ = writeln!(
+        s,
+        "| motion | outcome | queries | no reaction | ours, played clip | pose nearest | ours | ours, with path | ours heading ° |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
+    for motion in [MotionType::Walk, MotionType::Run, MotionType::Jump] {
+        for outcome in [O::Sway, O::Step, O::Stumble, O::Fall] {
+            let pick = |m: Method| -> Vec<&Outcome> {
+                report
+                    .outcomes
+                    .iter()
+                    .filter(|o| o.method == m && of.get(&o.query) == Some(&(motion, outcome)))
+                    .collect()
+            };
+            let n = pick(Method::Ours).len();
+            if n == 0 {
+                continue;
+            }
+            let cells: Vec<String> = methods
+                .iter()
+                .map(|&m| {
+                    let v: Vec<f32> = pick(m).iter().map(|o| o.mpjpe_cm).collect();
+                    format!("{:.2}", mean(&v))
+                })
+                .collect();
+            let heading: Vec<f32> = pick(Method::Ours).iter().map(|o| o.heading_deg).collect();
+            let _ = writeln!(
+                s,
+                "| {} | {} | {n} | {} | {:.1} |",
+                motion.as_str(),
+                outcome.as_str(),
+                cells.join(" | "),
+                mean(&heading)
+            );
+        }
+    }
+}
+
 /// The report as a Markdown document; `dataset` names the data the figures come from.
 pub fn to_markdown(report: &EvalReport, dataset: &str) -> String {
     let mut s = String::new();
@@ -111,11 +175,11 @@ pub fn to_markdown(report: &EvalReport, dataset: &str) -> String {
     );
     let _ = writeln!(
         s,
-        "| method | queries | MPJPE cm (mean) | MPJPE cm (median) | root cm | same joint % | same strength % | same direction % | same type % | with force % | same outcome % | smoothness (peak/p99) | foot skate cm | µs/query p50 | µs/query p99 |"
+        "| method | queries | MPJPE cm (mean) | MPJPE cm (median) | root cm | heading ° | same joint % | same strength % | same direction % | same type % | with force % | same outcome % | smoothness (peak/p99) | foot skate cm | µs/query p50 | µs/query p99 |"
     );
     let _ = writeln!(
         s,
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for (m, os) in rows(report) {
         let f = |g: fn(&Outcome) -> f32| os.iter().map(|o| g(o)).collect::<Vec<f32>>();
@@ -142,12 +206,13 @@ pub fn to_markdown(report: &EvalReport, dataset: &str) -> String {
         let outcome: Vec<bool> = os.iter().filter_map(|o| o.same_outcome).collect();
         let _ = writeln!(
             s,
-            "| {} | {} | {:.2} | {:.2} | {:.2} | {} | {} | {} | {:.2} | {:.1} | {:.0} | {:.0} |",
+            "| {} | {} | {:.2} | {:.2} | {:.2} | {:.1} | {} | {} | {} | {:.2} | {:.1} | {:.0} | {:.0} |",
             m.name(),
             os.len(),
             mean(&f(|o| o.mpjpe_cm)),
             percentile(&f(|o| o.mpjpe_cm), 0.5),
             mean(&f(|o| o.root_cm)),
+            mean(&f(|o| o.heading_deg)),
             labels,
             share(&judged),
             share(&outcome),
@@ -177,6 +242,7 @@ pub fn to_markdown(report: &EvalReport, dataset: &str) -> String {
         );
     }
     kind_table(&mut s, report);
+    outcome_table(&mut s, report);
     let refs = &report.references;
     let _ = writeln!(
         s,
