@@ -22,7 +22,8 @@
 //! match is chosen among the nearest rows of [`super::PredictConfig::library_consensus`]
 //! different captures: the one whose next second agrees best with the others' ([`consensus`]),
 //! a minimum-risk choice that is still one capture (held out: ours 9.18 → 8.94 cm MPJPE, at
-//! 9 % more instructions a push for the wider search).
+//! ~6 % more instructions a push for the wider search; each row's next second is stored with
+//! it, so the choice poses nothing).
 //!
 //! A client that plans its character's path (`Perturb.intended_path`, a game's locomotion
 //! controller) is matched as games match a controller's trajectory: each row is kept a second
@@ -384,6 +385,8 @@ impl Library {
             k.bound();
         }
         for k in kinds.values_mut() {
+            // Rows are in order of clip and frame (`Kind::ahead_of` searches them so).
+            debug_assert!(k.rows.windows(2).all(|w| w[0] < w[1]));
             let ahead: Vec<Vec<f32>> = k
                 .rows
                 .par_iter()
