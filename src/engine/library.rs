@@ -23,7 +23,7 @@
 //! different captures: the one whose next second agrees best with the others' ([`consensus`]),
 //! a minimum-risk choice that is still one capture (held out: ours 9.18 → 8.94 cm MPJPE, at
 //! ~6 % more instructions a push for the wider search; each row's next second is stored with
-//! it, so the choice poses nothing).
+//! it, so the choice reads the candidates' futures instead of posing their captures).
 //!
 //! A client that plans its character's path (`Perturb.intended_path`, a game's locomotion
 //! controller) is matched as games match a controller's trajectory: each row is kept a second
@@ -86,9 +86,10 @@ struct Kind {
     axes: Vec<f32>,
     projected: Vec<f32>,
     radius: f32,
-    /// Every row's [`ahead_of`] (`ahead_width` floats a row; empty for planned rows, which
-    /// [`consensus`] does not compare), so a choice among candidates reads them instead of posing
-    /// each candidate's capture again.
+    /// Every row's [`ahead_of`] (`ahead_width` floats a row), so a choice among candidates reads
+    /// them instead of posing each candidate's capture again. Empty (width 0: computed per push)
+    /// for planned rows, which [`consensus`] does not compare, and for a kind whose rows gave
+    /// descriptors of different lengths.
     ahead: Vec<f32>,
     ahead_width: usize,
 }

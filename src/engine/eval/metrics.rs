@@ -211,8 +211,41 @@ mod tests {
         }
         let e = heading_error_deg(&a, &b);
         assert!((e - 30.0).abs() < 0.1, "{e}");
-        // Either way round, and the short way.
+        // Either way round.
         assert!((heading_error_deg(&b, &a) - 30.0).abs() < 0.1);
+
+        // Both thighs: the heading is read from them (the rule of real skeletons), and a turn
+        // of 200° is 160° the short way.
+        let mut skel = (*a.skeleton).clone();
+        skel.names.push("rThigh".into());
+        skel.parents.push(Some(0));
+        skel.offsets.push(Vec3::new(-0.1, -0.1, 0.0));
+        skel.channels.push(vec![]);
+        let legs = Arc::new(skel);
+        assert!(matches!(
+            kinematics::HeadingRule::for_skeleton(&legs),
+            kinematics::HeadingRule::LeftRight { .. }
+        ));
+        let with_legs = |c: &Clip, turn: Quat| {
+            let mut rotations = Vec::new();
+            for f in 0..c.frames() {
+                let mut r = c.frame_rotations(f).to_vec();
+                r[0] = turn * r[0];
+                r.push(Quat::IDENTITY);
+                rotations.extend(r);
+            }
+            Clip {
+                skeleton: legs.clone(),
+                rotations,
+                ..c.clone()
+            }
+        };
+        let (a, c) = (
+            with_legs(&a, Quat::IDENTITY),
+            with_legs(&a, Quat::from_rotation_y(200f32.to_radians())),
+        );
+        let e = heading_error_deg(&a, &c);
+        assert!((e - 160.0).abs() < 0.1, "{e}");
     }
 
     #[test]

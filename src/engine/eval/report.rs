@@ -122,9 +122,7 @@ fn outcome_table(s: &mut String, report: &EvalReport) {
     ];
     let _ = writeln!(
         s,
-        "
-MPJPE (cm) by the query's motion type and its ground truth's outcome: no reaction, ours layered on the played clip (the future known), pose nearest neighbour, ours streamed, ours streamed with the intended path; and how far ours streamed faces from the truth (mean heading difference).
-"
+        "\nMPJPE (cm) by the query's motion type and its ground truth's outcome: no reaction, ours layered on the played clip (the future known, where the query's base capture is in the database), pose nearest neighbour, ours streamed, ours streamed with the intended path; and how far ours streamed faces from the truth (mean heading difference; read it loosely for falls, where a body on the ground has no clear facing).\n"
     );
     let _ = writeln!(
         s,
