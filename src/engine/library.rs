@@ -32,6 +32,7 @@
 //! or stops there, whose legs step as the root moves (on the evaluation's streamed queries with
 //! the base capture's path: MPJPE 9.25 → 8.79 cm, foot skate 63.3 → 61.3 cm, held out).
 
+use std::borrow::Cow;
 use std::collections::HashMap;
 
 use glam::Vec3;
@@ -86,12 +87,11 @@ struct Kind {
     axes: Vec<f32>,
     projected: Vec<f32>,
     radius: f32,
-    /// Every row's [`ahead_of`] (`ahead_width` floats a row), so a choice among candidates reads
-    /// them instead of posing each candidate's capture again. Empty (width 0: computed per push)
+    /// Every row's [`ahead_of`] (the same number of floats a row), so a choice among candidates
+    /// reads them instead of posing each candidate's capture again. Empty (computed per push)
     /// for planned rows, which [`consensus`] does not compare, and for a kind whose rows gave
     /// descriptors of different lengths.
     ahead: Vec<f32>,
-    ahead_width: usize,
 }
 
 /// Lanes of the distance sums: eight partial sums, so the compiler can keep them in one SIMD
@@ -393,11 +393,9 @@ impl Library {
                 .par_iter()
                 .map(|&(c, f)| ahead_in(&clips[c as usize].clip, &rigs[c as usize], f as usize))
                 .collect();
-            k.ahead_width = ahead.first().map_or(0, Vec::len);
-            if ahead.iter().all(|a| a.len() == k.ahead_width) {
+            let width = ahead.first().map_or(0, Vec::len);
+            if ahead.iter().all(|a| a.len() == width) {
                 k.ahead = ahead.concat();
-            } else {
-                k.ahead_width = 0;
             }
         }
         Self { kinds, planned }
@@ -488,14 +486,15 @@ impl Kind {
     /// The stored [`ahead_of`] of match `m`, when `m` is one of this kind's rows (rows are in
     /// order of clip and frame).
     fn ahead_of(&self, m: Match) -> Option<&[f32]> {
-        if self.ahead_width == 0 {
+        if self.ahead.is_empty() {
             return None;
         }
+        let w = self.ahead.len() / self.rows.len();
         let r = self
             .rows
             .binary_search(&(m.clip as u32, m.frame as u32))
             .ok()?;
-        Some(&self.ahead[r * self.ahead_width..(r + 1) * self.ahead_width])
+        Some(&self.ahead[r * w..(r + 1) * w])
     }
 
     /// Row `r` as a match.
@@ -719,15 +718,19 @@ pub const CONSENSUS_S: [f32; 2] = [0.5, 1.0];
 /// Where candidate `m`'s capture puts the feature joints (relative to its root) [`CONSENSUS_S`]
 /// after its frame (its last frame, when it ends first), in its heading frame at the match:
 /// the character's root-relative pose then, if that capture is what it does next.
-fn ahead_of(index: &Index, m: Match) -> Vec<f32> {
+fn ahead_of(index: &Index, m: Match) -> Cow<'_, [f32]> {
     let stored = index
         .library
         .kinds
         .get(&index.clips[m.clip].topology)
         .and_then(|k| k.ahead_of(m));
     match stored {
-        Some(a) => a.to_vec(),
-        None => ahead_in(&index.clips[m.clip].clip, &index.rigs[m.clip], m.frame),
+        Some(a) => Cow::Borrowed(a),
+        None => Cow::Owned(ahead_in(
+            &index.clips[m.clip].clip,
+            &index.rigs[m.clip],
+            m.frame,
+        )),
     }
 }
 
@@ -758,7 +761,7 @@ fn ahead_in(clip: &Clip, rig: &Rig, f: usize) -> Vec<f32> {
 /// present cannot tell; the one most like the rest is the least wrong on average (a minimum-risk
 /// choice), and it is still one capture, not a mean of several. `None` for no candidate.
 pub fn consensus(index: &Index, candidates: &[(f32, Match)], weight: f32) -> Option<Match> {
-    let futures: Vec<Vec<f32>> = candidates
+    let futures: Vec<Cow<[f32]>> = candidates
         .iter()
         .map(|&(_, m)| ahead_of(index, m))
         .collect();
@@ -821,10 +824,7 @@ mod tests {
     #[test]
     fn a_rows_stored_future_is_found_by_its_clip_and_frame() {
         // Three clips sampled every third frame, each row's stored future its own row number.
-        let mut kind = Kind {
-            ahead_width: 2,
-            ..Kind::default()
-        };
+        let mut kind = Kind::default();
         for clip in [0u32, 2, 5] {
             for f in (4..60u32).step_by(3) {
                 let r = kind.rows.len() as f32;
@@ -843,7 +843,7 @@ mod tests {
         for (clip, frame) in [(0, 5), (1, 4), (5, 61)] {
             assert_eq!(kind.ahead_of(Match { clip, frame }), None);
         }
-        kind.ahead_width = 0;
+        kind.ahead.clear();
         assert_eq!(kind.ahead_of(Match { clip: 0, frame: 4 }), None);
     }
 
