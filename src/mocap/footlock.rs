@@ -158,22 +158,25 @@ pub fn debounced(
 pub fn two_bone(skel: &Skeleton, root: Vec3, local: &mut [Quat], chain: [usize; 3], goal: Vec3) {
     let mut g = vec![Quat::IDENTITY; skel.len()];
     kinematics::global_rotations_into(skel, local, &mut g);
-    two_bone_with(skel, root, local, &mut g, chain, goal);
+    let c = kinematics::joint_position(skel, root, &g, chain[2]);
+    two_bone_with(skel, root, local, &mut g, chain, c, goal);
 }
 
 /// [`two_bone`] with the pose's global orientations `g` already computed (they are updated for
-/// the thigh and shin; joints below them are left stale).
+/// the thigh and shin; joints below them are left stale) and the foot joint's position `c`
+/// from them ([`kinematics::joint_position`]).
 fn two_bone_with(
     skel: &Skeleton,
     root: Vec3,
     local: &mut [Quat],
     g: &mut [Quat],
     chain: [usize; 3],
+    c: Vec3,
     goal: Vec3,
 ) {
     let [hip, knee, ankle] = chain;
     let pos = |g: &[Quat], j| kinematics::joint_position(skel, root, g, j);
-    let (a, b, c) = (pos(g, hip), pos(g, knee), pos(g, ankle));
+    let (a, b) = (pos(g, hip), pos(g, knee));
     let (upper, lower) = ((b - a).length(), (c - b).length());
     if upper < 1e-5 || lower < 1e-5 {
         return;
@@ -191,18 +194,16 @@ fn two_bone_with(
         .try_normalize()
         .unwrap_or_else(|| g[hip] * Vec3::X);
     // Opening the knee about `axis` by +δ or −δ: take the one that lands at the wanted reach.
-    let turned = |delta: f32| {
-        let r = Quat::from_axis_angle(axis, delta);
-        (b + r * (c - b) - a).length()
-    };
-    let delta = want - now;
-    let delta = if (turned(delta) - reach).abs() <= (turned(-delta) - reach).abs() {
-        delta
+    // The turn by −δ is the conjugate of the turn by +δ (sine odd, cosine even: the same bits).
+    let open = Quat::from_axis_angle(axis, want - now);
+    let landed = |r: Quat| b + r * (c - b);
+    let (plus, minus) = (landed(open), landed(open.conjugate()));
+    let (r, c1) = if ((plus - a).length() - reach).abs() <= ((minus - a).length() - reach).abs() {
+        (open, plus)
     } else {
-        -delta
+        (open.conjugate(), minus)
     };
-    g[knee] = Quat::from_axis_angle(axis, delta) * g[knee];
-    let c1 = b + Quat::from_axis_angle(axis, delta) * (c - b);
+    g[knee] = r * g[knee];
     // Hip: swing the whole leg so the ankle points at the goal.
     let swing = match ((c1 - a).try_normalize(), (goal - a).try_normalize()) {
         (Some(from), Some(to)) => Quat::from_rotation_arc(from, to),
@@ -253,7 +254,7 @@ pub fn lock(
             if let Some(goal) = goal
                 && (goal - free).length() > 1e-4
             {
-                two_bone_with(skel, *root, local, &mut g, *chain, goal);
+                two_bone_with(skel, *root, local, &mut g, *chain, free, goal);
             }
         }
     }
@@ -421,7 +422,7 @@ pub fn plant(
             if let Some(goal) = goal
                 && (goal - free).length() > 1e-4
             {
-                two_bone_with(&skel, root, local, &mut g, *chain, goal);
+                two_bone_with(&skel, root, local, &mut g, *chain, free, goal);
             }
             let last = &mut last[side];
             for (k, &i) in chain.iter().enumerate() {
