@@ -848,6 +848,60 @@ mod tests {
     }
 
     #[test]
+    fn every_rows_stored_future_is_the_one_computed_from_its_capture() {
+        // Two LAFAN1 captures and a CMU one (two skeleton kinds), every row of the library
+        // built on them against posing its capture again.
+        let dir = crate::mocap::data_dir().expect("shared mocap (set RECOIL_MOCAP_DIR)");
+        let files = [
+            "lafan1/segments/walk1_subject1_walk2.bvh",
+            "lafan1/segments/multipleActions1_subject1_run.bvh",
+            "cmu/walk/02_01.bvh",
+        ];
+        let clips: Vec<ClipRecord> = files
+            .iter()
+            .enumerate()
+            .map(|(i, rel)| {
+                let mut clip = crate::mocap::bvh::read_file(dir.join(rel)).unwrap();
+                clip.apply(&crate::mocap::LoadOptions::default());
+                ClipRecord {
+                    id: i as i64 + 1,
+                    name: rel.to_string(),
+                    topology: clip.skeleton.topology_id(),
+                    motion: crate::labels::MotionType::Walk,
+                    clip: std::sync::Arc::new(clip),
+                    mass: 70.0,
+                    height: 1.75,
+                }
+            })
+            .collect();
+        let rigs: Vec<std::sync::Arc<Rig>> = clips
+            .iter()
+            .map(|c| std::sync::Arc::new(Rig::of(&c.clip.skeleton)))
+            .collect();
+        let library = Library::build(&clips, &[], &rigs);
+        assert_eq!(library.kinds.len(), 2, "two skeleton kinds");
+        for (topology, kind) in &library.kinds {
+            assert!(kind.rows.len() > 20, "{topology}: {} rows", kind.rows.len());
+            assert!(!kind.ahead.is_empty(), "{topology}: no stored futures");
+            for &(c, f) in &kind.rows {
+                let m = Match {
+                    clip: c as usize,
+                    frame: f as usize,
+                };
+                let computed = ahead_in(&clips[m.clip].clip, &rigs[m.clip], m.frame);
+                assert!(!computed.is_empty());
+                assert_eq!(
+                    kind.ahead_of(m),
+                    Some(&computed[..]),
+                    "{}: frame {}",
+                    clips[m.clip].name,
+                    m.frame
+                );
+            }
+        }
+    }
+
+    #[test]
     fn the_bounded_search_finds_the_nearest_row_a_full_scan_finds() {
         // Five "captures" of 44 features moving along smooth cycles (as poses do); clips 0 and
         // 4 are the same capture (exactly equal rows: ties go to the first row).
