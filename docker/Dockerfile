@@ -12,7 +12,8 @@ COPY config config
 COPY migrations migrations
 COPY src src
 COPY benches benches
-# The `dist` profile: whole-program optimization (Cargo.toml; the engine ~15 % cheaper a push).
+# The `dist` profile: whole-program optimization (Cargo.toml; the engine's threads 10-20 % less
+# CPU). It builds in ~9 min on 2 cores and needs more memory than `release` to link.
 RUN cargo build --profile dist --locked --bin recoil
 
 FROM debian:bookworm-slim

@@ -848,26 +848,31 @@ mod tests {
     }
 
     #[test]
-    fn every_rows_stored_future_is_the_one_computed_from_its_capture() {
-        // Two LAFAN1 captures and a CMU one (two skeleton kinds), every row of the library
-        // built on them against posing its capture again.
+    fn every_row_is_stored_with_its_own_future_on_real_captures() {
+        // Two LAFAN1 captures and a CMU one (two skeleton kinds): every row of the library
+        // built on them finds, by its clip and frame, the future its own capture gives (the rows
+        // and the stored futures line up, and no kind lost its store to a width mismatch).
         let dir = crate::mocap::data_dir().expect("shared mocap (set RECOIL_MOCAP_DIR)");
+        use crate::labels::MotionType;
         let files = [
-            "lafan1/segments/walk1_subject1_walk2.bvh",
-            "lafan1/segments/multipleActions1_subject1_run.bvh",
-            "cmu/walk/02_01.bvh",
+            ("lafan1/segments/walk1_subject1_walk2.bvh", MotionType::Walk),
+            (
+                "lafan1/segments/multipleActions1_subject1_run.bvh",
+                MotionType::Run,
+            ),
+            ("cmu/walk/02_01.bvh", MotionType::Walk),
         ];
         let clips: Vec<ClipRecord> = files
             .iter()
             .enumerate()
-            .map(|(i, rel)| {
+            .map(|(i, (rel, motion))| {
                 let mut clip = crate::mocap::bvh::read_file(dir.join(rel)).unwrap();
                 clip.apply(&crate::mocap::LoadOptions::default());
                 ClipRecord {
                     id: i as i64 + 1,
                     name: rel.to_string(),
                     topology: clip.skeleton.topology_id(),
-                    motion: crate::labels::MotionType::Walk,
+                    motion: *motion,
                     clip: std::sync::Arc::new(clip),
                     mass: 70.0,
                     height: 1.75,

@@ -194,7 +194,8 @@ fn two_bone_with(
         .try_normalize()
         .unwrap_or_else(|| g[hip] * Vec3::X);
     // Opening the knee about `axis` by +δ or −δ: take the one that lands at the wanted reach.
-    // The turn by −δ is the conjugate of the turn by +δ (sine odd, cosine even: the same bits).
+    // The turn by −δ is the conjugate of the turn by +δ: the same bits, as the C library's
+    // `sinf` is odd and its `cosf` even (glibc's and musl's are; Rust does not promise it).
     let open = Quat::from_axis_angle(axis, want - now);
     let landed = |r: Quat| b + r * (c - b);
     let (plus, minus) = (landed(open), landed(open.conjugate()));
