@@ -534,17 +534,22 @@ impl Kind {
             .sum::<f32>()
             .sqrt();
         let margin = 1e-4 * (k.radius + q_radius);
-        // True when row `r` is surely farther than `bound`: its distance on the first axes,
-        // less the margin, already is.
-        let beyond = |r: usize, bound: f32| {
+        // What a row's squared distance on the first axes must exceed for the row to be surely
+        // farther than `bound`: that distance, less the margin, is then beyond it (√s − margin >
+        // √bound, squared). Infinite for an infinite bound: no row is beyond it.
+        let surely_beyond = |bound: f32| {
+            let t = margin + bound.sqrt();
+            t * t
+        };
+        // True when row `r`'s squared distance on the first axes exceeds `threshold`.
+        let beyond = |r: usize, threshold: f32| {
             let p = &k.projected[r * PROJECTED..(r + 1) * PROJECTED];
             let mut acc = [0.0f32; PROJECTED];
             for i in 0..PROJECTED {
                 let d = p[i] - qp[i];
                 acc[i] = d * d;
             }
-            let low = acc.iter().sum::<f32>().sqrt() - margin;
-            low > 0.0 && low * low > bound
+            acc.iter().sum::<f32>() > threshold
         };
         // What a row must beat to enter: the `n`-th best so far (none yet: anything).
         let worst = |best: &[(f32, usize)]| {
@@ -566,9 +571,11 @@ impl Kind {
         let scan = |b: usize, best: &mut Vec<(f32, usize)>| {
             let (start, end) = k.blocks[b];
             let clip = k.rows[start as usize].0;
+            // The bound changes only when a row enters the best.
+            let mut bound = bound_for(best, clip);
+            let mut threshold = surely_beyond(bound);
             for r in start as usize..end as usize {
-                let bound = bound_for(best, clip);
-                if beyond(r, bound) {
+                if beyond(r, threshold) {
                     continue;
                 }
                 let Some(d) = distance2_within(&k.features[r * w..(r + 1) * w], q, bound) else {
@@ -586,6 +593,8 @@ impl Kind {
                 let at = best.iter().position(&better).unwrap_or(best.len());
                 best.insert(at, (d, r));
                 best.truncate(n);
+                bound = bound_for(best, clip);
+                threshold = surely_beyond(bound);
             }
         };
         // Every second-level box's least possible distance.
