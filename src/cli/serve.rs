@@ -119,6 +119,11 @@ async fn serve(config: Config) -> anyhow::Result<()> {
     };
     let sha256 = server::snapshot::verified_sha256(&config.data.database).await?;
     eprintln!("recoil: database sha256 {sha256}");
+    // The signal handlers are installed before the address is announced: a supervisor (or a
+    // test) that signals the server as soon as it knows where it serves must find them there,
+    // not the default action (SIGTERM and SIGHUP end the process at once).
+    let shutdown = shutdown_signal();
+    let hangups = hangup_signal();
     eprintln!("recoil: serving gRPC + HTTP on {}", listener.local_addr()?);
     let mut server =
         server::Server::new(Arc::new(IndexHandle::new(index)), config).with_sha256(sha256);
@@ -126,62 +131,83 @@ async fn serve(config: Config) -> anyhow::Result<()> {
         eprintln!("recoil: serving /metrics and /admin on {}", a.local_addr()?);
         server = server.with_admin_listener(a);
     }
-    let hup = tokio::spawn(reload_on_hangup(server.handle()));
-    let r = server.run(listener, http, shutdown_signal()).await;
+    let hup = tokio::spawn(reload_on_hangup(server.handle(), hangups));
+    let r = server.run(listener, http, shutdown).await;
     hup.abort();
     r
 }
 
-/// Reloads the database on every SIGHUP; a refused file is logged and the old one goes on.
-async fn reload_on_hangup(handle: server::Handle) {
-    #[cfg(unix)]
-    {
-        use tokio::signal::unix::{SignalKind, signal};
-        let Ok(mut hup) = signal(SignalKind::hangup()) else {
-            return;
-        };
-        while hup.recv().await.is_some() {
-            match handle.reload_tls() {
-                Ok(true) => eprintln!("recoil: SIGHUP: TLS certificate reloaded"),
-                Ok(false) => {}
-                Err(e) => eprintln!("recoil: SIGHUP: TLS reload refused: {e:#}"),
-            }
-            match handle.reload_tokens() {
-                Ok(Some(n)) => eprintln!("recoil: SIGHUP: tokens file reloaded ({n} tokens)"),
-                Ok(None) => {}
-                Err(e) => eprintln!("recoil: SIGHUP: {e:#}"),
-            }
-            match handle.reload().await {
-                Ok(r) => eprintln!(
-                    "recoil: SIGHUP: database {} ({} clips, {} events{})",
-                    r.sha256,
-                    r.clips,
-                    r.events,
-                    if r.changed { "" } else { ", unchanged" }
-                ),
-                Err(e) => eprintln!("recoil: SIGHUP: reload refused: {e:#}"),
-            }
-        }
-    }
-    #[cfg(not(unix))]
-    let _ = handle;
+/// The SIGHUP handler, installed when called (`None` where there is none).
+#[cfg(unix)]
+fn hangup_signal() -> Option<tokio::signal::unix::Signal> {
+    use tokio::signal::unix::{SignalKind, signal};
+    signal(SignalKind::hangup()).ok()
+}
+#[cfg(not(unix))]
+fn hangup_signal() -> Option<()> {
+    None
 }
 
-/// Resolves on Ctrl-C or SIGTERM.
-async fn shutdown_signal() {
-    let ctrl_c = async {
-        let _ = tokio::signal::ctrl_c().await;
+/// Reloads the database on every SIGHUP (`hangups`, from [`hangup_signal`]); a refused file is
+/// logged and the old one goes on.
+#[cfg(unix)]
+async fn reload_on_hangup(handle: server::Handle, hangups: Option<tokio::signal::unix::Signal>) {
+    let Some(mut hup) = hangups else {
+        return;
     };
-    #[cfg(unix)]
-    let term = async {
-        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-            Ok(mut s) => {
+    while hup.recv().await.is_some() {
+        match handle.reload_tls() {
+            Ok(true) => eprintln!("recoil: SIGHUP: TLS certificate reloaded"),
+            Ok(false) => {}
+            Err(e) => eprintln!("recoil: SIGHUP: TLS reload refused: {e:#}"),
+        }
+        match handle.reload_tokens() {
+            Ok(Some(n)) => eprintln!("recoil: SIGHUP: tokens file reloaded ({n} tokens)"),
+            Ok(None) => {}
+            Err(e) => eprintln!("recoil: SIGHUP: {e:#}"),
+        }
+        match handle.reload().await {
+            Ok(r) => eprintln!(
+                "recoil: SIGHUP: database {} ({} clips, {} events{})",
+                r.sha256,
+                r.clips,
+                r.events,
+                if r.changed { "" } else { ", unchanged" }
+            ),
+            Err(e) => eprintln!("recoil: SIGHUP: reload refused: {e:#}"),
+        }
+    }
+}
+
+#[cfg(not(unix))]
+async fn reload_on_hangup(_handle: server::Handle, _hangups: Option<()>) {}
+
+/// Resolves on Ctrl-C (SIGINT) or SIGTERM. The handlers are installed when this is called, not
+/// when the future is first polled.
+#[cfg(unix)]
+fn shutdown_signal() -> impl std::future::Future<Output = ()> {
+    use tokio::signal::unix::{SignalKind, signal};
+    let (interrupt, term) = (
+        signal(SignalKind::interrupt()).ok(),
+        signal(SignalKind::terminate()).ok(),
+    );
+    let wait = |s: Option<tokio::signal::unix::Signal>| async move {
+        match s {
+            Some(mut s) => {
                 s.recv().await;
             }
-            Err(_) => std::future::pending().await,
+            None => std::future::pending().await,
         }
     };
-    #[cfg(not(unix))]
-    let term = std::future::pending::<()>();
-    tokio::select! { _ = ctrl_c => {}, _ = term => {} }
+    async move {
+        tokio::select! { _ = wait(interrupt) => {}, _ = wait(term) => {} }
+    }
+}
+
+/// Resolves on Ctrl-C.
+#[cfg(not(unix))]
+fn shutdown_signal() -> impl std::future::Future<Output = ()> {
+    async {
+        let _ = tokio::signal::ctrl_c().await;
+    }
 }
