@@ -571,9 +571,13 @@ impl Kind {
         let scan = |b: usize, best: &mut Vec<(f32, usize)>| {
             let (start, end) = k.blocks[b];
             let clip = k.rows[start as usize].0;
-            // The bound changes only when a row enters the best.
-            let mut bound = bound_for(best, clip);
-            let mut threshold = surely_beyond(bound);
+            // The bound and its threshold on the first axes, which change only when a row
+            // enters the best.
+            let limits = |best: &[(f32, usize)]| {
+                let bound = bound_for(best, clip);
+                (bound, surely_beyond(bound))
+            };
+            let (mut bound, mut threshold) = limits(best);
             for r in start as usize..end as usize {
                 if beyond(r, threshold) {
                     continue;
@@ -593,8 +597,7 @@ impl Kind {
                 let at = best.iter().position(&better).unwrap_or(best.len());
                 best.insert(at, (d, r));
                 best.truncate(n);
-                bound = bound_for(best, clip);
-                threshold = surely_beyond(bound);
+                (bound, threshold) = limits(best);
             }
         };
         // Every second-level box's least possible distance.
