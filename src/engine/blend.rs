@@ -215,8 +215,11 @@ pub fn align_with(rule: &HeadingRule, target: &mut Clip, character: Heading, sca
     }
 }
 
-/// An inertialization offset below this (rad, m) is not applied.
-pub(crate) const NEGLIGIBLE_OFFSET: f32 = 1e-6;
+/// An inertialization offset below this (rad, m) is not applied: 1e-4 rad is 0.006°, and at
+/// the root 0.1 mm, far below what a capture itself resolves. (It was 1e-6: the spring then ran
+/// ~0.4 s longer for nothing to see, a quarter of the inertialization's cost; seed 2's eval
+/// moved by under 0.001 cm.)
+pub(crate) const NEGLIGIBLE_OFFSET: f32 = 1e-4;
 
 /// The spring's rate (1/s) for a half-life (s).
 fn decay_rate(half_life: f32) -> f32 {
@@ -281,8 +284,7 @@ pub fn inertialize_onto(
     let y = decay_rate(half_life);
     let j1: Vec<Vec3> = x0.iter().zip(&v0).map(|(x, v)| *v + *x * y).collect();
     // No offset is larger than (max|x₀| + max|j₁|·t)·e^(−y·t): once that is below
-    // [`NEGLIGIBLE_OFFSET`] the frames are the target's (to well within a float's rounding of a
-    // pose: 1e-6 rad at the joint, 1e-6 m at the root).
+    // [`NEGLIGIBLE_OFFSET`] the frames are the target's.
     // The same bound joint by joint: a joint whose own offset is below it keeps the target's
     // rotation (most of a large skeleton's joints settle well before the slowest one).
     let bounds: Vec<(f32, f32)> = x0
