@@ -10,7 +10,23 @@
 //!   replicated 100 times (35,200 events).
 //!
 //! `RECOIL_PUSH_COUNT=N` makes N streamed pushes and stops, for instruction counts:
-//! `valgrind --tool=callgrind --collect-atstart=no --toggle-collect='recoil::engine::react::react'`.
+//! `valgrind --tool=callgrind --collect-atstart=no --toggle-collect='recoil::engine::react::react'`
+//! (add `--cache-sim=yes --LL=8388608,16,64` for the memory a push reads, in cache misses).
+//!
+//! A server's engine thread meets a push with cold caches: between two pushes it serves other
+//! sessions, and the transport's threads run on its core. The bench's back-to-back pushes on a
+//! few sessions keep everything cached: its LAFAN1 sessions cost ~110–170 µs of thread CPU a push,
+//! where `recoil serve` spends ~290–410 µs of its engine threads' CPU on the same kind's pushes
+//! even at 100 sessions (`recoil loadgen --sessions 100 --perturb-every 0.2`), and this bench
+//! with its caches evicted before each push ~400–590 µs. So, for the streamed pushes of
+//! `RECOIL_PUSH_COUNT` and `RECOIL_PUSH_BY_SESSION`:
+//! - `RECOIL_PUSH_COLD=MB` writes MB mebibytes before each push (outside the timing), evicting
+//!   the caches as a loaded server does (64 is beyond any cache here);
+//! - `RECOIL_PUSH_ENDS=N` streams each kind's clip ending at N points spread over it (default
+//!   3: 0.3, 0.5 and 0.7 of it);
+//! - `RECOIL_PUSH_JOINTS=J` keeps the sessions of J-joint skeletons alone (22: LAFAN1's, what
+//!   `recoil loadgen` streams);
+//! - `RECOIL_PUSH_ROWS=N` prints N sessions of `RECOIL_PUSH_BY_SESSION` (default 12).
 //!
 //! The index is the database of `RECOIL_BENCH_DB` (the sample database of
 //! `recoil db build-sample`); without it the bench does nothing. Besides criterion's means,
@@ -48,8 +64,32 @@ fn playhead_sessions(engine: &Engine, rate: Option<f32>) -> Vec<Session> {
         .collect()
 }
 
+/// A measuring knob of the environment (module docs), if set and a number.
+fn knob<T: std::str::FromStr>(name: &str) -> Option<T> {
+    std::env::var(name).ok().and_then(|v| v.parse().ok())
+}
+
+/// `RECOIL_PUSH_COLD` mebibytes, written before each push to evict the caches.
+struct Evictor(Vec<u8>);
+
+impl Evictor {
+    fn from_env() -> Self {
+        Self(vec![
+            1u8;
+            knob::<usize>("RECOIL_PUSH_COLD").unwrap_or(0) << 20
+        ])
+    }
+
+    fn evict(&mut self) {
+        for (k, b) in self.0.iter_mut().enumerate().step_by(64) {
+            *b = b.wrapping_add(k as u8);
+        }
+        black_box(&self.0);
+    }
+}
+
 /// Per skeleton kind, sessions that streamed 2 s of its longest clip at 30 Hz, ending at a few
-/// points of the clip.
+/// points of the clip (`RECOIL_PUSH_ENDS`), of every kind or of `RECOIL_PUSH_JOINTS` joints.
 fn streamed_sessions(engine: &Engine) -> Vec<Session> {
     let idx = engine.index.load();
     let mut kinds: Vec<&str> = searchable(&idx)
@@ -65,9 +105,16 @@ fn streamed_sessions(engine: &Engine) -> Vec<Session> {
             .max_by_key(|&c| idx.clips[c].clip.frames())
             .unwrap();
         let clip = &idx.clips[c].clip;
+        if knob("RECOIL_PUSH_JOINTS").is_some_and(|j: usize| j != clip.joints()) {
+            continue;
+        }
         let step = ((1.0 / 30.0 / clip.frame_time).round() as usize).max(1);
         let span = (2.0 / clip.frame_time) as usize;
-        for end in [0.3f32, 0.5, 0.7] {
+        let ends: Vec<f32> = match knob::<usize>("RECOIL_PUSH_ENDS") {
+            Some(n) => (1..=n).map(|i| i as f32 / (n + 1) as f32).collect(),
+            None => vec![0.3, 0.5, 0.7],
+        };
+        for end in ends {
             let last = ((clip.frames() as f32 * end) as usize).max(span + 1);
             if last >= clip.frames() {
                 continue;
@@ -111,7 +158,9 @@ fn bench(c: &mut Criterion) {
         .ok()
         .and_then(|n| n.parse().ok())
     {
+        let mut cold = Evictor::from_env();
         for i in 0..n {
+            cold.evict();
             black_box(
                 engine
                     .react(&streamed[i % streamed.len()], &common::push(i))
@@ -256,10 +305,12 @@ fn by_session(engine: &Engine, groups: &[(&str, &Vec<Session>)]) {
             black_box(engine.react(s, &common::push(0)).unwrap());
         }
         let mut rows = Vec::new();
+        let mut cold = Evictor::from_env();
         for (k, s) in sess.iter().enumerate() {
             let (mut cpu, mut st) = (0u64, [0u64; 6]);
             let mut fps = 0.0;
             for i in 0..48 {
+                cold.evict();
                 let t = thread_cpu_ns();
                 let r = black_box(engine.react(s, &common::push(i)).unwrap());
                 cpu += thread_cpu_ns() - t;
@@ -282,7 +333,7 @@ fn by_session(engine: &Engine, groups: &[(&str, &Vec<Session>)]) {
         println!(
             "{name}: session joints fps cpu_us | motion classify predict locate retrieve blend (us)"
         );
-        for (cpu, k, j, fps, st) in rows.iter().take(12) {
+        for (cpu, k, j, fps, st) in rows.iter().take(knob("RECOIL_PUSH_ROWS").unwrap_or(12)) {
             println!(
                 "  {k:4} {j:3} {fps:5.0} {:7.1} | {:?}",
                 *cpu as f64 / 1e3,
