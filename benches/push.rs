@@ -13,15 +13,15 @@
 //! `valgrind --tool=callgrind --collect-atstart=no --toggle-collect='recoil::engine::react::react'`
 //! (add `--cache-sim=yes --LL=8388608,16,64` for the memory a push reads, in cache misses).
 //!
-//! A server's engine thread meets a push with cold caches: between two pushes it serves other
-//! sessions, and the transport's threads run on its core. The bench's back-to-back pushes on a
-//! few sessions keep everything cached: its LAFAN1 sessions cost ~110–170 µs of thread CPU a push,
-//! where `recoil serve` spends ~290–410 µs of its engine threads' CPU on the same kind's pushes
+//! The bench's back-to-back pushes on a few sessions keep caches and branch predictors warm,
+//! and a server's do not: the bench's LAFAN1 sessions cost ~110–170 µs of thread CPU a push,
+//! where `recoil serve` spends ~290–410 µs of its engine threads' CPU on the same clip and push
 //! even at 100 sessions (`recoil loadgen --sessions 100 --perturb-every 0.2`), and this bench
-//! with its caches evicted before each push ~400–590 µs. So, for the streamed pushes of
-//! `RECOIL_PUSH_COUNT` and `RECOIL_PUSH_BY_SESSION`:
+//! with its caches evicted before each push ~400–590 µs. What cools the server's was not
+//! established: with its engine threads on a core of their own the server's figure hardly moved
+//! (−4 %). So, for the streamed pushes of `RECOIL_PUSH_COUNT` and `RECOIL_PUSH_BY_SESSION`:
 //! - `RECOIL_PUSH_COLD=MB` writes MB mebibytes before each push (outside the timing), evicting
-//!   the caches as a loaded server does (64 is beyond any cache here);
+//!   the caches (64 is beyond any cache here);
 //! - `RECOIL_PUSH_ENDS=N` streams each kind's clip ending at N points spread over it (default
 //!   3: 0.3, 0.5 and 0.7 of it);
 //! - `RECOIL_PUSH_JOINTS=J` keeps the sessions of J-joint skeletons alone (22: LAFAN1's, what

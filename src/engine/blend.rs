@@ -215,10 +215,10 @@ pub fn align_with(rule: &HeadingRule, target: &mut Clip, character: Heading, sca
     }
 }
 
-/// An inertialization offset below this (rad, m) is not applied: 1e-4 rad is 0.006°, and at
-/// the root 0.1 mm, far below what a capture itself resolves. (It was 1e-6: the spring then ran
-/// ~0.4 s longer for nothing to see, a quarter of the inertialization's cost; seed 2's eval
-/// moved by under 0.001 cm.)
+/// An inertialization offset (and a repeated cycle's seam, [`super::nominal`]) below this
+/// (rad, m) is not applied: 1e-4 rad is 0.006°, and at the root 0.1 mm, far below what a capture
+/// itself resolves. (It was 1e-6: the spring then ran ~0.4 s longer for nothing to see, a quarter
+/// of the inertialization's cost; seed 2's eval moved by under 0.001 cm.)
 pub(crate) const NEGLIGIBLE_OFFSET: f32 = 1e-4;
 
 /// The spring's rate (1/s) for a half-life (s).
