@@ -98,6 +98,11 @@ fn streamed_sessions(engine: &Engine) -> Vec<Session> {
         .collect();
     kinds.sort();
     kinds.dedup();
+    let joints: Option<usize> = knob("RECOIL_PUSH_JOINTS");
+    let ends: Vec<f32> = match knob::<usize>("RECOIL_PUSH_ENDS") {
+        Some(n) => (1..=n).map(|i| i as f32 / (n + 1) as f32).collect(),
+        None => vec![0.3, 0.5, 0.7],
+    };
     let mut out = Vec::new();
     for kind in kinds {
         let c = (0..idx.clips.len())
@@ -105,16 +110,12 @@ fn streamed_sessions(engine: &Engine) -> Vec<Session> {
             .max_by_key(|&c| idx.clips[c].clip.frames())
             .unwrap();
         let clip = &idx.clips[c].clip;
-        if knob("RECOIL_PUSH_JOINTS").is_some_and(|j: usize| j != clip.joints()) {
+        if joints.is_some_and(|j| j != clip.joints()) {
             continue;
         }
         let step = ((1.0 / 30.0 / clip.frame_time).round() as usize).max(1);
         let span = (2.0 / clip.frame_time) as usize;
-        let ends: Vec<f32> = match knob::<usize>("RECOIL_PUSH_ENDS") {
-            Some(n) => (1..=n).map(|i| i as f32 / (n + 1) as f32).collect(),
-            None => vec![0.3, 0.5, 0.7],
-        };
-        for end in ends {
+        for &end in &ends {
             let last = ((clip.frames() as f32 * end) as usize).max(span + 1);
             if last >= clip.frames() {
                 continue;
@@ -154,10 +155,7 @@ fn bench(c: &mut Criterion) {
     // `RECOIL_PUSH_COUNT=N`: N pushes on the streamed sessions, round robin, and nothing else:
     // for counting instructions (`valgrind --tool=callgrind`), which unlike times do not move
     // with the host's load, so two builds compare in one run each.
-    if let Some(n) = std::env::var("RECOIL_PUSH_COUNT")
-        .ok()
-        .and_then(|n| n.parse().ok())
-    {
+    if let Some(n) = knob::<usize>("RECOIL_PUSH_COUNT") {
         let mut cold = Evictor::from_env();
         for i in 0..n {
             cold.evict();
