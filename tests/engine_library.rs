@@ -393,3 +393,97 @@ fn the_capture_the_nearest_three_agree_on_predicts_a_held_out_walk_or_run_better
         "MPJPE {after} cm agreed against {before} cm nearest"
     );
 }
+
+/// A body of another size moving alike (a child's walk is an adult's shrunk, at the same
+/// Froude number: lengths × k, times × √k) is matched as the adult would be, and follows what
+/// the match did at its own size and pace. Before the library compared bodies by Froude number,
+/// a child's walk at 0.6 of the size was matched by its metres against adult rows (the adult
+/// walks nearest 1.1 m/s, shrunk to 0.65 m/s) and slowed to a shuffle: the root's error over
+/// the window, in leg lengths, several times the adult's.
+#[test]
+fn a_smaller_body_moving_alike_is_matched_as_its_adult_and_keeps_its_pace() {
+    let index = library_index();
+    let (history, window) = (0.6, 1.5);
+    let k = 0.6f32;
+    // Root error sums (fraction of the leg), adult and child, and matches in common.
+    let (mut adult, mut child, mut same, mut n) = (0.0f32, 0.0f32, 0usize, 0usize);
+    let root_error = |a: &Clip, b: &Clip| -> f32 {
+        let f = a.frames().min(b.frames());
+        (0..f)
+            .map(|i| {
+                let (d0, d1) = (
+                    a.root_translation[i] - a.root_translation[0],
+                    b.root_translation[i] - b.root_translation[0],
+                );
+                (d0 - d1).with_y(0.0).length()
+            })
+            .sum::<f32>()
+            / f as f32
+    };
+    for_each_push(
+        &index,
+        (history, window),
+        |_| true,
+        |push| {
+            let HeldOut {
+                clip: c,
+                rec,
+                rig,
+                ref hist,
+                last,
+                ref truth,
+                ..
+            } = push;
+            let held_out = |i: usize| i == c;
+            let m = index
+                .library
+                .match_frame(&rec.topology, rig, hist, last, None, &held_out)
+                .expect("a match");
+            let guess = push.guess(&index, m, None);
+            adult += root_error(&guess, truth) / rig.leg_length;
+            // The same moments, shrunk.
+            let small = |c: &Clip| {
+                let mut c = c.clone();
+                c.scale(k);
+                c.frame_time *= k.sqrt();
+                c
+            };
+            let (hist, truth) = (small(hist), small(truth));
+            let small_rig = Rig::of(&hist.skeleton);
+            assert!((small_rig.leg_length - k * rig.leg_length).abs() < 1e-3);
+            let ms = index
+                .library
+                .match_frame(&rec.topology, &small_rig, &hist, last, None, &held_out)
+                .expect("a match");
+            same += usize::from(ms.clip == m.clip && ms.frame.abs_diff(m.frame) <= 2);
+            let guess = library::continue_onto(
+                &index,
+                hist.clone(),
+                last,
+                truth.frames(),
+                &small_rig,
+                &rec.topology,
+                ms,
+                &held_out,
+                None,
+                0.12,
+            )
+            .slice(last, last + truth.frames());
+            assert_eq!(guess.frame_time, truth.frame_time);
+            child += root_error(&guess, &truth) / small_rig.leg_length;
+            n += 1;
+        },
+    );
+    let (adult, child) = (adult / n as f32, child / n as f32);
+    eprintln!(
+        "{n} pushes: the same row matched {same} times; root error over {window} s {:.1} % of \
+         the leg for the adult, {:.1} % for the child at {k} of its size",
+        adult * 100.0,
+        child * 100.0
+    );
+    assert!(same * 5 >= n * 4, "the same match in {same} of {n}");
+    assert!(
+        child < 1.1 * adult + 0.01,
+        "the child's root off by {child} legs against the adult's {adult}"
+    );
+}

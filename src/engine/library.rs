@@ -67,6 +67,8 @@ const PROJECTED: usize = 8;
 #[derive(Clone, Debug, Default)]
 struct Kind {
     width: usize,
+    /// The leg length (m) every row is scaled to ([`froude_scale`]): the median of its captures'.
+    leg: f32,
     features: Vec<f32>,
     /// (clip position in the index, frame) of every row.
     rows: Vec<(u32, u32)>,
@@ -265,6 +267,38 @@ impl Kind {
     }
 }
 
+/// Features ([`features`], [`planned_features`]) of a body whose legs are `s` times shorter
+/// than the kind's reference, as a body of the reference's size moving alike would have them:
+/// dynamically similar gaits (equal Froude number v²/gℓ) have lengths in proportion to the legs
+/// and velocities, and displacements over a fixed time, in proportion to their square root. A
+/// child's walk at 1.1 m/s on legs of 0.5 m is an adult's at 1.5 m/s on legs of 0.9 m, not an
+/// adult's at 1.1 m/s (nor at 2.0 m/s). The layout: the root's velocity, then position and
+/// velocity of each of `joints` feature joints, then displacements. `s` = 1 leaves them as
+/// they are, bit for bit.
+fn froude_scale(x: &mut [f32], joints: usize, s: f32) {
+    if s == 1.0 || x.len() < 3 + 6 * joints {
+        return;
+    }
+    let v = s.sqrt();
+    x[..3].iter_mut().for_each(|a| *a *= v);
+    for k in 0..joints {
+        x[3 + 6 * k..6 + 6 * k].iter_mut().for_each(|a| *a *= s);
+        x[6 + 6 * k..9 + 6 * k].iter_mut().for_each(|a| *a *= v);
+    }
+    x[3 + 6 * joints..].iter_mut().for_each(|a| *a *= v);
+}
+
+/// The rate at which a capture of a body with legs `from` m long plays for one with legs `to`
+/// m long moving alike (equal Froude number): times scale with the square root of the legs, so
+/// a child's steps come quicker than the adult capture's it follows.
+pub fn froude_rate(from: f32, to: f32) -> f32 {
+    if from == to || from <= 0.0 || to <= 0.0 {
+        1.0
+    } else {
+        (from / to).sqrt()
+    }
+}
+
 /// Every unperturbed capture's sampled frames, per skeleton kind.
 #[derive(Clone, Debug, Default)]
 pub struct Library {
@@ -336,6 +370,22 @@ impl Library {
         for e in events {
             perturbed[e.clip] = true;
         }
+        // Each kind's reference leg: the median of its sampled captures'.
+        let mut legs: HashMap<&str, Vec<f32>> = HashMap::new();
+        for (i, rec) in clips.iter().enumerate() {
+            if !perturbed[i] && rigs[i].leg_length > 0.0 {
+                legs.entry(rec.topology.as_str())
+                    .or_default()
+                    .push(rigs[i].leg_length);
+            }
+        }
+        let legs: HashMap<&str, f32> = legs
+            .into_iter()
+            .map(|(t, mut l)| {
+                l.sort_by(f32::total_cmp);
+                (t, l[l.len() / 2])
+            })
+            .collect();
         // Per clip, its rows: frame, features, planned features.
         type Rows = Vec<(usize, Vec<f32>, Vec<f32>)>;
         let sampled: Vec<(usize, Rows)> = clips
@@ -348,6 +398,10 @@ impl Library {
                 let step = ((1.0 / (SAMPLE_RATE * dt)).round() as usize).max(1);
                 let future = (FUTURE_S / dt).ceil() as usize + 1;
                 let first = (PAST_S[1] / dt).round() as usize;
+                let joints = rigs[i].feature_joints.len();
+                let scale = legs
+                    .get(rec.topology.as_str())
+                    .map_or(1.0, |l| l / rigs[i].leg_length);
                 let rows = (first.max(1)..c.frames().saturating_sub(future))
                     .step_by(step)
                     .filter_map(|f| {
@@ -359,6 +413,8 @@ impl Library {
                             let g = (f + (t / dt).round() as usize).min(c.frames() - 1);
                             c.root_translation[g] - c.root_translation[f]
                         });
+                        froude_scale(&mut x, joints, scale);
+                        froude_scale(&mut y, joints, scale);
                         y.iter().all(|v| v.is_finite()).then_some((f, x, y))
                     })
                     .collect();
@@ -373,6 +429,7 @@ impl Library {
                     let k = map.entry(clips[i].topology.clone()).or_default();
                     if k.rows.is_empty() {
                         k.width = x.len();
+                        k.leg = legs.get(clips[i].topology.as_str()).copied().unwrap_or(0.0);
                     }
                     if x.len() != k.width {
                         continue;
@@ -462,11 +519,14 @@ impl Library {
         n: usize,
         exclude: &(dyn Fn(usize) -> bool + Sync),
     ) -> Vec<(f32, Match)> {
-        let (kinds, q) = match plan {
+        let (kinds, mut q) = match plan {
             Some(plan) => (&self.planned, plan.features(rig, clip, f)),
             None => (&self.kinds, features(rig, clip, f)),
         };
         kinds.get(topology).map_or_else(Vec::new, |k| {
+            if k.leg > 0.0 && rig.leg_length > 0.0 {
+                froude_scale(&mut q, rig.feature_joints.len(), k.leg / rig.leg_length);
+            }
             k.nearest_k(&q, n, exclude)
                 .into_iter()
                 .map(|(d, r)| (d, k.row(r)))
@@ -695,11 +755,14 @@ pub fn continue_onto(
         };
         let src = &index.clips[m.clip].clip;
         let t0 = m.frame as f32 * src.frame_time;
+        // The capture's seconds a frame of the character's: faster for a smaller body.
+        let src_dt = dt * froude_rate(index.rigs[m.clip].leg_length, rig.leg_length);
         // Frames of the capture after the match at the character's rate (≥ 1).
-        let has = (((src.duration() - t0) / dt + 1e-3) as usize).max(1);
+        let has = (((src.duration() - t0) / src_dt + 1e-3) as usize).max(1);
         let take = left.min(has);
-        let mut target = blend::resample_clip(src, t0, dt, take + 1);
+        let mut target = blend::resample_clip(src, t0, src_dt, take + 1);
         target.skeleton = out.skeleton.clone();
+        target.frame_time = dt;
         let character = super::heading_with(&rig.heading, &out, at);
         let scale = rig.leg_length / index.rigs[m.clip].leg_length.max(1e-3);
         blend::align_with(&rig.heading, &mut target, character, scale);
