@@ -1,6 +1,8 @@
-//! `recoil client`: plays a stored clip as a game client would, pushes the character at a given
-//! time, and writes what it received as BVH (the motion up to the push, then the continuation)
-//! and a JSON summary.
+//! `recoil client`: plays a stored clip, or a BVH file of the client's own skeleton, as a game
+//! client would, pushes the character at a given time, and writes what it received as BVH (the
+//! motion up to the push, then the continuation) and a JSON summary. `--sweep` pushes it from
+//! the four directions at the three strengths instead and prints how each reaction went with its
+//! force ([`super::sweep`]).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -22,8 +24,23 @@ pub struct Args {
     #[arg(long, default_value = "http://127.0.0.1:50051")]
     pub addr: String,
     /// Clip to play: its name or database id (default: the first clip).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "bvh")]
     pub clip: Option<String>,
+    /// Stream this BVH file instead of a stored clip, on its own skeleton (any naming, up axis
+    /// and unit: detected as the server reads its files; a leading rest pose is dropped): the
+    /// session opens with `Open.skeleton` and the reply comes back on the file's joints.
+    #[arg(long)]
+    pub bvh: Option<PathBuf>,
+    /// Body mass (kg) the session opens with (0 = the server's default, 70 kg).
+    #[arg(long, default_value_t = 0.0)]
+    pub mass: f32,
+    /// Push from the front, back, left and right at strengths A, B and C (9, 20 and 40 N·s for
+    /// 70 kg, scaled by --mass; lasting --duration; --force is not used), each push and the same
+    /// push reversed on a session of their own, and print how far each reaction's centre of
+    /// mass went with its force (against the clip's own future and against the reversed push).
+    /// --summary gets the cases as JSON; no BVH is written.
+    #[arg(long, conflicts_with = "playhead")]
+    pub sweep: bool,
     /// Seconds into the clip when the push lands.
     #[arg(long, default_value_t = 1.0)]
     pub push_at: f64,
@@ -46,7 +63,7 @@ pub struct Args {
     #[arg(long)]
     pub fast: bool,
     /// Use a playhead on the clip instead of streaming poses.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "bvh")]
     pub playhead: bool,
     /// With --playhead: frames per second of the reply (10–125; 0 = the clip's own rate).
     /// Streamed poses get replies at the rate they are sent (--rate).
@@ -136,44 +153,42 @@ async fn play(args: Args) -> anyhow::Result<()> {
     if let Some(path) = &args.skeleton {
         return resolve(&mut c, path).await;
     }
-    let clips = c
-        .list_clips(pb::ListClipsRequest::default())
-        .await?
-        .into_inner()
-        .clips;
-    let info = match &args.clip {
-        None => clips.first(),
-        Some(k) => clips
-            .iter()
-            .find(|c| &c.name == k || c.id.to_string() == *k),
-    }
-    .with_context(|| format!("no clip {:?} on the server", args.clip))?
-    .clone();
-    let skel = c
-        .get_skeleton(pb::GetSkeletonRequest {
-            topology: info.topology.clone(),
-        })
-        .await?
-        .into_inner();
-    let skel = Arc::new(convert::skeleton_from_pb(&skel).map_err(anyhow::Error::msg)?);
-    let req = pb::StreamClipRequest {
-        clip_id: info.id,
-        pacing: pb::Pacing::AsFastAsPossible as i32,
-        ..Default::default()
+    let src = match &args.bvh {
+        Some(path) => Source::from_bvh(path, args.mass)?,
+        None => Source::stored(&mut c, args.clip.as_deref(), args.mass).await?,
     };
-    let mut stream = c.stream_clip(req).await?.into_inner();
-    let mut frames = Vec::new();
-    while let Some(m) = stream.message().await? {
-        frames.extend(m.poses);
-    }
+    let info = &src.info;
+    let frames = &src.frames;
     let push_frame =
         ((args.push_at / info.frame_time as f64) as usize).min(frames.len().saturating_sub(1));
-    let open = pb::Open {
-        topology: info.topology.clone(),
-        pacing: pb::Pacing::AsFastAsPossible as i32,
-        skeleton: None,
-        ..Default::default()
-    };
+    if args.sweep {
+        let stream = super::sweep::Stream {
+            skel: src.skel.clone(),
+            frame_time: info.frame_time,
+            frames: frames.clone(),
+            sent: sent_frames(&args, info.frame_time, push_frame),
+            open: src.open.clone(),
+        };
+        let cases = super::sweep::sweep(
+            &c,
+            &stream,
+            pb::Exertion::from(exertion),
+            args.mass,
+            args.duration,
+        )
+        .await?;
+        super::sweep::print(&info.name, &cases);
+        let text = serde_json::to_string_pretty(&serde_json::json!({
+            "clip": info.name, "push_at_s": args.push_at, "exertion": args.exertion,
+            "duration_s": args.duration, "cases": cases,
+        }))?;
+        if args.summary != "-" {
+            std::fs::write(&args.summary, text)
+                .with_context(|| format!("writing {}", args.summary))?;
+        }
+        return Ok(());
+    }
+    let open = src.open.clone();
     let (mut session, opened) = SessionClient::open(&mut c, open).await?;
     eprintln!(
         "session {} on clip {} ({} frames); pushing at {:.2} s",
@@ -182,7 +197,7 @@ async fn play(args: Args) -> anyhow::Result<()> {
         frames.len(),
         args.push_at
     );
-    send_motion(&session, &args, &info, &frames, push_frame).await;
+    send_motion(&session, &args, info, frames, push_frame).await;
     let sent = Instant::now();
     session
         .send(client::perturb(
@@ -223,11 +238,11 @@ async fn play(args: Args) -> anyhow::Result<()> {
         reply.frame_time,
         info.frame_time,
     ));
-    let clip = client::to_clip(skel, info.frame_time, &all);
+    let clip = client::to_clip(src.skel.clone(), info.frame_time, &all);
     std::fs::write(&args.out, bvh::to_string(&clip, 0.01))
         .with_context(|| format!("writing {}", args.out.display()))?;
     let summary = summary(
-        &info,
+        info,
         &args,
         &reply,
         &frames[push_frame],
@@ -239,7 +254,7 @@ async fn play(args: Args) -> anyhow::Result<()> {
     if args.summary == "-" {
         println!("{text}")
     } else {
-        std::fs::write(&args.summary, text)?
+        std::fs::write(&args.summary, text).with_context(|| format!("writing {}", args.summary))?
     }
     eprintln!("wrote {} ({} frames)", args.out.display(), all.len());
     Ok(())
@@ -269,19 +284,136 @@ async fn send_motion(
             .await;
         return;
     }
-    let step = ((1.0 / args.rate.max(1.0)) / info.frame_time as f64)
-        .round()
-        .max(1.0) as usize;
+    let sent = sent_frames(args, info.frame_time, push_frame);
+    let step = sent.get(1).map_or(1, |b| b - sent[0]);
     let mut tick = tokio::time::interval(Duration::from_secs_f64(
         step as f64 * info.frame_time as f64,
     ));
-    let mut f = push_frame % step;
-    while f <= push_frame {
+    for f in sent {
         if !args.fast {
             tick.tick().await;
         }
         session.send(In::Pose(frames[f].clone())).await;
-        f += step;
+    }
+}
+
+/// The frames sent before the push at `--rate`, ending at the push frame.
+fn sent_frames(args: &Args, frame_time: f32, push_frame: usize) -> Vec<usize> {
+    let step = ((1.0 / args.rate.max(1.0)) / frame_time as f64)
+        .round()
+        .max(1.0) as usize;
+    (push_frame % step..=push_frame).step_by(step).collect()
+}
+
+/// What the client plays: a stored clip (its frames streamed from the server) or a BVH file of
+/// its own skeleton.
+struct Source {
+    info: pb::ClipInfo,
+    skel: Arc<crate::mocap::Skeleton>,
+    frames: Vec<pb::Pose>,
+    open: pb::Open,
+}
+
+impl Source {
+    async fn stored(
+        c: &mut client::RecoilClient,
+        clip: Option<&str>,
+        mass: f32,
+    ) -> anyhow::Result<Self> {
+        let clips = c
+            .list_clips(pb::ListClipsRequest::default())
+            .await?
+            .into_inner()
+            .clips;
+        let info = match clip {
+            None => clips.first(),
+            Some(k) => clips.iter().find(|c| c.name == k || c.id.to_string() == k),
+        }
+        .with_context(|| format!("no clip {clip:?} on the server"))?
+        .clone();
+        let skel = c
+            .get_skeleton(pb::GetSkeletonRequest {
+                topology: info.topology.clone(),
+            })
+            .await?
+            .into_inner();
+        let skel = Arc::new(convert::skeleton_from_pb(&skel).map_err(anyhow::Error::msg)?);
+        let req = pb::StreamClipRequest {
+            clip_id: info.id,
+            pacing: pb::Pacing::AsFastAsPossible as i32,
+            ..Default::default()
+        };
+        let mut stream = c.stream_clip(req).await?.into_inner();
+        let mut frames = Vec::new();
+        while let Some(m) = stream.message().await? {
+            frames.extend(m.poses);
+        }
+        let open = pb::Open {
+            topology: info.topology.clone(),
+            mass,
+            pacing: pb::Pacing::AsFastAsPossible as i32,
+            skeleton: None,
+            ..Default::default()
+        };
+        Ok(Self {
+            info,
+            skel,
+            frames,
+            open,
+        })
+    }
+
+    /// A BVH file read as the server reads its own (`POST /api/v1/bvh` too): units and up axis
+    /// detected, a leading rest pose dropped.
+    fn from_bvh(path: &std::path::Path, mass: f32) -> anyhow::Result<Self> {
+        let mut clip = bvh::read_file(path).map_err(|e| anyhow::anyhow!("{e}"))?;
+        anyhow::ensure!(
+            clip.frames() > 0,
+            "{}: the file has no frames",
+            path.display()
+        );
+        let skip_frames = usize::from(clip.starts_with_rest_pose());
+        let scale = clip.apply(&crate::mocap::LoadOptions {
+            skip_frames,
+            ..Default::default()
+        });
+        eprintln!(
+            "{}: {} joints, {} frames at {:.1} Hz, {:.4} m per file unit{}",
+            path.display(),
+            clip.joints(),
+            clip.frames(),
+            1.0 / clip.frame_time,
+            scale,
+            if skip_frames > 0 {
+                ", the leading rest pose dropped"
+            } else {
+                ""
+            }
+        );
+        let frames = (0..clip.frames())
+            .map(|f| client::pose_of(&clip, f, f as f64 * clip.frame_time as f64))
+            .collect();
+        let name = path.file_name().map_or_else(
+            || path.display().to_string(),
+            |n| n.to_string_lossy().into(),
+        );
+        let open = pb::Open {
+            mass,
+            pacing: pb::Pacing::AsFastAsPossible as i32,
+            skeleton: Some(client::client_skeleton(&clip.skeleton)),
+            ..Default::default()
+        };
+        Ok(Self {
+            info: pb::ClipInfo {
+                name,
+                frame_time: clip.frame_time,
+                frames: clip.frames() as u32,
+                ..Default::default()
+            },
+            skel: clip.skeleton.clone(),
+            frames,
+            open,
+        })
     }
 }
 

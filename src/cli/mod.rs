@@ -13,6 +13,7 @@ mod mine;
 mod render;
 mod serve;
 mod simulate;
+mod sweep;
 mod token;
 
 use std::process::ExitCode;

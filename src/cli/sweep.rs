@@ -1,0 +1,266 @@
+//! `recoil client --sweep`: one clip pushed from the four directions at the three strengths, each
+//! push on a session of its own, and how far each reaction went with its force.
+//!
+//! A streamed character's future is unknown to the server, so the reply is judged two ways, over
+//! [`ALONG_S`] after the push, on the centre of mass (COM) of the client's own skeleton:
+//! - against the clip's own future (the capture goes on unperturbed after the push frame): what a
+//!   user sees side by side, and what the server's guess of the future adds to the reaction;
+//! - against the same push reversed on the same stream: half the difference of the two replies is
+//!   what the force did, whatever the future.
+//!
+//! And the COM velocity along the force [`DV_S`] after the push, against the reversed push's,
+//! over J/m (a push of impulse J changes a body of mass m by J/m).
+
+use std::sync::Arc;
+
+use glam::{Quat, Vec3};
+
+use crate::labels::{Direction, Strength};
+use crate::mocap::Skeleton;
+use crate::mocap::kinematics::{Heading, HeadingRule, pose_into};
+use crate::physics::body::{BodyModel, DEFAULT_MASS};
+use crate::server::client::{self, ReactionReply, SessionClient};
+use crate::server::proto as pb;
+
+/// Seconds after the push at which the COM's displacement is compared.
+pub const ALONG_S: f32 = 0.5;
+/// Seconds after the push at which the COM's velocity is compared.
+pub const DV_S: f32 = 0.2;
+
+/// What one session streams and how it is opened.
+pub struct Stream {
+    pub skel: Arc<Skeleton>,
+    pub frame_time: f32,
+    /// Every frame of the clip.
+    pub frames: Vec<pb::Pose>,
+    /// The frames sent before the push (indices into `frames`), the last one the push frame.
+    pub sent: Vec<usize>,
+    pub open: pb::Open,
+}
+
+/// One push of the sweep and what came back.
+#[derive(Debug, serde::Serialize)]
+pub struct Case {
+    pub direction: &'static str,
+    pub strength: &'static str,
+    pub impulse_ns: f32,
+    /// The subset the server located (motion type/exertion/strength/direction).
+    pub located: String,
+    pub retrieved: String,
+    pub layered: bool,
+    /// COM displacement along the force [`ALONG_S`] after the push against the clip's own
+    /// future (m).
+    pub along_own_m: f32,
+    /// Half the COM difference from the reversed push along the force, [`ALONG_S`] after (m).
+    pub along_reversed_m: f32,
+    /// The server's guess of the future against the clip's own: the mean COM displacement of
+    /// the push and its reversal [`ALONG_S`] after it, minus the clip's own (m, horizontal;
+    /// along the force, and its length).
+    pub future_along_m: f32,
+    pub future_error_m: f32,
+    /// Half the COM velocity difference from the reversed push along the force [`DV_S`] after
+    /// the push, over J/m.
+    pub dv_ratio: f32,
+    /// First continuation frame's largest joint distance from the last pose sent (m).
+    pub join_m: f32,
+}
+
+/// Whole-body COM (m, the client's frame) of each pose.
+fn coms(skel: &Skeleton, body: &BodyModel, poses: &[pb::Pose]) -> Vec<Vec3> {
+    let n = skel.len();
+    let (mut pos, mut g) = (vec![Vec3::ZERO; n], vec![Quat::IDENTITY; n]);
+    poses
+        .iter()
+        .map(|p| {
+            pose_at(skel, p, &mut pos, &mut g);
+            body.com(&pos, &g)
+        })
+        .collect()
+}
+
+fn pose_at(skel: &Skeleton, p: &pb::Pose, pos: &mut [Vec3], g: &mut [Quat]) {
+    let r = p.root.unwrap_or_default();
+    let rot = client::rotations(p);
+    pose_into(skel, Vec3::new(r.x, r.y, r.z), &rot, None, pos, g);
+}
+
+/// The character's heading at a pose (the server's convention, from the client's skeleton).
+fn heading(skel: &Skeleton, p: &pb::Pose) -> Heading {
+    let n = skel.len();
+    let (mut pos, mut g) = (vec![Vec3::ZERO; n], vec![Quat::IDENTITY; n]);
+    pose_at(skel, p, &mut pos, &mut g);
+    Heading::of(&HeadingRule::for_skeleton(skel), &pos, &g)
+}
+
+/// Streams `s` on a fresh session and pushes it once (heading-frame force, N).
+async fn push_once(
+    c: &mut client::RecoilClient,
+    s: &Stream,
+    exertion: pb::Exertion,
+    force: Vec3,
+    duration: f32,
+) -> anyhow::Result<ReactionReply> {
+    let (mut session, _) = SessionClient::open(c, s.open.clone()).await?;
+    for &f in &s.sent {
+        let time = f as f64 * s.frame_time as f64;
+        let mut p = s.frames[f].clone();
+        p.time = time;
+        anyhow::ensure!(
+            session.send(pb::client_message::Msg::Pose(p)).await,
+            "the session closed while poses were sent"
+        );
+    }
+    session
+        .send(client::perturb(
+            1,
+            exertion,
+            force.to_array(),
+            pb::ForceFrame::Heading,
+            duration,
+        ))
+        .await;
+    Ok(session.reaction(1).await?)
+}
+
+/// The sweep: 4 directions × 3 strengths, each with its reversed push, all sessions at once.
+pub async fn sweep(
+    c: &client::RecoilClient,
+    s: &Stream,
+    exertion: pb::Exertion,
+    mass: f32,
+    duration: f32,
+) -> anyhow::Result<Vec<Case>> {
+    let mass = if mass > 0.0 { mass } else { DEFAULT_MASS };
+    let body = BodyModel::default_for(&s.skel);
+    let push_frame = *s
+        .sent
+        .last()
+        .ok_or_else(|| anyhow::anyhow!("no poses to send before the push"))?;
+    let last = &s.frames[push_frame];
+    let h = heading(&s.skel, last);
+    let mut specs = Vec::new();
+    for d in Direction::ALL {
+        for st in Strength::ALL {
+            specs.push((*d, *st));
+        }
+    }
+    let replies = futures::future::try_join_all(specs.iter().flat_map(|&(d, st)| {
+        let impulse = st.nominal_impulse() * mass / DEFAULT_MASS;
+        let f = d.unit_force() * impulse / duration;
+        [f, -f].map(|f| {
+            let mut c = c.clone();
+            async move { push_once(&mut c, s, exertion, f, duration).await }
+        })
+    }))
+    .await?;
+    let own = coms(&s.skel, &body, &s.frames);
+    let lp = {
+        let n = s.skel.len();
+        let (mut pos, mut g) = (vec![Vec3::ZERO; n], vec![Quat::IDENTITY; n]);
+        pose_at(&s.skel, last, &mut pos, &mut g);
+        pos
+    };
+    let mut cases = Vec::new();
+    for ((d, st), pair) in specs.iter().zip(replies.chunks(2)) {
+        let (plus, minus) = (&pair[0], &pair[1]);
+        anyhow::ensure!(
+            !plus.continuation.is_empty() && !minus.continuation.is_empty(),
+            "a reply without continuation frames"
+        );
+        let dt = plus.frame_time.max(1e-3);
+        let dir = h
+            .to_world_dir(d.unit_force())
+            .with_y(0.0)
+            .normalize_or_zero();
+        let (cp, cm) = (
+            coms(&s.skel, &body, &plus.continuation),
+            coms(&s.skel, &body, &minus.continuation),
+        );
+        let at = |path: &[Vec3], t: f32| path[((t / dt).round() as usize).min(path.len() - 1)];
+        let own_at =
+            |t: f32| own[(push_frame + (t / s.frame_time).round() as usize).min(own.len() - 1)];
+        let moved = |path: &[Vec3]| at(path, ALONG_S) - path[0];
+        let along_own = (moved(&cp) - (own_at(ALONG_S) - own_at(0.0))).dot(dir);
+        let along_reversed = (moved(&cp) - moved(&cm)).dot(dir) / 2.0;
+        let future =
+            ((moved(&cp) + moved(&cm)) / 2.0 - (own_at(ALONG_S) - own_at(0.0))).with_y(0.0);
+        let vel = |path: &[Vec3]| (at(path, DV_S + dt) - at(path, DV_S - dt)) / (2.0 * dt);
+        let impulse = st.nominal_impulse() * mass / DEFAULT_MASS;
+        let dv = (vel(&cp) - vel(&cm)).dot(dir) / 2.0;
+        let q = plus.retrieval.clone().unwrap_or_default();
+        let located = q.subset.map_or_else(
+            || "-".to_string(),
+            |k| {
+                let name = |s: &str, prefix: &str| s.trim_start_matches(prefix).to_lowercase();
+                format!(
+                    "{}/{}/{}/{}",
+                    name(k.motion().as_str_name(), "MOTION_TYPE_"),
+                    name(k.exertion().as_str_name(), "EXERTION_"),
+                    name(k.strength().as_str_name(), "STRENGTH_"),
+                    name(k.direction().as_str_name(), "DIRECTION_"),
+                )
+            },
+        );
+        let first = {
+            let n = s.skel.len();
+            let (mut pos, mut g) = (vec![Vec3::ZERO; n], vec![Quat::IDENTITY; n]);
+            pose_at(&s.skel, &plus.continuation[0], &mut pos, &mut g);
+            pos
+        };
+        let join = first
+            .iter()
+            .zip(&lp)
+            .map(|(a, b)| (*a - *b).length())
+            .fold(0.0, f32::max);
+        cases.push(Case {
+            direction: d.as_str(),
+            strength: st.as_str(),
+            impulse_ns: impulse,
+            located,
+            retrieved: q.clip_name,
+            layered: q.layered,
+            along_own_m: along_own,
+            along_reversed_m: along_reversed,
+            future_along_m: future.dot(dir),
+            future_error_m: future.length(),
+            dv_ratio: dv / (impulse / mass),
+            join_m: join,
+        });
+    }
+    Ok(cases)
+}
+
+/// The sweep as a table, and its totals.
+pub fn print(name: &str, cases: &[Case]) {
+    println!(
+        "{name}: {} pushes, each against its own future and against the same push reversed ({ALONG_S} s after; Δv at {DV_S} s)",
+        cases.len()
+    );
+    println!(
+        "  {:<6} {:<8} {:>6}  {:<22} {:>9} {:>11} {:>9} {:>10}  retrieved",
+        "from", "strength", "N·s", "located", "vs own cm", "vs reversed", "Δv/(J/m)", "future cm"
+    );
+    for c in cases {
+        println!(
+            "  {:<6} {:<8} {:>6.1}  {:<22} {:>+9.1} {:>+11.1} {:>9.2} {:>10.1}  {}{}",
+            c.direction,
+            c.strength,
+            c.impulse_ns,
+            c.located,
+            c.along_own_m * 100.0,
+            c.along_reversed_m * 100.0,
+            c.dv_ratio,
+            c.future_error_m * 100.0,
+            c.retrieved,
+            if c.layered { " (layered)" } else { "" }
+        );
+    }
+    let n = cases.len();
+    let count = |f: &dyn Fn(&Case) -> bool| cases.iter().filter(|c| f(c)).count();
+    println!(
+        "  with the force: {} of {n} against its own future, {} of {n} against the reversed push; Δv within 30 % of J/m: {} of {n}",
+        count(&|c| c.along_own_m > 0.0),
+        count(&|c| c.along_reversed_m > 0.0),
+        count(&|c| (c.dv_ratio - 1.0).abs() <= 0.3),
+    );
+}
