@@ -1,5 +1,7 @@
 //! Retrieval pooled over skeleton kinds: a CMU walk (Daz naming) and a LAFAN1 walk in one
 //! index, each kind with events of its own subset only, pushed through the whole online stage.
+//! And a motion type the session's kind holds no pushes of, looked for in the other kind's
+//! (`engine.retrieval.pool_missing_motion`).
 
 use std::sync::Arc;
 
@@ -18,8 +20,12 @@ fn load(rel: &str, opts: LoadOptions) -> Clip {
 }
 
 fn key(e: Exertion) -> SubsetKey {
+    key_of(MotionType::Walk, e)
+}
+
+fn key_of(motion: MotionType, e: Exertion) -> SubsetKey {
     SubsetKey {
-        motion: MotionType::Walk,
+        motion,
         exertion: e,
         strength: Strength::B,
         direction: Direction::Back,
@@ -29,6 +35,20 @@ fn key(e: Exertion) -> SubsetKey {
 /// CMU 07_01 with "back" events, LAFAN1 walk1 with "waist" events: pushed at the back, a LAFAN1
 /// session finds its own kind's subset empty.
 fn engine(pool: bool) -> (Engine, Clip, String, String) {
+    engine_with(
+        MotionType::Walk,
+        RetrievalConfig {
+            pool_kinds: pool,
+            ..Default::default()
+        },
+    )
+}
+
+/// [`engine`] with the CMU kind's events labelled `cmu_motion`, and `retrieval`.
+fn engine_with(
+    cmu_motion: MotionType,
+    retrieval: RetrievalConfig,
+) -> (Engine, Clip, String, String) {
     let cmu = load(
         "cmu/walk/07_01.bvh",
         LoadOptions {
@@ -43,12 +63,12 @@ fn engine(pool: bool) -> (Engine, Clip, String, String) {
     );
     let mut clips = Vec::new();
     let mut events = Vec::new();
-    for (i, (name, clip, exertion)) in [
-        ("cmu/walk/07_01", cmu, Exertion::Back),
+    for (i, (name, clip, key)) in [
+        ("cmu/walk/07_01", cmu, key_of(cmu_motion, Exertion::Back)),
         (
             "lafan1/walk1_subject1_walk2",
             lafan.clone(),
-            Exertion::Waist,
+            key(Exertion::Waist),
         ),
     ]
     .into_iter()
@@ -61,7 +81,7 @@ fn engine(pool: bool) -> (Engine, Clip, String, String) {
                 id: (i * 10 + k) as i64,
                 clip: i,
                 frame,
-                key: key(exertion),
+                key,
                 force_heading: Vec3::new(0.0, 0.0, 200.0),
                 impulse: 20.0,
                 labelled: true,
@@ -84,10 +104,7 @@ fn engine(pool: bool) -> (Engine, Clip, String, String) {
     assert_ne!(cmu_kind, lafan_kind);
     let index = Index::build(clips, events);
     let config = EngineConfig {
-        retrieval: RetrievalConfig {
-            pool_kinds: pool,
-            ..Default::default()
-        },
+        retrieval,
         ..Default::default()
     };
     (
@@ -148,6 +165,16 @@ fn pooled_subsets_hold_every_kind_and_leave_the_own_kind_as_it_was() {
 
 /// A LAFAN1 session streaming its walk, pushed at the back.
 fn push_lafan(engine: &Engine, lafan: &Clip, kind: &str) -> (recoil::engine::Reaction, Pose) {
+    push_lafan_as(engine, lafan, kind, None)
+}
+
+/// [`push_lafan`], its motion type taken as `motion` when given instead of classified.
+fn push_lafan_as(
+    engine: &Engine,
+    lafan: &Clip,
+    kind: &str,
+    motion: Option<MotionType>,
+) -> (recoil::engine::Reaction, Pose) {
     let mut s = engine.session(kind, 70.0, 1.78).unwrap();
     let dt = lafan.frame_time as f64;
     let mut last = None;
@@ -167,7 +194,14 @@ fn push_lafan(engine: &Engine, lafan: &Clip, kind: &str) -> (recoil::engine::Rea
         duration: 0.1,
         intended_path: Vec::new(),
     };
-    (engine.react(&s, &push).unwrap(), last.unwrap())
+    let opts = recoil::engine::react::Options {
+        motion,
+        ..Default::default()
+    };
+    (
+        recoil::engine::react::react(engine, &s, &push, &opts).unwrap(),
+        last.unwrap(),
+    )
 }
 
 #[test]
@@ -232,5 +266,54 @@ fn a_pooled_session_retrieves_another_kinds_reaction_on_its_own_skeleton() {
     assert!(
         worst < 0.05,
         "first frame is {worst} m from the last streamed pose"
+    );
+}
+
+#[test]
+fn a_motion_the_kind_holds_no_pushes_of_is_retrieved_from_another_kinds() {
+    // The CMU kind's pushes are jumps; the LAFAN1 kind has walks only. A LAFAN1 character taken
+    // as jumping gets the CMU jump, carried onto its skeleton.
+    let (engine, lafan, _, kind) = engine_with(MotionType::Jump, RetrievalConfig::default());
+    assert!(engine.config.retrieval.pool_missing_motion, "the default");
+    assert!(!engine.config.retrieval.pool_kinds);
+    let (r, _) = push_lafan_as(&engine, &lafan, &kind, Some(MotionType::Jump));
+    assert_eq!(r.retrieval.subset, key_of(MotionType::Jump, Exertion::Back));
+    assert!(
+        r.retrieval.clip_name.starts_with("cmu"),
+        "{:?}",
+        r.retrieval
+    );
+    assert!(!r.continuation.is_empty());
+    assert!(
+        r.continuation
+            .iter()
+            .all(|p| p.rotations.len() == lafan.skeleton.len())
+    );
+    // Walking, it keeps its own kind's walks: the other kind is not searched.
+    let (r, _) = push_lafan_as(&engine, &lafan, &kind, Some(MotionType::Walk));
+    assert!(
+        r.retrieval.clip_name.starts_with("lafan1"),
+        "{:?}",
+        r.retrieval
+    );
+    assert_eq!(r.retrieval.subset.motion, MotionType::Walk);
+    // Without it, the jump falls back to the kind's own walks.
+    let (engine, lafan, _, kind) = engine_with(
+        MotionType::Jump,
+        RetrievalConfig {
+            pool_missing_motion: false,
+            ..Default::default()
+        },
+    );
+    let (r, _) = push_lafan_as(&engine, &lafan, &kind, Some(MotionType::Jump));
+    assert_eq!(r.retrieval.subset.motion, MotionType::Walk);
+    assert_eq!(
+        r.retrieval.fallback_from,
+        Some(key_of(MotionType::Jump, Exertion::Back))
+    );
+    assert!(
+        r.retrieval.clip_name.starts_with("lafan1"),
+        "{:?}",
+        r.retrieval
     );
 }

@@ -92,6 +92,11 @@ pub struct RetrievalConfig {
     /// momenta are compared role to role ([`index::Pooled`]) and a retrieved clip is
     /// retargeted onto the session's kind before blending.
     pub pool_kinds: bool,
+    /// With `pool_kinds` off: a push whose motion type the session's kind holds no pushes of
+    /// is retrieved from every kind's pushes of that type, as `pool_kinds` does, rather than
+    /// from the kind's own pushes of another motion (a jumping character gets a jump's
+    /// reaction captured on another skeleton, not a walk's).
+    pub pool_missing_motion: bool,
 }
 
 impl RetrievalConfig {
@@ -101,6 +106,7 @@ impl RetrievalConfig {
         balance_weight: 0.0,
         neighbour_cost: None,
         pool_kinds: false,
+        pool_missing_motion: false,
     };
 }
 
@@ -111,6 +117,7 @@ impl Default for RetrievalConfig {
             balance_weight: 40.0,
             neighbour_cost: Some(0.1),
             pool_kinds: false,
+            pool_missing_motion: true,
         }
     }
 }

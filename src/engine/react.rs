@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use super::blend::BlendMethod;
 use super::continuation;
-use super::index::{Index, Subset};
+use super::index::{Index, Subset, Subsets};
 use super::nominal;
 use super::predict::{self, Push};
 use super::retrieve::{self, Candidate, Query};
@@ -453,7 +453,18 @@ pub fn react(
         body.total_mass,
     );
     let whole;
-    let subsets = index.subsets_for(rc.pool_kinds);
+    // A motion type the session's kind holds no pushes of (a jump on a kind captured walking and
+    // running) is looked for in every kind's, carried onto this one, before another motion's.
+    let has_motion = |subsets: &Subsets| {
+        super::index::of_topology(subsets, &session.topology)
+            .any(|(k, s)| k.motion == want.motion && s.events.iter().any(|&e| !exclude(e)))
+    };
+    let pooled = rc.pool_kinds
+        || (rc.pool_missing_motion
+            && opts.search == Search::Subset
+            && !has_motion(&index.subsets)
+            && has_motion(index.subsets_for(true)));
+    let subsets = index.subsets_for(pooled);
     let (key, subset) = match opts.search {
         Search::Subset => retrieve::locate_with(subsets, &session.topology, want, exclude)
             .ok_or_else(|| {
