@@ -59,9 +59,14 @@ pub struct Args {
     /// Poses per second sent before the push.
     #[arg(long, default_value_t = 30.0)]
     pub rate: f64,
-    /// Send poses as fast as possible instead of in real time.
+    /// Send poses as fast as possible instead of in real time (at most what the session's
+    /// limit lets through at once: the last 90 % of a second's worth of `max_poses_per_second`).
     #[arg(long)]
     pub fast: bool,
+    /// Seconds of poses sent before the push (0 = from the clip's start; the server keeps
+    /// `engine.history_seconds`, 2 s by default).
+    #[arg(long, default_value_t = 2.0)]
+    pub history: f64,
     /// Use a playhead on the clip instead of streaming poses.
     #[arg(long, conflicts_with = "bvh")]
     pub playhead: bool,
@@ -173,8 +178,8 @@ async fn play(args: Args) -> anyhow::Result<()> {
             &c,
             &stream,
             pb::Exertion::from(exertion),
-            args.mass,
-            args.duration,
+            (args.mass, args.duration),
+            args.fast,
         )
         .await?;
         super::sweep::print(&info.name, &cases);
@@ -197,7 +202,7 @@ async fn play(args: Args) -> anyhow::Result<()> {
         frames.len(),
         args.push_at
     );
-    send_motion(&session, &args, info, frames, push_frame).await;
+    send_motion(&session, &opened, &args, info, frames, push_frame).await;
     let sent = Instant::now();
     session
         .send(client::perturb(
@@ -269,6 +274,7 @@ impl From<crate::labels::Exertion> for pb::Exertion {
 /// Sends the clip's frames up to the push as poses at `--rate` (or one playhead).
 async fn send_motion(
     session: &SessionClient,
+    opened: &pb::Opened,
     args: &Args,
     info: &pb::ClipInfo,
     frames: &[pb::Pose],
@@ -285,15 +291,27 @@ async fn send_motion(
         return;
     }
     let sent = sent_frames(args, info.frame_time, push_frame);
+    let sent = burst(&sent, opened, args.fast);
     let step = sent.get(1).map_or(1, |b| b - sent[0]);
     let mut tick = tokio::time::interval(Duration::from_secs_f64(
         step as f64 * info.frame_time as f64,
     ));
-    for f in sent {
+    for &f in sent {
         if !args.fast {
             tick.tick().await;
         }
         session.send(In::Pose(frames[f].clone())).await;
+    }
+}
+
+/// The last of `sent` that a session opened as `opened` takes at once, when sent `fast`: a
+/// second's worth of its pose limit is its burst, of which 90 % are used.
+pub(super) fn burst<'a>(sent: &'a [usize], opened: &pb::Opened, fast: bool) -> &'a [usize] {
+    let cap = (opened.max_poses_per_second * 0.9).max(1.0) as usize;
+    if fast && opened.max_poses_per_second > 0.0 && sent.len() > cap {
+        &sent[sent.len() - cap..]
+    } else {
+        sent
     }
 }
 
@@ -302,7 +320,13 @@ fn sent_frames(args: &Args, frame_time: f32, push_frame: usize) -> Vec<usize> {
     let step = ((1.0 / args.rate.max(1.0)) / frame_time as f64)
         .round()
         .max(1.0) as usize;
-    (push_frame % step..=push_frame).step_by(step).collect()
+    let back = if args.history > 0.0 {
+        (args.history / frame_time as f64) as usize
+    } else {
+        push_frame
+    };
+    let first = push_frame - push_frame.min(back) / step * step;
+    (first..=push_frame).step_by(step).collect()
 }
 
 /// What the client plays: a stored clip (its frames streamed from the server) or a BVH file of

@@ -26,6 +26,8 @@ use crate::server::proto as pb;
 pub const ALONG_S: f32 = 0.5;
 /// Seconds after the push at which the COM's velocity is compared.
 pub const DV_S: f32 = 0.2;
+/// Sessions streamed and pushed at once.
+const CONCURRENT: usize = 6;
 
 /// What one session streams and how it is opened.
 pub struct Stream {
@@ -99,9 +101,18 @@ async fn push_once(
     exertion: pb::Exertion,
     force: Vec3,
     duration: f32,
+    fast: bool,
 ) -> anyhow::Result<ReactionReply> {
-    let (mut session, _) = SessionClient::open(c, s.open.clone()).await?;
-    for &f in &s.sent {
+    let (mut session, opened) = SessionClient::open(c, s.open.clone()).await?;
+    let sent = super::client::burst(&s.sent, &opened, fast);
+    let step = sent.get(1).map_or(1, |b| b - sent[0]);
+    let mut tick = tokio::time::interval(std::time::Duration::from_secs_f64(
+        step as f64 * s.frame_time as f64,
+    ));
+    for &f in sent {
+        if !fast {
+            tick.tick().await;
+        }
         let time = f as f64 * s.frame_time as f64;
         let mut p = s.frames[f].clone();
         p.time = time;
@@ -122,13 +133,14 @@ async fn push_once(
     Ok(session.reaction(1).await?)
 }
 
-/// The sweep: 4 directions × 3 strengths, each with its reversed push, all sessions at once.
+/// The sweep: 4 directions × 3 strengths, each with its reversed push, all sessions at once
+/// (in real time unless `fast`).
 pub async fn sweep(
     c: &client::RecoilClient,
     s: &Stream,
     exertion: pb::Exertion,
-    mass: f32,
-    duration: f32,
+    (mass, duration): (f32, f32),
+    fast: bool,
 ) -> anyhow::Result<Vec<Case>> {
     let mass = if mass > 0.0 { mass } else { DEFAULT_MASS };
     let body = BodyModel::default_for(&s.skel);
@@ -144,14 +156,19 @@ pub async fn sweep(
             specs.push((*d, *st));
         }
     }
-    let replies = futures::future::try_join_all(specs.iter().flat_map(|&(d, st)| {
+    // A few sessions at a time: more pushes in flight than `limits.brownout_in_flight` would be
+    // answered with the server's cheaper search, which is not what a single push gets.
+    use futures::{StreamExt as _, TryStreamExt as _};
+    let replies: Vec<ReactionReply> = futures::stream::iter(specs.iter().flat_map(|&(d, st)| {
         let impulse = st.nominal_impulse() * mass / DEFAULT_MASS;
         let f = d.unit_force() * impulse / duration;
         [f, -f].map(|f| {
             let mut c = c.clone();
-            async move { push_once(&mut c, s, exertion, f, duration).await }
+            async move { push_once(&mut c, s, exertion, f, duration, fast).await }
         })
     }))
+    .buffered(CONCURRENT)
+    .try_collect()
     .await?;
     let own = coms(&s.skel, &body, &s.frames);
     let lp = {
