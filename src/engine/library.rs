@@ -273,10 +273,10 @@ impl Kind {
 /// and velocities, and displacements over a fixed time, in proportion to their square root. A
 /// child's walk at 1.1 m/s on legs of 0.5 m is an adult's at 1.5 m/s on legs of 0.9 m, not an
 /// adult's at 1.1 m/s (nor at 2.0 m/s). The layout: the root's velocity, then position and
-/// velocity of each of `joints` feature joints, then displacements. `s` = 1 leaves them as
-/// they are, bit for bit.
+/// velocity of each of `joints` feature joints, then displacements. An `s` within
+/// [`SAME_SIZE`] of 1 leaves them as they are, bit for bit.
 fn froude_scale(x: &mut [f32], joints: usize, s: f32) {
-    if s == 1.0 || x.len() < 3 + 6 * joints {
+    if (s - 1.0).abs() <= SAME_SIZE || x.len() < 3 + 6 * joints {
         return;
     }
     let v = s.sqrt();
@@ -292,12 +292,17 @@ fn froude_scale(x: &mut [f32], joints: usize, s: f32) {
 /// m long moving alike (equal Froude number): times scale with the square root of the legs, so
 /// a child's steps come quicker than the adult capture's it follows.
 pub fn froude_rate(from: f32, to: f32) -> f32 {
-    if from == to || from <= 0.0 || to <= 0.0 {
+    if from <= 0.0 || to <= 0.0 || (from / to - 1.0).abs() <= SAME_SIZE {
         1.0
     } else {
         (from / to).sqrt()
     }
 }
+
+/// Legs whose lengths differ by less than this fraction are of one size: the same skeleton in
+/// two files gives leg lengths a few parts in 10⁷ apart (their rest poses posed in floats), and
+/// a body 0.1 % larger moves as its twin does.
+const SAME_SIZE: f32 = 1e-3;
 
 /// Every unperturbed capture's sampled frames, per skeleton kind.
 #[derive(Clone, Debug, Default)]
