@@ -117,3 +117,66 @@ fn every_joint_of_every_shared_skeleton_gets_a_role_and_names_do_not_matter() {
     }
     assert!(seen.len() >= 5, "{} skeleton kinds", seen.len());
 }
+
+/// The roles do not depend on the pose the skeleton is solved in. A capture whose rest pose
+/// shows no body is solved in one of its own frames (`roles::ensure_reference`), and a client
+/// may send any standing pose as its reference; so every walk and run of every family (the
+/// held-out ones too) is solved again in a frame every 0.5 s, and must give its own roles. Before
+/// the limbs were measured along their bones and paired left and right, 128 of these 773 frames
+/// gave other roles: a running frame's raised knee brought the foot near the hip and shifted
+/// that leg's roles down by one in 3 (its toe taken for its foot, the leg 15 % short), and an
+/// arm swung across the body took the other arm's side in most of the rest. 7 are left: a hand
+/// raised above the head taken for the head, and a walk whose feet point backwards.
+#[test]
+fn roles_are_the_same_whichever_frame_is_the_reference_pose() {
+    let m = common::manifest();
+    let (mut frames, mut other, mut legs) = (0, 0, 0);
+    let leg_role = |r: Role| {
+        matches!(
+            r,
+            Role::HipJoint | Role::Thigh | Role::Shin | Role::Foot | Role::Toe
+        )
+    };
+    for e in &m.clips {
+        let rel = e.path.to_string_lossy().into_owned();
+        if !matches!(
+            e.motion,
+            Some(recoil::labels::MotionType::Walk | recoil::labels::MotionType::Run)
+        ) {
+            continue;
+        }
+        let clip = common::load(&m, &rel);
+        let own = roles::solve(&clip.skeleton);
+        let step = (0.5 / clip.frame_time).round().max(1.0) as usize;
+        for f in (0..clip.frames()).step_by(step) {
+            let mut s = (*clip.skeleton).clone();
+            s.reference = Some(clip.frame_rotations(f).to_vec());
+            let got = roles::solve(&s);
+            frames += 1;
+            other += usize::from(got.roles != own.roles);
+            // A leg's joints keep their place in the leg (whatever side they are given).
+            let shifted = (0..s.len()).any(|j| {
+                (leg_role(own.roles[j].0) || leg_role(got.roles[j].0))
+                    && got.roles[j].0 != own.roles[j].0
+            });
+            legs += usize::from(shifted);
+            if !shifted {
+                let (a, b) = (roles::leg_length(&s), roles::leg_length(&clip.skeleton));
+                assert!(
+                    a.zip(b).is_some_and(|(a, b)| (a - b).abs() < 1e-3),
+                    "{rel} frame {f}: leg {a:?} against {b:?}"
+                );
+            }
+        }
+    }
+    eprintln!("{other} of {frames} reference frames give other roles; {legs} of them shift a leg");
+    assert!(frames > 500, "{frames} frames");
+    assert_eq!(
+        legs, 0,
+        "{legs} of {frames} reference frames shift a leg's roles"
+    );
+    assert!(
+        other * 50 <= frames,
+        "{other} of {frames} reference frames give other roles"
+    );
+}

@@ -32,8 +32,8 @@ use super::names::{self, Role, Side};
 use super::skeleton::Skeleton;
 
 /// A chain's extremity (ankle, wrist) is the first joint whose subtree reaches less than this
-/// share of the distance from the chain's start to it (a hand with fingers reaches ~0.3 of the
-/// arm, a forearm ~1).
+/// share of the distance along the chain from its start to it (a hand with fingers reaches
+/// ~0.3 of the arm, a forearm ~1).
 pub const EXTREMITY_RATIO: f32 = 0.45;
 /// A limb segment (thigh, shin, upper arm, forearm) spans at least this share of the chain's
 /// reach; shorter bones are helpers or zero-length joints.
@@ -463,15 +463,23 @@ fn label_limb(rest: &Rest, chain: &[usize], is_leg: bool, roles: &mut [(Role, Si
             Role::Finger,
         )
     };
-    let start = rest.pos[chain[0]];
-    let reach = rest.reach[chain[0]].max(1e-9);
+    // Distances along the chain (its bones' lengths summed), not straight across: a bent knee
+    // or elbow in the reference pose (a running frame, a crouch) brings the foot near the hip
+    // but leaves every bone as long as it is.
+    let along: Vec<f32> = std::iter::once(0.0)
+        .chain(chain.windows(2).scan(0.0, |sum, w| {
+            *sum += (rest.pos[w[1]] - rest.pos[w[0]]).length();
+            Some(*sum)
+        }))
+        .collect();
+    let last = chain.len() - 1;
+    let reach = rest.reach[chain[0]]
+        .max(along[last] + (rest.tip[chain[last]] - rest.pos[chain[last]]).length())
+        .max(1e-9);
     let ext = (1..chain.len())
-        .find(|&i| {
-            let j = chain[i];
-            rest.reach[j] < EXTREMITY_RATIO * (rest.pos[j] - start).length()
-        })
-        .unwrap_or(chain.len() - 1);
-    let far = |from: usize, i: usize| (rest.pos[chain[i]] - rest.pos[chain[from]]).length();
+        .find(|&i| rest.reach[chain[i]] < EXTREMITY_RATIO * along[i])
+        .unwrap_or(last);
+    let far = |from: usize, i: usize| along[i] - along[from];
     let m = (0..ext).rev().find(|&i| far(i, ext) >= MIN_SEGMENT * reach);
     let t = m.and_then(|m| (0..m).rev().find(|&i| far(i, m) >= MIN_SEGMENT * reach));
     for (i, &j) in chain.iter().enumerate() {
@@ -583,8 +591,28 @@ fn assign_sides(
         warnings.push("every named limb contradicts the feet's facing; the names win".into());
         left = -left;
     }
-    for &r in &limb_roots {
-        let side = limb_side(r, left);
+    let mut sides: Vec<(usize, Side)> = limb_roots
+        .iter()
+        .map(|&r| (r, limb_side(r, left)))
+        .collect();
+    // Two limbs of one kind (legs, arms, eyes) are a left and a right, whatever the reference
+    // pose does with them (an arm swung across the body in a walking frame, a foot crossed over):
+    // the one whose root sits further left is the left one.
+    for i in 0..sides.len() {
+        let role = roles[sides[i].0].0;
+        let pair: Vec<usize> = (0..sides.len())
+            .filter(|&k| roles[sides[k].0].0 == role)
+            .collect();
+        if let [a, b] = pair[..]
+            && a == i
+        {
+            let (la, lb) = (lateral(sides[a].0, left), lateral(sides[b].0, left));
+            let a_left = la > lb || (la == lb && sides[a].1 == Side::Left);
+            sides[a].1 = if a_left { Side::Left } else { Side::Right };
+            sides[b].1 = if a_left { Side::Right } else { Side::Left };
+        }
+    }
+    for (r, side) in sides {
         for k in rest.subtree(r) {
             if is_sided(roles[k].0) {
                 roles[k].1 = side;
