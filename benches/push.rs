@@ -144,6 +144,9 @@ fn bench(c: &mut Criterion) {
         return;
     };
     let engine = Engine::new(Arc::new(IndexHandle::new(idx)), EngineConfig::default());
+    // Built with the snapshot in a server (`server::Snapshot::new`), not by the first push that
+    // needs another kind's pushes.
+    engine.index.load().pooled();
     let playhead = playhead_sessions(&engine, None);
     let playhead30 = playhead_sessions(&engine, Some(30.0));
     let streamed = streamed_sessions(&engine);
@@ -176,6 +179,7 @@ fn bench(c: &mut Criterion) {
         ))),
         EngineConfig::default(),
     );
+    big.index.load().pooled();
     let streamed_big = streamed_sessions(&big);
     if let Some(path) = std::env::var_os("RECOIL_PUSH_DUMP") {
         let path = std::path::Path::new(&path);

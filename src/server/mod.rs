@@ -93,7 +93,15 @@ pub struct Snapshot {
 }
 
 impl Snapshot {
+    /// Builds the pooled subsets now, when the engine may search them
+    /// (`engine.retrieval.pool_kinds`, or `pool_missing_motion` with more than one kind), so
+    /// no push pays for them (~17 M instructions on the sample database).
     pub fn new(engine: Arc<Engine>, sha256: String) -> Self {
+        let rc = &engine.config.retrieval;
+        let index = engine.index.load();
+        if rc.pool_kinds || (rc.pool_missing_motion && index.skeletons.len() > 1) {
+            index.pooled();
+        }
         Self {
             engine,
             sha256,
