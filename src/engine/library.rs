@@ -25,6 +25,11 @@
 //! ~6 % more instructions a push for the wider search; each row's next second is stored with
 //! it, so the choice reads the candidates' futures instead of posing their captures).
 //!
+//! A body of another size than the kind's captures (a client's child, a kind scaled to a
+//! session's height) is compared with them by Froude number ([`froude_scale`]: lengths by the
+//! leg ratio, velocities by its square root) and follows its match at its own pace
+//! ([`froude_rate`]): a 5-year-old's walk matches an adult's walk, not an adult's shuffle.
+//!
 //! A client that plans its character's path (`Perturb.intended_path`, a game's locomotion
 //! controller) is matched as games match a controller's trajectory: each row is kept a second
 //! time with the capture's root displacement [`PLAN_S`] ahead appended ([`planned_features`]),
