@@ -26,7 +26,7 @@
 //! it, so the choice reads the candidates' futures instead of posing their captures).
 //!
 //! A body of another size than the kind's captures (a client's child, a kind scaled to a
-//! session's height) is compared with them by Froude number ([`froude_scale`]: lengths by the
+//! session's height) is compared with them by Froude number (`froude_scale`: lengths by the
 //! leg ratio, velocities by its square root) and follows its match at its own pace
 //! ([`froude_rate`]): a 5-year-old's walk matches an adult's walk, not an adult's shuffle.
 //!
