@@ -291,17 +291,31 @@ async fn send_motion(
         return;
     }
     let sent = sent_frames(args, info.frame_time, push_frame);
-    let sent = burst(&sent, opened, args.fast);
+    send_poses(session, opened, frames, &sent, info.frame_time, args.fast).await;
+}
+
+/// Sends frames `sent` of `frames` (`frame_time` s apart) as poses, in real time or `fast`
+/// ([`burst`]); false when the session closed on the way.
+pub(super) async fn send_poses(
+    session: &SessionClient,
+    opened: &pb::Opened,
+    frames: &[pb::Pose],
+    sent: &[usize],
+    frame_time: f32,
+    fast: bool,
+) -> bool {
+    let sent = burst(sent, opened, fast);
     let step = sent.get(1).map_or(1, |b| b - sent[0]);
-    let mut tick = tokio::time::interval(Duration::from_secs_f64(
-        step as f64 * info.frame_time as f64,
-    ));
+    let mut tick = tokio::time::interval(Duration::from_secs_f64(step as f64 * frame_time as f64));
     for &f in sent {
-        if !args.fast {
+        if !fast {
             tick.tick().await;
         }
-        session.send(In::Pose(frames[f].clone())).await;
+        if !session.send(In::Pose(frames[f].clone())).await {
+            return false;
+        }
     }
+    true
 }
 
 /// The last of `sent` that a session opened as `opened` takes at once, when sent `fast`: a
@@ -480,12 +494,20 @@ fn summary(
     })
 }
 
-fn key_json(k: pb::SubsetKey) -> serde_json::Value {
+/// A subset key's motion, exertion, strength and direction, as the CLI names them.
+pub(super) fn key_names(k: pb::SubsetKey) -> [String; 4] {
     let name = |s: &str, prefix: &str| s.trim_start_matches(prefix).to_lowercase();
+    [
+        name(k.motion().as_str_name(), "MOTION_TYPE_"),
+        name(k.exertion().as_str_name(), "EXERTION_"),
+        name(k.strength().as_str_name(), "STRENGTH_"),
+        name(k.direction().as_str_name(), "DIRECTION_"),
+    ]
+}
+
+fn key_json(k: pb::SubsetKey) -> serde_json::Value {
+    let [motion, exertion, strength, direction] = key_names(k);
     serde_json::json!({
-        "motion": name(k.motion().as_str_name(), "MOTION_TYPE_"),
-        "exertion": name(k.exertion().as_str_name(), "EXERTION_"),
-        "strength": name(k.strength().as_str_name(), "STRENGTH_"),
-        "direction": name(k.direction().as_str_name(), "DIRECTION_"),
+        "motion": motion, "exertion": exertion, "strength": strength, "direction": direction,
     })
 }

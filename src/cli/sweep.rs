@@ -13,11 +13,12 @@
 
 use std::sync::Arc;
 
-use glam::{Quat, Vec3};
+use glam::Vec3;
 
+use crate::engine::response::com_path;
 use crate::labels::{Direction, Strength};
 use crate::mocap::Skeleton;
-use crate::mocap::kinematics::{Heading, HeadingRule, pose_into};
+use crate::mocap::kinematics::{self, Heading, HeadingRule};
 use crate::physics::body::{BodyModel, DEFAULT_MASS};
 use crate::server::client::{self, ReactionReply, SessionClient};
 use crate::server::proto as pb;
@@ -67,33 +68,6 @@ pub struct Case {
     pub join_m: f32,
 }
 
-/// Whole-body COM (m, the client's frame) of each pose.
-fn coms(skel: &Skeleton, body: &BodyModel, poses: &[pb::Pose]) -> Vec<Vec3> {
-    let n = skel.len();
-    let (mut pos, mut g) = (vec![Vec3::ZERO; n], vec![Quat::IDENTITY; n]);
-    poses
-        .iter()
-        .map(|p| {
-            pose_at(skel, p, &mut pos, &mut g);
-            body.com(&pos, &g)
-        })
-        .collect()
-}
-
-fn pose_at(skel: &Skeleton, p: &pb::Pose, pos: &mut [Vec3], g: &mut [Quat]) {
-    let r = p.root.unwrap_or_default();
-    let rot = client::rotations(p);
-    pose_into(skel, Vec3::new(r.x, r.y, r.z), &rot, None, pos, g);
-}
-
-/// The character's heading at a pose (the server's convention, from the client's skeleton).
-fn heading(skel: &Skeleton, p: &pb::Pose) -> Heading {
-    let n = skel.len();
-    let (mut pos, mut g) = (vec![Vec3::ZERO; n], vec![Quat::IDENTITY; n]);
-    pose_at(skel, p, &mut pos, &mut g);
-    Heading::of(&HeadingRule::for_skeleton(skel), &pos, &g)
-}
-
 /// Streams `s` on a fresh session and pushes it once (heading-frame force, N).
 async fn push_once(
     c: &mut client::RecoilClient,
@@ -104,23 +78,10 @@ async fn push_once(
     fast: bool,
 ) -> anyhow::Result<ReactionReply> {
     let (mut session, opened) = SessionClient::open(c, s.open.clone()).await?;
-    let sent = super::client::burst(&s.sent, &opened, fast);
-    let step = sent.get(1).map_or(1, |b| b - sent[0]);
-    let mut tick = tokio::time::interval(std::time::Duration::from_secs_f64(
-        step as f64 * s.frame_time as f64,
-    ));
-    for &f in sent {
-        if !fast {
-            tick.tick().await;
-        }
-        let time = f as f64 * s.frame_time as f64;
-        let mut p = s.frames[f].clone();
-        p.time = time;
-        anyhow::ensure!(
-            session.send(pb::client_message::Msg::Pose(p)).await,
-            "the session closed while poses were sent"
-        );
-    }
+    anyhow::ensure!(
+        super::client::send_poses(&session, &opened, &s.frames, &s.sent, s.frame_time, fast).await,
+        "the session closed while poses were sent"
+    );
     session
         .send(client::perturb(
             1,
@@ -148,8 +109,10 @@ pub async fn sweep(
         .sent
         .last()
         .ok_or_else(|| anyhow::anyhow!("no poses to send before the push"))?;
-    let last = &s.frames[push_frame];
-    let h = heading(&s.skel, last);
+    let as_clip = |poses: &[pb::Pose], dt: f32| client::to_clip(s.skel.clone(), dt, poses);
+    let source = as_clip(&s.frames, s.frame_time);
+    let (lp, lg) = kinematics::frame_pose(&source, push_frame);
+    let h = Heading::of(&HeadingRule::for_skeleton(&s.skel), &lp, &lg);
     let mut specs = Vec::new();
     for d in Direction::ALL {
         for st in Strength::ALL {
@@ -170,13 +133,7 @@ pub async fn sweep(
     .buffered(CONCURRENT)
     .try_collect()
     .await?;
-    let own = coms(&s.skel, &body, &s.frames);
-    let lp = {
-        let n = s.skel.len();
-        let (mut pos, mut g) = (vec![Vec3::ZERO; n], vec![Quat::IDENTITY; n]);
-        pose_at(&s.skel, last, &mut pos, &mut g);
-        pos
-    };
+    let own = com_path(&body, &source);
     let mut cases = Vec::new();
     for ((d, st), pair) in specs.iter().zip(replies.chunks(2)) {
         let (plus, minus) = (&pair[0], &pair[1]);
@@ -189,9 +146,10 @@ pub async fn sweep(
             .to_world_dir(d.unit_force())
             .with_y(0.0)
             .normalize_or_zero();
+        let plus_clip = as_clip(&plus.continuation, dt);
         let (cp, cm) = (
-            coms(&s.skel, &body, &plus.continuation),
-            coms(&s.skel, &body, &minus.continuation),
+            com_path(&body, &plus_clip),
+            com_path(&body, &as_clip(&minus.continuation, dt)),
         );
         let at = |path: &[Vec3], t: f32| path[((t / dt).round() as usize).min(path.len() - 1)];
         let own_at =
@@ -207,24 +165,10 @@ pub async fn sweep(
         let q = plus.retrieval.clone().unwrap_or_default();
         let located = q.subset.map_or_else(
             || "-".to_string(),
-            |k| {
-                let name = |s: &str, prefix: &str| s.trim_start_matches(prefix).to_lowercase();
-                format!(
-                    "{}/{}/{}/{}",
-                    name(k.motion().as_str_name(), "MOTION_TYPE_"),
-                    name(k.exertion().as_str_name(), "EXERTION_"),
-                    name(k.strength().as_str_name(), "STRENGTH_"),
-                    name(k.direction().as_str_name(), "DIRECTION_"),
-                )
-            },
+            |k| super::client::key_names(k).join("/"),
         );
-        let first = {
-            let n = s.skel.len();
-            let (mut pos, mut g) = (vec![Vec3::ZERO; n], vec![Quat::IDENTITY; n]);
-            pose_at(&s.skel, &plus.continuation[0], &mut pos, &mut g);
-            pos
-        };
-        let join = first
+        let join = kinematics::frame_pose(&plus_clip, 0)
+            .0
             .iter()
             .zip(&lp)
             .map(|(a, b)| (*a - *b).length())

@@ -93,15 +93,11 @@ pub struct Snapshot {
 }
 
 impl Snapshot {
-    /// Builds the pooled subsets now, when the engine may search them
-    /// (`engine.retrieval.pool_kinds`, or `pool_missing_motion` with more than one kind), so
-    /// no push pays for them (~17 M instructions on the sample database).
+    /// Builds the pooled subsets now when the engine may search them
+    /// (`build_pooled_if_searched`), so no push pays for them (~17 M instructions on the
+    /// sample database).
     pub fn new(engine: Arc<Engine>, sha256: String) -> Self {
-        let rc = &engine.config.retrieval;
-        let index = engine.index.load();
-        if rc.pool_kinds || (rc.pool_missing_motion && index.skeletons.len() > 1) {
-            index.pooled();
-        }
+        build_pooled_if_searched(&engine.config, &engine.index.load());
         Self {
             engine,
             sha256,
@@ -112,6 +108,15 @@ impl Snapshot {
     /// The snapshot's index.
     pub fn index(&self) -> Arc<Index> {
         self.engine.index.load()
+    }
+}
+
+/// [`Index::pooled`], built now when an engine configured as `config` may search it
+/// (`engine.retrieval.pool_kinds`, or `pool_missing_motion` with more than one kind).
+pub(crate) fn build_pooled_if_searched(config: &crate::engine::EngineConfig, index: &Index) {
+    let rc = &config.retrieval;
+    if rc.pool_kinds || (rc.pool_missing_motion && index.skeletons.len() > 1) {
+        index.pooled();
     }
 }
 

@@ -95,6 +95,13 @@ async fn reload_locked(shared: &Arc<Shared>) -> anyhow::Result<Reloaded> {
         path.display()
     );
     let (clips, events) = (index.clips.len(), index.events.len());
+    // The pooled subsets off the reactor (the snapshot would build them here otherwise).
+    let config = shared.engine_config.clone();
+    let index = tokio::task::spawn_blocking(move || {
+        super::build_pooled_if_searched(&config, &index);
+        index
+    })
+    .await?;
     let engine = Arc::new(Engine::new(
         Arc::new(IndexHandle::new(index)),
         shared.engine_config.clone(),
